@@ -1,0 +1,258 @@
+"""A tiny backend switch so that every formula is written once.
+
+The same model, decomposition function, embedding right-hand side and Runge-Kutta
+step is evaluated on numpy arrays (numbers, possibly batched) and on CasADi
+``SX``/``MX`` expressions (for Ipopt problems with exact derivatives).  Code obtains
+the backend of its arguments with :func:`backend_of` and then only uses the
+operations of the returned namespace (``B.sin``, ``B.where``, ``B.split``, ...).
+
+Conventions
+-----------
+* numpy vectors are 1-D arrays of shape ``(n,)`` or batched arrays ``(..., n)``;
+  ``split`` cuts along the last axis and ``stack`` joins along a new last axis
+  (broadcasting the pieces).
+* scalar vectors are Python lists of floats (used for fast single evaluations);
+* CasADi vectors are column vectors ``(n, 1)``; ``split`` returns the ``n``
+  scalar entries and ``stack`` is ``vertcat``.
+* ``emin``/``emax`` are element-wise on vectors (``minimum``/``maximum`` on scalars);
+  ``axpy(a, x, y) = y + a*x`` and ``rk4_sum`` combine vectors of any backend.
+* ``where(cond, a, b)`` is ``numpy.where`` or ``casadi.if_else`` (both branches are
+  evaluated; the derivative flows through the selected branch).
+"""
+
+from __future__ import annotations
+
+import math
+from types import SimpleNamespace
+from typing import Any, Sequence
+
+import casadi as ca
+import numpy as np
+from scipy import special as _special
+
+__all__ = ["backend_of", "is_symbolic", "NUMPY", "CASADI", "SCALAR"]
+
+_SYMBOLIC = (ca.SX, ca.MX)
+
+
+def is_symbolic(*values: Any) -> bool:
+    """Return True if any argument is a CasADi ``SX``/``MX`` expression (or a
+    list/tuple containing one)."""
+    for value in values:
+        if isinstance(value, _SYMBOLIC):
+            return True
+        if isinstance(value, (list, tuple)) and is_symbolic(*value):
+            return True
+    return False
+
+
+# ----------------------------------------------------------------------------- numpy
+def _np_split(x: Any, n: int) -> list:
+    arr = np.asarray(x, dtype=float)
+    if arr.ndim == 0 or arr.shape[-1] != n:
+        raise ValueError(f"expected a vector with last dimension {n}, got shape {arr.shape}")
+    return [arr[..., i] for i in range(n)]
+
+
+def _np_stack(parts: Sequence[Any]) -> np.ndarray:
+    return np.stack(np.broadcast_arrays(*[np.asarray(p, dtype=float) for p in parts]), axis=-1)
+
+
+def _np_row(matrix: Any, k: int) -> np.ndarray:
+    return np.asarray(matrix, dtype=float)[..., k, :]
+
+
+def _np_vector(x: Any) -> np.ndarray:
+    return np.asarray(x, dtype=float)
+
+
+def _axpy(a: Any, x: Any, y: Any) -> Any:
+    return y + a * x
+
+
+def _rk4_sum(y: Any, dt: float, k1: Any, k2: Any, k3: Any, k4: Any) -> Any:
+    return y + (dt / 6.0) * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
+
+
+NUMPY = SimpleNamespace(
+    name="numpy",
+    axpy=_axpy,
+    rk4_sum=_rk4_sum,
+    emin=np.minimum,
+    emax=np.maximum,
+    pi=math.pi,
+    sin=np.sin,
+    cos=np.cos,
+    tan=np.tan,
+    arctan=np.arctan,
+    tanh=np.tanh,
+    exp=np.exp,
+    log=np.log,
+    sqrt=np.sqrt,
+    abs=np.abs,
+    sign=np.sign,
+    floor=np.floor,
+    ceil=np.ceil,
+    erf=_special.erf,
+    minimum=np.minimum,
+    maximum=np.maximum,
+    where=np.where,
+    logical_and=np.logical_and,
+    logical_or=np.logical_or,
+    logical_not=np.logical_not,
+    split=_np_split,
+    stack=_np_stack,
+    row=_np_row,
+    vector=_np_vector,
+)
+
+
+# ---------------------------------------------------------------------------- scalar
+# Plain Python floats (and lists of them as vectors): the same formulas run about ten
+# times faster than on one-element numpy arrays, which matters for single tubes.
+def _sc_where(cond: Any, a: Any, b: Any) -> Any:
+    return a if cond else b
+
+
+def _sc_split(x: Any, n: int) -> list:
+    if len(x) != n:
+        raise ValueError(f"expected a vector of length {n}, got length {len(x)}")
+    return list(x)
+
+
+def _sc_sign(x: float) -> float:
+    return (x > 0) - (x < 0)
+
+
+def _sc_axpy(a: float, x: list, y: list) -> list:
+    return [yi + a * xi for xi, yi in zip(x, y)]
+
+
+def _sc_rk4_sum(y: list, dt: float, k1: list, k2: list, k3: list, k4: list) -> list:
+    c = dt / 6.0
+    return [yi + c * (a + 2.0 * b + 2.0 * cc + d) for yi, a, b, cc, d in zip(y, k1, k2, k3, k4)]
+
+
+SCALAR = SimpleNamespace(
+    name="scalar",
+    axpy=_sc_axpy,
+    rk4_sum=_sc_rk4_sum,
+    emin=lambda a, b: [min(x, y) for x, y in zip(a, b)],
+    emax=lambda a, b: [max(x, y) for x, y in zip(a, b)],
+    pi=math.pi,
+    sin=math.sin,
+    cos=math.cos,
+    tan=math.tan,
+    arctan=math.atan,
+    tanh=math.tanh,
+    exp=math.exp,
+    log=math.log,
+    sqrt=math.sqrt,
+    abs=abs,
+    sign=_sc_sign,
+    floor=math.floor,
+    ceil=math.ceil,
+    erf=math.erf,
+    minimum=min,
+    maximum=max,
+    where=_sc_where,
+    logical_and=lambda a, b: bool(a) and bool(b),
+    logical_or=lambda a, b: bool(a) or bool(b),
+    logical_not=lambda a: not a,
+    split=_sc_split,
+    stack=list,
+    row=lambda matrix, k: list(matrix[k]),
+    vector=lambda x: [float(v) for v in x],
+)
+
+_SCALAR_TYPES = frozenset({float, int, bool, np.float64, np.int64})
+_CASADI_TYPES = frozenset({ca.SX, ca.MX, ca.DM})
+
+
+# ---------------------------------------------------------------------------- casadi
+def _ca_split(x: Any, n: int) -> list:
+    if x.shape == (1, n) and n != 1:
+        x = x.T
+    if x.shape != (n, 1):
+        raise ValueError(f"expected a CasADi column vector of length {n}, got shape {x.shape}")
+    return [x[i] for i in range(n)]
+
+
+def _ca_stack(parts: Sequence[Any]) -> Any:
+    return ca.vertcat(*parts)
+
+
+def _ca_row(matrix: Any, k: int) -> Any:
+    return matrix[k, :].T
+
+
+def _ca_vector(x: Any) -> Any:
+    if isinstance(x, _SYMBOLIC):
+        return x if x.shape[1] == 1 else x.T
+    return ca.DM(np.asarray(x, dtype=float).reshape(-1, 1))
+
+
+def _ca_where(cond: Any, a: Any, b: Any) -> Any:
+    return ca.if_else(cond, a, b)
+
+
+def _ca_sign(x: Any) -> Any:
+    return ca.sign(x)
+
+
+CASADI = SimpleNamespace(
+    name="casadi",
+    axpy=_axpy,
+    rk4_sum=_rk4_sum,
+    emin=ca.fmin,
+    emax=ca.fmax,
+    pi=math.pi,
+    sin=ca.sin,
+    cos=ca.cos,
+    tan=ca.tan,
+    arctan=ca.atan,
+    tanh=ca.tanh,
+    exp=ca.exp,
+    log=ca.log,
+    sqrt=ca.sqrt,
+    abs=ca.fabs,
+    sign=_ca_sign,
+    floor=ca.floor,
+    ceil=ca.ceil,
+    erf=ca.erf,
+    minimum=ca.fmin,
+    maximum=ca.fmax,
+    where=_ca_where,
+    logical_and=ca.logic_and,
+    logical_or=ca.logic_or,
+    logical_not=ca.logic_not,
+    split=_ca_split,
+    stack=_ca_stack,
+    row=_ca_row,
+    vector=_ca_vector,
+)
+
+
+def backend_of(*values: Any) -> SimpleNamespace:
+    """Return the backend namespace for ``values``: CASADI if any of them is a
+    CasADi expression (``SX``, ``MX``, ``DM``); SCALAR if all are Python floats/ints
+    (or ``numpy.float64``) or Python lists/tuples of them; NUMPY otherwise (arrays,
+    batches).  Called by every decomposition function, so it is kept cheap."""
+    scalar = True
+    for v in values:
+        t = type(v)
+        if t in _SCALAR_TYPES:
+            continue
+        if t in _CASADI_TYPES:
+            return CASADI
+        if t is list or t is tuple:
+            for e in v:
+                te = type(e)
+                if te in _SCALAR_TYPES:
+                    continue
+                if te in _CASADI_TYPES:
+                    return CASADI
+                scalar = False
+            continue
+        scalar = False
+    return SCALAR if scalar else NUMPY

@@ -1,0 +1,261 @@
+"""Zero-mean Gaussian-process posterior with a squared-exponential kernel (eqs. 13-15).
+
+Kernel (the authors' ``fit_params.m``)::
+
+    k(a, b) = signal_variance * exp(-0.5 * sum_i ((a_i - b_i) / lengthscale_i)**2)
+
+``signal_variance`` is the prior *variance* (the MATLAB ``sigma_f``), ``noise_variance``
+the observation-noise variance ``sigma^2`` of eqs. (13)-(14) (the MATLAB ``sigma_n**2``).
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import casadi as ca
+import numpy as np
+from scipy.linalg import cho_solve, solve_triangular
+
+from ..backend import backend_of, is_symbolic
+
+__all__ = ["GaussianProcess", "se_kernel"]
+
+#: Relative jitter added to the diagonal when a Cholesky factorisation fails.
+_JITTER_STEPS = (0.0, 1e-12, 1e-10, 1e-8, 1e-6)
+
+
+def _positive(value: Any, name: str) -> np.ndarray:
+    arr = np.asarray(value, dtype=float)
+    if arr.size == 0 or not np.all(np.isfinite(arr)) or np.any(arr <= 0):
+        raise ValueError(f"{name} must be positive and finite, got {value!r}")
+    return arr
+
+
+def se_kernel(A: np.ndarray, Bm: np.ndarray, lengthscale: np.ndarray, signal_variance: float) -> np.ndarray:
+    """Squared-exponential kernel matrix, shape (len(A), len(Bm)); ``A`` (a, d), ``Bm`` (b, d)."""
+    As = A / lengthscale
+    Bs = Bm / lengthscale
+    sq = np.sum(As**2, 1)[:, None] + np.sum(Bs**2, 1)[None, :] - 2.0 * As @ Bs.T
+    return signal_variance * np.exp(-0.5 * np.maximum(sq, 0.0))
+
+
+class GaussianProcess:
+    """Zero-mean GP regression with a squared-exponential kernel.
+
+    Parameters
+    ----------
+    lengthscale : float or array_like, shape (d,)
+        Scalar (isotropic) or per-input-dimension lengthscale ``l``.
+    signal_variance : float
+        Prior variance ``k(x, x)``.
+    noise_variance : float
+        Observation noise variance ``sigma^2`` (eqs. 13-14).
+
+    Notes
+    -----
+    The posterior is computed from a Cholesky factor ``L`` of ``K_t + sigma^2 I``
+    (a small relative jitter is added only if the factorisation fails);
+    :meth:`add_observation` extends ``L`` by one row in O(t^2).  Predicted variances
+    are clipped at 0, so ``predict`` never returns NaN.
+    """
+
+    def __init__(self, lengthscale: Any, signal_variance: float, noise_variance: float) -> None:
+        self.lengthscale = _positive(lengthscale, "lengthscale").reshape(-1)
+        self.signal_variance = float(_positive(signal_variance, "signal_variance"))
+        self.noise_variance = float(_positive(noise_variance, "noise_variance"))
+        self._X: np.ndarray | None = None
+        self._y: np.ndarray | None = None
+        self._L: np.ndarray | None = None
+        self._alpha: np.ndarray | None = None
+        self.jitter = 0.0
+
+    # ----------------------------------------------------------------- data
+    @property
+    def input_dim(self) -> int | None:
+        """Dimension ``d`` of the inputs (None before any data)."""
+        return None if self._X is None else int(self._X.shape[1])
+
+    @property
+    def n_observations(self) -> int:
+        """Number of observations ``t``."""
+        return 0 if self._X is None else int(self._X.shape[0])
+
+    @property
+    def X(self) -> np.ndarray:
+        """Observation inputs, shape (t, d)."""
+        return np.empty((0, self.lengthscale.size)) if self._X is None else self._X.copy()
+
+    @property
+    def y(self) -> np.ndarray:
+        """Observation values, shape (t,)."""
+        return np.empty(0) if self._y is None else self._y.copy()
+
+    @property
+    def alpha(self) -> np.ndarray:
+        """Weights ``(K_t + sigma^2 I)^{-1} y`` of eq. (13), shape (t,)."""
+        return np.empty(0) if self._alpha is None else self._alpha.copy()
+
+    @property
+    def cholesky(self) -> np.ndarray:
+        """Lower Cholesky factor of ``K_t + (sigma^2 + jitter) I``, shape (t, t)."""
+        return np.empty((0, 0)) if self._L is None else self._L.copy()
+
+    def _ls(self, d: int) -> np.ndarray:
+        if self.lengthscale.size == 1:
+            return np.full(d, self.lengthscale[0])
+        if self.lengthscale.size != d:
+            raise ValueError(f"lengthscale has {self.lengthscale.size} entries but the inputs have dimension {d}")
+        return self.lengthscale
+
+    def _as_inputs(self, X: Any, name: str) -> np.ndarray:
+        arr = np.asarray(X, dtype=float)
+        d = self.input_dim if self.input_dim is not None else (self.lengthscale.size if self.lengthscale.size > 1 else None)
+        if arr.ndim == 0:
+            arr = arr.reshape(1, 1)
+        elif arr.ndim == 1:
+            arr = arr.reshape(-1, 1) if (d in (None, 1)) else arr.reshape(1, -1)
+        if arr.ndim != 2:
+            raise ValueError(f"{name} must have shape (k, d), got {np.shape(X)}")
+        if d is not None and arr.shape[1] != d:
+            raise ValueError(f"{name} must have {d} columns, got {arr.shape[1]}")
+        if not np.all(np.isfinite(arr)):
+            raise ValueError(f"{name} contains NaN or inf")
+        return arr
+
+    def _factor(self, K: np.ndarray) -> np.ndarray:
+        base = self.signal_variance + self.noise_variance
+        for rel in _JITTER_STEPS:
+            try:
+                L = np.linalg.cholesky(K + (self.noise_variance + rel * base) * np.eye(K.shape[0]))
+                self.jitter = rel * base
+                return L
+            except np.linalg.LinAlgError:
+                continue
+        raise np.linalg.LinAlgError("kernel matrix is not positive definite even with jitter")
+
+    def fit(self, X: Any, y: Any) -> "GaussianProcess":
+        """Condition on observations ``X`` (t, d) (or (t,) for d = 1) and ``y`` (t,)."""
+        self._X = None
+        Xa = self._as_inputs(X, "X")
+        ya = np.asarray(y, dtype=float).reshape(-1)
+        if ya.shape[0] != Xa.shape[0]:
+            raise ValueError(f"X has {Xa.shape[0]} rows but y has {ya.shape[0]} entries")
+        if not np.all(np.isfinite(ya)):
+            raise ValueError("y contains NaN or inf")
+        if Xa.shape[0] == 0:
+            self._X = self._y = self._L = self._alpha = None
+            return self
+        ls = self._ls(Xa.shape[1])
+        K = se_kernel(Xa, Xa, ls, self.signal_variance)
+        self._L = self._factor(K)
+        self._X, self._y = Xa, ya
+        self._alpha = cho_solve((self._L, True), ya)
+        return self
+
+    def add_observation(self, x: Any, y: float) -> "GaussianProcess":
+        """Append one observation, extending the Cholesky factor in O(t^2).
+
+        Equivalent to refitting on all data (up to rounding), but without the
+        O(t^3) factorisation."""
+        if self._X is None:
+            return self.fit(np.atleast_2d(np.asarray(x, dtype=float).reshape(1, -1)), [y])
+        xa = self._as_inputs(np.asarray(x, dtype=float).reshape(1, -1), "x")
+        yv = float(y)
+        if not np.isfinite(yv):
+            raise ValueError("y must be finite")
+        ls = self._ls(xa.shape[1])
+        kx = se_kernel(self._X, xa, ls, self.signal_variance)[:, 0]
+        lrow = solve_triangular(self._L, kx, lower=True, check_finite=False)
+        diag = self.signal_variance + self.noise_variance + self.jitter - float(lrow @ lrow)
+        if diag <= 1e-14 * (self.signal_variance + self.noise_variance):
+            # numerically singular: fall back to a refit (adds jitter if needed)
+            return self.fit(np.vstack([self._X, xa]), np.append(self._y, yv))
+        t = self._L.shape[0]
+        L = np.zeros((t + 1, t + 1))
+        L[:t, :t] = self._L
+        L[t, :t] = lrow
+        L[t, t] = np.sqrt(diag)
+        self._L = L
+        self._X = np.vstack([self._X, xa])
+        self._y = np.append(self._y, yv)
+        self._alpha = cho_solve((self._L, True), self._y)
+        return self
+
+    # ----------------------------------------------------------------- posterior
+    def predict(self, Xq: Any) -> tuple[np.ndarray, np.ndarray]:
+        """Posterior mean (13) and standard deviation (15) at ``Xq`` (k, d) or (k,).
+
+        Returns
+        -------
+        mean, std : ndarray, shape (k,)
+        """
+        Q = self._as_inputs(Xq, "Xq")
+        if self._X is None:
+            return np.zeros(Q.shape[0]), np.full(Q.shape[0], np.sqrt(self.signal_variance))
+        ls = self._ls(Q.shape[1])
+        Ks = se_kernel(self._X, Q, ls, self.signal_variance)
+        mean = Ks.T @ self._alpha
+        V = solve_triangular(self._L, Ks, lower=True, check_finite=False)
+        var = self.signal_variance - np.sum(V * V, axis=0)
+        return mean, np.sqrt(np.clip(var, 0.0, None))
+
+    def mean(self, x: Any) -> Any:
+        """Posterior mean for numpy (shape (...,) for d = 1 or (..., d)) or a CasADi
+        column vector ``x`` (d, 1) — one formula for both backends."""
+        if self._X is None:
+            return 0.0 * x if is_symbolic(x) else np.zeros(np.shape(x)[:-1] if np.ndim(x) > 1 else np.shape(x))
+        B = backend_of(x)
+        d = self._X.shape[1]
+        ls = self._ls(d)
+        if B.name == "casadi":
+            parts = B.split(x, d)
+            sq = 0.0
+            for i in range(d):
+                diff = (parts[i] - ca.DM(self._X[:, i])) / ls[i]
+                sq = sq + diff * diff
+            return ca.dot(ca.DM(self._alpha), self.signal_variance * ca.exp(-0.5 * sq))
+        xa = np.asarray(x, dtype=float)
+        pts = xa[..., None] if d == 1 and (xa.ndim == 0 or xa.shape[-1] != 1) else xa
+        diff = (pts[..., None, :] - self._X) / ls
+        k = self.signal_variance * np.exp(-0.5 * np.sum(diff * diff, axis=-1))
+        return k @ self._alpha
+
+    def casadi_mean_std(self, x: Any, variance_floor: float | None = None) -> tuple[Any, Any]:
+        """Posterior mean and std as CasADi expressions of a symbolic ``x`` (d, 1).
+
+        The observations are fixed (embedded as constants).  The std is
+        ``sqrt(max(var, floor))`` with ``floor = 1e-12 * signal_variance`` by default so
+        that derivatives stay finite at the data points (numpy's :meth:`predict`
+        clips at 0; the two differ by at most ``1e-6 * sqrt(signal_variance)``).
+        """
+        if not is_symbolic(x):
+            raise TypeError("casadi_mean_std needs a CasADi SX/MX column vector")
+        floor = 1e-12 * self.signal_variance if variance_floor is None else float(variance_floor)
+        if self._X is None:
+            return 0.0 * x[0], ca.sqrt(self.signal_variance) + 0.0 * x[0]
+        d = self._X.shape[1]
+        ls = self._ls(d)
+        parts = backend_of(x).split(x, d)
+        sq = 0.0
+        for i in range(d):
+            diff = (parts[i] - ca.DM(self._X[:, i])) / ls[i]
+            sq = sq + diff * diff
+        kx = self.signal_variance * ca.exp(-0.5 * sq)
+        mean = ca.dot(ca.DM(self._alpha), kx)
+        Linv = solve_triangular(self._L, np.eye(self._L.shape[0]), lower=True)
+        v = ca.mtimes(ca.DM(Linv), kx)
+        var = self.signal_variance - ca.dot(v, v)
+        return mean, ca.sqrt(ca.fmax(var, floor))
+
+    def copy(self) -> "GaussianProcess":
+        """An independent copy (same hyperparameters and data)."""
+        other = GaussianProcess(self.lengthscale.copy(), self.signal_variance, self.noise_variance)
+        if self._X is not None:
+            other._X, other._y = self._X.copy(), self._y.copy()
+            other._L, other._alpha = self._L.copy(), self._alpha.copy()
+            other.jitter = self.jitter
+        return other
+
+    def __repr__(self) -> str:
+        return (f"GaussianProcess(lengthscale={self.lengthscale.tolist()}, signal_variance={self.signal_variance}, "
+                f"noise_variance={self.noise_variance}, t={self.n_observations})")

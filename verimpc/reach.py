@@ -1,0 +1,347 @@
+"""Sampled reachable tubes of embedding systems (eqs. 7, 9, 11, 23, 26).
+
+:func:`embedding_tube` integrates the embedding system (7) — or (11) when the
+disturbance bounds depend on the current box — under zero-order-hold inputs and
+returns the boxes at ``substeps`` integration points inside every control period of
+length ``h`` (the paper's "intermediate reachable sets").  :func:`embedding_tube_function`
+builds the *same* computation as a ``casadi.Function`` for use inside NLPs.
+
+Integration and what it guarantees
+----------------------------------
+Both versions use the classical fourth-order Runge-Kutta method with the fixed step
+``dt = h / (substeps * steps_per_substep)``; the disturbance bounds are re-evaluated
+at every RK stage from the stage's box.  By the mixed-monotonicity theorem (eqs. 8-9)
+the *exact* solution of the embedding ODE encloses every true trajectory that starts
+in ``box0`` and whose disturbance stays inside the bounds.  RK4 approximates that exact
+solution with a global error of order ``dt**4``; it is **not** a validated
+integrator, so containment of true trajectories holds up to that discretisation error
+(the soundness tests use a tolerance of 1e-6 with ``dt`` <= 1/30 s).  The tube is also
+sampled in time: a property checked at the integration points is not proven between
+them.  :func:`verimpc.mpc.verify_plan` therefore re-integrates with a finer step and
+demands a margin.
+"""
+
+from __future__ import annotations
+
+import inspect
+import time
+from dataclasses import dataclass, field
+from typing import Any, Callable, Sequence
+
+import casadi as ca
+import numpy as np
+
+from .backend import CASADI, NUMPY, SCALAR, backend_of
+from .boxes import Box, as_vector
+from .system import MixedMonotoneSystem, embedding_rhs
+
+__all__ = ["Tube", "embedding_tube", "embedding_tube_function", "rk4_embedding_step", "check_inputs"]
+
+WBounds = Any  # Box | Callable[[lower, upper], (w_lo, w_hi)] | Callable[[lower, upper, params], ...]
+
+
+@dataclass
+class Tube:
+    """A sampled reachable tube: boxes ``[lower[i], upper[i]]`` at ``times[i]``.
+
+    Attributes
+    ----------
+    lower, upper : ndarray, shape (K*substeps + 1, n)
+        Time-major corners; row 0 is the initial box.
+    times : ndarray, shape (K*substeps + 1,)
+    h : float
+        Control period.
+    substeps : int
+        Integration points per control period (rows per move).
+    inputs : ndarray, shape (K, m)
+        The zero-order-hold inputs that produced the tube.
+    success : bool
+        True when every entry is finite and ``lower <= upper`` (up to 1e-9).
+    status : str
+        ``"ok"``, ``"non-finite"`` or ``"unordered"``.
+    message : str
+    compute_time : float
+        Wall time in seconds.
+    """
+
+    lower: np.ndarray
+    upper: np.ndarray
+    times: np.ndarray
+    h: float
+    substeps: int
+    inputs: np.ndarray
+    success: bool = True
+    status: str = "ok"
+    message: str = ""
+    compute_time: float = 0.0
+    extra: dict = field(default_factory=dict)
+
+    def __post_init__(self) -> None:
+        self.lower = np.asarray(self.lower, dtype=float)
+        self.upper = np.asarray(self.upper, dtype=float)
+        self.times = np.asarray(self.times, dtype=float)
+        if self.lower.shape != self.upper.shape or self.lower.ndim != 2:
+            raise ValueError(f"lower and upper must be (N+1, n) arrays of one shape, got {self.lower.shape}, {self.upper.shape}")
+        if self.times.shape != (self.lower.shape[0],):
+            raise ValueError("times must have one entry per tube row")
+        if not (np.all(np.isfinite(self.lower)) and np.all(np.isfinite(self.upper))):
+            self.success, self.status = False, "non-finite"
+            self.message = self.message or "the tube contains NaN or inf"
+        elif np.any(self.lower > self.upper + 1e-9):
+            self.success, self.status = False, "unordered"
+            i, j = np.argwhere(self.lower > self.upper + 1e-9)[0]
+            self.message = self.message or f"lower > upper at row {i}, component {j}"
+
+    @property
+    def n(self) -> int:
+        return int(self.lower.shape[1])
+
+    def __len__(self) -> int:
+        return int(self.lower.shape[0])
+
+    def box(self, i: int) -> Box:
+        """The box at row ``i``."""
+        return Box(np.minimum(self.lower[i], self.upper[i]), np.maximum(self.lower[i], self.upper[i]), allow_inf=True)
+
+    def boxes(self) -> list[Box]:
+        """All boxes, one per row (time-major)."""
+        return [self.box(i) for i in range(len(self))]
+
+    def at_control_steps(self) -> "Tube":
+        """The sub-tube at the control instants ``0, h, 2h, ...`` (rows 0, s, 2s, ...)."""
+        idx = np.arange(0, len(self), self.substeps)
+        return Tube(self.lower[idx], self.upper[idx], self.times[idx], self.h, 1, self.inputs,
+                    self.success, self.status, self.message, self.compute_time)
+
+    @property
+    def final_box(self) -> Box:
+        return self.box(len(self) - 1)
+
+    def contains_states(self, states: np.ndarray, tol: float = 0.0) -> np.ndarray:
+        """Boolean per row: ``states[i]`` (shape (N+1, n)) inside box ``i`` (± tol)."""
+        s = np.asarray(states, dtype=float)
+        return np.all((s >= self.lower - tol) & (s <= self.upper + tol), axis=1)
+
+
+# --------------------------------------------------------------------- helpers
+def _n_positional(fn: Callable) -> int:
+    try:
+        sig = inspect.signature(fn)
+    except (TypeError, ValueError):  # builtins, casadi Functions
+        return 2
+    params = [p for p in sig.parameters.values() if p.kind in (p.POSITIONAL_ONLY, p.POSITIONAL_OR_KEYWORD)]
+    if any(p.kind == p.VAR_POSITIONAL for p in sig.parameters.values()):
+        return 3
+    return len(params)
+
+
+def _make_bounds(w_bounds: WBounds, p: int, B, params: Any = None) -> Callable[[Any, Any], tuple[Any, Any]]:
+    """Normalise ``w_bounds`` into ``fn(lower, upper) -> (w_lo, w_hi)``."""
+    if isinstance(w_bounds, Box):
+        if w_bounds.n != p:
+            raise ValueError(f"w_bounds has dimension {w_bounds.n}, the system has p = {p}")
+        lo = B.vector(w_bounds.lower)
+        hi = B.vector(w_bounds.upper)
+        return lambda lower, upper: (lo, hi)
+    if callable(w_bounds):
+        takes_params = _n_positional(w_bounds) >= 3
+        if takes_params:
+            return lambda lower, upper: w_bounds(lower, upper, params)
+        return lambda lower, upper: w_bounds(lower, upper)
+    raise TypeError("w_bounds must be a Box or a callable (lower, upper) -> (w_lo, w_hi)")
+
+
+def rk4_embedding_step(
+    system: MixedMonotoneSystem, lo: Any, hi: Any, u: Any, dt: float, bounds: Callable[[Any, Any], tuple[Any, Any]]
+) -> tuple[Any, Any]:
+    """One classical RK4 step of the embedding system (11), for every backend.
+
+    ``bounds(lower, upper)`` returns the disturbance box valid over the stage box
+    ``[min(lo, hi), max(lo, hi)]`` (eq. 11: the bounds follow the state)."""
+    B = backend_of(lo, hi, u)
+
+    def rhs(a, b):
+        w_lo, w_hi = bounds(B.emin(a, b), B.emax(a, b))
+        return embedding_rhs(system, a, b, u, w_lo, w_hi)
+
+    k1l, k1h = rhs(lo, hi)
+    k2l, k2h = rhs(B.axpy(0.5 * dt, k1l, lo), B.axpy(0.5 * dt, k1h, hi))
+    k3l, k3h = rhs(B.axpy(0.5 * dt, k2l, lo), B.axpy(0.5 * dt, k2h, hi))
+    k4l, k4h = rhs(B.axpy(dt, k3l, lo), B.axpy(dt, k3h, hi))
+    return B.rk4_sum(lo, dt, k1l, k2l, k3l, k4l), B.rk4_sum(hi, dt, k1h, k2h, k3h, k4h)
+
+
+def _scalar_bounds(w_bounds: WBounds, p: int) -> Callable[[list, list], tuple[list, list]]:
+    """``w_bounds`` for the float-list fast path: user callables receive numpy arrays."""
+    if isinstance(w_bounds, Box):
+        return _make_bounds(w_bounds, p, SCALAR)
+    fn = _make_bounds(w_bounds, p, NUMPY)
+
+    def wrapped(lower: list, upper: list) -> tuple[list, list]:
+        w_lo, w_hi = fn(np.array(lower), np.array(upper))
+        return (np.asarray(w_lo, dtype=float).reshape(p).tolist(), np.asarray(w_hi, dtype=float).reshape(p).tolist())
+
+    return wrapped
+
+
+def check_inputs(inputs: Any, m: int, name: str = "inputs") -> np.ndarray:
+    """Validate a zero-order-hold input sequence, returning shape (K, m)."""
+    arr = np.asarray(inputs, dtype=float)
+    if arr.ndim == 1 and m == 1:
+        arr = arr[:, None]
+    if arr.ndim != 2 or arr.shape[1] != m:
+        raise ValueError(f"{name} must have shape (K, {m}), got {arr.shape}")
+    if arr.shape[0] < 1:
+        raise ValueError(f"{name} must contain at least one move")
+    if not np.all(np.isfinite(arr)):
+        raise ValueError(f"{name} must be finite")
+    return arr
+
+
+def _check_steps(h: float, substeps: int, steps_per_substep: int) -> None:
+    if not np.isfinite(h) or h <= 0:
+        raise ValueError(f"h must be a positive number, got {h!r}")
+    for label, value in (("substeps", substeps), ("steps_per_substep", steps_per_substep)):
+        if not isinstance(value, (int, np.integer)) or isinstance(value, bool) or value < 1:
+            raise ValueError(f"{label} must be a positive integer, got {value!r}")
+
+
+# ---------------------------------------------------------------------- numpy
+def embedding_tube(
+    system: MixedMonotoneSystem,
+    box0: Box,
+    inputs: Any,
+    h: float,
+    w_bounds: WBounds,
+    substeps: int = 5,
+    steps_per_substep: int = 1,
+) -> Tube:
+    """Reachable tube of the embedding system under zero-order-hold inputs.
+
+    Implements the sampled embedding dynamics (23) — with ``w_bounds`` a constant
+    box this is eq. (7) with ``(w, wh)`` constant; with a callable it is eq. (11).
+
+    Parameters
+    ----------
+    system : MixedMonotoneSystem
+    box0 : Box
+        Initial box ``[x0_lower, x0_upper]`` in ``R^n``.
+    inputs : array_like, shape (K, m)
+        One input per control period (zero-order hold).
+    h : float
+        Control period.
+    w_bounds : Box in ``R^p`` or callable ``(lower, upper) -> (w_lo, w_hi)``
+        Disturbance bounds, constant or valid over the box ``[lower, upper]``.
+    substeps : int, default 5
+        Integration points recorded inside each control period.
+    steps_per_substep : int, default 1
+        RK4 steps between two recorded points (a finer step for verification).
+
+    Returns
+    -------
+    Tube
+        ``lower``/``upper`` of shape (K*substeps + 1, n), ``times`` (K*substeps + 1,).
+    """
+    start = time.perf_counter()
+    if not isinstance(system, MixedMonotoneSystem):
+        raise TypeError("system must be a MixedMonotoneSystem")
+    if not isinstance(box0, Box):
+        raise TypeError(f"box0 must be a Box, got {type(box0).__name__}")
+    if box0.n != system.n:
+        raise ValueError(f"box0 has dimension {box0.n}, the system has n = {system.n}")
+    u_seq = check_inputs(inputs, system.m)
+    _check_steps(h, substeps, steps_per_substep)
+    bounds = _scalar_bounds(w_bounds, system.p)
+    K = u_seq.shape[0]
+    dt = h / (substeps * steps_per_substep)
+    lo = box0.lower.tolist()
+    hi = box0.upper.tolist()
+    rows_lo = [lo]
+    rows_hi = [hi]
+    for k in range(K):
+        u = u_seq[k].tolist()
+        for _ in range(substeps):
+            for _ in range(steps_per_substep):
+                try:
+                    lo, hi = rk4_embedding_step(system, lo, hi, u, dt, bounds)
+                except (OverflowError, ValueError) as exc:  # math range/domain error
+                    if isinstance(exc, ValueError) and "math domain" not in str(exc):
+                        raise
+                    lo = hi = [float("nan")] * system.n  # diverged: the Tube reports it
+            rows_lo.append(lo)
+            rows_hi.append(hi)
+    times = np.arange(K * substeps + 1) * (h / substeps)
+    return Tube(np.array(rows_lo), np.array(rows_hi), times, float(h), int(substeps), u_seq,
+                compute_time=time.perf_counter() - start)
+
+
+# ---------------------------------------------------------------------- casadi
+def embedding_tube_function(
+    system: MixedMonotoneSystem,
+    K: int,
+    h: float,
+    w_bounds: WBounds | None = None,
+    substeps: int = 5,
+    steps_per_substep: int = 1,
+    n_params: int = 0,
+    name: str = "embedding_tube",
+    symbolic: str = "SX",
+) -> ca.Function:
+    """The tube of :func:`embedding_tube` as a ``casadi.Function`` (same RK4, same step).
+
+    Parameters
+    ----------
+    system, K, h, substeps, steps_per_substep : as in :func:`embedding_tube`
+        (``K`` is the number of moves).
+    w_bounds : Box, callable or None
+        * a :class:`Box`: constant bounds baked into the function;
+        * ``None``: the constant bounds are the parameter vector ``(w_lo, w_hi)``
+          (``n_params`` is then ``2p``);
+        * a callable ``(lower, upper) -> (w_lo, w_hi)`` of CasADi expressions, or
+          ``(lower, upper, params) -> (w_lo, w_hi)`` when the bounds depend on the
+          parameter vector (e.g. GP data, a confidence multiplier beta).
+    n_params : int
+        Length of the parameter vector.
+    symbolic : {"SX", "MX"}
+
+    Returns
+    -------
+    casadi.Function
+        ``(x0_lower[n], x0_upper[n], inputs[K, m], params[n_params]) ->
+        (lower[K*substeps+1, n], upper[K*substeps+1, n])``.
+    """
+    _check_steps(h, substeps, steps_per_substep)
+    if not isinstance(K, (int, np.integer)) or K < 1:
+        raise ValueError(f"K must be a positive integer, got {K!r}")
+    sym = {"SX": ca.SX, "MX": ca.MX}.get(symbolic)
+    if sym is None:
+        raise ValueError(f"symbolic must be 'SX' or 'MX', got {symbolic!r}")
+    n, m, p = system.n, system.m, system.p
+    if w_bounds is None:
+        n_params = max(n_params, 2 * p)
+    params = sym.sym("params", n_params)
+    if w_bounds is None:
+        w_lo_p, w_hi_p = params[:p], params[p:2 * p]
+        bounds = lambda lower, upper: (w_lo_p, w_hi_p)  # noqa: E731
+    else:
+        bounds = _make_bounds(w_bounds, p, CASADI, params)
+    x0_lo = sym.sym("x0_lower", n)
+    x0_hi = sym.sym("x0_upper", n)
+    U = sym.sym("inputs", K, m)
+    dt = h / (substeps * steps_per_substep)
+    lo, hi = x0_lo, x0_hi
+    rows_lo, rows_hi = [lo.T], [hi.T]
+    for k in range(K):
+        u = U[k, :].T
+        for _ in range(substeps):
+            for _ in range(steps_per_substep):
+                lo, hi = rk4_embedding_step(system, lo, hi, u, dt, bounds)
+            rows_lo.append(lo.T)
+            rows_hi.append(hi.T)
+    return ca.Function(
+        name,
+        [x0_lo, x0_hi, U, params],
+        [ca.vertcat(*rows_lo), ca.vertcat(*rows_hi)],
+        ["x0_lower", "x0_upper", "inputs", "params"],
+        ["lower", "upper"],
+    )
