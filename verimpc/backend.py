@@ -18,11 +18,14 @@ Conventions
   ``axpy(a, x, y) = y + a*x`` and ``rk4_sum`` combine vectors of any backend.
 * ``where(cond, a, b)`` is ``numpy.where`` or ``casadi.if_else`` (both branches are
   evaluated; the derivative flows through the selected branch).
+* ``swap(cond, a, b)`` is the conditional swap ``(where(cond, a, b), where(cond, b, a))``;
+  on CasADi ``SX`` the two selections share one negation of ``cond``.
 """
 
 from __future__ import annotations
 
 import math
+from contextlib import contextmanager
 from types import SimpleNamespace
 from typing import Any, Sequence
 
@@ -30,7 +33,7 @@ import casadi as ca
 import numpy as np
 from scipy import special as _special
 
-__all__ = ["backend_of", "is_symbolic", "NUMPY", "CASADI", "SCALAR"]
+__all__ = ["backend_of", "is_symbolic", "smooth_minmax", "NUMPY", "CASADI", "SCALAR"]
 
 _SYMBOLIC = (ca.SX, ca.MX)
 
@@ -71,11 +74,16 @@ def _axpy(a: Any, x: Any, y: Any) -> Any:
 
 
 def _rk4_sum(y: Any, dt: float, k1: Any, k2: Any, k3: Any, k4: Any) -> Any:
-    return y + (dt / 6.0) * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
+    return y + (dt / 6.0) * (k1 + 2.0 * (k2 + k3) + k4)
+
+
+def _np_swap(cond: Any, a: Any, b: Any) -> tuple[Any, Any]:
+    return np.where(cond, a, b), np.where(cond, b, a)
 
 
 NUMPY = SimpleNamespace(
     name="numpy",
+    swap=_np_swap,
     axpy=_axpy,
     rk4_sum=_rk4_sum,
     emin=np.minimum,
@@ -130,11 +138,16 @@ def _sc_axpy(a: float, x: list, y: list) -> list:
 
 def _sc_rk4_sum(y: list, dt: float, k1: list, k2: list, k3: list, k4: list) -> list:
     c = dt / 6.0
-    return [yi + c * (a + 2.0 * b + 2.0 * cc + d) for yi, a, b, cc, d in zip(y, k1, k2, k3, k4)]
+    return [yi + c * (a + 2.0 * (b + cc) + d) for yi, a, b, cc, d in zip(y, k1, k2, k3, k4)]
+
+
+def _sc_swap(cond: Any, a: Any, b: Any) -> tuple[Any, Any]:
+    return (a, b) if cond else (b, a)
 
 
 SCALAR = SimpleNamespace(
     name="scalar",
+    swap=_sc_swap,
     axpy=_sc_axpy,
     rk4_sum=_sc_rk4_sum,
     emin=lambda a, b: [min(x, y) for x, y in zip(a, b)],
@@ -200,8 +213,22 @@ def _ca_sign(x: Any) -> Any:
     return ca.sign(x)
 
 
+def _ca_swap(cond: Any, a: Any, b: Any) -> tuple[Any, Any]:
+    types = (type(cond), type(a), type(b))
+    if ca.SX in types and ca.MX not in types:
+        c, a, b = ca.SX(cond), ca.SX(a), ca.SX(b)
+        if c.is_scalar() and a.is_scalar() and b.is_scalar():
+            # (c ? a : 0) + (!c ? b : 0), sharing the negation between the two outputs
+            nc = ca.logic_not(c)
+            ifz = ca.OP_IF_ELSE_ZERO
+            return (ca.SX.binary(ifz, c, a) + ca.SX.binary(ifz, nc, b),
+                    ca.SX.binary(ifz, c, b) + ca.SX.binary(ifz, nc, a))
+    return ca.if_else(cond, a, b), ca.if_else(cond, b, a)
+
+
 CASADI = SimpleNamespace(
     name="casadi",
+    swap=_ca_swap,
     axpy=_axpy,
     rk4_sum=_rk4_sum,
     emin=ca.fmin,
@@ -233,6 +260,48 @@ CASADI = SimpleNamespace(
 )
 
 
+_ACTIVE = {"casadi": None}
+
+
+def _soft_min2(tau: float):
+    def soft_min(a: Any, b: Any) -> Any:
+        # -tau*log(exp(-a/tau) + exp(-b/tau)) written stably; <= min(a, b), smooth
+        return ca.fmin(a, b) - tau * ca.log1p(ca.exp(-ca.fabs(a - b) / tau))
+
+    return soft_min
+
+
+def _soft_max2(tau: float):
+    def soft_max(a: Any, b: Any) -> Any:
+        return ca.fmax(a, b) + tau * ca.log1p(ca.exp(-ca.fabs(a - b) / tau))
+
+    return soft_max
+
+
+@contextmanager
+def smooth_minmax(tau: float):
+    """Within this context the CasADi backend replaces ``minimum``/``maximum`` (and the
+    element-wise ``emin``/``emax``) by log-sum-exp versions with temperature ``tau``:
+    ``softmin(a, b) <= min(a, b)`` and ``softmax(a, b) >= max(a, b)``, both within
+    ``tau*log 2``, and infinitely differentiable.
+
+    In a tight decomposition evaluated on ordered boxes every ``minimum`` produces (a
+    piece of) a lower end and every ``maximum`` an upper end, so the smoothed functions
+    stay valid, slightly wider bounds; :class:`verimpc.mpc.ReachMPC` builds its planning
+    model this way (option ``smooth``) to give Ipopt smooth derivatives, while plans are
+    certified with the exact functions.  numpy and float evaluation are unaffected."""
+    if not tau > 0:
+        raise ValueError(f"tau must be positive, got {tau!r}")
+    previous = _ACTIVE["casadi"]
+    smin, smax = _soft_min2(float(tau)), _soft_max2(float(tau))
+    _ACTIVE["casadi"] = SimpleNamespace(**{**vars(CASADI), "minimum": smin, "maximum": smax, "emin": smin,
+                                           "emax": smax, "name": "casadi"})
+    try:
+        yield
+    finally:
+        _ACTIVE["casadi"] = previous
+
+
 def backend_of(*values: Any) -> SimpleNamespace:
     """Return the backend namespace for ``values``: CASADI if any of them is a
     CasADi expression (``SX``, ``MX``, ``DM``); SCALAR if all are Python floats/ints
@@ -244,14 +313,14 @@ def backend_of(*values: Any) -> SimpleNamespace:
         if t in _SCALAR_TYPES:
             continue
         if t in _CASADI_TYPES:
-            return CASADI
+            return _ACTIVE["casadi"] or CASADI
         if t is list or t is tuple:
             for e in v:
                 te = type(e)
                 if te in _SCALAR_TYPES:
                     continue
                 if te in _CASADI_TYPES:
-                    return CASADI
+                    return _ACTIVE["casadi"] or CASADI
                 scalar = False
             continue
         scalar = False

@@ -14,11 +14,15 @@ at every RK stage from the stage's box.  By the mixed-monotonicity theorem (eqs.
 the *exact* solution of the embedding ODE encloses every true trajectory that starts
 in ``box0`` and whose disturbance stays inside the bounds.  RK4 approximates that exact
 solution with a global error of order ``dt**4``; it is **not** a validated
-integrator, so containment of true trajectories holds up to that discretisation error
-(the soundness tests use a tolerance of 1e-6 with ``dt`` <= 1/30 s).  The tube is also
-sampled in time: a property checked at the integration points is not proven between
-them.  :func:`verimpc.mpc.verify_plan` therefore re-integrates with a finer step and
-demands a margin.
+integrator, so containment of true trajectories holds up to that discretisation error.
+The error depends on the dynamics and the inputs, not only on ``dt``: at ``dt = 1/30`` s
+the soundness tests (tests/test_reach.py) measured true trajectories outside the tube by
+up to 7e-7 for the boat and 4e-6 for the multirotor (|u1| <= 30, |u2| <= 10; about 1e-4
+at its case-study step ``dt = 0.1``), always within ``1e-6 + 2 |T(dt) - T(dt/2)|`` —
+the Richardson estimate of the tube's own RK4 error, which a caller can compute with
+``steps_per_substep``.  The tube is also sampled in time: a property checked at the
+integration points is not proven between them.  :func:`verimpc.mpc.verify_plan`
+therefore re-integrates with a finer step and demands a margin.
 """
 
 from __future__ import annotations
@@ -81,7 +85,8 @@ class Tube:
         self.upper = np.asarray(self.upper, dtype=float)
         self.times = np.asarray(self.times, dtype=float)
         if self.lower.shape != self.upper.shape or self.lower.ndim != 2:
-            raise ValueError(f"lower and upper must be (N+1, n) arrays of one shape, got {self.lower.shape}, {self.upper.shape}")
+            raise ValueError("lower and upper must be (N+1, n) arrays of one shape, "
+                             f"got {self.lower.shape}, {self.upper.shape}")
         if self.times.shape != (self.lower.shape[0],):
             raise ValueError("times must have one entry per tube row")
         if not (np.all(np.isfinite(self.lower)) and np.all(np.isfinite(self.upper))):
@@ -135,14 +140,27 @@ def _n_positional(fn: Callable) -> int:
     return len(params)
 
 
+class _ConstantBounds:
+    """Disturbance bounds that do not depend on the box: ``(lower, upper) -> (w_lo, w_hi)``.
+
+    :func:`rk4_embedding_step` recognises it (attribute ``constant``) and then skips
+    forming the stage boxes."""
+
+    __slots__ = ("constant",)
+
+    def __init__(self, w_lo: Any, w_hi: Any) -> None:
+        self.constant = (w_lo, w_hi)
+
+    def __call__(self, lower: Any, upper: Any) -> tuple[Any, Any]:
+        return self.constant
+
+
 def _make_bounds(w_bounds: WBounds, p: int, B, params: Any = None) -> Callable[[Any, Any], tuple[Any, Any]]:
     """Normalise ``w_bounds`` into ``fn(lower, upper) -> (w_lo, w_hi)``."""
     if isinstance(w_bounds, Box):
         if w_bounds.n != p:
             raise ValueError(f"w_bounds has dimension {w_bounds.n}, the system has p = {p}")
-        lo = B.vector(w_bounds.lower)
-        hi = B.vector(w_bounds.upper)
-        return lambda lower, upper: (lo, hi)
+        return _ConstantBounds(B.vector(w_bounds.lower), B.vector(w_bounds.upper))
     if callable(w_bounds):
         takes_params = _n_positional(w_bounds) >= 3
         if takes_params:
@@ -159,10 +177,16 @@ def rk4_embedding_step(
     ``bounds(lower, upper)`` returns the disturbance box valid over the stage box
     ``[min(lo, hi), max(lo, hi)]`` (eq. 11: the bounds follow the state)."""
     B = backend_of(lo, hi, u)
+    constant = getattr(bounds, "constant", None)
+    if constant is not None:  # bounds independent of the box (eq. 7)
+        w_lo, w_hi = constant
 
-    def rhs(a, b):
-        w_lo, w_hi = bounds(B.emin(a, b), B.emax(a, b))
-        return embedding_rhs(system, a, b, u, w_lo, w_hi)
+        def rhs(a, b):
+            return embedding_rhs(system, a, b, u, w_lo, w_hi)
+    else:
+        def rhs(a, b):
+            w_lo, w_hi = bounds(B.emin(a, b), B.emax(a, b))
+            return embedding_rhs(system, a, b, u, w_lo, w_hi)
 
     k1l, k1h = rhs(lo, hi)
     k2l, k2h = rhs(B.axpy(0.5 * dt, k1l, lo), B.axpy(0.5 * dt, k1h, hi))
@@ -344,4 +368,5 @@ def embedding_tube_function(
         [ca.vertcat(*rows_lo), ca.vertcat(*rows_hi)],
         ["x0_lower", "x0_upper", "inputs", "params"],
         ["lower", "upper"],
+        {"cse": True},  # common subexpression elimination: shared negations, stage terms
     )

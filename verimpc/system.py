@@ -41,6 +41,7 @@ class MixedMonotoneSystem:
     state_names: Sequence[str] = field(default=())
     input_names: Sequence[str] = field(default=())
     disturbance_names: Sequence[str] = field(default=())
+    embedding: Callable[..., Any] | None = None
 
     def __post_init__(self) -> None:
         for label in ("n", "m", "p"):
@@ -53,6 +54,8 @@ class MixedMonotoneSystem:
             raise TypeError("f must be callable f(x, u, w)")
         if not callable(self.delta):
             raise TypeError("delta must be callable delta(x, u, w, xh, wh)")
+        if self.embedding is not None and not callable(self.embedding):
+            raise TypeError("embedding must be None or callable embedding(x, xh, u, w_lo, w_hi)")
         for label, size in (("state_names", self.n), ("input_names", self.m), ("disturbance_names", self.p)):
             names = tuple(getattr(self, label))
             if names and len(names) != size:
@@ -103,10 +106,13 @@ def embedding_rhs(
 
     Notes
     -----
-    With numpy both halves are evaluated in a single batched call of ``delta``
-    (the two halves stacked on a new leading axis), which halves the interpreter
-    overhead of small problems.
+    When the system provides a joint ``embedding`` it is used (both halves in one
+    call, sharing subexpressions).  Otherwise, with numpy both halves are evaluated
+    in a single batched call of ``delta`` (the two halves stacked on a new leading
+    axis), which halves the interpreter overhead of small problems.
     """
+    if system.embedding is not None:  # it dispatches on the backend itself
+        return system.embedding(x, xh, u, w_lo, w_hi)
     B = backend_of(x, xh, u, w_lo, w_hi)
     if B.name != "numpy":  # casadi expressions or plain float lists
         return (system.delta(x, u, w_lo, xh, w_hi), system.delta(xh, u, w_hi, x, w_lo))

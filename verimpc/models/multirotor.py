@@ -11,6 +11,7 @@ from __future__ import annotations
 from ..backend import backend_of
 from ..decomposition import d_cos, d_scale, d_sin
 from ..system import MixedMonotoneSystem
+from .boat import _sin_cos_ranges
 
 __all__ = ["planar_multirotor", "GRAVITY"]
 
@@ -53,10 +54,29 @@ def planar_multirotor(gravity: float = GRAVITY, auto: bool = False) -> MixedMono
         d_vz = d_scale(u1, d_cos(th, thh), d_cos(thh, th)) - ag + w2
         return B.stack([vy, d_vy, vz, d_vz, om, u2])
 
+    def embedding(x, xh, u, w, wh):
+        # Both halves of eq. (7) with delta = eq. (51), sharing the sin/cos ranges of
+        # theta.  d_scale(u1, d(thh, th), d(th, thh)) picks the max of the range when
+        # (u1 >= 0) == (th <= thh) and the min otherwise (tests/test_models.py checks
+        # equality with delta on the whole space).
+        B = backend_of(x, xh, u, w, wh)
+        _y, vy, _z, vz, th, om = B.split(x, 6)
+        _yh, vyh, _zh, vzh, thh, omh = B.split(xh, 6)
+        u1, u2 = B.split(u, 2)
+        w1, w2 = B.split(w, 2)
+        w1h, w2h = B.split(wh, 2)
+        smin, smax, cmin, cmax = _sin_cos_ranges(B, B.minimum(th, thh), B.maximum(th, thh))
+        same = (u1 >= 0) == (th <= thh)
+        s_lo, s_hi = B.swap(same, smax, smin)
+        c_lo, c_hi = B.swap(same, cmin, cmax)
+        low = B.stack([vy, -(u1 * s_lo) + w1, vz, u1 * c_lo - ag + w2, om, u2])
+        high = B.stack([vyh, -(u1 * s_hi) + w1h, vzh, u1 * c_hi - ag + w2h, omh, u2])
+        return low, high
+
     names = dict(state_names=("y", "v_y", "z", "v_z", "theta", "omega"), input_names=("u1", "u2"),
                  disturbance_names=("g_1", "g_2"))
     if auto:
         from ..auto import mixed_monotone  # noqa: PLC0415  (optional construction, issue 7)
 
         return mixed_monotone(f, 6, 2, 2, name="planar multirotor (automatic)", **names)
-    return MixedMonotoneSystem(6, 2, 2, f, delta, name="planar multirotor", **names)
+    return MixedMonotoneSystem(6, 2, 2, f, delta, name="planar multirotor", embedding=embedding, **names)
