@@ -14,7 +14,7 @@ from typing import Any
 
 import casadi as ca
 import numpy as np
-from scipy.linalg import cho_solve, solve_triangular
+from scipy.linalg import solve_triangular
 
 from ..backend import backend_of, is_symbolic
 
@@ -67,9 +67,21 @@ class GaussianProcess:
         self._y: np.ndarray | None = None
         self._L: np.ndarray | None = None
         self._alpha: np.ndarray | None = None
+        self._z: np.ndarray | None = None  # L^{-1} y, extended in O(t) per observation
         self.jitter = 0.0
+        self._cache: dict = {}
+        self._version = 0  # bumped by every data change (fit / add_observation)
 
     # ----------------------------------------------------------------- data
+    @property
+    def data_version(self) -> int:
+        """Counter incremented by every :meth:`fit` and :meth:`add_observation`.
+
+        Cheap change detection for caches of posterior values (e.g.
+        :class:`verimpc.gp.TabulatedBounds`): equal versions of the same object mean
+        the same data.  Hyperparameters are not tracked (treat them as fixed)."""
+        return self._version
+
     @property
     def input_dim(self) -> int | None:
         """Dimension ``d`` of the inputs (None before any data)."""
@@ -135,6 +147,8 @@ class GaussianProcess:
 
     def fit(self, X: Any, y: Any) -> "GaussianProcess":
         """Condition on observations ``X`` (t, d) (or (t,) for d = 1) and ``y`` (t,)."""
+        self._cache = {}
+        self._version += 1
         self._X = None
         Xa = self._as_inputs(X, "X")
         ya = np.asarray(y, dtype=float).reshape(-1)
@@ -143,13 +157,14 @@ class GaussianProcess:
         if not np.all(np.isfinite(ya)):
             raise ValueError("y contains NaN or inf")
         if Xa.shape[0] == 0:
-            self._X = self._y = self._L = self._alpha = None
+            self._X = self._y = self._L = self._alpha = self._z = None
             return self
         ls = self._ls(Xa.shape[1])
         K = se_kernel(Xa, Xa, ls, self.signal_variance)
         self._L = self._factor(K)
         self._X, self._y = Xa, ya
-        self._alpha = cho_solve((self._L, True), ya)
+        self._z = solve_triangular(self._L, ya, lower=True, check_finite=False)
+        self._alpha = solve_triangular(self._L, self._z, lower=True, trans="T", check_finite=False)
         return self
 
     def add_observation(self, x: Any, y: float) -> "GaussianProcess":
@@ -157,6 +172,8 @@ class GaussianProcess:
 
         Equivalent to refitting on all data (up to rounding), but without the
         O(t^3) factorisation."""
+        self._cache = {}
+        self._version += 1
         if self._X is None:
             return self.fit(np.atleast_2d(np.asarray(x, dtype=float).reshape(1, -1)), [y])
         xa = self._as_inputs(np.asarray(x, dtype=float).reshape(1, -1), "x")
@@ -171,14 +188,17 @@ class GaussianProcess:
             # numerically singular: fall back to a refit (adds jitter if needed)
             return self.fit(np.vstack([self._X, xa]), np.append(self._y, yv))
         t = self._L.shape[0]
-        L = np.zeros((t + 1, t + 1))
+        L = np.empty((t + 1, t + 1))
         L[:t, :t] = self._L
+        L[:t, t] = 0.0
         L[t, :t] = lrow
         L[t, t] = np.sqrt(diag)
         self._L = L
         self._X = np.vstack([self._X, xa])
         self._y = np.append(self._y, yv)
-        self._alpha = cho_solve((self._L, True), self._y)
+        # forward substitution extends by one entry; one back substitution gives alpha
+        self._z = np.append(self._z, (yv - float(lrow @ self._z)) / L[t, t])
+        self._alpha = solve_triangular(L, self._z, lower=True, trans="T", check_finite=False)
         return self
 
     # ----------------------------------------------------------------- posterior
@@ -198,6 +218,49 @@ class GaussianProcess:
         V = solve_triangular(self._L, Ks, lower=True, check_finite=False)
         var = self.signal_variance - np.sum(V * V, axis=0)
         return mean, np.sqrt(np.clip(var, 0.0, None))
+
+    def predict_mean_var(self, Xq: Any) -> tuple[np.ndarray, np.ndarray]:
+        """Posterior mean (13) and variance (15) at ``Xq`` (k, d) or (k,).
+
+        The variance is clipped at 0 (``predict``'s std is its square root).
+
+        Returns
+        -------
+        mean, var : ndarray, shape (k,)
+        """
+        Q = self._as_inputs(Xq, "Xq")
+        if self._X is None:
+            return np.zeros(Q.shape[0]), np.full(Q.shape[0], self.signal_variance)
+        ls = self._ls(Q.shape[1])
+        Ks = se_kernel(self._X, Q, ls, self.signal_variance)
+        mean = Ks.T @ self._alpha
+        V = solve_triangular(self._L, Ks, lower=True, check_finite=False)
+        var = self.signal_variance - np.sum(V * V, axis=0)
+        return mean, np.clip(var, 0.0, None)
+
+    @property
+    def rkhs_norm(self) -> float:
+        """RKHS norm of the posterior mean, ``sqrt(alpha^T K_t alpha)`` (noise-free ``K_t``).
+
+        ``mu = sum_j alpha_j k(., x_j)`` lies in the RKHS of ``k``; this norm bounds
+        every derivative of ``mu`` through the reproducing property.  Computed directly
+        from ``K_t alpha`` (not as ``y^T alpha - sigma^2 |alpha|^2``, which cancels
+        badly when ``K_t`` is ill-conditioned).  Cached until the data change.
+        """
+        if self._X is None:
+            return 0.0
+        if "rkhs_norm" not in self._cache:
+            K = se_kernel(self._X, self._X, self._ls(self._X.shape[1]), self.signal_variance)
+            self._cache["rkhs_norm"] = float(np.sqrt(max(float(self._alpha @ (K @ self._alpha)), 0.0)))
+        return self._cache["rkhs_norm"]
+
+    def cholesky_inverse(self) -> np.ndarray:
+        """``L^{-1}`` (t, t) for the CasADi expressions (cached until the data change)."""
+        if self._L is None:
+            return np.empty((0, 0))
+        if "linv" not in self._cache:
+            self._cache["linv"] = solve_triangular(self._L, np.eye(self._L.shape[0]), lower=True)
+        return self._cache["linv"]
 
     def mean(self, x: Any) -> Any:
         """Posterior mean for numpy (shape (...,) for d = 1 or (..., d)) or a CasADi
@@ -242,8 +305,7 @@ class GaussianProcess:
             sq = sq + diff * diff
         kx = self.signal_variance * ca.exp(-0.5 * sq)
         mean = ca.dot(ca.DM(self._alpha), kx)
-        Linv = solve_triangular(self._L, np.eye(self._L.shape[0]), lower=True)
-        v = ca.mtimes(ca.DM(Linv), kx)
+        v = ca.mtimes(ca.DM(self.cholesky_inverse()), kx)
         var = self.signal_variance - ca.dot(v, v)
         return mean, ca.sqrt(ca.fmax(var, floor))
 
@@ -252,8 +314,9 @@ class GaussianProcess:
         other = GaussianProcess(self.lengthscale.copy(), self.signal_variance, self.noise_variance)
         if self._X is not None:
             other._X, other._y = self._X.copy(), self._y.copy()
-            other._L, other._alpha = self._L.copy(), self._alpha.copy()
+            other._L, other._alpha, other._z = self._L.copy(), self._alpha.copy(), self._z.copy()
             other.jitter = self.jitter
+        other._version = self._version
         return other
 
     def __repr__(self) -> str:

@@ -1,0 +1,168 @@
+"""Confidence multipliers: eq. (17) and the chance-constraint map of eq. (27).
+
+* :func:`beta_t` is the paper's ``beta_t`` of eq. (17) (adapted from [28, Thm. 2]); the
+  confidence multiplier applied to the posterior std in eq. (12) is ``sqrt(beta_t)``.
+* :func:`tau_t` is the number of grid points per dimension of the global
+  discretisation ``D_t`` of Sec. 5.2 (its size is ``tau_t ** n``).
+* :func:`coverage_probability` is the authors' encoding of the chance constraint
+  ``P(gamma_lo <= g(x) <= gamma_hi) >= 1 - eta_o`` of (27):
+  ``Phi(beta_hi) - Phi(-beta_lo)`` (``likely_to_happen`` in the MATLAB code).  This is
+  the probability that ONE Gaussian variable ``N(mu, sigma^2)`` lies in
+  ``[mu - beta_lo sigma, mu + beta_hi sigma]`` -- a per-point z-score.  It is **not** a
+  joint guarantee over the ``p`` disturbance components, the points of a box, or the
+  stages of a horizon (and it does not involve eq. (17)); see case_studies.md §2 and §6.3.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import numpy as np
+from scipy import special
+
+from ..backend import backend_of, is_symbolic
+
+__all__ = ["beta_t", "tau_t", "coverage_probability", "symmetric_beta"]
+
+
+def _check_common(t: Any, eta: Any, n: Any, p: Any, a: Any, b: Any, r: Any) -> tuple[float, ...]:
+    try:
+        t, eta, a, b, r = (float(v) for v in (t, eta, a, b, r))
+    except (TypeError, ValueError) as exc:
+        raise TypeError("t, eta, a, b, r must be real numbers") from exc
+    if not all(math.isfinite(v) for v in (t, eta, a, b, r)):
+        raise ValueError("t, eta, a, b and r must be finite")
+    if not 0.0 < eta < 1.0:
+        raise ValueError(f"eta must lie in the open interval (0, 1), got {eta!r}")
+    if t < 1.0:
+        raise ValueError(f"t must be >= 1 (the GP step / number of observations), got {t!r}")
+    for name, v in (("a", a), ("b", b), ("r", r)):
+        if v <= 0.0:
+            raise ValueError(f"{name} must be positive, got {v!r}")
+    for name, v in (("n", n), ("p", p)):
+        if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or v < 1:
+            raise ValueError(f"{name} must be a positive integer, got {v!r}")
+    log_term = math.log(2.0 * p * n * a / eta)
+    if log_term <= 0.0:
+        raise ValueError(
+            f"log(2 p n a / eta) = {log_term:.3g} <= 0: eq. (17) needs 2 p n a / eta > 1 (increase a)"
+        )
+    return t, eta, float(n), float(p), a, b, r, log_term
+
+
+def tau_t(t: float, eta: float, n: int, p: int, a: float, b: float, r: float) -> float:
+    """Size parameter of the discretisation ``D_t`` (Sec. 5.2).
+
+    ``tau_t = n t^2 b r sqrt(log(2 n p a / eta))``; ``D_t`` is a uniform grid of the
+    hypercube of edge ``r`` with ``tau_t`` points per dimension (``tau_t ** n`` points),
+    so every point is within ``r / tau_t`` per coordinate of a grid point.  With the
+    Lipschitz assumption (16) this makes the rounding error of eqs. (18)-(19) at most
+    ``1 / t^2``, the margin of eqs. (20)-(21).
+
+    Parameters
+    ----------
+    t : float >= 1
+        GP step (number of observations).
+    eta : float in (0, 1)
+    n : int
+        Dimension of the domain ``D`` (the paper's state dimension).
+    p : int
+        Number of disturbance components.
+    a, b : float > 0
+        Constants of the derivative tail assumption (16).
+    r : float > 0
+        Edge of the hypercube containing ``D``.
+
+    Returns
+    -------
+    float
+    """
+    t, eta, n_, p_, a, b, r, log_term = _check_common(t, eta, n, p, a, b, r)
+    return n_ * t * t * b * r * math.sqrt(log_term)
+
+
+def beta_t(t: float, eta: float, n: int, p: int, a: float, b: float, r: float) -> float:
+    """The paper's ``beta_t`` of eq. (17) (exactly as printed).
+
+    ``beta_t = 2 log(p t^2 pi^2 / (3 eta)) + 2 n log(t^2 n b r sqrt(log(2 p n a / eta)))``.
+
+    The confidence multiplier of eq. (12) is ``sqrt(beta_t)``; it makes the bounds of
+    eqs. (20)-(21) hold for all boxes and all ``t >= 1`` with probability ``>= 1 - eta``
+    (eq. 22) under assumption (16).
+
+    Parameters
+    ----------
+    t, eta, n, p, a, b, r :
+        As in :func:`tau_t`.
+
+    Returns
+    -------
+    float
+        ``beta_t`` (can be small or even negative for tiny ``t n b r``; the caller
+        should then not take its square root -- a ``ValueError`` is not raised because
+        eq. (17) is returned exactly).
+
+    Raises
+    ------
+    ValueError
+        ``eta`` outside (0, 1), ``t < 1``, non-positive ``a``, ``b``, ``r``, non-integer
+        or non-positive ``n``/``p``, or ``2 p n a / eta <= 1`` (the inner log of (17)
+        would not be positive).
+    """
+    t, eta, n_, p_, a, b, r, log_term = _check_common(t, eta, n, p, a, b, r)
+    first = 2.0 * math.log(p_ * t * t * math.pi**2 / (3.0 * eta))
+    second = 2.0 * n_ * math.log(t * t * n_ * b * r * math.sqrt(log_term))
+    return first + second
+
+
+def coverage_probability(beta_lo: Any, beta_hi: Any) -> Any:
+    """``Phi(beta_hi) - Phi(-beta_lo)``: the chance constraint of eq. (27) as coded.
+
+    ``= (erf(beta_hi / sqrt 2) + erf(beta_lo / sqrt 2)) / 2``, the probability that a
+    single Gaussian variable lies within ``[mu - beta_lo sigma, mu + beta_hi sigma]``.
+    A per-point Gaussian z-score, **not** a joint guarantee (see the module docstring).
+
+    Parameters
+    ----------
+    beta_lo, beta_hi : float, ndarray or CasADi expression
+        Multipliers of the lower and upper bound (broadcast together).
+
+    Returns
+    -------
+    float, ndarray or CasADi expression
+        Same backend as the inputs; the CasADi version uses ``erf`` so derivatives are
+        exact (``d/d beta = phi(beta)``).
+    """
+    if is_symbolic(beta_lo, beta_hi) or backend_of(beta_lo, beta_hi).name == "casadi":
+        import casadi as ca
+
+        return 0.5 * (ca.erf(beta_hi / math.sqrt(2.0)) + ca.erf(beta_lo / math.sqrt(2.0)))
+    lo = np.asarray(beta_lo, dtype=float)
+    hi = np.asarray(beta_hi, dtype=float)
+    if np.isnan(lo).any() or np.isnan(hi).any():
+        raise ValueError("beta_lo and beta_hi must not be NaN")
+    out = 0.5 * (special.erf(hi / math.sqrt(2.0)) + special.erf(lo / math.sqrt(2.0)))
+    return float(out) if out.ndim == 0 else out
+
+
+def symmetric_beta(prob: Any) -> Any:
+    """Inverse of :func:`coverage_probability` for ``beta_lo = beta_hi = beta``.
+
+    ``beta = sqrt(2) erfinv(prob)``, i.e. ``2 Phi(beta) - 1 = prob``
+    (e.g. ``prob = 0.9973`` gives ``beta ~ 3``).
+
+    Parameters
+    ----------
+    prob : float or ndarray in [0, 1)
+
+    Returns
+    -------
+    float or ndarray
+        ``beta >= 0``.
+    """
+    pr = np.asarray(prob, dtype=float)
+    if np.isnan(pr).any() or np.any(pr < 0.0) or np.any(pr >= 1.0):
+        raise ValueError(f"prob must lie in [0, 1), got {prob!r}")
+    out = math.sqrt(2.0) * special.erfinv(pr)
+    return float(out) if out.ndim == 0 else out
