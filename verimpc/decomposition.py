@@ -179,3 +179,457 @@ def interval(d: Callable[..., Any], lower: Any, upper: Any) -> tuple[Any, Any]:
     """Range of a one-argument decomposition over ``[lower, upper]``:
     ``(d(lower, upper), d(upper, lower))``."""
     return d(lower, upper), d(upper, lower)
+
+
+# =============================================================================
+# Primitives added for the automatic construction (verimpc.auto, issue 7).
+#
+# Same convention as above: ``d(a, ah)`` is the exact minimum over ``[a, ah]`` when
+# ``a <= ah`` and the exact maximum over ``[ah, a]`` when ``ah <= a``; two-argument
+# rules use the min-max convention of :func:`d_mul` for pairs that are not
+# comparable.  Every rule is increasing in its first and decreasing in its hat
+# arguments and returns the function value at ``a == ah``.
+#
+# Singularities and domains (documented choice):
+# * an interval that contains a pole (``0`` for ``1/x``, ``x/y``, ``x**-k``; an odd
+#   multiple of ``pi/2`` for ``tan``) gives an *unbounded* result: ``-inf`` in min
+#   mode (``a < ah``) and ``+inf`` in max mode (``a > ah``), except where the range
+#   really is bounded on that side (``x**-2`` keeps its finite minimum);
+# * an interval that leaves the domain of ``sqrt``, ``log`` or a real power gives
+#   ``nan`` (in both ends), never a finite value.
+# No rule raises on a float input: divisions by zero follow IEEE semantics.
+# =============================================================================
+
+__all__ += [
+    "d_div",
+    "d_inv",
+    "d_tan",
+    "d_powi",
+    "d_powr",
+    "d_pow",
+    "d_sqrt",
+    "d_exp",
+    "d_log",
+    "d_atan",
+    "d_tanh",
+    "d_fmin",
+    "d_fmax",
+    "d_cosh",
+]
+
+from types import SimpleNamespace  # noqa: E402  (imports of the appended section)
+
+import casadi as ca  # noqa: E402
+import numpy as np  # noqa: E402
+
+_INF = math.inf
+_NAN = math.nan
+
+
+def _sc_div(a: float, b: float) -> float:
+    """IEEE division of Python floats (no ``ZeroDivisionError``)."""
+    try:
+        return a / b
+    except ZeroDivisionError:
+        if a != a or a == 0:
+            return _NAN
+        return math.copysign(_INF, a) * math.copysign(1.0, b)
+
+
+def _sc_powi(a: float, k: int) -> float:
+    try:
+        return float(a ** k)
+    except ZeroDivisionError:  # 0.0 ** negative
+        return math.copysign(_INF, a) if k % 2 else _INF
+    except OverflowError:
+        return math.copysign(_INF, a) if k % 2 else _INF
+
+
+def _sc_powr(a: float, r: float) -> float:
+    if a != a or a < 0:
+        return _NAN
+    if a == 0:
+        return 0.0 if r > 0 else (_INF if r < 0 else 1.0)
+    try:
+        return a ** r
+    except OverflowError:
+        return _INF
+
+
+def _sc_pow(a: float, b: float) -> float:
+    """C ``pow`` semantics on floats (``nan`` for a negative base and a non-integer
+    exponent, ``inf`` at a pole) instead of Python's complex results and exceptions."""
+    if a != a or b != b:
+        return _NAN
+    if a < 0 and not float(b).is_integer():
+        return _NAN
+    try:
+        return float(a ** b)
+    except ZeroDivisionError:
+        return math.copysign(_INF, a) if float(b).is_integer() and int(b) % 2 else _INF
+    except OverflowError:
+        return _INF
+
+
+def _sc_sign(a: float) -> float:
+    return 1.0 if a > 0 else (-1.0 if a < 0 else (0.0 if a == 0 else _NAN))
+
+
+def _sc_sqrt(a: float) -> float:
+    return math.sqrt(a) if a >= 0 else _NAN
+
+
+def _sc_log(a: float) -> float:
+    if a > 0:
+        return math.log(a)
+    return -_INF if a == 0 else _NAN
+
+
+def _sc_domain(fn: Callable[[float], float], lo: float, hi: float, at_lo: float, at_hi: float):
+    """A float function on ``[lo, hi]`` that returns ``nan`` outside and the limits
+    ``at_lo``/``at_hi`` at the end points (where ``math`` would raise)."""
+
+    def wrapped(a: float) -> float:
+        if a != a or a < lo or a > hi:
+            return _NAN
+        if a == lo:
+            return at_lo
+        if a == hi:
+            return at_hi
+        return fn(a)
+
+    return wrapped
+
+
+def _np_quiet(fn: Callable[..., Any]) -> Callable[..., Any]:
+    def wrapped(*args: Any) -> Any:
+        with np.errstate(all="ignore"):
+            return fn(*args)
+
+    return wrapped
+
+
+def _np_powi(a: Any, k: int) -> Any:
+    with np.errstate(all="ignore"):
+        return np.power(np.asarray(a, dtype=float), k)
+
+
+def _np_powr(a: Any, r: float) -> Any:
+    with np.errstate(all="ignore"):
+        return np.power(np.asarray(a, dtype=float), r)
+
+
+def _ca_powi(a: Any, k: int) -> Any:
+    return 1.0 / a if k == -1 else a ** k
+
+
+# Operations the backend namespaces lack (or whose float version raises), per backend.
+_EXTRAS = {
+    "numpy": SimpleNamespace(
+        div=_np_quiet(np.true_divide), sign=np.sign, powi=_np_powi, powr=_np_powr, pow=_np_quiet(np.power),
+        sqrt=_np_quiet(np.sqrt), log=_np_quiet(np.log), sinh=np.sinh, cosh=np.cosh, asinh=np.arcsinh,
+        acosh=_np_quiet(np.arccosh), asin=_np_quiet(np.arcsin), acos=_np_quiet(np.arccos),
+        atanh=_np_quiet(np.arctanh), expm1=np.expm1, log1p=_np_quiet(np.log1p),
+    ),
+    "scalar": SimpleNamespace(
+        div=_sc_div, powi=_sc_powi, powr=_sc_powr, pow=_sc_pow, sign=_sc_sign,
+        sqrt=_sc_sqrt, log=_sc_log, sinh=math.sinh, cosh=math.cosh, asinh=math.asinh,
+        acosh=_sc_domain(math.acosh, 1.0, _INF, 0.0, _INF),
+        asin=_sc_domain(math.asin, -1.0, 1.0, -0.5 * math.pi, 0.5 * math.pi),
+        acos=_sc_domain(math.acos, -1.0, 1.0, math.pi, 0.0),
+        atanh=_sc_domain(math.atanh, -1.0, 1.0, -_INF, _INF),
+        expm1=math.expm1, log1p=_sc_domain(math.log1p, -1.0, _INF, -_INF, _INF),
+    ),
+    "casadi": SimpleNamespace(
+        div=lambda a, b: a / b, sign=ca.sign, powi=_ca_powi, powr=lambda a, r: a ** r, pow=lambda a, b: a ** b,
+        sqrt=ca.sqrt, log=ca.log, sinh=ca.sinh, cosh=ca.cosh, asinh=ca.asinh, acosh=ca.acosh,
+        asin=ca.asin, acos=ca.acos, atanh=ca.atanh, expm1=ca.expm1, log1p=ca.log1p,
+    ),
+}
+
+
+def _extras(B: Any) -> SimpleNamespace:
+    """The extra operations (``div, powi, powr, pow, sqrt, log, sinh, ...``) of backend
+    ``B``: IEEE semantics on every backend (``nan`` outside a domain, ``±inf`` at a
+    pole), where the plain ``math`` functions would raise."""
+    return _EXTRAS[B.name]
+
+
+def _zero_inside(B: Any, a: Any, ah: Any) -> Any:
+    """True where the interval between ``a`` and ``ah`` contains 0 and is not a point."""
+    return B.logical_and(B.logical_and(B.minimum(a, ah) <= 0, B.maximum(a, ah) >= 0), B.logical_not(a == ah))
+
+
+def _unbounded(B: Any, a: Any, ah: Any) -> Any:
+    """``-inf`` in min mode (``a < ah``), ``+inf`` otherwise."""
+    return B.where(a < ah, -_INF, _INF)
+
+
+def d_inv(a: Any, ah: Any) -> Any:
+    """Tight decomposition of ``1/x`` (decreasing on each side of its pole).
+
+    Returns ``1/ah`` when the interval between ``a`` and ``ah`` does not contain 0;
+    ``-inf`` (min mode) / ``+inf`` (max mode) when it does (the range is unbounded);
+    ``1/a`` (IEEE, ``±inf`` at 0) when ``a == ah``.
+    """
+    B = backend_of(a, ah)
+    X = _extras(B)
+    pole = _zero_inside(B, a, ah)
+    value = X.div(1.0, B.where(pole, 1.0, ah))
+    return B.where(pole, _unbounded(B, a, ah), value)
+
+
+def d_div(a: Any, b: Any, ah: Any, bh: Any) -> Any:
+    """Tight decomposition of the quotient ``a / b``.
+
+    Parameters
+    ----------
+    a, b : first arguments (numerator, denominator)
+    ah, bh : hat arguments
+
+    Returns
+    -------
+    When the denominator interval does not contain 0 this is :func:`d_mul` of
+    ``(a, 1/b)`` with the quotients computed directly (``a/bh, a/b, ah/bh, ah/b`` are
+    the corner values), hence exact for comparable pairs and monotone with the
+    min-max convention for non-comparable pairs.  When the denominator interval
+    contains 0 (and is not a point) the quotient is unbounded: ``-inf`` if ``b < bh``
+    (min mode), ``+inf`` otherwise.
+    """
+    B = backend_of(a, b, ah, bh)
+    X = _extras(B)
+    pole = _zero_inside(B, b, bh)
+    bs = B.where(pole, 1.0, b)
+    bhs = B.where(pole, 1.0, bh)
+    c11, c12, c21, c22 = X.div(a, bhs), X.div(a, bs), X.div(ah, bhs), X.div(ah, bs)
+    o1 = a <= ah
+    o2 = b <= bh
+    s = 2.0 * o1 - 1.0
+    same = s * B.minimum(B.minimum(s * c11, s * c12), B.minimum(s * c21, s * c22))
+    # 1/y has no zero crossing, so the mixed cases have no interior critical value
+    m12 = B.minimum(B.maximum(c11, c12), B.maximum(c21, c22))
+    m21 = B.minimum(B.maximum(c11, c21), B.maximum(c12, c22))
+    value = B.where(o1 == o2, same, B.where(o1, m12, m21))
+    return B.where(pole, _unbounded(B, b, bh), value)
+
+
+def d_tan(a: Any, ah: Any) -> Any:
+    """Tight decomposition of ``tan`` (increasing on each branch between poles).
+
+    ``tan(a)`` when ``a`` and ``ah`` lie on one branch ``(-pi/2 + k pi, pi/2 + k pi)``;
+    otherwise the interval contains a pole and the result is ``-inf`` (min mode) or
+    ``+inf`` (max mode).  The branch test also checks that ``tan`` is ordered like its
+    arguments, so rounding next to a pole cannot hide one.
+    """
+    B = backend_of(a, ah)
+    ta, tah = B.tan(a), B.tan(ah)
+    ka = B.floor((a + 0.5 * math.pi) / math.pi)
+    kah = B.floor((ah + 0.5 * math.pi) / math.pi)
+    ordered = B.where(a <= ah, ta <= tah, ta >= tah)
+    same = B.logical_and(ka == kah, ordered)
+    return B.where(same, ta, _unbounded(B, a, ah))
+
+
+def d_powi(k: int, a: Any, ah: Any) -> Any:
+    """Tight decomposition of the integer power ``x**k``.
+
+    * ``k == 0``: ``1``; odd ``k > 0``: increasing, ``a**k``;
+    * even ``k > 0``: like :func:`d_square` (minimum 0 when the interval contains 0);
+    * odd ``k < 0``: decreasing on each side of 0, ``ah**k``; an interval containing 0
+      is unbounded (``-inf`` min mode, ``+inf`` max mode);
+    * even ``k < 0``: positive; the minimum over an interval is the smaller end value
+      (finite even when the interval contains 0), the maximum the larger one (``+inf``
+      when the interval contains 0).
+    """
+    if isinstance(k, bool) or not float(k).is_integer():
+        raise ValueError(f"k must be an integer, got {k!r}")
+    k = int(k)
+    B = backend_of(a, ah)
+    X = _extras(B)
+    if k == 0:
+        return 1.0
+    if k == 1:
+        return a
+    if k > 0 and k % 2:
+        return X.powi(a, k)
+    pa, pah = X.powi(a, k), X.powi(ah, k)
+    if k > 0:
+        zero_in = B.logical_and(a <= 0, ah >= 0)
+        low = B.where(zero_in, 0.0, B.minimum(pa, pah))
+        return B.where(a <= ah, low, B.maximum(pa, pah))
+    pole = _zero_inside(B, a, ah)
+    if k % 2:
+        return B.where(pole, _unbounded(B, a, ah), pah)
+    high = B.where(pole, _INF, B.maximum(pa, pah))
+    return B.where(a <= ah, B.minimum(pa, pah), high)
+
+
+def d_powr(r: float, a: Any, ah: Any) -> Any:
+    """Tight decomposition of a real power ``x**r`` on its domain ``x >= 0``
+    (increasing for ``r > 0``, decreasing for ``r < 0``, ``+inf`` at 0 when ``r < 0``).
+    ``nan`` when the interval reaches below 0."""
+    B = backend_of(a, ah)
+    X = _extras(B)
+    r = float(r)
+    if r == 0.0:
+        return 1.0
+    value = X.powr(a, r) if r > 0 else X.powr(ah, r)
+    return B.where(B.minimum(a, ah) < 0, _NAN, value)
+
+
+def d_pow(a: Any, b: Any, ah: Any, bh: Any) -> Any:
+    """Tight decomposition of ``x**y`` for a base ``x > 0`` with both factors
+    intervals: ``exp(d^{b1 b2}(log x, y))`` (exp and log are increasing, and the
+    range of ``y log x`` over a box is the product interval).  ``nan`` when the base
+    interval reaches below 0."""
+    B = backend_of(a, b, ah, bh)
+    X = _extras(B)
+    la, lah = X.log(a), X.log(ah)
+    value = B.exp(d_mul(la, b, lah, bh))
+    return B.where(B.minimum(a, ah) < 0, _NAN, value)
+
+
+def d_sqrt(a: Any, ah: Any) -> Any:
+    """Tight decomposition of ``sqrt`` (increasing); ``nan`` when the interval reaches
+    below 0."""
+    B = backend_of(a, ah)
+    return B.where(B.minimum(a, ah) < 0, _NAN, _extras(B).sqrt(a))
+
+
+def d_exp(a: Any, ah: Any) -> Any:
+    """Tight decomposition of ``exp`` (increasing): ``exp(a)``."""
+    return backend_of(a, ah).exp(a)
+
+
+def d_log(a: Any, ah: Any) -> Any:
+    """Tight decomposition of ``log`` (increasing; ``-inf`` at 0); ``nan`` when the
+    interval reaches below 0."""
+    B = backend_of(a, ah)
+    return B.where(B.minimum(a, ah) < 0, _NAN, _extras(B).log(a))
+
+
+def d_atan(a: Any, ah: Any) -> Any:
+    """Tight decomposition of ``atan`` (increasing): ``atan(a)``."""
+    return backend_of(a, ah).arctan(a)
+
+
+def d_tanh(a: Any, ah: Any) -> Any:
+    """Tight decomposition of ``tanh`` (increasing): ``tanh(a)``."""
+    return backend_of(a, ah).tanh(a)
+
+
+def d_fmin(a: Any, b: Any, ah: Any, bh: Any) -> Any:
+    """Tight decomposition of ``min(a, b)`` (increasing in both): ``min(a, b)``."""
+    return backend_of(a, b, ah, bh).minimum(a, b)
+
+
+def d_fmax(a: Any, b: Any, ah: Any, bh: Any) -> Any:
+    """Tight decomposition of ``max(a, b)`` (increasing in both): ``max(a, b)``."""
+    return backend_of(a, b, ah, bh).maximum(a, b)
+
+
+def d_cosh(a: Any, ah: Any) -> Any:
+    """Tight decomposition of ``cosh`` (same structure as :func:`d_square`: minimum 1
+    when the interval contains 0)."""
+    B = backend_of(a, ah)
+    X = _extras(B)
+    c, ch = X.cosh(a), X.cosh(ah)
+    zero_in = B.logical_and(a <= 0, ah >= 0)
+    low = B.where(zero_in, 1.0, B.minimum(c, ch))
+    return B.where(a <= ah, low, B.maximum(c, ch))
+
+
+# -----------------------------------------------------------------------------
+# Pair versions: both ends ``(d(a, ah), d(ah, a))`` in one call, sharing the work
+# (corner products, sorted end points, extremum tests).  Each returns exactly the
+# values of the two calls of the single rule (same arithmetic, same orientation
+# tests), so a decomposition built from pairs equals the one built from singles.
+# -----------------------------------------------------------------------------
+
+__all__ += ["d_sin_pair", "d_cos_pair", "d_mul_pair", "d_scale_pair", "d_square_pair", "d_abs_pair"]
+
+
+def _trig_range(B: Any, fn: Callable[[Any], Any], a: Any, ah: Any, trough: float, crest: float) -> tuple[Any, Any]:
+    """Both ends of the range of the 2pi-periodic ``fn`` (``sin`` or ``cos``) whose
+    troughs lie at the phases ``2 pi (k + trough)`` and crests at ``2 pi (k + crest)``."""
+    lo, hi = B.minimum(a, ah), B.maximum(a, ah)
+    f_lo, f_hi = fn(lo), fn(hi)
+    # in units of periods, an extremum at phase c lies in [lo, hi] iff floor(hi - c) >= lo - c
+    p_lo, p_hi = lo / _TWO_PI, hi / _TWO_PI
+    has_trough = B.floor(p_hi - trough) >= p_lo - trough
+    has_crest = B.floor(p_hi - crest) >= p_lo - crest
+    fmin_ = B.minimum(B.minimum(f_lo, f_hi), 1.0 - 2.0 * has_trough)
+    fmax_ = B.maximum(B.maximum(f_lo, f_hi), 2.0 * has_crest - 1.0)
+    return B.where(a > ah, fmax_, fmin_), B.where(ah > a, fmax_, fmin_)
+
+
+def d_sin_pair(a: Any, ah: Any) -> tuple[Any, Any]:
+    """``(d_sin(a, ah), d_sin(ah, a))``: the exact range of ``sin`` over the interval
+    between ``a`` and ``ah``, in the orientation of the arguments.
+
+    The extremum test is the one of :func:`d_sin` written in units of periods (so that
+    :func:`d_sin_pair` and :func:`d_cos_pair` of one argument share the sorted end points
+    and their phases); the values equal those of the single rule up to rounding when an
+    extremum lies on an end point."""
+    B = backend_of(a, ah)
+    return _trig_range(B, B.sin, a, ah, 0.75, 0.25)
+
+
+def d_cos_pair(a: Any, ah: Any) -> tuple[Any, Any]:
+    """``(d_cos(a, ah), d_cos(ah, a))`` (cos evaluated directly; see :func:`d_sin_pair`)."""
+    B = backend_of(a, ah)
+    return _trig_range(B, B.cos, a, ah, 0.5, 0.0)
+
+
+def d_mul_pair(b1: Any, b2: Any, b1h: Any, b2h: Any) -> tuple[Any, Any]:
+    """``(d_mul(b1, b2, b1h, b2h), d_mul(b1h, b2h, b1, b2))``.
+
+    Swapping the roles maps the corner set and the two mixed-mode values onto
+    themselves, so both ends share them: with ``o1 = b1 <= b1h``, the comparable
+    case gives ``(min, max)`` or ``(max, min)`` of the corners and the
+    non-comparable case ``(m12, m21)`` or ``(m21, m12)``, where the mixed-mode values
+    are clamped to 0 when both intervals contain 0 (they are >= 0 then).  Equal in
+    value to the two single calls, ties included (d_mul is continuous there)."""
+    B = backend_of(b1, b2, b1h, b2h)
+    c11, c12, c21, c22 = b1 * b2, b1 * b2h, b1h * b2, b1h * b2h
+    mx_1, mx_1h = B.maximum(c11, c12), B.maximum(c21, c22)
+    mn4 = B.minimum(B.minimum(c11, c12), B.minimum(c21, c22))
+    mx4 = B.maximum(mx_1, mx_1h)
+    both_zero = B.logical_and(
+        B.logical_and(B.minimum(b1, b1h) <= 0, B.maximum(b1, b1h) >= 0),
+        B.logical_and(B.minimum(b2, b2h) <= 0, B.maximum(b2, b2h) >= 0))
+    m12 = B.where(both_zero, 0.0, B.minimum(mx_1, mx_1h))
+    m21 = B.where(both_zero, 0.0, B.minimum(B.maximum(c11, c21), B.maximum(c12, c22)))
+    o1 = b1 <= b1h
+    same = o1 == (b2 <= b2h)
+    first = B.where(same, B.where(o1, mn4, mx4), B.where(o1, m12, m21))
+    second = B.where(same, B.where(o1, mx4, mn4), B.where(o1, m21, m12))
+    return first, second
+
+
+def d_scale_pair(c: Any, a: Any, ah: Any) -> tuple[Any, Any]:
+    """``(d_scale(c, a, ah), d_scale(c, ah, a))``."""
+    B = backend_of(c, a, ah)
+    pos = c >= 0
+    ca_, cah = c * a, c * ah
+    return B.where(pos, ca_, cah), B.where(pos, cah, ca_)
+
+
+def d_square_pair(a: Any, ah: Any) -> tuple[Any, Any]:
+    """``(d_square(a, ah), d_square(ah, a))``."""
+    B = backend_of(a, ah)
+    sq, sqh = a * a, ah * ah
+    mn, mx = B.minimum(sq, sqh), B.maximum(sq, sqh)
+    first = B.where(a <= ah, B.where(B.logical_and(a <= 0, ah >= 0), 0.0, mn), mx)
+    second = B.where(ah <= a, B.where(B.logical_and(ah <= 0, a >= 0), 0.0, mn), mx)
+    return first, second
+
+
+def d_abs_pair(a: Any, ah: Any) -> tuple[Any, Any]:
+    """``(d_abs(a, ah), d_abs(ah, a))``."""
+    B = backend_of(a, ah)
+    v, vh = B.abs(a), B.abs(ah)
+    mn, mx = B.minimum(v, vh), B.maximum(v, vh)
+    first = B.where(a <= ah, B.where(B.logical_and(a <= 0, ah >= 0), 0.0, mn), mx)
+    second = B.where(ah <= a, B.where(B.logical_and(ah <= 0, a >= 0), 0.0, mn), mx)
+    return first, second
