@@ -1,0 +1,160 @@
+"""The outcome of one executable check of a claim of the paper, plus small statistics helpers."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+from scipy import stats
+
+__all__ = ["CheckResult", "STATUSES", "clopper_pearson", "mean_ci", "jsonable", "single_blas_thread"]
+
+#: ``passed`` / ``failed`` (the claim was tested), ``not available`` (the implementation the
+#: check needs is not importable yet: never a pass and not a failure of the run), ``error``
+#: (the check crashed: counts as a failure).
+STATUSES = ("passed", "failed", "not available", "error")
+
+
+@dataclass
+class CheckResult:
+    """Result of one check.
+
+    Attributes
+    ----------
+    name : str
+        Registry name (``"theorem2"``).
+    claim : str
+        The claim in words, with its equation number.
+    equation : str
+        The equation(s) checked, e.g. ``"(44)"``.
+    passed : bool
+        True only when the claim was tested and holds (``status == "passed"``).
+    statistic : float
+        The headline number (its meaning is in ``statistic_name``).
+    statistic_name : str
+    ci : (float, float) or None
+        Confidence interval of the statistic (level ``ci_level``).
+    ci_level : float
+    n : int
+        Sample count (pairs, trajectories, instances, ...).
+    seed : int
+    wall_time : float
+        Seconds.
+    details : dict
+        Anything else (per-part statistics, worst cases, settings); JSON-serialisable after
+        :func:`jsonable`.
+    status : str
+        One of :data:`STATUSES`; derived from ``passed`` unless given.
+    gating : bool
+        Whether a failure makes ``verimpc check`` exit non-zero (set by the registry).
+    """
+
+    name: str
+    claim: str
+    equation: str
+    passed: bool
+    statistic: float = math.nan
+    statistic_name: str = ""
+    ci: tuple[float, float] | None = None
+    ci_level: float = 0.99
+    n: int = 0
+    seed: int | None = None
+    wall_time: float = 0.0
+    details: dict[str, Any] = field(default_factory=dict)
+    status: str = ""
+    gating: bool = True
+
+    def __post_init__(self) -> None:
+        self.passed = bool(self.passed)
+        if not self.status:
+            self.status = "passed" if self.passed else "failed"
+        if self.status not in STATUSES:
+            raise ValueError(f"status must be one of {STATUSES}, got {self.status!r}")
+        if self.status != "passed":
+            self.passed = False
+
+    @property
+    def counts_as_failure(self) -> bool:
+        """True when this result makes the run fail (a gating ``failed`` or any ``error``)."""
+        return self.status == "error" or (self.status == "failed" and self.gating)
+
+    def to_dict(self) -> dict[str, Any]:
+        """A JSON-safe dictionary (non-finite floats become the strings ``"inf"``, ``"nan"``)."""
+        return jsonable({
+            "name": self.name, "claim": self.claim, "equation": self.equation, "status": self.status,
+            "passed": self.passed, "gating": self.gating, "statistic": self.statistic,
+            "statistic_name": self.statistic_name, "ci": list(self.ci) if self.ci is not None else None,
+            "ci_level": self.ci_level, "n": self.n, "seed": self.seed, "wall_time": self.wall_time,
+            "details": self.details,
+        })
+
+    @classmethod
+    def not_available(cls, name: str, claim: str, equation: str, reason: str, seed: int | None = None) -> "CheckResult":
+        """A result for a check whose implementation cannot be imported yet."""
+        return cls(name, claim, equation, False, seed=seed, status="not available", details={"reason": reason})
+
+
+def jsonable(value: Any) -> Any:
+    """Convert numpy scalars/arrays, tuples and non-finite floats into JSON-safe values."""
+    if isinstance(value, dict):
+        return {str(k): jsonable(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [jsonable(v) for v in value]
+    if isinstance(value, np.ndarray):
+        return jsonable(value.tolist())
+    if isinstance(value, (bool, np.bool_)):
+        return bool(value)
+    if isinstance(value, (int, np.integer)):
+        return int(value)
+    if isinstance(value, (float, np.floating)):
+        v = float(value)
+        if math.isnan(v):
+            return "nan"
+        if math.isinf(v):
+            return "inf" if v > 0 else "-inf"
+        return v
+    if value is None or isinstance(value, str):
+        return value
+    return str(value)
+
+
+def clopper_pearson(k: int, n: int, level: float = 0.99) -> tuple[float, float]:
+    """Exact two-sided Clopper-Pearson interval for a binomial proportion ``k / n``."""
+    if n <= 0:
+        return (0.0, 1.0)
+    if not 0 <= k <= n:
+        raise ValueError(f"need 0 <= k <= n, got k = {k}, n = {n}")
+    alpha = 1.0 - level
+    lo = 0.0 if k == 0 else float(stats.beta.ppf(alpha / 2, k, n - k + 1))
+    hi = 1.0 if k == n else float(stats.beta.ppf(1 - alpha / 2, k + 1, n - k))
+    return (lo, hi)
+
+
+def mean_ci(samples: Any, level: float = 0.99) -> tuple[float, float, tuple[float, float]]:
+    """Mean, standard error and Student-t confidence interval of ``samples`` (1-D)."""
+    x = np.asarray(samples, dtype=float).reshape(-1)
+    n = x.size
+    if n == 0:
+        return math.nan, math.nan, (math.nan, math.nan)
+    m = float(np.mean(x))
+    if n == 1:
+        return m, math.inf, (-math.inf, math.inf)
+    se = float(np.std(x, ddof=1) / math.sqrt(n))
+    q = float(stats.t.ppf(0.5 + level / 2, n - 1))
+    return m, se, (m - q * se, m + q * se)
+
+
+_CONTROLLER: list = []
+
+
+def single_blas_thread():
+    """Context manager limiting BLAS to one thread.  The checks do many tiny solves (GP
+    posteriors of a few points), for which a multi-threaded OpenBLAS spends ~1-5 ms per call
+    waking its threads; one thread is 100x faster there and the machine has 2 cores."""
+    from threadpoolctl import ThreadpoolController  # noqa: PLC0415
+
+    if not _CONTROLLER:
+        _CONTROLLER.append(ThreadpoolController())
+    return _CONTROLLER[0].limit(limits=1, user_api="blas")
