@@ -251,7 +251,7 @@ class DisturbanceModel:
 
         if not isinstance(domain, Box):
             raise TypeError(f"domain must be a Box over the full state, got {type(domain).__name__}")
-        cache = self._tabulated
+        cache = self.__dict__.setdefault("_tabulated", {})
         key = (domain.lower.tobytes(), domain.upper.tobytes(), spacing, tuple(sorted(options.items())))
         table = cache.get(key)
         if table is None:
@@ -267,6 +267,12 @@ class DisturbanceModel:
 
         return ParametricBounds(self, domain, resolution=resolution, method=method, n_samples=n_samples,
                                 smooth=smooth)
+
+    def __getstate__(self) -> dict:
+        # pickles (joblib workers) do not carry the cached tables; they are rebuilt lazily
+        state = self.__dict__.copy()
+        state["_tabulated"] = {}
+        return state
 
     def copy(self) -> "DisturbanceModel":
         """An independent copy (the GPs are copied)."""
