@@ -285,9 +285,12 @@ def smooth_minmax(tau: float):
     ``softmin(a, b) <= min(a, b)`` and ``softmax(a, b) >= max(a, b)``, both within
     ``tau*log 2``, and infinitely differentiable.
 
-    In a tight decomposition evaluated on ordered boxes every ``minimum`` produces (a
-    piece of) a lower end and every ``maximum`` an upper end, so the smoothed functions
-    stay valid, slightly wider bounds; :class:`verimpc.mpc.ReachMPC` builds its planning
+    In the joint embeddings of the models (both ends computed together) every ``minimum``
+    produces (a piece of) a lower end and every ``maximum`` an upper end on ordered
+    boxes, so the smoothed embeddings give valid, slightly wider bounds (tested in
+    tests/test_mpc.py, degenerate boxes included).  A single-end function such as
+    :func:`~verimpc.decomposition.d_sin` decides its orientation by ``x <= xh`` and at an
+    exact tie computes both ends as minima, so there the offset may go either way. :class:`verimpc.mpc.ReachMPC` builds its planning
     model this way (option ``smooth``) to give Ipopt smooth derivatives, while plans are
     certified with the exact functions.  numpy and float evaluation are unaffected."""
     if not tau > 0:

@@ -77,6 +77,9 @@ class Box:
     def __setattr__(self, name: str, value: Any) -> None:  # immutability
         raise AttributeError("Box is immutable")
 
+    def __reduce__(self):  # pickling and copying (immutable slots need an explicit recipe)
+        return (_rebuild_box, (self._lower.copy(), self._upper.copy()))
+
     # ------------------------------------------------------------------ basic data
     @property
     def lower(self) -> np.ndarray:
@@ -196,6 +199,10 @@ class Box:
     def to_embedding(self) -> np.ndarray:
         """The embedding vector ``(lower, upper)`` in ``R^{2n}``, shape (2n,)."""
         return np.concatenate([self._lower, self._upper])
+
+
+def _rebuild_box(lower: np.ndarray, upper: np.ndarray) -> Box:
+    return Box(lower, upper, allow_inf=True)
 
 
 def se_leq(a: Any, b: Any) -> bool | np.ndarray:

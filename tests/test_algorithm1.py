@@ -1,0 +1,172 @@
+"""Algorithm 1 on the boat: persistent safety, fallback, fault injection, Theorem 1 check."""
+
+from __future__ import annotations
+
+import copy
+import dataclasses
+
+import numpy as np
+import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+
+from proofs_checks.theorem1 import check_persistent_safety
+from verimpc import Box
+from verimpc.algorithms import Algorithm1Controller, run_algorithm1
+from verimpc.models import AnchorField, BOAT_GOAL, BOAT_SAFE, boat_problem
+from verimpc.models.fields import BOAT_GP
+from verimpc.mpc import MPCResult
+
+
+def _known_river(problem, x_obs=np.arange(-1.0, 3.01, 0.5), y_obs=np.arange(6.0, 15.01, 0.5)):
+    """The problem with extra exact initial observations of the river (a well-explored bank)."""
+    gx, gy = problem.true_fields
+    (Xx, yx), (Xy, yy) = problem.initial_observations
+    obs = [(np.vstack([Xx, x_obs[:, None]]), np.concatenate([yx, np.asarray(gx(x_obs), dtype=float)])),
+           (np.vstack([Xy, y_obs[:, None]]), np.concatenate([yy, np.asarray(gy(y_obs), dtype=float)]))]
+    return dataclasses.replace(problem, initial_observations=obs)
+
+
+@pytest.fixture(scope="module")
+def controller():
+    return Algorithm1Controller(boat_problem())
+
+
+@pytest.fixture(scope="module")
+def known_run(controller):
+    problem = _known_river(boat_problem())
+    return run_algorithm1(problem, max_steps=12, controller=controller, assume_safe=True)
+
+
+def test_reaches_the_goal_safely_when_the_bank_is_explored(known_run):
+    res = known_run
+    assert res.reached_goal, res.summary()
+    assert res.violations == []
+    assert res.modes[-1] == "goal"
+    assert BOAT_GOAL.contains(res.trajectory[-1])
+    # the executed goal plan stayed inside its certified tube and the check agrees
+    check = check_persistent_safety(res)
+    assert check.passed, check.details["failures"]
+    assert res.trajectory.shape[1] == 4 and res.trajectory_times.shape == (res.trajectory.shape[0],)
+    assert np.all(np.diff(res.trajectory_times) > 0)
+
+
+def test_theorem1_check_fails_on_corrupted_results(known_run):
+    # a stored certified tube moved onto a rock
+    bad = copy.deepcopy(known_run)
+    rec = next(r for r in bad.records if r.plan_origin == r.k)
+    rock = bad.problem.unsafe_sets[1]  # x in [7, 8], y in [2, 4]
+    rec.plan_tube.lower[3, 2:] = [7.2, 2.5]
+    rec.plan_tube.upper[3, 2:] = [7.6, 3.5]
+    check = check_persistent_safety(bad)
+    assert not check.passed
+    assert any("intersects unsafe set 1" in f for f in check.details["failures"])
+    assert rock.contains([0.0, 0.0, 7.4, 3.0])
+    # a fallback step that does not shift the previous plan
+    bad2 = copy.deepcopy(known_run)
+    r1 = bad2.records[1]
+    r1.mode, r1.plan_origin, r1.plan = "fallback", bad2.records[0].plan_origin, [np.array([1.0, 0.0])] * 5
+    assert not check_persistent_safety(bad2).passed
+    # a true trajectory that enters a rock
+    bad3 = copy.deepcopy(known_run)
+    bad3.trajectory[5] = [0.0, 0.0, 7.5, 3.0]
+    assert not check_persistent_safety(bad3).passed
+
+
+class _Faulty:
+    """A solver wrapper that fails at some steps and returns garbage at others."""
+
+    def __init__(self, seed: int) -> None:
+        self.rng = np.random.default_rng(seed)
+        self.log: list = []
+
+    def __call__(self, kind, mpc, box0, step):
+        r = self.rng.random()
+        if r < 0.3:
+            self.log.append((step, kind, "raise"))
+            raise RuntimeError("injected solver crash")
+        if r < 0.6:
+            self.log.append((step, kind, "garbage"))
+            garbage = self.rng.uniform(-2000, 2000, size=(mpc.D, mpc.system.m))
+            return MPCResult(True, "Solve_Succeeded", "garbage", garbage, None, 0.0, 0.0, 0)
+        if r < 0.7:
+            self.log.append((step, kind, "nan"))
+            return MPCResult(True, "Solve_Succeeded", "nan", np.full((mpc.D, mpc.system.m), np.nan), None, 0.0, 0.0, 0)
+        self.log.append((step, kind, "real"))
+        return mpc.solve(box0)
+
+
+@pytest.mark.parametrize("seed", [0, 1])
+def test_fault_injection_never_leads_to_an_unsafe_state(controller, seed):
+    problem = boat_problem()
+    faulty = _Faulty(seed)
+    res = run_algorithm1(problem, max_steps=6, controller=controller, solve=faulty, assume_safe=True)
+    assert res.violations == []
+    assert any(kind != "real" for _s, _k, kind in faulty.log)
+    # every step whose plans were all faulty fell back and says why
+    for rec in res.records:
+        if rec.mode == "fallback":
+            assert rec.reasons and all(":" in r for r in rec.reasons)
+    reasons = " ".join(" ".join(r.reasons) for r in res.records)
+    assert "Exception" in reasons or "invalid-inputs" in reasons or "outside the input box" in reasons
+    check = check_persistent_safety(res)
+    assert check.passed, check.details["failures"]
+
+
+@settings(max_examples=3, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
+@given(st.lists(st.floats(-3.0, 3.0), min_size=7, max_size=7), st.lists(st.floats(-3.0, 3.0), min_size=9, max_size=9),
+       st.floats(-1.5, 0.5), st.floats(-1.0, 13.0))
+def test_random_rivers_stay_safe(controller, gx_vals, gy_vals, x_start, y_start):
+    """Random rivers (GP-mean fields through random anchors) and random starts in the
+    safe set: no unsafe state, every stored plan certified (Theorem 1 check)."""
+    gx = AnchorField([10, 5, 2, 0, -2, -7, -10], gx_vals, *BOAT_GP, name="g_x")
+    gy = AnchorField([-3, 0, 2, 5, -5, 7, 9, 11, 13], gy_vals, *BOAT_GP, name="g_y")
+    problem = boat_problem(river=(gx, gy), x0=(0.0, 0.0, x_start, y_start))
+    try:
+        res = run_algorithm1(problem, max_steps=3, controller=controller, assume_safe=True)
+    except ValueError as exc:  # pi_safe drifts into a bank from x0: refusing to start is correct
+        assert "cannot start safely" in str(exc)
+        from verimpc.algorithms import safety_tail  # noqa: PLC0415
+
+        model = problem.disturbance_model()
+        tail = safety_tail(problem, problem.state_box(problem.x0), problem.D,
+                           model.w_bounds(beta=3.0, domain=problem.gp_domain), margin=1e-3)
+        assert not tail.success
+        return
+    assert res.violations == []
+    check = check_persistent_safety(res)
+    assert check.passed, check.details["failures"]
+
+
+def test_bad_problems_are_rejected():
+    base = boat_problem()
+    with pytest.raises(ValueError, match="unsafe_sets"):
+        dataclasses.replace(base, x0=np.array([0.0, 0.0, 4.5, -3.0]))
+    with pytest.raises(ValueError, match="safe_set"):
+        dataclasses.replace(base, x0=np.array([0.0, 0.0, 5.5, 8.0]))
+    with pytest.raises(ValueError, match="D must be"):
+        dataclasses.replace(base, D=0)
+    with pytest.raises(ValueError, match="substeps"):
+        dataclasses.replace(base, substeps=0)
+    with pytest.raises(ValueError, match="inverted box"):
+        Box([1.0, 0.0], [-1.0, 0.0])  # an empty input box cannot even be built
+    with pytest.raises(ValueError, match="input_box must have dimension"):
+        dataclasses.replace(base, input_box=Box([0.0], [1.0]))
+    with pytest.raises(ValueError, match="max_steps"):
+        run_algorithm1(base, max_steps=0)
+    with pytest.raises(TypeError, match="SafeExplorationProblem"):
+        run_algorithm1("boat")
+    # the authors' braking pi_safe fails Assumption 1 from their safe set (|v| <= 5000)
+    with pytest.raises(ValueError, match="Assumption 1"):
+        run_algorithm1(base, max_steps=1)
+    assert BOAT_SAFE.contains(base.x0)
+
+
+def test_boat_run_reaches_the_goal_after_exploring():
+    """Fig. 3: explore first, then a certified goal plan, no violation (full run)."""
+    res = run_algorithm1(boat_problem(), max_steps=100, seed=0, assume_safe=True)
+    assert res.violations == []
+    assert res.reached_goal, res.summary()
+    modes = res.modes
+    assert "explore" in modes and modes.index("explore") < modes.index("goal")
+    assert check_persistent_safety(res).passed

@@ -1,0 +1,204 @@
+"""ReachMPC (24)/(27), plan certificates, smoothing and the GP surrogate."""
+
+from __future__ import annotations
+
+import math
+
+import casadi as ca
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from verimpc import Box, embedding_tube
+from verimpc.backend import smooth_minmax
+from verimpc.decomposition import d_cos, d_mul, d_sin
+from verimpc.models import BOAT_UNSAFE, boat, boat_problem
+from verimpc.mpc import (ConstantDisturbance, GoalDistanceCost, GPSurrogate, InputForceCost, ReachMPC, hull_separation,
+                         verify_plan)
+from verimpc.mpc.smooth import lower_softmax, softmax, softmin
+
+W_BOX = Box([-0.3, -0.3], [0.3, 0.3])
+BOX0 = Box([-0.1, -0.1, -1.0, 14.0], [0.1, 0.1, -1.0, 14.0])
+SAFE = Box([-5000, -6 * math.pi, -2, -5], [5000, 6 * math.pi, 1, 15])
+
+
+@pytest.fixture(scope="module")
+def constant_mpc():
+    """An explore-type MPC (target X_safe, rocks) with a known constant disturbance box."""
+    prob = boat_problem()
+    return ReachMPC(boat(), ConstantDisturbance(W_BOX), D=5, h=0.2, substeps=6, input_box=prob.input_box,
+                    target_set=SAFE, unsafe_sets=list(BOAT_UNSAFE), cost=GoalDistanceCost(prob.goal_center),
+                    smooth=0.01, max_iter=150, initial_guesses=[np.zeros((5, 2))])
+
+
+def test_constant_disturbance_plan_is_certified(constant_mpc):
+    res = constant_mpc.solve(BOX0)
+    assert res.success, res.message
+    assert res.inputs.shape == (5, 2)
+    assert res.constraint_violation <= 1e-6
+    cert = verify_plan(boat(), BOX0, res.inputs, h=0.2, substeps=6, w_bounds=W_BOX, target_set=SAFE,
+                       unsafe_sets=list(BOAT_UNSAFE), input_box=constant_mpc.input_box)
+    assert cert.success, cert.message
+    # the NLP's own tube agrees with an independent numpy tube of the same inputs (RK4,
+    # same step, exact decomposition): the smoothed planning model is only wider
+    ref = embedding_tube(boat(), BOX0, res.inputs, 0.2, W_BOX, substeps=6)
+    assert np.all(res.tube.lower <= ref.lower + 1e-6) and np.all(res.tube.upper >= ref.upper - 1e-6)
+    assert np.max(res.tube.upper - res.tube.lower - (ref.upper - ref.lower)) < 0.2
+
+
+def test_warm_start_resolves_quickly(constant_mpc):
+    first = constant_mpc.solve(BOX0)
+    again = constant_mpc.solve(BOX0, warm_start=first.inputs, max_attempts=1)
+    assert again.success
+    assert again.cost == pytest.approx(first.cost, rel=0.05, abs=0.5)
+
+
+def test_verify_plan_rejects_garbage_and_unsafe_plans():
+    prob = boat_problem()
+    sysb = boat()
+    bad = np.full((5, 2), np.nan)
+    assert verify_plan(sysb, BOX0, bad, h=0.2, substeps=6, w_bounds=W_BOX).status == "invalid-inputs"
+    outside = np.tile([900.0, 0.0], (5, 1))
+    cert = verify_plan(sysb, BOX0, outside, h=0.2, substeps=6, w_bounds=W_BOX, input_box=prob.input_box)
+    assert cert.status == "invalid-inputs" and "outside the input box" in cert.message
+    # full throttle into the river for 1 s: the tube crosses rocks / leaves the safe set
+    dash = np.tile([200.0, 0.0], (5, 1))
+    cert = verify_plan(sysb, BOX0, dash, h=0.2, substeps=6, w_bounds=W_BOX, target_set=SAFE,
+                       unsafe_sets=list(BOAT_UNSAFE), input_box=prob.input_box)
+    assert not cert.success and cert.status in ("unsafe", "target-missed")
+    # a plan that stays put is safe and ends in the safe set
+    hold = np.zeros((5, 2))
+    cert = verify_plan(sysb, BOX0, hold, h=0.2, substeps=6, w_bounds=Box([-0.05, -0.05], [0.05, 0.05]),
+                       target_set=Box([-5000, -20, -2, -5], [5000, 20, 1, 15]), unsafe_sets=list(BOAT_UNSAFE))
+    assert cert.success, cert.message
+
+
+def test_hull_separation_matches_brute_force():
+    rng = np.random.default_rng(3)
+    unsafe = Box([-np.inf, -np.inf, 2.0, 3.0], [np.inf, np.inf, 4.0, 5.0], allow_inf=True)
+    for _ in range(50):
+        lo = rng.uniform(0, 6, size=(6, 4))
+        hi = lo + rng.uniform(0, 1.5, size=(6, 4))
+        sep = hull_separation(lo, hi, unsafe)
+        for i in range(5):
+            hlo, hhi = np.minimum(lo[i], lo[i + 1]), np.maximum(hi[i], hi[i + 1])
+            gaps = [2.0 - hhi[2], hlo[2] - 4.0, 3.0 - hhi[3], hlo[3] - 5.0]
+            assert sep[i] == pytest.approx(max(gaps))
+            assert (sep[i] >= 0) == (not Box(hlo[2:], hhi[2:]).intersects(Box([2, 3], [4, 5])) or sep[i] == 0)
+
+
+@settings(max_examples=60)
+@given(st.lists(st.floats(-5, 5), min_size=2, max_size=6), st.sampled_from([1e-3, 0.05, 0.5]))
+def test_smooth_extrema_are_conservative_bounds(values, tau):
+    v = np.array(values)
+    assert softmax(list(v), tau) >= v.max() - 1e-12
+    assert softmax(list(v), tau) <= v.max() + tau * math.log(len(v)) + 1e-12
+    assert softmin(list(v), tau) <= v.min() + 1e-12
+    assert lower_softmax(list(v), tau) <= v.max() + 1e-12
+
+
+@pytest.mark.parametrize("model", ["boat", "multirotor"])
+def test_smoothed_embeddings_enclose_the_exact_ones(model):
+    """Under smooth_minmax the models' joint embeddings (what the MPC integrates) give lower
+    ends <= and upper ends >= the exact ones on ordered boxes, degenerate ones included,
+    within a few tau*log(2)."""
+    from verimpc.models import planar_multirotor  # noqa: PLC0415
+    from verimpc.system import embedding_rhs  # noqa: PLC0415
+
+    system = boat() if model == "boat" else planar_multirotor()
+    n, m, p = system.n, system.m, system.p
+    x, xh = ca.SX.sym("x", n), ca.SX.sym("xh", n)
+    u, wl, wh = ca.SX.sym("u", m), ca.SX.sym("wl", p), ca.SX.sym("wh", p)
+    with smooth_minmax(0.01):
+        lo_s, hi_s = embedding_rhs(system, x, xh, u, wl, wh)
+    smooth = ca.Function("s", [x, xh, u, wl, wh], [lo_s, hi_s])
+    rng = np.random.default_rng(7)
+    for trial in range(300):
+        a = rng.uniform(-4, 4, n)
+        width = rng.uniform(0, 2, n) * (rng.random(n) < 0.7)  # many degenerate coordinates
+        uu = rng.uniform(-5, 5, m) * (rng.random(m) < 0.8)
+        w0 = rng.uniform(-1, 1, p)
+        w1 = w0 + rng.uniform(0, 1, p) * (trial % 2)
+        lo_e, hi_e = embedding_rhs(system, a, a + width, uu, w0, w1)
+        lo_v, hi_v = (np.array(v).reshape(-1) for v in smooth(a, a + width, uu, w0, w1))
+        assert np.all(lo_v <= lo_e + 1e-9) and np.all(hi_v >= hi_e - 1e-9)
+        assert np.max(np.abs(lo_v - lo_e)) < 0.2 and np.max(np.abs(hi_v - hi_e)) < 0.2
+
+
+def test_gp_surrogate_tracks_the_posterior_and_rebinds():
+    prob = boat_problem()
+    model = prob.disturbance_model()
+    rng = np.random.default_rng(0)
+    for _ in range(15):
+        x = np.array([0, 0, rng.uniform(-2, 12), rng.uniform(-5, 15)])
+        model.observe(x, prob.true_disturbance(x))
+    sur = GPSurrogate(model, prob.gp_domain)
+    params = sur.values()
+    for i, lo, hi in ((0, -6, 16), (1, -8, 18)):
+        s = rng.uniform(lo, hi, 200)
+        mu, sd = model.gps[i].predict(s[:, None])
+        got = np.array([sur.mean_std(i, float(v), params) for v in s])
+        assert np.max(np.abs(got[:, 0] - mu)) < 5e-3
+        assert np.max(np.abs(got[:, 1] - sd)) < 5e-2
+    # the sampled bounds with the rigorous gap margin contain mu -/+ 3 sigma on the box
+    lows, highs = sur.sample_bounds(0, [1.0], [3.0], params, 3.0, 3.0)
+    s = np.linspace(1.0, 3.0, 400)
+    mu, sd = model.gps[0].predict(s[:, None])
+    assert min(lows) <= np.min(mu - 3 * sd) + 1e-9 and max(highs) >= np.max(mu + 3 * sd) - 1e-9
+    # rebind to a fresh model: the values follow the new data, structure unchanged
+    fresh = prob.disturbance_model()
+    sur.rebind(fresh)
+    assert sur.values().shape == params.shape and not np.allclose(sur.values(), params)
+    with pytest.raises(ValueError, match="same components"):
+        sur.rebind(type(model)(model.gps[:1], model.inputs[:1]))
+
+
+def test_beta_bounds_and_chance_constraint_overrides():
+    from verimpc.models.multirotor_scenario import multirotor_problem  # noqa: PLC0415
+
+    prob = multirotor_problem(501, max_steps=3)
+    model = prob.disturbance_model()
+    sur = GPSurrogate(model, prob.gp_domain, gap_margin=0.0)
+    mpc = ReachMPC(prob.system, sur, D=prob.D, h=prob.h, substeps=prob.substeps, input_box=prob.input_box,
+                   target_set=prob.goal_set, cost=InputForceCost(0.5), beta=(0.0, 3.0), min_probability=0.0,
+                   smooth=0.01, max_iter=100, initial_guesses=[np.tile([9.81, 0.0], (prob.D, 1))])
+    box0 = prob.state_box(prob.x0)
+    res = mpc.solve(box0, beta_bounds=(3.0, 3.0), min_probability=0.4)
+    assert res.beta_lo == pytest.approx(3.0) and res.beta_hi == pytest.approx(3.0)
+    with pytest.raises(ValueError, match="beta_bounds"):
+        mpc.solve(box0, beta_bounds=(2.0, 1.0))
+    with pytest.raises(ValueError, match="min_probability"):
+        mpc.solve(box0, min_probability=1.5)
+
+
+def test_bad_construction_arguments():
+    prob = boat_problem()
+    prov = ConstantDisturbance(W_BOX)
+    common = dict(h=0.2, substeps=6, input_box=prob.input_box, target_set=SAFE, cost=GoalDistanceCost(prob.goal_center))
+    with pytest.raises(ValueError, match="D must be"):
+        ReachMPC(boat(), prov, D=0, **common)
+    with pytest.raises(ValueError, match="terminal"):
+        ReachMPC(boat(), prov, D=5, terminal="sometimes", **common)
+    with pytest.raises(ValueError, match="p = 2"):
+        ReachMPC(boat(), ConstantDisturbance(Box([0.0], [1.0])), D=5, **common)
+    with pytest.raises(ValueError, match="beta range"):
+        ReachMPC(boat(), prov, D=5, beta=(2.0, 1.0), **common)
+
+
+def test_mpc_runs_unchanged_on_the_automatic_decomposition():
+    """Issue 7: the automatic boat decomposition drops into the same MPC (same NLP code)
+    and gives a certified plan; its tube equals the hand-derived one for those inputs."""
+    prob = boat_problem()
+    auto = boat(auto=True)
+    mpc = ReachMPC(auto, ConstantDisturbance(W_BOX), D=5, h=0.2, substeps=6, input_box=prob.input_box,
+                   target_set=SAFE, unsafe_sets=list(BOAT_UNSAFE), cost=GoalDistanceCost(prob.goal_center),
+                   smooth=0.01, max_iter=150, initial_guesses=[np.zeros((5, 2))])
+    res = mpc.solve(BOX0)
+    assert res.feasible, res.message
+    cert = verify_plan(auto, BOX0, res.inputs, h=0.2, substeps=6, w_bounds=W_BOX, target_set=SAFE,
+                       unsafe_sets=list(BOAT_UNSAFE), input_box=prob.input_box)
+    assert cert.success, cert.message
+    hand = embedding_tube(boat(), BOX0, res.inputs, 0.2, W_BOX, substeps=6)
+    auto_tube = embedding_tube(auto, BOX0, res.inputs, 0.2, W_BOX, substeps=6)
+    assert np.allclose(hand.lower, auto_tube.lower, atol=1e-9) and np.allclose(hand.upper, auto_tube.upper, atol=1e-9)

@@ -1,0 +1,500 @@
+"""Algorithm 1 of the paper: safe exploration until the goal is reachable.
+
+Reading of the paper adopted here (and where the authors' code differs):
+
+* line 4-7: the goal MPC (24, obj = goal) is solved first; when its plan is
+  *certified* (:func:`verimpc.mpc.verify_plan`) it is executed move by move (one
+  observation per move is still collected, as in the authors' code) and the run stops
+  at the first control instant at which the true state is in the goal.  If the
+  certified plan ends without reaching the goal (the GP bounds were wrong), the loop
+  continues — the paper's ``break`` would leave the system there.
+* line 8-12: otherwise the explore MPC (obj = safe, terminal set X_safe as in the
+  paper; the authors' code also accepted X_goal) is solved; a certified plan replaces
+  the stored one, else the stored plan is shifted and ``pi_safe`` appended.
+* line 13: a stored move is applied as a zero-order hold; a ``pi_safe`` slot applies
+  the feedback ``u(t) = pi_safe(x(t))`` continuously (the paper; the authors held
+  ``pi_safe(x_k)`` constant).
+* a plan is accepted only when its independent re-check passes, whatever Ipopt's
+  status (the authors accepted iteration-limit exits unverified).
+* the MPC's box is ``x_k ± box_radius`` around the measured state (the authors'
+  ±0.1 in v and psi for the boat).
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+import time
+from dataclasses import dataclass, field
+from typing import Any, Callable, Sequence
+
+import numpy as np
+from tqdm.auto import tqdm
+
+from ..boxes import Box
+from ..mpc import (AuthorsExplorationCost, ExplorationCost, GoalDistanceCost, GPSurrogate, MeanDisturbance, MPCResult,
+                   PlanCertificate, ReachMPC, verify_plan)
+from .._threads import single_threaded_blas
+from ..problem import SafeExplorationProblem
+from ..reach import Tube
+from .plant import simulate_step
+from .safety import safety_tail, verify_safety_controller
+
+__all__ = ["run_algorithm1", "Algorithm1Result", "StepRecord", "Algorithm1Controller", "build_mpcs", "seeded_goal_solve",
+           "SolveHook"]
+
+log = logging.getLogger("verimpc.algorithms")
+
+#: ``solve(kind, mpc, box0, step) -> MPCResult``; ``kind`` is "goal" or "explore".
+SolveHook = Callable[[str, ReachMPC, Box, int], MPCResult]
+
+
+@dataclass
+class StepRecord:
+    """What Algorithm 1 did at control step ``k``.
+
+    Attributes
+    ----------
+    k : int
+    time : float
+        ``k * h``.
+    state : ndarray (n,)
+        True state at the start of the step.
+    box : Box
+        The MPC's initial box.
+    mode : {"goal", "explore", "fallback"}
+    plan : list
+        The stored plan ``Pi_k`` (D slots): an input (m,) or ``None`` for ``pi_safe``.
+    plan_tube : Tube or None
+        The certified tube of the plan's computed part (for a fallback step the tube of
+        the plan it was shifted from, see ``plan_origin``/``plan_offset``).
+    plan_origin : int
+        Step at which the certified part was computed (-1: the initial all-``pi_safe``
+        plan).
+    plan_offset : int
+        Moves of that tube already executed before this step (``k - plan_origin``).
+    plan_kind : str
+        ``"goal"``, ``"explore"`` or ``"initial"``: what the certified part targets.
+    applied : ndarray (m,) or None
+        The held input, or None when ``pi_safe`` feedback was applied.
+    goal_status, explore_status : str
+        Ipopt statuses ("" when not solved).
+    goal_certificate, explore_certificate : PlanCertificate or None
+    goal_time, explore_time, verify_time : float
+        Wall times (s).
+    reasons : list of str
+        Why a candidate plan was rejected.
+    tail_tube : Tube or None
+        The certified closed-loop ``pi_safe`` tube that continues the plan's certified
+        part (see ``tail_steps`` of :func:`run_algorithm1`).
+    """
+
+    k: int
+    time: float
+    state: np.ndarray
+    box: Box
+    mode: str
+    plan: list
+    plan_tube: Tube | None
+    plan_origin: int
+    plan_offset: int
+    plan_kind: str
+    applied: np.ndarray | None
+    goal_status: str = ""
+    explore_status: str = ""
+    goal_certificate: PlanCertificate | None = None
+    explore_certificate: PlanCertificate | None = None
+    goal_time: float = 0.0
+    explore_time: float = 0.0
+    verify_time: float = 0.0
+    reasons: list = field(default_factory=list)
+    tail_tube: Tube | None = None
+
+    @property
+    def solve_time(self) -> float:
+        """Goal plus explore solve time of this step."""
+        return self.goal_time + self.explore_time
+
+
+@dataclass
+class Algorithm1Result:
+    """A closed-loop run of Algorithm 1.
+
+    Attributes
+    ----------
+    records : list of StepRecord
+        One per control step.
+    trajectory : ndarray (N, n)
+        True states at fine resolution (model state order).
+    trajectory_times : ndarray (N,)
+    reached_goal : bool
+    steps : int
+        Number of control steps executed.
+    violations : list of (time, state, unsafe index)
+        Fine-trajectory samples inside an unsafe set (must be empty).
+    success, status, message : bool, str, str
+    wall_time : float
+    observations : list of (X, y) per disturbance component, at the end
+    """
+
+    records: list
+    trajectory: np.ndarray
+    trajectory_times: np.ndarray
+    reached_goal: bool
+    steps: int
+    violations: list
+    success: bool
+    status: str
+    message: str
+    wall_time: float
+    problem: SafeExplorationProblem | None = None
+    observations: list = field(default_factory=list)
+
+    @property
+    def modes(self) -> list[str]:
+        return [r.mode for r in self.records]
+
+    @property
+    def solve_times(self) -> np.ndarray:
+        """Per-step goal + explore solve times (s)."""
+        return np.array([r.solve_time for r in self.records])
+
+    def summary(self) -> str:
+        """One line: steps, modes used, reached goal, median/max solve time."""
+        counts = {m: self.modes.count(m) for m in ("explore", "fallback", "goal")}
+        st = self.solve_times
+        med = float(np.median(st)) if st.size else float("nan")
+        mx = float(np.max(st)) if st.size else float("nan")
+        return (f"{self.problem.name if self.problem else 'run'}: {self.steps} steps "
+                f"(explore {counts['explore']}, fallback {counts['fallback']}, goal {counts['goal']}), "
+                f"reached goal: {self.reached_goal}, violations: {len(self.violations)}, "
+                f"median/max solve time {med:.3f}/{mx:.3f} s")
+
+
+def build_mpcs(problem: SafeExplorationProblem, provider: Any, **options: Any) -> tuple[ReachMPC, ReachMPC]:
+    """The goal MPC (24, obj = goal, cost 48) and the explore MPC (24, obj = safe, cost 49
+    or the authors' 48) of a problem, built once on a disturbance provider.
+
+    The goal MPC carries a ``nominal`` companion (attribute): the same problem for a point
+    with the GP *mean* as disturbance, aiming at the goal box shrunk by a quarter of its
+    finite widths (elastic).  Its plan seeds the goal MPC (see :func:`seeded_goal_solve`):
+    the tube NLP is strongly non-convex and local, and a certainty-equivalent path is a
+    good start."""
+    common = dict(D=problem.D, h=problem.h, substeps=problem.substeps, input_box=problem.input_box,
+                  unsafe_sets=problem.unsafe_sets, beta=problem.beta,
+                  initial_guesses=problem.metadata.get("initial_guesses"))
+    common.update(options)
+    goal_options = {"terminal_penalty": GOAL_TERMINAL_PENALTY, **common,
+                    "max_iter": max(int(common.get("max_iter", 60)), GOAL_MAX_ITER)}
+    goal = ReachMPC(problem.system, provider, target_set=problem.goal_set,
+                    cost=GoalDistanceCost(problem.goal_center), name="goal_mpc", **goal_options)
+    if problem.explore_cost == "paper":
+        terms = problem.metadata.get("exploration_terms")
+        if terms is None:
+            raise ValueError("explore_cost='paper' needs metadata['exploration_terms'] = [(component, coord, weight)]")
+        cost = ExplorationCost(terms, problem.goal_center)
+    else:
+        cost = AuthorsExplorationCost(problem.goal_center)
+    explore = ReachMPC(problem.system, provider, target_set=problem.explore_target, cost=cost, name="explore_mpc",
+                       **common)
+    if getattr(provider, "kind", "explicit") == "implicit":
+        g = problem.goal_set
+        inset = np.where(np.isfinite(g.width), 0.25 * np.where(np.isfinite(g.width), g.width, 0.0), 0.0)
+        shrunk = Box(np.where(np.isfinite(g.lower), g.lower + inset, g.lower),
+                     np.where(np.isfinite(g.upper), g.upper - inset, g.upper), allow_inf=True)
+        nominal_options = {**goal_options, "substeps": max(1, problem.substeps // 2), "max_iter": 100}
+        goal.nominal = ReachMPC(problem.system, MeanDisturbance(provider), target_set=shrunk,
+                                cost=GoalDistanceCost(problem.goal_center), name="nominal_mpc", **nominal_options)
+    return goal, explore
+
+
+def seeded_goal_solve(goal_mpc: ReachMPC, box0: Box) -> MPCResult:
+    """The goal MPC started from the plan of its ``nominal`` companion (a point at the
+    box centre, GP mean disturbance), then from its own warm start if that fails."""
+    nominal = getattr(goal_mpc, "nominal", None)
+    if nominal is None:
+        return goal_mpc.solve(box0)
+    c = box0.center
+    seed = nominal.solve(Box(c, c), max_attempts=2)
+    res = goal_mpc.solve(box0, warm_start=seed.inputs, max_attempts=1)
+    if res.success and res.terminal_violation <= 1e-6:
+        return res
+    other = goal_mpc.solve(box0, max_attempts=1)
+    best = other if other.terminal_violation < res.terminal_violation else res
+    best.solve_time = res.solve_time + other.solve_time + seed.solve_time
+    return best
+
+
+#: Planning-model defaults of Algorithm 1: log-sum-exp smoothing of the decomposition
+#: functions (Ipopt stalls on the kinks of the tight functions otherwise) and the
+#: authors' sampled GP bound (no between-sample margin) — plans are certified with the
+#: exact decomposition and sound GP bounds afterwards.
+DEFAULT_MPC = {"smooth": 0.01, "max_iter": 60, "hessian": "limited-memory"}
+#: The goal MPC's target constraint is elastic (exact l1 penalty with this weight), so that
+#: Ipopt does not stall on the (usually) infeasible goal problem before enough is known.
+GOAL_TERMINAL_PENALTY = 1e3
+#: Iteration budget of the goal MPC (at least): finding the first feasible goal plan is the
+#: hard part of a run and happens once.
+GOAL_MAX_ITER = 100
+DEFAULT_SURROGATE = {"gap_margin": 0.0}
+
+
+class Algorithm1Controller:
+    """The NLPs of Algorithm 1 for one problem family, built once and reusable across
+    runs (problems that differ only in the true disturbance and the initial data, e.g.
+    other rivers): the GP surrogate, the goal MPC (with its nominal seed) and the explore
+    MPC.
+
+    Parameters
+    ----------
+    problem : SafeExplorationProblem
+    mpc_options, surrogate_options : dict, optional
+        Over :data:`DEFAULT_MPC` / :data:`DEFAULT_SURROGATE`.
+    """
+
+    def __init__(self, problem: SafeExplorationProblem, *, mpc_options: dict | None = None,
+                 surrogate_options: dict | None = None) -> None:
+        start = time.perf_counter()
+        self.model = problem.disturbance_model()
+        self.provider = GPSurrogate(self.model, problem.gp_domain, **{**DEFAULT_SURROGATE, **(surrogate_options or {})})
+        self.goal, self.explore = build_mpcs(problem, self.provider, **{**DEFAULT_MPC, **(mpc_options or {})})
+        self.build_time = time.perf_counter() - start
+
+    def bind(self, model: Any) -> None:
+        """Use ``model``'s data from now on and forget the warm starts."""
+        self.provider.rebind(model)
+        self.model = model
+        for mpc in (self.goal, self.explore, getattr(self.goal, "nominal", None)):
+            if mpc is not None:
+                mpc.reset()
+
+
+def _default_solver(rng: np.random.Generator) -> SolveHook:
+    def solve(kind: str, mpc: ReachMPC, box0: Box, step: int) -> MPCResult:
+        if kind == "goal":
+            return seeded_goal_solve(mpc, box0)
+        res = mpc.solve(box0)
+        if not res.success:  # one seeded random restart (gentle inputs around the box centre)
+            c, half = mpc.input_box.center, 0.5 * mpc.input_box.width
+            guess = c + 0.2 * half * rng.uniform(-1.0, 1.0, size=(mpc.D, mpc.system.m))
+            other = mpc.solve(box0, warm_start=guess, max_attempts=1)
+            other.solve_time += res.solve_time
+            if other.success or other.constraint_violation < res.constraint_violation:
+                return other
+        return res
+
+    return solve
+
+
+def run_algorithm1(problem: SafeExplorationProblem, max_steps: int = 100, seed: int = 0, progress: bool = False,
+                   **options: Any) -> Algorithm1Result:
+    """Run Algorithm 1 on the true continuous-time system (see :func:`_run_algorithm1`
+    for the options).  Native BLAS pools are limited to one thread during the run (the
+    GP solves are tiny and a multi-threaded BLAS makes them many times slower)."""
+    with single_threaded_blas():
+        return _run_algorithm1(problem, max_steps, seed, progress, **options)
+
+
+def _run_algorithm1(
+    problem: SafeExplorationProblem,
+    max_steps: int = 100,
+    seed: int = 0,
+    progress: bool = False,
+    *,
+    solve: SolveHook | None = None,
+    controller: "Algorithm1Controller | None" = None,
+    mpc_options: dict | None = None,
+    surrogate_options: dict | None = None,
+    verify_refine: int = 4,
+    verify_margin: float = 1e-3,
+    samples_per_step: int = 41,
+    tail_steps: int | None = None,
+    assume_safe: bool = False,
+) -> Algorithm1Result:
+    """Run Algorithm 1 on the true continuous-time system.
+
+    Parameters
+    ----------
+    problem : SafeExplorationProblem
+    max_steps : int, default 100
+        Control steps (the authors' 100 iterations).
+    seed : int
+        Seeds the random restart of the explore MPC (used only when a solve fails).
+    progress : bool
+        Show a tqdm progress bar.
+    solve : callable, optional
+        ``solve(kind, mpc, box0, step) -> MPCResult`` replaces the default solve (the
+        nominal-seeded goal solve, the explore solve with one random restart), for
+        fault injection and instrumentation.
+    controller : Algorithm1Controller, optional
+        Prebuilt NLPs of this problem family (built here otherwise; ``mpc_options`` and
+        ``surrogate_options`` are then ignored).
+    mpc_options : dict, optional
+        Keyword arguments for :class:`ReachMPC` (over :data:`DEFAULT_MPC`).
+    surrogate_options : dict, optional
+        Keyword arguments of :class:`verimpc.mpc.GPSurrogate`, the NLP's GP model (over
+        :data:`DEFAULT_SURROGATE`).
+    verify_refine, verify_margin : int, float
+        Certificate settings (:func:`verify_plan`).
+    samples_per_step : int
+        Fine trajectory samples per control period.
+    tail_steps : int, optional
+        Control periods of ``pi_safe`` after an explore plan that its certificate also
+        covers (:func:`verimpc.algorithms.safety_tail`; default 1; 0 disables).
+        Needed because the authors' safe sets are not invariant under their ``pi_safe``
+        (Assumption 1 fails), so the fallback is only as safe as its certified horizon.
+    assume_safe : bool
+        Skip the Assumption-1 check (:func:`verify_safety_controller` from the whole safe
+        set over ``D`` periods, with the initial data), which otherwise
+        makes the run refuse a problem whose ``pi_safe`` fails it.  The initial
+        all-``pi_safe`` plan must be certified safe from the initial box in any case
+        (Lemma 1's base case), else ``ValueError``.
+
+    Returns
+    -------
+    Algorithm1Result
+    """
+    start = time.perf_counter()
+    if not isinstance(problem, SafeExplorationProblem):
+        raise TypeError("problem must be a SafeExplorationProblem")
+    if not isinstance(max_steps, (int, np.integer)) or max_steps < 1:
+        raise ValueError(f"max_steps must be a positive integer, got {max_steps!r}")
+    if not assume_safe:
+        report = verify_safety_controller(problem, horizon=problem.D)
+        if not report.success:
+            raise ValueError(f"{problem.name}: the safety controller fails Assumption 1 ({report.message}); fix "
+                             "pi_safe or the safe set, or pass assume_safe=True to run anyway")
+    rng = np.random.default_rng(seed)
+    solve = solve or _default_solver(rng)
+    system, h, D = problem.system, problem.h, problem.D
+    if controller is None:
+        controller = Algorithm1Controller(problem, mpc_options=mpc_options, surrogate_options=surrogate_options)
+    model = problem.disturbance_model()
+    controller.bind(model)
+    goal_mpc, explore_mpc = controller.goal, controller.explore
+
+    # sound GP bounds on tables over the problem's domain (rebuilt when data change)
+    sound_bounds = model.w_bounds(beta=problem.beta, method="sound", domain=problem.gp_domain)
+
+    n_tail = 1 if tail_steps is None else int(tail_steps)
+
+    def certify(inputs: np.ndarray, box0: Box, target: Box) -> PlanCertificate:
+        cert = verify_plan(system, box0, inputs, h=h, substeps=problem.substeps,
+                           w_bounds=sound_bounds, target_set=target,
+                           unsafe_sets=problem.unsafe_sets, input_box=problem.input_box, refine=verify_refine,
+                           margin=verify_margin)
+        if cert.success and target is problem.explore_target and n_tail > 0:
+            # the fallback appends pi_safe after this plan (line 12): certify that tail too,
+            # because X_safe need not be invariant under pi_safe (Assumption 1)
+            tail = safety_tail(problem, cert.tube.final_box, n_tail, sound_bounds, margin=verify_margin)
+            cert.details["tail"] = tail
+            if not tail.success:
+                cert.success, cert.status = False, "unsafe-tail"
+                cert.message = tail.message
+        return cert
+
+    def attempt(kind: str, mpc: ReachMPC, box0: Box, k: int, target: Box):
+        t0 = time.perf_counter()
+        try:
+            res = solve(kind, mpc, box0, k)
+        except Exception as exc:  # a broken solver is a status, not a crash
+            log.warning("step %d: %s MPC raised %r", k, kind, exc)
+            res = None
+            status = f"Exception: {exc}"
+        solve_time = time.perf_counter() - t0
+        if res is not None:
+            status = res.status
+        cert = None
+        t1 = time.perf_counter()
+        inputs = None if res is None else np.asarray(res.inputs, dtype=float)
+        if inputs is not None and inputs.shape == (D, system.m):
+            cert = certify(inputs, box0, target)
+        else:
+            cert = PlanCertificate(False, "invalid-inputs", f"{kind} MPC returned no usable inputs ({status})")
+        return res, status, cert, solve_time, time.perf_counter() - t1
+
+    x = problem.x0.copy()
+    traj_t: list[np.ndarray] = [np.array([0.0])]
+    traj_x: list[np.ndarray] = [x[None, :]]
+    violations: list = []
+    records: list[StepRecord] = []
+    plan: list = [None] * D
+    plan_tube: Tube | None = None
+    plan_origin, plan_kind = -1, "initial"
+    plan_tail: Tube | None = None
+    # Lemma 1's base case: the initial all-pi_safe plan must be safe from the initial box
+    init_tail = safety_tail(problem, problem.state_box(problem.x0), problem.D, sound_bounds, margin=verify_margin)
+    if not init_tail.success:
+        raise ValueError(f"{problem.name}: the initial all-pi_safe plan is not certified safe from the initial box "
+                         f"({init_tail.message}); Algorithm 1 cannot start safely")
+    plan_tail = init_tail.tube
+    reached = problem.goal_set.contains(x)
+    goal_queue: list[np.ndarray] = []
+    status, message = "max-steps", f"goal not reached within {max_steps} steps"
+    bar = tqdm(total=max_steps, disable=not progress, desc=problem.name, leave=False)
+    k = 0
+    while k < max_steps and not reached:
+        box0 = problem.state_box(x)
+        rec = StepRecord(k, k * h, x.copy(), box0, "fallback", [], None, plan_origin, 0, plan_kind, None)
+        if goal_queue:  # executing a certified goal plan move by move
+            rec.mode = "goal"
+            plan = [goal_queue[0]] + goal_queue[1:] + [None] * (D - len(goal_queue))
+            goal_queue = goal_queue[1:]
+        else:
+            res, st, cert, t_solve, t_ver = attempt("goal", goal_mpc, box0, k, problem.goal_set)
+            rec.goal_status, rec.goal_certificate, rec.goal_time = st, cert, t_solve
+            rec.verify_time += t_ver
+            if cert.success:
+                rec.mode = "goal"
+                plan, plan_tube, plan_origin, plan_kind = list(res.inputs), cert.tube, k, "goal"
+                plan_tail = None
+                goal_queue = list(res.inputs[1:])
+            else:
+                rec.reasons.append(f"goal: {st}; {cert.status}: {cert.message}")
+                res, st, cert, t_solve, t_ver = attempt("explore", explore_mpc, box0, k, problem.explore_target)
+                rec.explore_status, rec.explore_certificate, rec.explore_time = st, cert, t_solve
+                rec.verify_time += t_ver
+                if cert.success:
+                    rec.mode = "explore"
+                    plan, plan_tube, plan_origin, plan_kind = list(res.inputs), cert.tube, k, "explore"
+                    plan_tail = cert.details["tail"].tube if "tail" in cert.details else None
+                else:
+                    rec.reasons.append(f"explore: {st}; {cert.status}: {cert.message}")
+                    rec.mode = "fallback"
+                    plan = plan[1:] + [None]
+        rec.plan = list(plan)
+        rec.tail_tube = plan_tail
+        rec.plan_tube, rec.plan_origin, rec.plan_offset, rec.plan_kind = plan_tube, plan_origin, k - plan_origin, plan_kind
+        slot = plan[0]
+        if slot is None:
+            control: Any = problem.pi_safe
+            rec.applied = None
+        else:
+            control = np.asarray(slot, dtype=float)
+            rec.applied = control.copy()
+        x_next, times, states = simulate_step(system, problem.true_disturbance, x, control, h,
+                                              samples=samples_per_step)
+        for ti, si in zip(times[1:], states[1:]):
+            j = problem.in_unsafe(si)
+            if j is not None:
+                violations.append((k * h + float(ti), si.copy(), j))
+        traj_t.append(k * h + times[1:])
+        traj_x.append(states[1:])
+        model.observe(*problem.observe(x_next))
+        records.append(rec)
+        x = x_next
+        k += 1
+        bar.update(1)
+        if problem.goal_set.contains(x):
+            reached = True
+        if rec.mode == "goal" and not goal_queue and not reached:
+            log.info("step %d: certified goal plan ended outside the goal; continuing", k)
+    bar.close()
+    if reached:
+        status, message = "reached-goal", f"true state in the goal set after {k} steps"
+    if violations:
+        status, message = "unsafe", f"{len(violations)} trajectory samples entered the unsafe set"
+    model_obs = [(gp.X, gp.y) for gp in getattr(model, "gps", [])]
+    return Algorithm1Result(records, np.vstack(traj_x), np.concatenate(traj_t), bool(reached), k, violations,
+                            bool(reached and not violations), status, message, time.perf_counter() - start,
+                            problem, model_obs)

@@ -1,0 +1,208 @@
+"""Assumption 1 as a checkable property: closed-loop tubes of the safety controller.
+
+Assumption 1 asks that ``pi_safe`` keeps every trajectory that starts in ``X_safe`` out
+of ``X_unsafe`` forever.  Interval reachability cannot prove "forever", but it can prove
+it over a horizon: :func:`closed_loop_system` builds the mixed monotone system
+``x' = f(x, pi_safe(x), w)`` (its decomposition is produced automatically from the
+CasADi graph by :mod:`verimpc.auto`), and
+
+* :func:`safety_tail` computes its embedding tube from a box (e.g. the final box of an
+  explore plan) with given disturbance bounds and checks that the tube avoids the
+  unsafe set — Algorithm 1 uses it to certify that the ``pi_safe`` tail appended by
+  the fallback (line 12) is safe for the horizon it will be used;
+* :func:`verify_safety_controller` checks the property from the whole safe set (or each
+  box of a partition of it).
+
+``pi_safe`` must be written with :mod:`verimpc.backend` operations (so it also accepts
+CasADi symbols), e.g. ``B.minimum``/``B.maximum`` for saturation.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+from typing import Any, Sequence
+
+import numpy as np
+
+from ..backend import backend_of
+from ..boxes import Box
+from ..mpc.certificate import hull_separation
+from ..reach import Tube, embedding_tube
+from ..system import MixedMonotoneSystem
+
+__all__ = ["closed_loop_system", "safety_tail", "SafetyTailResult", "verify_safety_controller",
+           "SafetyControllerReport"]
+
+_CACHE: dict[int, MixedMonotoneSystem] = {}
+
+
+def closed_loop_system(problem: Any) -> MixedMonotoneSystem:
+    """``x' = f(x, pi_safe(x), w)`` as a mixed monotone system with no input (m = 0),
+    its decomposition built automatically (:func:`verimpc.auto.mixed_monotone`).
+    Cached per problem object."""
+    key = id(problem)
+    cached = _CACHE.get(key)
+    if cached is not None and getattr(cached, "_problem_ref", None) is problem:
+        return cached
+    from ..auto import mixed_monotone  # noqa: PLC0415
+
+    system = problem.system
+    pi = problem.pi_safe
+
+    def f_cl(x, u, w):
+        B = backend_of(x, w)
+        ux = pi(x)
+        if B.name == "casadi" and not hasattr(ux, "shape"):
+            ux = B.stack(list(ux))
+        return system.f(x, ux, w)
+
+    cl = mixed_monotone(f_cl, system.n, 0, system.p, name=f"{system.name} under pi_safe",
+                        state_names=system.state_names, disturbance_names=system.disturbance_names)
+    object.__setattr__(cl, "_problem_ref", problem)
+    _CACHE[key] = cl
+    return cl
+
+
+@dataclass
+class SafetyTailResult:
+    """A closed-loop ``pi_safe`` tube and whether it avoids the unsafe set."""
+
+    success: bool
+    status: str
+    message: str
+    tube: Tube | None
+    min_separation: float
+    compute_time: float
+
+
+def safety_tail(problem: Any, box: Box, steps: int, w_bounds: Any, *, margin: float = 0.0,
+                substeps: int | None = None) -> SafetyTailResult:
+    """The embedding tube of ``x' = f(x, pi_safe(x), w)`` from ``box`` over ``steps``
+    control periods, with ``w_bounds`` (a Box or a callable of the box), checked against
+    ``problem.unsafe_sets`` on the hulls of consecutive integration boxes.
+
+    Parameters
+    ----------
+    problem : SafeExplorationProblem
+    box : Box
+    steps : int
+        Horizon in control periods ``h``.
+    w_bounds : Box or callable ``(lower, upper) -> (w_lo, w_hi)``
+    margin : float
+        Required separation.
+    substeps : int, optional
+        Integration points per period (default: 4 times the problem's).
+    """
+    start = time.perf_counter()
+    cl = closed_loop_system(problem)
+    sub = int(substeps) if substeps is not None else 4 * int(problem.substeps)
+    tube = embedding_tube(cl, box, np.zeros((int(steps), 0)), problem.h, w_bounds, substeps=sub)
+    if not tube.success:
+        return SafetyTailResult(False, "tube-failed", tube.message, tube, -np.inf, time.perf_counter() - start)
+    worst = np.inf
+    for j, unsafe in enumerate(problem.unsafe_sets):
+        sep = float(hull_separation(tube.lower, tube.upper, unsafe).min())
+        worst = min(worst, sep)
+        if sep < margin:
+            return SafetyTailResult(False, "unsafe", f"the pi_safe tail reaches unsafe set {j} (separation {sep:.4g})",
+                                    tube, worst, time.perf_counter() - start)
+    return SafetyTailResult(True, "safe", f"the pi_safe tail avoids the unsafe set for {steps} periods", tube, worst,
+                            time.perf_counter() - start)
+
+
+@dataclass
+class SafetyControllerReport:
+    """Outcome of :func:`verify_safety_controller` (Assumption 1 over a horizon)."""
+
+    success: bool
+    status: str
+    message: str
+    horizon: int
+    boxes_checked: int
+    boxes_failed: int
+    min_separation: float
+    returns_to_safe: bool | None
+    compute_time: float
+    failures: list = field(default_factory=list)
+    tubes: list = field(default_factory=list)
+
+
+def _partition(box: Box, splits: Sequence[int]) -> list[Box]:
+    axes = []
+    for i, k in enumerate(splits):
+        edges = np.linspace(box.lower[i], box.upper[i], int(k) + 1)
+        axes.append(list(zip(edges[:-1], edges[1:])))
+    boxes = []
+    for combo in np.ndindex(*[len(a) for a in axes]):
+        lo = [axes[i][j][0] for i, j in enumerate(combo)]
+        hi = [axes[i][j][1] for i, j in enumerate(combo)]
+        boxes.append(Box(lo, hi))
+    return boxes
+
+
+def verify_safety_controller(problem: Any, horizon: int, *, w_bounds: Any = None, region: Box | None = None,
+                             partition: Sequence[int] | None = None, require_return: bool = False,
+                             margin: float = 0.0, keep_tubes: bool = False) -> SafetyControllerReport:
+    """Check Assumption 1 for ``horizon`` control periods: the closed-loop tube of
+    ``pi_safe`` from the safe set (or from every box of a partition of it) avoids the
+    unsafe set; with ``require_return`` its final box must also lie in the safe set.
+
+    Parameters
+    ----------
+    problem : SafeExplorationProblem
+    horizon : int
+        Control periods.
+    w_bounds : Box or callable, optional
+        Disturbance bounds (default: the sound GP bounds of the initial data over the
+        problem's ``gp_domain``).
+    region : Box, optional
+        Start region (default ``problem.safe_set``); must be bounded.
+    partition : sequence of int, optional
+        Number of cells per state coordinate (default 1 each).
+    require_return : bool
+        Also demand that the final box lies in the safe set.
+    margin : float
+    keep_tubes : bool
+
+    Returns
+    -------
+    SafetyControllerReport
+    """
+    start = time.perf_counter()
+    if not isinstance(horizon, (int, np.integer)) or horizon < 1:
+        raise ValueError(f"horizon must be a positive integer, got {horizon!r}")
+    region = problem.safe_set if region is None else region
+    if not np.all(np.isfinite(region.width)):
+        raise ValueError("the start region must be bounded")
+    if w_bounds is None:
+        model = problem.disturbance_model()
+        w_bounds = model.w_bounds(beta=problem.beta, method="sound", domain=problem.gp_domain)
+    splits = [1] * region.n if partition is None else list(partition)
+    if len(splits) != region.n:
+        raise ValueError(f"partition needs {region.n} entries")
+    cells = _partition(region, splits)
+    failures, tubes = [], []
+    worst = np.inf
+    returns = True if require_return else None
+    for cell in cells:
+        res = safety_tail(problem, cell, horizon, w_bounds, margin=margin)
+        worst = min(worst, res.min_separation)
+        ok = res.success
+        if ok and require_return:
+            final = res.tube.final_box
+            back = problem.safe_set.contains_box(final)
+            returns = returns and back
+            ok = back
+            if not back:
+                failures.append((cell, "does not return to the safe set"))
+        elif not ok:
+            failures.append((cell, res.message))
+        if keep_tubes:
+            tubes.append(res.tube)
+    success = not failures
+    message = (f"pi_safe keeps all {len(cells)} start boxes safe for {horizon} periods" if success else
+               f"{len(failures)} of {len(cells)} start boxes fail: {failures[0][1]}")
+    return SafetyControllerReport(success, "verified" if success else "failed", message, int(horizon), len(cells),
+                                  len(failures), float(worst), returns, time.perf_counter() - start,
+                                  failures, tubes)

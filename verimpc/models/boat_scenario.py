@@ -1,0 +1,150 @@
+"""The boat-on-a-river scenario of Sec. 8.1 as a :class:`SafeExplorationProblem`.
+
+Every number comes from the authors' code (case_studies.md §1): state order
+(v, psi, x, y); safe set v ∈ [-5000, 5000], psi ∈ [-6π, 6π], x ∈ [-2, 1],
+y ∈ [-5, 15]; goal v ∈ [-5000, 5000], psi ∈ [-π, π], x ∈ [9, 12], y ∈ [-5, 15]
+(the paper's printed goal set is garbled); three rocks and the two river banks as
+finite bands; u1 ∈ [-500, 500], u2 ∈ [-π/2, π/2]; h = 0.2 s, D = 5 moves with 6
+integration points each; x0 = (0, 0, -1, 14) (the authors re-inflate the measured state by
+± (0.1, 0.1, 0, 0) at every step — optional here, see ``box_radius``); 3 exact initial observations per GP
+(g_x at x = -1, 0, 1 and g_y at y = 13, 14, 15); beta = 3; C_goal = (0, 0, 10.5, 5).
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any, Callable
+
+import numpy as np
+
+from ..backend import backend_of
+from ..boxes import Box
+from ..problem import SafeExplorationProblem
+from .boat import MEAN_FLOW, boat
+from .fields import BOAT_GP, boat_river
+
+__all__ = ["boat_problem", "boat_pi_safe", "BOAT_UNSAFE", "BOAT_SAFE", "BOAT_GOAL", "BOAT_EXPLORE_TARGET"]
+
+_BIG = 5000.0
+_INF = math.inf
+
+
+def _xy_box(x0: float, x1: float, y0: float, y1: float) -> Box:
+    """An unsafe box restricting only the position (v and psi span everything)."""
+    return Box([-_INF, -_INF, x0, y0], [_INF, _INF, x1, y1], allow_inf=True)
+
+
+#: Safe set X_safe (state order v, psi, x, y).
+BOAT_SAFE = Box([-_BIG, -6 * math.pi, -2.0, -5.0], [_BIG, 6 * math.pi, 1.0, 15.0])
+#: Goal set (the code's; the paper's printed one is garbled).
+BOAT_GOAL = Box([-_BIG, -math.pi, 9.0, -5.0], [_BIG, math.pi, 12.0, 15.0])
+#: Rocks 1-3, then the left and right banks (finite bands, as in the code).
+BOAT_UNSAFE = (
+    _xy_box(4, 5, -4, -2),
+    _xy_box(7, 8, 2, 4),
+    _xy_box(2, 3, 10, 12),
+    _xy_box(-5, -2, -5, 15),
+    _xy_box(12, 15, -5, 15),
+)
+#: Terminal set of the explore MPC: the safe set with |v| <= 1 m/s.  The authors' safe set
+#: allows |v| <= 5000, from which the braking pi_safe cannot keep the boat off the banks
+#: (Assumption 1 fails); ending slow makes the pi_safe tail of the fallback certifiable.
+BOAT_EXPLORE_TARGET = Box([-1.0, -6 * math.pi, -2.0, -5.0], [1.0, 6 * math.pi, 1.0, 15.0])
+#: Input box: thrust u1 ∈ [-500, 500], rudder u2 ∈ [-π/2, π/2].
+BOAT_INPUTS = Box([-500.0, -math.pi / 2], [500.0, math.pi / 2])
+
+
+def boat_pi_safe(x: Any, gain: float = 50.0, u_max: float = 500.0) -> Any:
+    """The authors' safety controller ``(u1, u2) = (-50 v, 0)``: brake, rudder neutral.
+
+    Saturated to the input box (``|u1| <= 500``) so that ``pi_safe(x) ∈ U`` as
+    Assumption 1 requires (the authors' version is unsaturated; the two agree for
+    ``|v| <= 10``).  Written with :mod:`verimpc.backend` operations, so it also builds
+    the closed-loop system symbolically (:func:`verimpc.algorithms.closed_loop_system`).
+
+    Returns an array of shape (2,) for a numpy state (a CasADi column for a symbol)."""
+    B = backend_of(x)
+    v = B.split(x if B.name != "scalar" else list(x), 4)[0]
+    u1 = B.minimum(B.maximum(-gain * v, -u_max), u_max)
+    if B.name == "casadi":
+        return B.stack([u1, 0.0 * v])
+    return np.array([float(u1), 0.0])
+
+
+def boat_problem(
+    river: tuple[Callable[[Any], Any], Callable[[Any], Any]] | None = None,
+    *,
+    explore_cost: str = "paper",
+    beta: float = 3.0,
+    mean_flow: float = MEAN_FLOW,
+    x0: Any = (0.0, 0.0, -1.0, 14.0),
+    D: int = 5,
+    substeps: int = 6,
+    box_radius: Any = (0.0, 0.0, 0.0, 0.0),
+) -> SafeExplorationProblem:
+    """The boat scenario of Sec. 8.1.
+
+    Parameters
+    ----------
+    river : (g_x, g_y), optional
+        Flow disturbance callables ``g_x(x)`` and ``g_y(y)`` (numpy; CasADi too if you
+        want the "Best" baseline or plots of the field).  Default: the authors' river
+        (GP means through their anchors, :func:`verimpc.models.boat_river`).
+    explore_cost : {"paper", "authors"}
+        Eq. (49) as printed (weights 1 and 0.5) or the authors' eq. (48) for both.
+    beta : float
+        Confidence multiplier (the authors: 3).
+    mean_flow : float
+        ``f_y``.
+    x0 : array_like (4,)
+        Initial state (must lie in the safe set).
+    D, substeps : int
+        Moves per plan and integration points per move (5 and 6 in the paper).
+    box_radius : array_like (4,)
+        The MPC's initial box is ``x ± box_radius`` around the measured state.  Default 0:
+        the paper's (24) starts from ``x[0] = xh[0]`` (the state is measured exactly).  The
+        authors' code re-inflated v and psi by ±0.1 at every step (``(0.1, 0.1, 0, 0)``);
+        that makes the goal unreachable in our certified setting for much longer.
+
+    Returns
+    -------
+    SafeExplorationProblem
+    """
+    gx, gy = boat_river() if river is None else river
+
+    def true_disturbance(x: Any) -> np.ndarray:
+        x = np.asarray(x, dtype=float)
+        return np.array([float(np.asarray(gx(x[2]))), float(np.asarray(gy(x[3])))])
+
+    obs_x = np.array([-1.0, 0.0, 1.0])
+    obs_y = np.array([13.0, 14.0, 15.0])
+    initial = [
+        (obs_x[:, None], np.array([float(np.asarray(gx(v))) for v in obs_x])),
+        (obs_y[:, None], np.array([float(np.asarray(gy(v))) for v in obs_y])),
+    ]
+    return SafeExplorationProblem(
+        name="boat on a river",
+        system=boat(mean_flow),
+        true_disturbance=true_disturbance,
+        disturbance_inputs=[(2,), (3,)],
+        gp_hyperparameters=[BOAT_GP, BOAT_GP],
+        initial_observations=initial,
+        x0=np.asarray(x0, dtype=float),
+        box_radius=box_radius,
+        safe_set=BOAT_SAFE,
+        goal_set=BOAT_GOAL,
+        unsafe_sets=list(BOAT_UNSAFE),
+        input_box=BOAT_INPUTS,
+        h=0.2,
+        D=D,
+        substeps=substeps,
+        pi_safe=boat_pi_safe,
+        beta=beta,
+        gp_domain=Box([-_BIG, -6 * math.pi, -6.0, -8.0], [_BIG, 6 * math.pi, 16.0, 18.0]),
+        goal_center=[0.0, 0.0, 10.5, 5.0],
+        true_fields=[gx, gy],
+        explore_cost=explore_cost,
+        explore_weights=(1.0, 0.5),
+        metadata={"exploration_terms": [(0, 2, 1.0), (1, 3, 0.5)],
+                  "initial_guesses": [np.zeros((D, 2)), np.tile([20.0, 0.0], (D, 1))]},
+    )

@@ -1,0 +1,179 @@
+"""Independent plan certificates: a plan is feasible only if its tube re-checks.
+
+:func:`verify_plan` re-integrates the tube of a candidate input sequence in numpy with
+a finer step (``refine`` times more integration points than the MPC used) and the
+caller's — normally *sound* — disturbance bounds, and checks every constraint of the
+MPC (24)/(27) with a margin:
+
+* the inputs lie in the input box;
+* the tube is finite and ordered;
+* the hull of every two consecutive fine boxes (which covers the tube between the
+  two integration points up to the second-order RK4/curvature error) is separated
+  from every unsafe box by at least ``margin`` along some checked coordinate;
+* the final box lies in the target set shrunk by ``terminal_margin``.
+
+Nothing from the NLP (its tube, its multipliers, Ipopt's status) is trusted.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+from typing import Any, Sequence
+
+import numpy as np
+
+from ..boxes import Box
+from ..problem import checked_coordinates
+from ..reach import Tube, embedding_tube
+from ..system import MixedMonotoneSystem
+
+__all__ = ["PlanCertificate", "verify_plan", "hull_separation", "terminal_slack"]
+
+
+@dataclass
+class PlanCertificate:
+    """Outcome of :func:`verify_plan`.
+
+    Attributes
+    ----------
+    success : bool
+        True iff every check passed.
+    status : str
+        ``"verified"``, ``"invalid-inputs"``, ``"tube-failed"``, ``"unsafe"`` or
+        ``"target-missed"``.
+    message : str
+    tube : Tube or None
+        The fine re-integrated tube.
+    min_separation : float
+        Smallest separation of a hull of consecutive boxes from an unsafe box
+        (``inf`` without unsafe sets).
+    terminal_slack : float
+        Smallest distance of the final box to the target boundary (negative when it
+        sticks out; ``inf`` without a target).
+    compute_time : float
+    """
+
+    success: bool
+    status: str
+    message: str
+    tube: Tube | None = None
+    min_separation: float = float("inf")
+    terminal_slack: float = float("inf")
+    compute_time: float = 0.0
+    details: dict = field(default_factory=dict)
+
+
+def hull_separation(lower: np.ndarray, upper: np.ndarray, unsafe: Box, coords: np.ndarray | None = None) -> np.ndarray:
+    """Separation of ``hull(box_i, box_{i+1})`` from ``unsafe`` for every consecutive
+    pair of rows, shape (N,): the largest gap along the checked coordinates
+    (negative = overlap)."""
+    coords = checked_coordinates(unsafe) if coords is None else coords
+    lo = np.minimum(lower[:-1], lower[1:])[:, coords]
+    hi = np.maximum(upper[:-1], upper[1:])[:, coords]
+    if len(lower) == 1:
+        lo, hi = lower[:, coords], upper[:, coords]
+    gaps = np.concatenate([unsafe.lower[coords] - hi, lo - unsafe.upper[coords]], axis=1)
+    gaps = np.where(np.isfinite(gaps), gaps, -np.inf)
+    return gaps.max(axis=1)
+
+
+def terminal_slack(final: Box, target: Box) -> float:
+    """``min`` over finite target faces of the distance from the final box to the
+    boundary (positive inside)."""
+    lo_gap = final.lower - target.lower
+    hi_gap = target.upper - final.upper
+    gaps = np.concatenate([lo_gap[np.isfinite(target.lower)], hi_gap[np.isfinite(target.upper)]])
+    return float(gaps.min()) if gaps.size else float("inf")
+
+
+def verify_plan(
+    system: MixedMonotoneSystem,
+    box0: Box,
+    inputs: Any,
+    *,
+    h: float,
+    substeps: int,
+    w_bounds: Any,
+    target_set: Box | None = None,
+    unsafe_sets: Sequence[Box] = (),
+    input_box: Box | None = None,
+    refine: int = 4,
+    margin: float = 1e-3,
+    terminal_margin: float = 0.0,
+    target_rule: str = "final",
+) -> PlanCertificate:
+    """Re-check a plan with a finer, independent integration (see module docstring).
+
+    Parameters
+    ----------
+    system : MixedMonotoneSystem
+    box0 : Box
+        Initial box.
+    inputs : array_like, shape (D, m)
+    h, substeps : float, int
+        Control period and the MPC's integration points per move.
+    w_bounds : Box or callable ``(lower, upper) -> (w_lo, w_hi)``
+        Disturbance bounds for the re-integration (use the *sound* GP bounds).
+    target_set : Box, optional
+        ``X_obj`` of (24); the final box must lie inside it.
+    unsafe_sets : sequence of Box
+    input_box : Box, optional
+    refine : int, default 4
+        The tube is recomputed with ``substeps * refine`` points per move.
+    margin : float, default 1e-3
+        Required separation from the unsafe boxes.
+    terminal_margin : float, default 0
+        Required inset of the final box in the target.
+    target_rule : {"final", "any"}
+        ``"final"``: the box at the end of the plan must lie in the target (eqs. 24, 27);
+        ``"any"``: the box at some control instant ``h, 2h, ...`` must (the authors'
+        relaxed goal constraint after the first multirotor step).
+
+    Returns
+    -------
+    PlanCertificate
+    """
+    start = time.perf_counter()
+
+    def done(success: bool, status: str, message: str, **kw: Any) -> PlanCertificate:
+        return PlanCertificate(success, status, message, compute_time=time.perf_counter() - start, **kw)
+
+    u = np.asarray(inputs, dtype=float)
+    if u.ndim != 2 or u.shape[1] != system.m or u.shape[0] < 1:
+        return done(False, "invalid-inputs", f"inputs must have shape (D, {system.m}), got {u.shape}")
+    if not np.all(np.isfinite(u)):
+        return done(False, "invalid-inputs", "inputs contain NaN or inf")
+    if input_box is not None and not np.all(input_box.contains(u, tol=1e-9)):
+        bad = int(np.flatnonzero(~input_box.contains(u, tol=1e-9))[0])
+        return done(False, "invalid-inputs", f"move {bad} = {u[bad].tolist()} is outside the input box")
+    if target_rule not in ("final", "any"):
+        raise ValueError(f"target_rule must be 'final' or 'any', got {target_rule!r}")
+    if not isinstance(refine, (int, np.integer)) or refine < 1:
+        raise ValueError(f"refine must be a positive integer, got {refine!r}")
+    tube = embedding_tube(system, box0, u, h, w_bounds, substeps=substeps * int(refine))
+    if not tube.success:
+        return done(False, "tube-failed", tube.message, tube=tube)
+    min_sep = float("inf")
+    for j, unsafe in enumerate(unsafe_sets):
+        sep = hull_separation(tube.lower, tube.upper, unsafe)
+        worst = float(sep.min())
+        min_sep = min(min_sep, worst)
+        if worst < margin:
+            i = int(np.argmin(sep))
+            return done(False, "unsafe",
+                        f"tube segment {i} (t = {tube.times[i]:.4f} s) is within {worst:.4g} of unsafe set {j} "
+                        f"(margin {margin})", tube=tube, min_separation=min_sep)
+    slack = float("inf")
+    if target_set is not None:
+        if target_rule == "final":
+            slack = terminal_slack(tube.final_box, target_set)
+        else:
+            per_move = substeps * int(refine)
+            slack = max(terminal_slack(tube.box(r), target_set) for r in range(per_move, len(tube), per_move))
+        if slack < terminal_margin:
+            return done(False, "target-missed",
+                        f"final box leaves the target set by {-slack:.4g} (required inset {terminal_margin})",
+                        tube=tube, min_separation=min_sep, terminal_slack=slack)
+    return done(True, "verified", "every constraint holds on the refined tube", tube=tube,
+                min_separation=min_sep, terminal_slack=slack)

@@ -1,0 +1,200 @@
+"""Disturbance-bound providers: what an MPC built once needs to know about ``w``.
+
+An NLP is built once per problem, while the disturbance knowledge (GP data) changes
+at every step.  A *provider* therefore splits the disturbance bounds into a fixed
+symbolic formula and a parameter vector that is refreshed before every solve:
+
+* ``p`` — number of disturbance components;
+* ``n_params`` — length of the parameter vector;
+* ``values() -> ndarray (n_params,)`` — the current parameters;
+* ``bounds(lower, upper, params, beta_lo, beta_hi) -> (w_lo, w_hi)`` — bounds over the
+  state box ``[lower, upper]`` as CasADi expressions (eq. 11, or eq. 25 with the
+  confidence multipliers ``beta_lo``, ``beta_hi``);
+* optionally ``mean_std(i, s, params) -> (mu, sigma)`` for costs that reward
+  information (eq. 49).
+
+:class:`verimpc.gp.ParametricBounds` (from ``DisturbanceModel.parametric``) is the GP
+provider.  This module adds the two non-GP providers: a known constant box and the
+exact (true) disturbance field for the certainty-equivalent "Best" baseline.
+"""
+
+from __future__ import annotations
+
+from typing import Any, Callable, Sequence
+
+import numpy as np
+
+from ..backend import backend_of
+from ..boxes import Box
+
+__all__ = ["ConstantDisturbance", "ExactDisturbance", "AnchorFieldDisturbance", "MeanDisturbance"]
+
+
+class ConstantDisturbance:
+    """A known constant disturbance box ``w in [w_lo, w_hi]`` (eq. 7 with constant
+    ``(w, wh)``); ``beta_lo``/``beta_hi`` are ignored."""
+
+    n_params = 0
+
+    def __init__(self, box: Box) -> None:
+        if not isinstance(box, Box):
+            raise TypeError("box must be a Box")
+        self.box = box
+        self.p = box.n
+
+    def values(self) -> np.ndarray:
+        return np.zeros(0)
+
+    def bounds(self, lower: Any, upper: Any, params: Any, beta_lo: Any = None, beta_hi: Any = None):
+        B = backend_of(lower, upper)
+        return B.vector(self.box.lower), B.vector(self.box.upper)
+
+    def w_bounds(self, *args: Any, **kwargs: Any) -> Box:
+        """The numpy bounds for :func:`verimpc.reach.embedding_tube` (a constant Box)."""
+        return self.box
+
+
+class ExactDisturbance:
+    """The true disturbance ``w = g(x)`` (known model, for the "Best" baseline).
+
+    Parameters
+    ----------
+    fields : sequence of callables
+        ``fields[i](s)`` is ``g_i`` at the GP-input coordinates ``s`` of the state; each
+        must accept numpy arrays and CasADi expressions (e.g. :class:`AnchorField`).
+    inputs : sequence of index tuples
+        State coordinates each field depends on.
+
+    Notes
+    -----
+    ``bounds`` evaluates every field at the centre of the box, for both ends.  This is
+    exact for point tubes (zero-width boxes, the certainty-equivalent MPC with a
+    known model), which is the only use; it is not a bound over a wide box.
+    """
+
+    n_params = 0
+
+    def __init__(self, fields: Sequence[Callable[[Any], Any]], inputs: Sequence[Sequence[int]]) -> None:
+        if len(fields) != len(inputs):
+            raise ValueError("fields and inputs must have the same length")
+        self.fields = list(fields)
+        self.inputs = [tuple(int(i) for i in idx) for idx in inputs]
+        self.p = len(self.fields)
+
+    def values(self) -> np.ndarray:
+        return np.zeros(0)
+
+    def __call__(self, x: Any) -> Any:
+        """``g(x)`` for a state vector (numpy (n,) or CasADi column)."""
+        B = backend_of(x)
+        xv = x if B.name == "casadi" else np.asarray(x, dtype=float)
+        vals = []
+        for field, idx in zip(self.fields, self.inputs):
+            s = xv[idx[0]] if len(idx) == 1 else B.stack([xv[i] for i in idx])
+            vals.append(field(s))
+        return B.stack(vals) if B.name != "numpy" else np.array([float(np.asarray(v)) for v in vals])
+
+    def bounds(self, lower: Any, upper: Any, params: Any, beta_lo: Any = None, beta_hi: Any = None):
+        w = self(0.5 * (lower + upper))
+        return w, w
+
+
+class AnchorFieldDisturbance:
+    """The true disturbance ``w_i = g_i(x)`` given as GP-mean fields through fixed anchor
+    points (:class:`verimpc.models.AnchorField`), with the anchor *weights* as NLP
+    parameters: one NLP serves every Monte Carlo seed whose fields share the anchor
+    positions and hyperparameters (the "Best" baseline of Sec. 8.2).
+
+    ``bounds`` evaluates each field at the centre of the box for both ends: exact for
+    the point tubes (zero-width boxes) of a certainty-equivalent MPC, not a bound over
+    a wide box.
+    """
+
+    n_params: int
+
+    def __init__(self, fields: Sequence[Any], inputs: Sequence[Sequence[int]]) -> None:
+        if len(fields) != len(inputs):
+            raise ValueError("fields and inputs must have the same length")
+        self.inputs = [tuple(int(i) for i in idx) for idx in inputs]
+        self.p = len(self.inputs)
+        self._templates = [(np.asarray(f.gp.X, dtype=float), f.gp.lengthscale.copy(), float(f.gp.signal_variance))
+                           for f in fields]
+        self._sizes = [t[0].shape[0] for t in self._templates]
+        self.n_params = int(sum(self._sizes))
+        self.fields = list(fields)
+
+    def set_fields(self, fields: Sequence[Any]) -> None:
+        """Use the weights of ``fields`` (same anchors and hyperparameters required)."""
+        if len(fields) != self.p:
+            raise ValueError(f"need {self.p} fields")
+        for f, (X, ls, sf) in zip(fields, self._templates):
+            if f.gp.X.shape != X.shape or not np.allclose(f.gp.X, X) or not np.allclose(f.gp.lengthscale, ls) \
+                    or not np.isclose(f.gp.signal_variance, sf):
+                raise ValueError("fields must share the template's anchor points and hyperparameters")
+        self.fields = list(fields)
+
+    def values(self) -> np.ndarray:
+        return np.concatenate([f.gp.alpha for f in self.fields])
+
+    def _value(self, i: int, s: Any, params: Any) -> Any:
+        X, ls, sf = self._templates[i]
+        off = int(sum(self._sizes[:i]))
+        B = backend_of(s) if not isinstance(s, (list, tuple)) else backend_of(*s)
+        pts = [s] if len(self.inputs[i]) == 1 else list(s)
+        total = 0.0
+        for j in range(X.shape[0]):
+            sq = 0.0
+            for c, sc in enumerate(pts):
+                d = (sc - float(X[j, c])) / float(ls[c] if ls.size > 1 else ls[0])
+                sq = sq + d * d
+            total = total + params[off + j] * sf * B.exp(-0.5 * sq)
+        return total
+
+    def bounds(self, lower: Any, upper: Any, params: Any, beta_lo: Any = None, beta_hi: Any = None):
+        B = backend_of(lower, upper)
+        c = 0.5 * (lower + upper)
+        vals = []
+        for i, idx in enumerate(self.inputs):
+            s = c[idx[0]] if len(idx) == 1 else [c[k] for k in idx]
+            vals.append(self._value(i, s, params))
+        w = B.stack(vals) if B.name != "numpy" else np.array([float(np.asarray(v)) for v in vals])
+        return w, w
+
+    def w_bounds(self) -> Any:
+        """Numpy ``(lower, upper) -> (w, w)`` at the box centre with the current fields."""
+        params = self.values()
+
+        def fn(lower: Any, upper: Any):
+            return self.bounds(np.asarray(lower, dtype=float), np.asarray(upper, dtype=float), params)
+
+        return fn
+
+
+class MeanDisturbance:
+    """The posterior *mean* of an implicit GP provider (e.g. :class:`GPSurrogate`) at the
+    centre of the box, for both ends: the nominal (certainty-equivalent) model used to
+    plan a point trajectory that seeds the tube NLP.  Not a bound."""
+
+    n_params: int
+
+    def __init__(self, provider: Any) -> None:
+        self.provider = provider
+        self.p = provider.p
+        self.inputs = list(provider.inputs)
+        self.n_params = int(provider.n_params)
+
+    def values(self) -> np.ndarray:
+        return self.provider.values()
+
+    def bounds(self, lower: Any, upper: Any, params: Any, beta_lo: Any = None, beta_hi: Any = None):
+        B = backend_of(lower, upper)
+        c = 0.5 * (lower + upper)
+        vals = []
+        for i, idx in enumerate(self.inputs):
+            s = c[idx[0]] if len(idx) == 1 else [c[k] for k in idx]
+            vals.append(self.provider.mean_std(i, s, params)[0])
+        w = B.stack(vals) if B.name != "numpy" else np.array([float(np.asarray(v)) for v in vals])
+        return w, w
+
+    def mean_std(self, i: int, s: Any, params: Any):
+        return self.provider.mean_std(i, s, params)
