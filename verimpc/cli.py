@@ -56,4 +56,7 @@ def main(argv: Sequence[str] | None = None) -> int:
 
 
 if __name__ == "__main__":  # pragma: no cover
-    sys.exit(main())
+    # run the registered copy of this module (commands register into verimpc.cli, not __main__)
+    from verimpc.cli import main as _main
+
+    sys.exit(_main())

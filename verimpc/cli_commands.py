@@ -62,3 +62,117 @@ def _check_command():
         return exit_code(results)
 
     return configure, run
+
+
+# ---------------------------------------------------------------------------- verimpc montecarlo
+@register("montecarlo", "run (or resume) the Monte Carlo campaign of Sec. 8.2: one JSON line per (seed, strategy)")
+def _montecarlo_command():
+    def configure(p):
+        p.add_argument("family", choices=["multirotor"], help="the case study (the planar multirotor of Sec. 8.2)")
+        p.add_argument("--seeds", default="501-600", help="seeds: ranges and comma lists, e.g. 501-600 or 501,505-507 "
+                       "(default 501-600, the authors' seeds)")
+        p.add_argument("--strategies", default="all", help="'all' or comma-separated names among Pessimism, Opt5, "
+                       "Opt4, Opt3, Opt2, Opt1, Opt05, Opt01, Best (default all)")
+        p.add_argument("--workers", type=int, default=1, help="parallel worker processes (default 1)")
+        p.add_argument("--backend", choices=["loky", "dask"], default="loky", help="local joblib/loky processes "
+                       "(default) or a dask.distributed cluster")
+        p.add_argument("--dask", metavar="ADDRESS", default=None, help="scheduler address of a running dask cluster "
+                       "(implies --backend dask; without it --backend dask starts a LocalCluster of --workers)")
+        p.add_argument("--out", default="results/multirotor/", metavar="DIR",
+                       help="output directory (runs.jsonl, config.json; default results/multirotor/)")
+        p.add_argument("--max-steps", type=int, default=None, metavar="N", help="cap on closed-loop steps per run "
+                       "(default: the problem's 100)")
+        p.add_argument("--goal-relaxation", choices=["authors", "paper"], default="authors",
+                       help="goal constraint after the first step: the authors' hit_goal (default) or eq. (27)")
+        p.add_argument("--no-progress", action="store_true", help="no progress bar")
+
+    def run(args) -> int:
+        import sys  # noqa: PLC0415
+        import time  # noqa: PLC0415
+
+        from verimpc.experiments import (CampaignError, ConfigMismatchError, load_runs,  # noqa: PLC0415
+                                         multirotor_campaign, parse_seeds, parse_strategies)
+        from verimpc.experiments.report import outcomes_from_records, summarize  # noqa: PLC0415
+
+        try:
+            seeds = parse_seeds(args.seeds)
+            strategies = parse_strategies(args.strategies)
+        except (TypeError, ValueError) as exc:
+            print(f"error: {exc}", file=sys.stderr)
+            return 2
+        if args.workers < 1:
+            print("error: --workers must be a positive integer", file=sys.stderr)
+            return 2
+        backend = "dask" if args.dask else args.backend
+        options = {} if args.goal_relaxation == "authors" else {"goal_relaxation": args.goal_relaxation}
+        print(f"multirotor campaign: {len(seeds)} seeds x {len(strategies)} strategies into {args.out} "
+              f"({backend}, {args.workers} worker(s))", flush=True)
+        start = time.perf_counter()
+        status = 0
+        try:
+            path = multirotor_campaign(seeds, strategies, workers=args.workers, backend=backend, address=args.dask,
+                                       out=args.out, progress=not args.no_progress, max_steps=args.max_steps,
+                                       problem_options=options or None)
+        except ConfigMismatchError as exc:
+            print(f"error: {exc}", file=sys.stderr)
+            return 2
+        except CampaignError as exc:
+            print(f"error: {exc}", file=sys.stderr)
+            status = 1
+            from pathlib import Path  # noqa: PLC0415
+
+            path = Path(args.out) / "runs.jsonl"
+        records = [r for r in load_runs(path) if int(r["seed"]) in set(seeds) and r["strategy"] in strategies]
+        print(f"{len(records)}/{len(seeds) * len(strategies)} runs recorded in {path} "
+              f"({time.perf_counter() - start:.1f} s)")
+        for row in summarize(outcomes_from_records(records)):
+            st = row["stats"]
+            mean = f"{st['mean']:.2f}" if st["n"] else "-"
+            print(f"  {row['strategy']:10s} reached {row['reached']:3d}/{row['runs']:3d}  mean cost {mean:>8s}  "
+                  f"(infeasible {row['infeasible']}, max-steps {row['max_steps']})")
+        return status
+
+    return configure, run
+
+
+# ---------------------------------------------------------------------------- verimpc report
+@register("report", "write Table 1, the cost CDFs (Fig. 4) and the comparison with the authors' MATLAB costs")
+def _report_command():
+    def configure(p):
+        p.add_argument("family", choices=["multirotor"], help="the case study (the planar multirotor of Sec. 8.2)")
+        p.add_argument("--out", default="results/multirotor/", metavar="DIR",
+                       help="campaign directory (default results/multirotor/)")
+        p.add_argument("--matlab", default="auto", metavar="PATH",
+                       help="the authors' per-seed costs (default: ../shared/reference/"
+                            "matlab_costs_seeds501-600.csv relative to the working directory); 'none' skips")
+        p.add_argument("--no-figures", action="store_true", help="write the tables only")
+
+    def run(args) -> int:
+        import sys  # noqa: PLC0415
+
+        from verimpc.experiments import multirotor_report  # noqa: PLC0415
+
+        matlab = None if str(args.matlab).lower() == "none" else args.matlab
+        try:
+            res = multirotor_report(args.out, matlab_csv=matlab, figures=not args.no_figures)
+        except ValueError as exc:
+            print(f"error: {exc}", file=sys.stderr)
+            return 2
+        written = [str(res[k]) for k in ("table1", "cdf", "matlab_comparison", "matlab_scatter", "summary") if res[k]]
+        print("wrote " + ", ".join(written))
+        if res["note"]:
+            print(res["note"])
+        for label in ("all runs", "authors' filter"):
+            rows = res["rows"][label]
+            if not rows:
+                continue
+            print(f"{label}:")
+            for row in rows:
+                st, pr = row["stats"], row["paired"]
+                mean = f"{st['mean']:.2f}" if st["n"] else "-"
+                diff = (f"  diff vs Pessimism {pr['mean']:+.2f} (SE {pr['se']:.2f}, n {pr['n']})"
+                        if pr and pr["n"] > 1 else "")
+                print(f"  {row['strategy']:10s} n {st['n']:3d}  mean {mean:>8s}{diff}")
+        return 0
+
+    return configure, run

@@ -1,0 +1,99 @@
+"""The Pessimistic/Optimistic MPC (27) of the multirotor at the NLP level (issue 6).
+
+The chance constraint is checked independently with scipy's normal CDF:
+``Phi(beta_hi) - Phi(-beta_lo) >= 1 - eta_o`` (case_studies.md §2, ``likely_to_happen``)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from scipy import stats
+
+import verimpc.gp
+from verimpc.algorithms.strategies import STRATEGIES, CostAwareController, run_strategy
+from verimpc.gp import coverage_probability
+from verimpc.models.multirotor_scenario import multirotor_problem
+
+TOL = 1e-6
+
+
+def chance_ok(beta_lo: float, beta_hi: float, min_probability: float, tol: float = TOL) -> bool:
+    """Independent check of the chance constraint of (27) and of the beta bounds [0, 3]."""
+    in_box = -1e-9 <= beta_lo <= 3 + 1e-9 and -1e-9 <= beta_hi <= 3 + 1e-9
+    return bool(in_box and stats.norm.cdf(beta_hi) - stats.norm.cdf(-beta_lo) >= min_probability - tol)
+
+
+@pytest.fixture(scope="module")
+def setup():
+    problem = multirotor_problem(501)
+    controller = CostAwareController(problem)
+    controller.refresh(problem, problem.disturbance_model())
+    mpc = controller.mpc("gp", "final")
+    box0 = problem.state_box(problem.x0)
+    mpc.reset()
+    pes = mpc.solve(box0, beta_bounds=(3.0, 3.0), min_probability=0.0)
+    assert pes.feasible and pes.beta_lo == pes.beta_hi == 3.0
+    return problem, controller, mpc, box0, pes
+
+
+def test_strategy_table_matches_the_sheet():
+    probs = {"Opt5": 0.5, "Opt4": 0.4, "Opt3": 0.3, "Opt2": 0.2, "Opt1": 0.1, "Opt05": 0.05, "Opt01": 0.01}
+    for name, p in probs.items():
+        s = STRATEGIES[name]
+        assert (s.kind, s.beta_min, s.beta_max, s.min_probability) == ("gp", 0.0, 3.0, p)
+    assert (STRATEGIES["Pessimism"].beta_min, STRATEGIES["Pessimism"].beta_max) == (3.0, 3.0)
+    assert STRATEGIES["Best"].kind == "true"
+
+
+def test_no_freedom_optimism_returns_the_pessimistic_plan(setup):
+    """1 - eta_o = Phi(3) - Phi(-3): the only feasible betas in [0, 3]^2 are (3, 3)."""
+    _problem, _ctrl, mpc, box0, pes = setup
+    mpc.reset()
+    opt = mpc.solve(box0, beta_bounds=(0.0, 3.0), min_probability=coverage_probability(3.0, 3.0))
+    assert opt.feasible
+    assert abs(opt.beta_lo - 3.0) < 1e-4 and abs(opt.beta_hi - 3.0) < 1e-4
+    half = 0.5 * mpc.input_box.width
+    assert np.max(np.abs(opt.inputs - pes.inputs) / half) < 1e-3
+    assert abs(opt.cost - pes.cost) <= 1e-3 * pes.cost
+
+
+@pytest.mark.parametrize("min_probability", [0.5, 0.2, 0.05])
+def test_optimistic_betas_satisfy_the_chance_constraint(setup, min_probability):
+    _problem, _ctrl, mpc, box0, pes = setup
+    mpc.reset()
+    res = mpc.solve(box0, beta_bounds=(0.0, 3.0), min_probability=min_probability)
+    assert res.feasible
+    assert chance_ok(res.beta_lo, res.beta_hi, min_probability)
+    # the betas moved away from the Pessimistic (3, 3), and (3, 3) stays feasible in (27),
+    # so the Optimistic plan is no more expensive
+    assert min(res.beta_lo, res.beta_hi) < 2.9
+    assert res.cost <= pes.cost * (1 + 1e-3)
+
+
+def test_closed_loop_optimism_betas_satisfy_the_chance_constraint(setup):
+    problem, ctrl, _mpc, _box0, _pes = setup
+    run = run_strategy(problem, "Opt2", controller=ctrl, max_steps=3)
+    assert run.betas and len(run.betas) == sum(run.accepted)
+    assert all(chance_ok(b_lo, b_hi, 0.2) for b_lo, b_hi in run.betas)
+
+
+def test_a_broken_chance_constraint_is_caught(setup, monkeypatch):
+    """An NLP whose chance constraint overstates the probability by 0.4 chooses betas that
+    violate the true constraint; the independent check flags them (and passes the genuine
+    NLP's betas for the same 1 - eta_o)."""
+    problem, _ctrl, mpc, box0, _pes = setup
+    q = 0.6
+    mpc.reset()
+    good = mpc.solve(box0, beta_bounds=(0.0, 3.0), min_probability=q)
+    assert good.feasible and chance_ok(good.beta_lo, good.beta_hi, q)
+
+    def overstated(beta_lo, beta_hi):
+        return coverage_probability(beta_lo, beta_hi) + 0.4
+
+    monkeypatch.setattr(verimpc.gp, "coverage_probability", overstated)
+    broken_ctrl = CostAwareController(problem)
+    broken_ctrl.refresh(problem, problem.disturbance_model())
+    broken = broken_ctrl.mpc("gp", "final")
+    res = broken.solve(box0, beta_bounds=(0.0, 3.0), min_probability=q)
+    assert res.feasible  # the broken NLP is satisfied with its own constraint ...
+    assert not chance_ok(res.beta_lo, res.beta_hi, q)  # ... but the independent check catches it

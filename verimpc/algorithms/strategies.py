@@ -1,0 +1,370 @@
+"""Algorithms 2 (Pessimism) and 3 (Optimism) and the "Best" baseline, one closed-loop runner.
+
+Every strategy solves the MPC (27) at each step from the measured state, applies the
+first move of its stored plan to the true continuous-time system, pays the move's cost
+(eq. 53), collects one observation per GP and stops when the true state (a point) is in
+the goal box (checked once per control period, as the authors do) or after
+``problem.max_steps`` steps.
+
+* **Pessimism** (Algorithm 2): ``beta_lo = beta_hi = beta_MAX`` (3);
+* **Optimism** (Algorithm 3): ``beta_lo, beta_hi in [0, beta_MAX]`` as decision
+  variables with the chance constraint ``Phi(beta_hi) - Phi(-beta_lo) >= 1 - eta_o``
+  (eq. 27 as the authors encode it: one pair per solve shared by both disturbances);
+  ``Opt5 ... Opt01`` are ``1 - eta_o = 0.5 ... 0.01``;
+* **Best**: certainty-equivalent receding-horizon MPC on the true wind (point tubes).
+
+Pessimism and all Optimistic variants use the *same* NLP (the beta bounds and
+``1 - eta_o`` change per solve).  A plan is accepted only when the solver converged and
+an independent re-check of its tube (:func:`verimpc.mpc.verify_plan`, sound GP bounds with
+the plan's own betas) confirms the target constraint (a feasible iterate of an
+unconverged solve may be used once it passes that check); otherwise the stored plan is
+shifted; with no stored move left the run of *that* strategy ends as infeasible (the
+authors' code stopped all strategies and wrote 0.00).
+"""
+
+from __future__ import annotations
+
+import logging
+import time
+from dataclasses import dataclass, field
+from typing import Any, Sequence
+
+import numpy as np
+
+from .._threads import single_threaded_blas
+from ..mpc import AnchorFieldDisturbance, GPSurrogate, InputForceCost, ReachMPC, verify_plan
+from ..problem import CostAwareProblem
+from .plant import simulate_step
+
+__all__ = ["Strategy", "STRATEGIES", "StrategyRun", "CostAwareController", "run_strategy", "run_pessimistic",
+           "run_optimistic", "run_true_model"]
+
+log = logging.getLogger("verimpc.algorithms")
+
+
+@dataclass(frozen=True)
+class Strategy:
+    """A strategy of Sec. 8.2.
+
+    Attributes
+    ----------
+    name : str
+    kind : {"gp", "true"}
+        Learned GP bounds (Algorithms 2, 3) or the true disturbance ("Best").
+    beta_min, beta_max : float
+        Bounds of the decision variables ``beta_lo``, ``beta_hi`` (equal: Pessimism).
+    min_probability : float or None
+        ``1 - eta_o`` of the chance constraint (None: no constraint).
+    """
+
+    name: str
+    kind: str = "gp"
+    beta_min: float = 3.0
+    beta_max: float = 3.0
+    min_probability: float | None = None
+
+    def __post_init__(self) -> None:
+        if self.kind not in ("gp", "true"):
+            raise ValueError(f"kind must be 'gp' or 'true', got {self.kind!r}")
+        if not 0 <= self.beta_min <= self.beta_max:
+            raise ValueError(f"need 0 <= beta_min <= beta_max, got {self.beta_min}, {self.beta_max}")
+        if self.min_probability is not None and not 0 <= self.min_probability < 1:
+            raise ValueError(f"min_probability (1 - eta_o) must lie in [0, 1), got {self.min_probability!r}")
+
+
+def _optimistic(name: str, prob: float) -> Strategy:
+    return Strategy(name, "gp", 0.0, 3.0, prob)
+
+
+#: The strategies of Table 1 plus "Best" (case_studies.md §2).
+STRATEGIES: dict[str, Strategy] = {
+    "Pessimism": Strategy("Pessimism", "gp", 3.0, 3.0, None),
+    "Opt5": _optimistic("Opt5", 0.5),
+    "Opt4": _optimistic("Opt4", 0.4),
+    "Opt3": _optimistic("Opt3", 0.3),
+    "Opt2": _optimistic("Opt2", 0.2),
+    "Opt1": _optimistic("Opt1", 0.1),
+    "Opt05": _optimistic("Opt05", 0.05),
+    "Opt01": _optimistic("Opt01", 0.01),
+    "Best": Strategy("Best", "true", 0.0, 0.0, None),
+}
+
+
+@dataclass
+class StrategyRun:
+    """One closed-loop run of one strategy.
+
+    Attributes
+    ----------
+    strategy : str
+    seed : int or None
+    cost : float
+        Incurred cost (sum of eq. 53 over the applied moves) until the goal (or the end).
+    steps : int
+    reached : bool
+    failure : str or None
+        ``None``, ``"infeasible"`` (no acceptable plan and no stored move left) or
+        ``"max-steps"``.
+    solve_times : list of float
+        Wall time of every MPC solve (s).
+    statuses : list of str
+    accepted : list of bool
+        Whether the step's new plan was accepted (else the stored plan was used).
+    betas : list of (float, float)
+        The chosen ``(beta_lo, beta_hi)`` of every accepted plan.
+    step_costs : list of float
+    states : ndarray (steps + 1, n)
+        True states at the control instants.
+    trajectory, trajectory_times : ndarray
+        Fine true trajectory.
+    wall_time : float
+    """
+
+    strategy: str
+    seed: int | None
+    cost: float
+    steps: int
+    reached: bool
+    failure: str | None
+    solve_times: list
+    statuses: list
+    accepted: list
+    betas: list
+    step_costs: list
+    states: np.ndarray
+    trajectory: np.ndarray
+    trajectory_times: np.ndarray
+    wall_time: float
+    plans: list = field(default_factory=list)
+
+    @property
+    def success(self) -> bool:
+        return self.reached
+
+    @property
+    def status(self) -> str:
+        return "reached-goal" if self.reached else (self.failure or "unknown")
+
+    def to_record(self) -> dict:
+        """A JSON-serialisable summary (one line of a campaign file)."""
+        st = np.asarray(self.solve_times, dtype=float)
+        return {
+            "seed": self.seed,
+            "strategy": self.strategy,
+            "cost": float(self.cost),
+            "steps": int(self.steps),
+            "reached": bool(self.reached),
+            "failure": self.failure,
+            "solve_time_median": float(np.median(st)) if st.size else None,
+            "solve_time_max": float(np.max(st)) if st.size else None,
+            "solve_times": [round(float(t), 5) for t in st],
+            "accepted": [bool(a) for a in self.accepted],
+            "betas": [[round(float(a), 6), round(float(b), 6)] for a, b in self.betas],
+            "step_costs": [round(float(c), 6) for c in self.step_costs],
+            "states": np.round(np.asarray(self.states, dtype=float), 6).tolist(),
+            "wall_time": float(self.wall_time),
+        }
+
+
+class CostAwareController:
+    """The NLPs of the Monte Carlo strategies, built once and reused across runs.
+
+    Two NLPs per kind: ``"final"`` (target = box at the end of the plan, eq. 27; used at
+    the first step, or always when ``goal_relaxation == "paper"``) and ``"any"`` (the
+    authors' ``hit_goal``: some control-instant box in the goal, from the second step).
+    The ``"gp"`` NLPs carry ``beta_lo, beta_hi`` as decision variables and the chance
+    constraint; Pessimism fixes the betas through their bounds.  The ``"true"`` NLPs use
+    the true wind with its anchor weights as parameters (any seed of the same family).
+
+    Parameters
+    ----------
+    problem : CostAwareProblem
+        A template (any seed).
+    mpc_options : dict, optional
+        Extra :class:`ReachMPC` options (defaults: :data:`DEFAULT_MPC`).
+    surrogate_options : dict, optional
+        :class:`GPSurrogate` options (defaults: :data:`DEFAULT_SURROGATE`).
+    kinds : sequence of {"gp", "true"}
+        NLP families to build (lazily on first use when omitted).
+    """
+
+    DEFAULT_MPC = {"smooth": 0.01, "max_iter": 100, "hessian": "limited-memory"}
+    DEFAULT_SURROGATE = {"gap_margin": 0.0}
+
+    def __init__(self, problem: CostAwareProblem, *, mpc_options: dict | None = None,
+                 surrogate_options: dict | None = None) -> None:
+        self.template = problem
+        self.mpc_options = {**self.DEFAULT_MPC, **(mpc_options or {})}
+        self.surrogate_options = {**self.DEFAULT_SURROGATE, **(surrogate_options or {})}
+        cost = problem.metadata.get("cost")
+        self.cost = cost if cost is not None else InputForceCost(problem.metadata.get("L", 0.5))
+        self._model = problem.disturbance_model()
+        self._fields = list(problem.true_fields)
+        self._surrogate: GPSurrogate | None = None
+        self._anchor: AnchorFieldDisturbance | None = None
+        self._mpcs: dict[tuple[str, str], ReachMPC] = {}
+        self.build_time = 0.0
+
+    def _provider(self, kind: str) -> Any:
+        if kind == "gp":
+            if self._surrogate is None:
+                self._surrogate = GPSurrogate(self._model, self.template.gp_domain, **self.surrogate_options)
+            return self._surrogate
+        if self._anchor is None:
+            # the NLP is shared by all seeds of the family; the weights are the current run's
+            self._anchor = AnchorFieldDisturbance(self.template.true_fields, self.template.disturbance_inputs)
+            self._anchor.set_fields(self._fields)
+        return self._anchor
+
+    def mpc(self, kind: str, rule: str) -> ReachMPC:
+        """The NLP of ``kind`` ("gp"/"true") with target rule ``rule`` ("final"/"any")."""
+        key = (kind, rule)
+        if key not in self._mpcs:
+            t0 = time.perf_counter()
+            prob = self.template
+            guess = np.tile(np.clip(np.array([9.81, 0.0]), prob.input_box.lower, prob.input_box.upper), (prob.D, 1)) \
+                if prob.system.m == 2 else np.tile(prob.input_box.center, (prob.D, 1))
+            options = dict(D=prob.D, h=prob.h, substeps=prob.substeps, input_box=prob.input_box,
+                           target_set=prob.goal_set, unsafe_sets=prob.unsafe_sets, cost=self.cost, terminal=rule,
+                           initial_guesses=[guess], name=f"{kind}_{rule}")
+            if kind == "gp":
+                options.update(beta=(0.0, float(prob.beta_max)), min_probability=0.0)
+            else:
+                options.update(beta=0.0)
+            options.update(self.mpc_options)
+            self._mpcs[key] = ReachMPC(prob.system, self._provider(kind), **options)
+            self.build_time += time.perf_counter() - t0
+        return self._mpcs[key]
+
+    def refresh(self, problem: CostAwareProblem, model: Any) -> None:
+        """Point the NLPs at this run's data (its GP model and its true wind) — call once
+        per run before solving."""
+        self._model = model
+        self._fields = list(problem.true_fields)
+        if self._surrogate is not None:
+            self._surrogate.rebind(model)
+        if self._anchor is not None:
+            self._anchor.set_fields(problem.true_fields)
+        for mpc in self._mpcs.values():
+            mpc.reset()
+
+
+def _certify(problem: CostAwareProblem, strategy: Strategy, model: Any, controller: CostAwareController,
+             box0: Any, res: Any, rule: str) -> bool:
+    if strategy.kind == "gp":
+        w_bounds = model.w_bounds(beta_lo=max(res.beta_lo, 0.0), beta_hi=max(res.beta_hi, 0.0), method="sound",
+                                  domain=problem.gp_domain)
+    else:
+        w_bounds = controller._provider("true").w_bounds()
+    cert = verify_plan(problem.system, box0, res.inputs, h=problem.h, substeps=problem.substeps, w_bounds=w_bounds,
+                       target_set=problem.goal_set, unsafe_sets=problem.unsafe_sets, input_box=problem.input_box,
+                       target_rule=rule)
+    return cert.success
+
+
+def run_strategy(problem: CostAwareProblem, strategy: Strategy | str, *, controller: CostAwareController | None = None,
+                 verify: bool = True, max_steps: int | None = None, samples_per_step: int = 11,
+                 keep_plans: bool = False) -> StrategyRun:
+    """Run one strategy in closed loop on ``problem`` (see the module docstring).
+
+    Parameters
+    ----------
+    problem : CostAwareProblem
+    strategy : Strategy or name in :data:`STRATEGIES`
+    controller : CostAwareController, optional
+        Reuse NLPs across runs (built on first use otherwise).
+    verify : bool
+        Re-check every accepted plan's tube independently (default True).
+    max_steps : int, optional
+        Override of ``problem.max_steps``.
+    samples_per_step : int
+        Fine trajectory samples per control period.
+    keep_plans : bool
+        Keep every accepted plan's inputs and tube (for plots).
+
+    Returns
+    -------
+    StrategyRun
+    """
+    strat = STRATEGIES[strategy] if isinstance(strategy, str) else strategy
+    if not isinstance(strat, Strategy):
+        raise TypeError("strategy must be a Strategy or a name in STRATEGIES")
+    if not isinstance(problem, CostAwareProblem):
+        raise TypeError("problem must be a CostAwareProblem")
+    with single_threaded_blas():
+        return _run(problem, strat, controller or CostAwareController(problem), verify,
+                    problem.max_steps if max_steps is None else int(max_steps), samples_per_step, keep_plans)
+
+
+def _run(problem, strat, controller, verify, max_steps, samples_per_step, keep_plans) -> StrategyRun:
+    start = time.perf_counter()
+    model = problem.disturbance_model()
+    controller.refresh(problem, model)
+    x = problem.x0.copy()
+    states = [x.copy()]
+    traj_t, traj_x = [np.array([0.0])], [x[None, :]]
+    plan: list[np.ndarray] = []
+    cost, reached, failure = 0.0, problem.goal_set.contains(x), None
+    solve_times, statuses, accepted, betas, step_costs, plans = [], [], [], [], [], []
+    k = 0
+    while not reached and k < max_steps:
+        rule = "final" if (k == 0 or problem.goal_relaxation == "paper") else "any"
+        mpc = controller.mpc(strat.kind, rule)
+        box0 = problem.state_box(x)
+        warm = None
+        if plan:
+            rest = np.asarray(plan, dtype=float)
+            warm = np.vstack([rest, np.repeat(rest[-1:], problem.D - len(rest), axis=0)])
+        kwargs = {}
+        if strat.kind == "gp":
+            kwargs = dict(beta_bounds=(strat.beta_min, strat.beta_max),
+                          min_probability=0.0 if strat.min_probability is None else strat.min_probability)
+        res = mpc.solve(box0, warm_start=warm, **kwargs)
+        solve_times.append(res.solve_time)
+        statuses.append(res.status)
+        # an unconverged but feasible iterate may be used, but only once certified
+        ok = (res.success or (verify and res.feasible)) and \
+            (not verify or _certify(problem, strat, model, controller, box0, res, rule))
+        accepted.append(ok)
+        if ok:
+            plan = [u.copy() for u in res.inputs]
+            betas.append((res.beta_lo, res.beta_hi))
+            if keep_plans:
+                plans.append({"step": k, "inputs": res.inputs.copy(), "tube": res.tube})
+        if not plan:
+            failure = "infeasible"
+            break
+        u = plan.pop(0)
+        c = float(problem.move_cost(u))
+        cost += c
+        step_costs.append(c)
+        x, times, traj = simulate_step(problem.system, problem.true_disturbance, x, u, problem.h,
+                                       samples=samples_per_step)
+        traj_t.append(k * problem.h + times[1:])
+        traj_x.append(traj[1:])
+        states.append(x.copy())
+        model.observe(*problem.observe(x))
+        k += 1
+        reached = problem.goal_set.contains(x)
+    if not reached and failure is None:
+        failure = "max-steps"
+    return StrategyRun(strat.name, problem.metadata.get("seed"), cost, k, bool(reached), failure, solve_times,
+                       statuses, accepted, betas, step_costs, np.array(states), np.vstack(traj_x),
+                       np.concatenate(traj_t), time.perf_counter() - start, plans)
+
+
+def run_pessimistic(problem: CostAwareProblem, **options: Any) -> StrategyRun:
+    """Algorithm 2: ``beta_lo = beta_hi = beta_MAX``."""
+    return run_strategy(problem, Strategy("Pessimism", "gp", problem.beta_max, problem.beta_max, None), **options)
+
+
+def run_optimistic(problem: CostAwareProblem, min_probability: float = 0.2, *, beta_min: float = 0.0,
+                   name: str | None = None, **options: Any) -> StrategyRun:
+    """Algorithm 3: ``beta_lo, beta_hi in [beta_min, beta_MAX]`` with ``P >= 1 - eta_o``."""
+    strat = Strategy(name or f"Opt(1-eta_o={min_probability:g})", "gp", beta_min, problem.beta_max, min_probability)
+    return run_strategy(problem, strat, **options)
+
+
+def run_true_model(problem: CostAwareProblem, **options: Any) -> StrategyRun:
+    """The "Best" baseline: receding-horizon MPC with the true disturbance."""
+    return run_strategy(problem, STRATEGIES["Best"], **options)
