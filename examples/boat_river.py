@@ -48,8 +48,9 @@ def main(argv=None) -> int:
     grid = (np.arange(-2, 13, 1.0), np.arange(-6, 17, 1.0))
     steps = pick_snapshots(result, 4)
     fig, axes = plt.subplots(1, max(1, len(steps)), figsize=(4.2 * max(1, len(steps)), 5.2), squeeze=False)
-    for ax, k in zip(axes[0], steps):
-        plot_algorithm1_step(result, k, coords=(2, 3), ax=ax, view=view, field=flow, field_grid=grid)
+    for i, (ax, k) in enumerate(zip(axes[0], steps)):
+        plot_algorithm1_step(result, k, coords=(2, 3), ax=ax, view=view, field=flow, field_grid=grid,
+                             full_path=i == len(steps) - 1)
     axes[0][0].legend(loc="lower left", fontsize=7)
     fig.suptitle(result.summary(), fontsize=8)
     fig.tight_layout()

@@ -34,8 +34,73 @@ def checked_coordinates(box: Box, reference: Box | None = None) -> np.ndarray:
     return np.flatnonzero(keep)
 
 
+class _GPScenario:
+    """What both problem kinds share: the MPC's box around the measured state and the
+    GP learner with its initial (exact) observations."""
+
+    def _validate_common(self, integers: Sequence[str]) -> None:
+        """Checks of the fields both problem kinds have (the ``ValueError`` names the field)."""
+        if not isinstance(self.system, MixedMonotoneSystem):
+            raise TypeError("system must be a MixedMonotoneSystem")
+        n, m, p = self.system.n, self.system.m, self.system.p
+        self.x0 = as_vector(self.x0, "x0", size=n)
+        self.box_radius = np.broadcast_to(as_vector(self.box_radius, "box_radius"), (n,)).copy()
+        if np.any(self.box_radius < 0):
+            raise ValueError("box_radius must be non-negative")
+        for label, size in (("goal_set", n), ("input_box", m)):
+            box = getattr(self, label)
+            if not isinstance(box, Box):
+                raise TypeError(f"{label} must be a Box, got {type(box).__name__}")
+            if box.n != size:
+                raise ValueError(f"{label} must have dimension {size}, got {box.n}")
+        if not np.all(np.isfinite(self.input_box.width)):
+            raise ValueError("input_box must be bounded")
+        if not (np.isfinite(self.h) and self.h > 0):
+            raise ValueError(f"h must be positive, got {self.h!r}")
+        for label in integers:
+            value = getattr(self, label)
+            if not isinstance(value, (int, np.integer)) or isinstance(value, bool) or value < 1:
+                raise ValueError(f"{label} must be a positive integer, got {value!r}")
+        if len(self.disturbance_inputs) != p or len(self.gp_hyperparameters) != p or len(self.initial_observations) != p:
+            raise ValueError(f"disturbance_inputs, gp_hyperparameters and initial_observations need p = {p} entries")
+        self.disturbance_inputs = [tuple(int(i) for i in idx) for idx in self.disturbance_inputs]
+        for idx in self.disturbance_inputs:
+            if not idx or min(idx) < 0 or max(idx) >= n:
+                raise ValueError(f"disturbance input indices {idx} out of range for n = {n}")
+        self.unsafe_sets = list(self.unsafe_sets)
+        for j, box in enumerate(self.unsafe_sets):
+            if not isinstance(box, Box) or box.n != n:
+                raise ValueError(f"unsafe_sets[{j}] must be a Box of dimension {n}")
+            if box.contains(self.x0):
+                raise ValueError(f"the initial state x0 lies in unsafe_sets[{j}]")
+        w0 = np.asarray(self.true_disturbance(self.x0), dtype=float)
+        if w0.shape != (p,):
+            raise ValueError(f"true_disturbance must return shape ({p},), got {w0.shape}")
+
+    def state_box(self, x: Any) -> Box:
+        """The box ``x ± box_radius`` used as the MPC's initial box at state ``x``."""
+        return Box.from_point(x, self.box_radius)
+
+    def new_gps(self) -> list[GaussianProcess]:
+        """Fresh GPs fitted to the initial observations (one per component)."""
+        return [GaussianProcess(ls, sf, sn2).fit(X, y)
+                for (ls, sf, sn2), (X, y) in zip(self.gp_hyperparameters, self.initial_observations)]
+
+    def disturbance_model(self):
+        """A :class:`verimpc.gp.DisturbanceModel` holding the initial observations."""
+        from .gp import DisturbanceModel  # noqa: PLC0415
+
+        return DisturbanceModel(self.new_gps(), self.disturbance_inputs)
+
+    def observe(self, x: Any) -> tuple[np.ndarray, np.ndarray]:
+        """The exact observation ``(x, g(x))`` at the true state (noise free, as in the
+        authors' code)."""
+        x = np.asarray(x, dtype=float)
+        return x, np.asarray(self.true_disturbance(x), dtype=float)
+
+
 @dataclass
-class SafeExplorationProblem:
+class SafeExplorationProblem(_GPScenario):
     """A scenario for Algorithm 1 (Problem 1 with Assumption 1).
 
     Attributes
@@ -110,42 +175,14 @@ class SafeExplorationProblem:
     metadata: dict = field(default_factory=dict)
 
     def __post_init__(self) -> None:
-        if not isinstance(self.system, MixedMonotoneSystem):
-            raise TypeError("system must be a MixedMonotoneSystem")
-        n, m, p = self.system.n, self.system.m, self.system.p
-        self.x0 = as_vector(self.x0, "x0", size=n)
-        self.box_radius = np.broadcast_to(as_vector(self.box_radius, "box_radius"), (n,)).copy()
-        if np.any(self.box_radius < 0):
-            raise ValueError("box_radius must be non-negative")
-        for label in ("safe_set", "goal_set", "input_box"):
-            box = getattr(self, label)
-            if not isinstance(box, Box):
-                raise TypeError(f"{label} must be a Box, got {type(box).__name__}")
-            size = m if label == "input_box" else n
-            if box.n != size:
-                raise ValueError(f"{label} must have dimension {size}, got {box.n}")
-        if not np.all(np.isfinite(self.input_box.width)):
-            raise ValueError("input_box must be bounded")
-        self.unsafe_sets = list(self.unsafe_sets)
-        for j, box in enumerate(self.unsafe_sets):
-            if not isinstance(box, Box) or box.n != n:
-                raise ValueError(f"unsafe_sets[{j}] must be a Box of dimension {n}")
-            if box.contains(self.x0):
-                raise ValueError(f"the initial state x0 lies in unsafe_sets[{j}]")
+        self._validate_common(("D", "substeps"))
+        n, m = self.system.n, self.system.m
+        if not isinstance(self.safe_set, Box):
+            raise TypeError(f"safe_set must be a Box, got {type(self.safe_set).__name__}")
+        if self.safe_set.n != n:
+            raise ValueError(f"safe_set must have dimension {n}, got {self.safe_set.n}")
         if not self.safe_set.contains(self.x0):
             raise ValueError("the initial state x0 must lie in safe_set (Problem 1)")
-        if not (np.isfinite(self.h) and self.h > 0):
-            raise ValueError(f"h must be positive, got {self.h!r}")
-        for label in ("D", "substeps"):
-            value = getattr(self, label)
-            if not isinstance(value, (int, np.integer)) or isinstance(value, bool) or value < 1:
-                raise ValueError(f"{label} must be a positive integer, got {value!r}")
-        if len(self.disturbance_inputs) != p or len(self.gp_hyperparameters) != p or len(self.initial_observations) != p:
-            raise ValueError(f"disturbance_inputs, gp_hyperparameters and initial_observations need p = {p} entries")
-        self.disturbance_inputs = [tuple(int(i) for i in idx) for idx in self.disturbance_inputs]
-        for idx in self.disturbance_inputs:
-            if not idx or min(idx) < 0 or max(idx) >= n:
-                raise ValueError(f"disturbance input indices {idx} out of range for n = {n}")
         if not (np.isfinite(self.beta) and self.beta >= 0):
             raise ValueError(f"beta must be a non-negative number, got {self.beta!r}")
         if self.explore_cost not in ("paper", "authors"):
@@ -153,9 +190,6 @@ class SafeExplorationProblem:
         u0 = np.asarray(self.pi_safe(self.x0), dtype=float)
         if u0.shape != (m,):
             raise ValueError(f"pi_safe must return an input of shape ({m},), got {u0.shape}")
-        w0 = np.asarray(self.true_disturbance(self.x0), dtype=float)
-        if w0.shape != (p,):
-            raise ValueError(f"true_disturbance must return shape ({p},), got {w0.shape}")
         if self.goal_center is None:
             c = np.where(np.isfinite(self.goal_set.center), self.goal_set.center, 0.0)
             self.goal_center = c
@@ -168,23 +202,6 @@ class SafeExplorationProblem:
             raise ValueError("explore_target must be a Box inside safe_set")
 
     # ------------------------------------------------------------------ helpers
-    def state_box(self, x: Any) -> Box:
-        """The box ``x ± box_radius`` used as the MPC's initial box at state ``x``."""
-        return Box.from_point(x, self.box_radius)
-
-    def new_gps(self) -> list[GaussianProcess]:
-        """Fresh GPs fitted to the initial observations (one per component)."""
-        gps = []
-        for (ls, sf, sn2), (X, y) in zip(self.gp_hyperparameters, self.initial_observations):
-            gps.append(GaussianProcess(ls, sf, sn2).fit(X, y))
-        return gps
-
-    def disturbance_model(self):
-        """A :class:`verimpc.gp.DisturbanceModel` holding the initial observations."""
-        from .gp import DisturbanceModel  # noqa: PLC0415
-
-        return DisturbanceModel(self.new_gps(), self.disturbance_inputs)
-
     def in_unsafe(self, x: Any) -> int | None:
         """Index of the first unsafe set containing the point ``x`` (None if safe)."""
         for j, box in enumerate(self.unsafe_sets):
@@ -192,15 +209,10 @@ class SafeExplorationProblem:
                 return j
         return None
 
-    def observe(self, x: Any) -> tuple[np.ndarray, np.ndarray]:
-        """The exact observation ``(x, g(x))`` at the true state (noise free, as in
-        the authors' code)."""
-        x = np.asarray(x, dtype=float)
-        return x, np.asarray(self.true_disturbance(x), dtype=float)
 
 
 @dataclass
-class CostAwareProblem:
+class CostAwareProblem(_GPScenario):
     """Problem 2 of the paper as data: reach the goal with minimal incurred cost
     (Algorithms 2 and 3; the planar-multirotor Monte Carlo of Sec. 8.2).
 
@@ -257,52 +269,12 @@ class CostAwareProblem:
     metadata: dict = field(default_factory=dict)
 
     def __post_init__(self) -> None:
-        if not isinstance(self.system, MixedMonotoneSystem):
-            raise TypeError("system must be a MixedMonotoneSystem")
-        n, m, p = self.system.n, self.system.m, self.system.p
-        self.x0 = as_vector(self.x0, "x0", size=n)
-        self.box_radius = np.broadcast_to(as_vector(self.box_radius, "box_radius"), (n,)).copy()
-        if not isinstance(self.goal_set, Box) or self.goal_set.n != n:
-            raise ValueError(f"goal_set must be a Box of dimension {n}")
-        if not isinstance(self.input_box, Box) or self.input_box.n != m:
-            raise ValueError(f"input_box must be a Box of dimension {m}")
-        if not (np.isfinite(self.h) and self.h > 0):
-            raise ValueError(f"h must be positive, got {self.h!r}")
-        for label in ("D", "substeps", "max_steps"):
-            value = getattr(self, label)
-            if not isinstance(value, (int, np.integer)) or isinstance(value, bool) or value < 1:
-                raise ValueError(f"{label} must be a positive integer, got {value!r}")
-        if len(self.disturbance_inputs) != p or len(self.gp_hyperparameters) != p or len(self.initial_observations) != p:
-            raise ValueError(f"disturbance_inputs, gp_hyperparameters and initial_observations need p = {p} entries")
-        if len(self.true_fields) != p:
-            raise ValueError(f"true_fields needs p = {p} entries")
-        self.disturbance_inputs = [tuple(int(i) for i in idx) for idx in self.disturbance_inputs]
+        self._validate_common(("D", "substeps", "max_steps"))
+        if len(self.true_fields) != self.system.p:
+            raise ValueError(f"true_fields needs p = {self.system.p} entries")
         if not (np.isfinite(self.beta_max) and self.beta_max >= 0):
             raise ValueError(f"beta_max must be non-negative, got {self.beta_max!r}")
         if self.goal_relaxation not in ("authors", "paper"):
             raise ValueError(f"goal_relaxation must be 'authors' or 'paper', got {self.goal_relaxation!r}")
-        self.unsafe_sets = list(self.unsafe_sets)
         if self.gp_domain is None:
             self.gp_domain = self.goal_set
-        w0 = np.asarray(self.true_disturbance(self.x0), dtype=float)
-        if w0.shape != (p,):
-            raise ValueError(f"true_disturbance must return shape ({p},), got {w0.shape}")
-
-    def state_box(self, x: Any) -> Box:
-        """The MPC's initial box around the measured state."""
-        return Box.from_point(x, self.box_radius)
-
-    def new_gps(self) -> list[GaussianProcess]:
-        gps = []
-        for (ls, sf, sn2), (X, y) in zip(self.gp_hyperparameters, self.initial_observations):
-            gps.append(GaussianProcess(ls, sf, sn2).fit(X, y))
-        return gps
-
-    def disturbance_model(self):
-        from .gp import DisturbanceModel  # noqa: PLC0415
-
-        return DisturbanceModel(self.new_gps(), self.disturbance_inputs)
-
-    def observe(self, x: Any) -> tuple[np.ndarray, np.ndarray]:
-        x = np.asarray(x, dtype=float)
-        return x, np.asarray(self.true_disturbance(x), dtype=float)

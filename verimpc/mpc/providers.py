@@ -30,6 +30,20 @@ from ..boxes import Box
 __all__ = ["ConstantDisturbance", "ExactDisturbance", "AnchorFieldDisturbance", "MeanDisturbance"]
 
 
+def _at_centre(inputs: Sequence[tuple], lower: Any, upper: Any, value: Callable[[int, Any], Any]) -> tuple[Any, Any]:
+    """``(w, w)`` with ``w_i = value(i, s_i)`` at the GP inputs ``s_i`` of the box centre
+    (numpy vector or CasADi column) — the point models' "bounds"."""
+    B = backend_of(lower, upper)
+    c = 0.5 * (lower + upper)
+    vals = []
+    for i, idx in enumerate(inputs):
+        s = c[idx[0]] if len(idx) == 1 else (B.stack([c[k] for k in idx]) if B.name == "casadi"
+                                              else np.asarray([c[k] for k in idx]))
+        vals.append(value(i, s))
+    w = B.stack(vals) if B.name != "numpy" else np.array([float(np.asarray(v)) for v in vals])
+    return w, w
+
+
 class ConstantDisturbance:
     """A known constant disturbance box ``w in [w_lo, w_hi]`` (eq. 7 with constant
     ``(w, wh)``); ``beta_lo``/``beta_hi`` are ignored."""
@@ -86,17 +100,11 @@ class ExactDisturbance:
 
     def __call__(self, x: Any) -> Any:
         """``g(x)`` for a state vector (numpy (n,) or CasADi column)."""
-        B = backend_of(x)
-        xv = x if B.name == "casadi" else np.asarray(x, dtype=float)
-        vals = []
-        for field, idx in zip(self.fields, self.inputs):
-            s = xv[idx[0]] if len(idx) == 1 else B.stack([xv[i] for i in idx])
-            vals.append(field(s))
-        return B.stack(vals) if B.name != "numpy" else np.array([float(np.asarray(v)) for v in vals])
+        xv = x if backend_of(x).name == "casadi" else np.asarray(x, dtype=float)
+        return self.bounds(xv, xv, None)[0]
 
     def bounds(self, lower: Any, upper: Any, params: Any, beta_lo: Any = None, beta_hi: Any = None):
-        w = self(0.5 * (lower + upper))
-        return w, w
+        return _at_centre(self.inputs, lower, upper, lambda i, s: self.fields[i](s))
 
 
 class AnchorFieldDisturbance:
@@ -139,8 +147,8 @@ class AnchorFieldDisturbance:
     def _value(self, i: int, s: Any, params: Any) -> Any:
         X, ls, sf = self._templates[i]
         off = int(sum(self._sizes[:i]))
-        B = backend_of(s) if not isinstance(s, (list, tuple)) else backend_of(*s)
-        pts = [s] if len(self.inputs[i]) == 1 else list(s)
+        B = backend_of(s)
+        pts = [s] if len(self.inputs[i]) == 1 else [s[c] for c in range(len(self.inputs[i]))]
         total = 0.0
         for j in range(X.shape[0]):
             sq = 0.0
@@ -151,14 +159,7 @@ class AnchorFieldDisturbance:
         return total
 
     def bounds(self, lower: Any, upper: Any, params: Any, beta_lo: Any = None, beta_hi: Any = None):
-        B = backend_of(lower, upper)
-        c = 0.5 * (lower + upper)
-        vals = []
-        for i, idx in enumerate(self.inputs):
-            s = c[idx[0]] if len(idx) == 1 else [c[k] for k in idx]
-            vals.append(self._value(i, s, params))
-        w = B.stack(vals) if B.name != "numpy" else np.array([float(np.asarray(v)) for v in vals])
-        return w, w
+        return _at_centre(self.inputs, lower, upper, lambda i, s: self._value(i, s, params))
 
     def w_bounds(self) -> Any:
         """Numpy ``(lower, upper) -> (w, w)`` at the box centre with the current fields."""
@@ -187,14 +188,7 @@ class MeanDisturbance:
         return self.provider.values()
 
     def bounds(self, lower: Any, upper: Any, params: Any, beta_lo: Any = None, beta_hi: Any = None):
-        B = backend_of(lower, upper)
-        c = 0.5 * (lower + upper)
-        vals = []
-        for i, idx in enumerate(self.inputs):
-            s = c[idx[0]] if len(idx) == 1 else [c[k] for k in idx]
-            vals.append(self.provider.mean_std(i, s, params)[0])
-        w = B.stack(vals) if B.name != "numpy" else np.array([float(np.asarray(v)) for v in vals])
-        return w, w
+        return _at_centre(self.inputs, lower, upper, lambda i, s: self.provider.mean_std(i, s, params)[0])
 
     def mean_std(self, i: int, s: Any, params: Any):
         return self.provider.mean_std(i, s, params)

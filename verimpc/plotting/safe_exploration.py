@@ -36,12 +36,13 @@ def plot_boxes(lower: np.ndarray, upper: np.ndarray, coords: Sequence[int] = (0,
     hi = np.atleast_2d(np.asarray(upper, dtype=float))
     cx, cy = coords
     style = {"fill": False, "linewidth": 0.6, **style}
-    for a, b in zip(lo, hi):
+    label = style.pop("label", None)
+    for k, (a, b) in enumerate(zip(lo, hi)):
         x0, x1, y0, y1 = a[cx], b[cx], a[cy], b[cy]
         if view is not None:
             x0, x1 = _clip(x0, x1, view[0])
             y0, y1 = _clip(y0, y1, view[1])
-        ax.add_patch(Rectangle((x0, y0), x1 - x0, y1 - y0, **style))
+        ax.add_patch(Rectangle((x0, y0), x1 - x0, y1 - y0, label=label if k == 0 else None, **style))
     return ax
 
 
@@ -73,10 +74,10 @@ def plot_field(field: Callable[[np.ndarray, np.ndarray], tuple[np.ndarray, np.nd
 
 def plot_algorithm1_step(result: Any, step: int, coords: Sequence[int] = (2, 3), *, ax: Any = None,
                          view: tuple | None = None, field: Callable | None = None, field_grid: tuple | None = None,
-                         title: str | None = None) -> Any:
+                         title: str | None = None, full_path: bool = False) -> Any:
     """One snapshot of an Algorithm 1 run: sets, optional flow field, the stored plan's
     certified tube at ``step`` (boxes at the integration points, control instants darker),
-    the executed path up to that step and the current position."""
+    the executed path up to that step (the whole run with ``full_path``) and the position."""
     ax = _axes(ax)
     problem = result.problem
     if field is not None and field_grid is not None:
@@ -94,10 +95,12 @@ def plot_algorithm1_step(result: Any, step: int, coords: Sequence[int] = (2, 3),
         ctrl = rows[(rows - start) % per_move == 0]
         plot_boxes(tube.lower[ctrl], tube.upper[ctrl], coords, ax=ax, view=view, edgecolor=colors[rec.mode],
                    linewidth=1.0, label=f"{rec.plan_kind} plan tube")
-    t_end = rec.time
+    t_end = np.inf if full_path else rec.time
     mask = result.trajectory_times <= t_end + 1e-12
     path = result.trajectory[mask]
     ax.plot(path[:, coords[0]], path[:, coords[1]], color="k", linewidth=1.2, label="executed path")
+    if full_path:
+        ax.plot([path[-1, coords[0]]], [path[-1, coords[1]]], "*", color="k", markersize=8, label="final state")
     ax.plot([rec.state[coords[0]]], [rec.state[coords[1]]], "o", color=colors[rec.mode], markersize=5)
     names = getattr(problem.system, "state_names", ())
     if names:
