@@ -12,7 +12,6 @@ from hypothesis import strategies as st
 
 from verimpc import Box, embedding_tube
 from verimpc.backend import smooth_minmax
-from verimpc.decomposition import d_cos, d_mul, d_sin
 from verimpc.models import BOAT_UNSAFE, boat, boat_problem
 from verimpc.mpc import (ConstantDisturbance, GoalDistanceCost, GPSurrogate, InputForceCost, ReachMPC, hull_separation,
                          verify_plan)

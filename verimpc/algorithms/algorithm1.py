@@ -23,10 +23,9 @@ Reading of the paper adopted here (and where the authors' code differs):
 from __future__ import annotations
 
 import logging
-import math
 import time
 from dataclasses import dataclass, field
-from typing import Any, Callable, Sequence
+from typing import Any, Callable
 
 import numpy as np
 from tqdm.auto import tqdm
@@ -404,7 +403,6 @@ def _run_algorithm1(
         solve_time = time.perf_counter() - t0
         if res is not None:
             status = res.status
-        cert = None
         t1 = time.perf_counter()
         inputs = None if res is None else np.asarray(res.inputs, dtype=float)
         if inputs is not None and inputs.shape == (D, system.m):
@@ -421,13 +419,12 @@ def _run_algorithm1(
     plan: list = [None] * D
     plan_tube: Tube | None = None
     plan_origin, plan_kind = -1, "initial"
-    plan_tail: Tube | None = None
     # Lemma 1's base case: the initial all-pi_safe plan must be safe from the initial box
     init_tail = safety_tail(problem, problem.state_box(problem.x0), problem.D, sound_bounds, margin=verify_margin)
     if not init_tail.success:
         raise ValueError(f"{problem.name}: the initial all-pi_safe plan is not certified safe from the initial box "
                          f"({init_tail.message}); Algorithm 1 cannot start safely")
-    plan_tail = init_tail.tube
+    plan_tail: Tube | None = init_tail.tube
     reached = problem.goal_set.contains(x)
     goal_queue: list[np.ndarray] = []
     status, message = "max-steps", f"goal not reached within {max_steps} steps"
@@ -438,7 +435,7 @@ def _run_algorithm1(
         rec = StepRecord(k, k * h, x.copy(), box0, "fallback", [], None, plan_origin, 0, plan_kind, None)
         if goal_queue:  # executing a certified goal plan move by move
             rec.mode = "goal"
-            plan = [goal_queue[0]] + goal_queue[1:] + [None] * (D - len(goal_queue))
+            plan = goal_queue + [None] * (D - len(goal_queue))
             goal_queue = goal_queue[1:]
         else:
             res, st, cert, t_solve, t_ver = attempt("goal", goal_mpc, box0, k, problem.goal_set)

@@ -28,7 +28,6 @@ from __future__ import annotations
 import math
 from typing import Any, Sequence
 
-import casadi as ca
 import numpy as np
 
 from ..backend import backend_of
