@@ -58,6 +58,8 @@ REGISTRY: tuple[CheckSpec, ...] = (
     CheckSpec("tube_soundness_multirotor", "proofs_checks.soundness:check_tube_soundness", "(9)", "embedding tubes contain every true multirotor trajectory (eq. 9)", {"system": "multirotor"}),
     CheckSpec("gp_soundness", "proofs_checks.soundness:check_gp_soundness", "(17), (20)-(22)", "the gamma bounds with beta_t of (17) contain g with probability >= 1 - eta (eq. 22)"),
     CheckSpec("theorem1_boat", "proofs_checks.theorem1:check_theorem1_boat", "Theorem 1", "Algorithm 1 keeps the boat persistently safe: every stored plan certified or a certified pi_safe tail, no unsafe state (Theorem 1)"),
+    CheckSpec("theorem1_icy_vehicle", "proofs_checks.theorem1_ref10:check_theorem1_icy_vehicle", "Theorem 1", "Algorithm 1 keeps the icy-road vehicle of ref. [10] persistently safe, with a safety controller verified to satisfy Assumption 1 (Theorem 1)"),
+    CheckSpec("theorem1_wind_multirotor", "proofs_checks.theorem1_ref10:check_theorem1_wind_multirotor", "Theorem 1", "Algorithm 1 keeps the planar multirotor of ref. [10] in a wind field persistently safe, with a safety controller verified to satisfy Assumption 1 (Theorem 1)"),
     CheckSpec("theorem2_proof", "proofs_checks.theorem2:check_theorem2_steps", "(33)-(43)", "the per-instance steps (33), (35), (38), (40)-(43) of the proof of Theorem 2", gating=False),
     CheckSpec("theorem2", "proofs_checks.theorem2:check_theorem2", "(44)", "E[J_O] <= E[J_P]: Optimism costs less than Pessimism in expectation (Theorem 2, eq. 44)"),
     CheckSpec("optimism", "proofs_checks.optimism:check_optimism", "Sec. 8.2, Table 1", "Optimism costs less than Pessimism on the multirotor Monte Carlo (Sec. 8.2)", gating=False),

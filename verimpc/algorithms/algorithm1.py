@@ -174,6 +174,9 @@ def build_mpcs(problem: SafeExplorationProblem, provider: Any, **options: Any) -
     """The goal MPC (24, obj = goal, cost 48) and the explore MPC (24, obj = safe, cost 49
     or the authors' 48) of a problem, built once on a disturbance provider.
 
+    ``problem.metadata["explore_cost_object"]`` (a cost object of :mod:`verimpc.mpc.costs`)
+    replaces the explore cost chosen by ``problem.explore_cost``.
+
     The goal MPC carries a ``nominal`` companion (attribute): the same problem for a point
     with the GP *mean* as disturbance, aiming at the goal box shrunk by a quarter of its
     finite widths (elastic).  Its plan seeds the goal MPC (see :func:`seeded_goal_solve`):
@@ -187,7 +190,9 @@ def build_mpcs(problem: SafeExplorationProblem, provider: Any, **options: Any) -
                     "max_iter": max(int(common.get("max_iter", 60)), GOAL_MAX_ITER)}
     goal = ReachMPC(problem.system, provider, target_set=problem.goal_set,
                     cost=GoalDistanceCost(problem.goal_center), name="goal_mpc", **goal_options)
-    if problem.explore_cost == "paper":
+    if problem.metadata.get("explore_cost_object") is not None:  # a problem-specific cost object
+        cost = problem.metadata["explore_cost_object"]
+    elif problem.explore_cost == "paper":
         terms = problem.metadata.get("exploration_terms")
         if terms is None:
             raise ValueError("explore_cost='paper' needs metadata['exploration_terms'] = [(component, coord, weight)]")
@@ -248,14 +253,16 @@ class Algorithm1Controller:
     ----------
     problem : SafeExplorationProblem
     mpc_options, surrogate_options : dict, optional
-        Over :data:`DEFAULT_MPC` / :data:`DEFAULT_SURROGATE`.
+        Over :data:`DEFAULT_MPC` / :data:`DEFAULT_SURROGATE` (and, for the surrogate,
+        over ``problem.metadata["surrogate_options"]``).
     """
 
     def __init__(self, problem: SafeExplorationProblem, *, mpc_options: dict | None = None,
                  surrogate_options: dict | None = None) -> None:
         start = time.perf_counter()
         self.model = problem.disturbance_model()
-        self.provider = GPSurrogate(self.model, problem.gp_domain, **{**DEFAULT_SURROGATE, **(surrogate_options or {})})
+        sur = {**DEFAULT_SURROGATE, **problem.metadata.get("surrogate_options", {}), **(surrogate_options or {})}
+        self.provider = GPSurrogate(self.model, problem.gp_domain, **sur)
         self.goal, self.explore = build_mpcs(problem, self.provider, **{**DEFAULT_MPC, **(mpc_options or {})})
         self.build_time = time.perf_counter() - start
 
@@ -344,7 +351,8 @@ def _run_algorithm1(
         (Assumption 1 fails), so the fallback is only as safe as its certified horizon.
     assume_safe : bool
         Skip the Assumption-1 check (:func:`verify_safety_controller` from the whole safe
-        set over ``D`` periods, with the initial data), which otherwise
+        set — or from each cell of ``problem.metadata["safety_partition"]`` — over ``D``
+        periods, with the initial data), which otherwise
         makes the run refuse a problem whose ``pi_safe`` fails it.  The initial
         all-``pi_safe`` plan must be certified safe from the initial box in any case
         (Lemma 1's base case), else ``ValueError``.
@@ -359,7 +367,8 @@ def _run_algorithm1(
     if not isinstance(max_steps, (int, np.integer)) or max_steps < 1:
         raise ValueError(f"max_steps must be a positive integer, got {max_steps!r}")
     if not assume_safe:
-        report = verify_safety_controller(problem, horizon=problem.D)
+        report = verify_safety_controller(problem, horizon=problem.D,
+                                          partition=problem.metadata.get("safety_partition"))
         if not report.success:
             raise ValueError(f"{problem.name}: the safety controller fails Assumption 1 ({report.message}); fix "
                              "pi_safe or the safe set, or pass assume_safe=True to run anyway")

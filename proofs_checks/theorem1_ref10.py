@@ -1,0 +1,48 @@
+"""Theorem 1 on the two further case studies of the paper's ref. [10]: the vehicle on an
+icy road and the planar multirotor in a wind field (conference_case_studies.md).
+
+Both runs are made WITHOUT ``assume_safe``: :func:`verimpc.algorithms.run_algorithm1` first
+verifies Assumption 1 (the closed-loop tube of ``pi_safe`` from the whole safe set avoids the
+unsafe set for D periods) and refuses the problem otherwise, so a passing check also means
+that the replacement safety controllers pass that verification.  The run is then audited by
+:func:`proofs_checks.theorem1.check_persistent_safety`.
+
+:func:`ref10_controller` builds the NLPs of Algorithm 1 for these problems: the default
+:class:`~verimpc.algorithms.Algorithm1Controller` with the problem's
+``metadata["surrogate_options"]`` and, when ``metadata["explore_cost_object"]`` is set (the
+vehicle's 2-D exploration cost, which :func:`verimpc.algorithms.build_mpcs` does not read),
+an explore MPC with that cost and otherwise the same options as ``build_mpcs``.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+from .result import CheckResult
+from .theorem1 import check_theorem1
+
+__all__ = ["ref10_controller", "check_theorem1_icy_vehicle", "check_theorem1_wind_multirotor"]
+
+
+def _check(problem: Any, name: str, max_steps: int, seed: int) -> CheckResult:
+    from verimpc.algorithms import Algorithm1Controller  # noqa: PLC0415
+
+    check = check_theorem1(problem, max_steps=max_steps, seed=seed, name=name, controller=Algorithm1Controller(problem))
+    check.details["assumption1"] = "verified by run_algorithm1 (assume_safe=False)"
+    return check
+
+
+def check_theorem1_icy_vehicle(quick: bool = True, seed: int = 0) -> CheckResult:
+    """Theorem 1 on the icy-road vehicle (:func:`verimpc.models.icy_vehicle_problem`):
+    up to 12 steps when ``quick`` (the seeded run reaches the goal in 6), else 100."""
+    from verimpc.models import icy_vehicle_problem  # noqa: PLC0415
+
+    return _check(icy_vehicle_problem(), "theorem1_icy_vehicle", 12 if quick else 100, seed)
+
+
+def check_theorem1_wind_multirotor(quick: bool = True, seed: int = 0) -> CheckResult:
+    """Theorem 1 on the planar multirotor in the wind (:func:`verimpc.models.wind_multirotor_problem`):
+    up to 30 steps when ``quick`` (the seeded run reaches the goal in 26), else 100."""
+    from verimpc.models import wind_multirotor_problem  # noqa: PLC0415
+
+    return _check(wind_multirotor_problem(), "theorem1_wind_multirotor", 30 if quick else 100, seed)
