@@ -36,6 +36,7 @@ from verimpc.plotting import (  # noqa: E402
     plot_gp_field,
     plot_scalar_field,
     plot_sets,
+    plot_solve_times,
 )
 
 
@@ -86,13 +87,7 @@ def main(argv=None) -> int:
     axes[1][2].set_ylabel("gamma along the executed path")
     axes[1][2].set_title("learned field with its confidence band (clipped to [0, 0.8])")
     axes[1][2].legend(fontsize=7)
-    st = result.solve_times
-    axes[1][3].bar(np.arange(len(st)), [r.goal_time for r in result.records], color="tab:green", label="goal MPC")
-    axes[1][3].bar(np.arange(len(st)), [r.explore_time for r in result.records],
-                   bottom=[r.goal_time for r in result.records], color="tab:orange", label="explore MPC")
-    axes[1][3].set_xlabel("step")
-    axes[1][3].set_ylabel("solve time [s]")
-    axes[1][3].legend(fontsize=7)
+    plot_solve_times(result, ax=axes[1][3])
     fig.suptitle(result.summary(), fontsize=9)
     fig.tight_layout()
     out = Path(args.out)

@@ -35,6 +35,7 @@ from verimpc.plotting import (  # noqa: E402
     plot_learned_disturbance,
     plot_mode_history,
     plot_sets,
+    plot_solve_times,
     plot_wind_quiver,
 )
 
@@ -90,15 +91,7 @@ def main(argv=None) -> int:
     axes[1][2].axhspan(problem.safe_set.lower[2], problem.safe_set.upper[2], color="tab:blue", alpha=0.1)
     axes[1][2].legend(fontsize=7)
     axes[1][2].set_title("altitude and Algorithm 1's mode")
-    idx = np.arange(result.steps)
-    gt = np.array([r.goal_time for r in result.records])
-    et = np.array([r.explore_time for r in result.records])
-    axes[1][3].bar(idx, gt, color="tab:green", label="goal MPC")
-    axes[1][3].bar(idx, et, bottom=gt, color="tab:orange", label="explore MPC")
-    axes[1][3].axhline(problem.h, color="k", linestyle=":", label="h = 0.2 s")
-    axes[1][3].set_xlabel("step")
-    axes[1][3].set_ylabel("solve time [s]")
-    axes[1][3].legend(fontsize=7)
+    plot_solve_times(result, ax=axes[1][3], h=problem.h)
     fig.suptitle(result.summary(), fontsize=9)
     fig.tight_layout()
     out = Path(args.out)

@@ -11,15 +11,9 @@ from typing import Any, Callable, Mapping, Sequence
 
 import numpy as np
 
+from ._axes import axes_or_new
+
 __all__ = ["strategy_style", "plot_cost_cdf", "plot_cost_scatter", "plot_multirotor_paths", "plot_wind_profile"]
-
-
-def _axes(ax: Any) -> Any:
-    if ax is None:
-        import matplotlib.pyplot as plt  # noqa: PLC0415
-
-        _fig, ax = plt.subplots()
-    return ax
 
 
 def strategy_style(name: str) -> dict:
@@ -47,7 +41,7 @@ def plot_cost_cdf(costs: Mapping[str, Sequence[float]], *, ax: Any = None, title
     styles : mapping ``strategy -> line kwargs``, optional
         Overrides of :func:`strategy_style`.
     """
-    ax = _axes(ax)
+    ax = axes_or_new(ax)
     for name, values in costs.items():
         x = np.sort(np.asarray(values, dtype=float).reshape(-1))
         if x.size == 0:
@@ -73,7 +67,7 @@ def plot_cost_scatter(x: Sequence[float], y: Sequence[float], *, failed: Sequenc
                       title: str | None = None, xlabel: str = "ours", ylabel: str = "MATLAB") -> Any:
     """Per-seed scatter of two cost vectors (k,) with the line y = x; ``failed`` (k,) marks
     runs drawn as open markers."""
-    ax = _axes(ax)
+    ax = axes_or_new(ax)
     x = np.asarray(x, dtype=float).reshape(-1)
     y = np.asarray(y, dtype=float).reshape(-1)
     if x.shape != y.shape:
@@ -113,7 +107,7 @@ def plot_multirotor_paths(runs: Mapping[str, Any], goal: Any = None, *, ax: Any 
     """
     from matplotlib.patches import Rectangle  # noqa: PLC0415
 
-    ax = _axes(ax)
+    ax = axes_or_new(ax)
     cx, cy = coords
     if goal is not None:
         ax.add_patch(Rectangle((goal.lower[cx], goal.lower[cy]), goal.width[cx], goal.width[cy], fill=True,
@@ -157,7 +151,7 @@ def plot_wind_profile(fields: Sequence[Callable[[Any], Any]], z_range: tuple[flo
     observations : array (k,), optional
         Observed altitudes (drawn as ticks).
     """
-    ax = _axes(ax)
+    ax = axes_or_new(ax)
     z = np.linspace(z_range[0], z_range[1], n)
     colors = ("tab:purple", "tab:orange", "tab:cyan")
     for i, g in enumerate(fields):

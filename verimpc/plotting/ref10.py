@@ -12,16 +12,10 @@ from typing import Any, Callable, Sequence
 
 import numpy as np
 
+from ._axes import axes_or_new
+
 __all__ = ["plot_scalar_field", "plot_gp_field", "plot_field_along_path", "plot_wind_quiver", "plot_mode_history",
            "plot_executed_path"]
-
-
-def _axes(ax: Any) -> Any:
-    if ax is None:
-        import matplotlib.pyplot as plt  # noqa: PLC0415
-
-        _fig, ax = plt.subplots()
-    return ax
 
 
 def plot_scalar_field(field: Callable[[np.ndarray], np.ndarray], xs: np.ndarray, ys: np.ndarray, *, ax: Any = None,
@@ -29,7 +23,7 @@ def plot_scalar_field(field: Callable[[np.ndarray], np.ndarray], xs: np.ndarray,
                       **style: Any) -> Any:
     """Filled contours of a scalar field of the plane, ``field(points (k, 2)) -> (k,)``, on
     the grid ``xs × ys`` (e.g. the true ice coefficient gamma(X, Y))."""
-    ax = _axes(ax)
+    ax = axes_or_new(ax)
     X, Y = np.meshgrid(np.asarray(xs, dtype=float), np.asarray(ys, dtype=float))
     Z = np.asarray(field(np.column_stack([X.ravel(), Y.ravel()])), dtype=float).reshape(X.shape)
     cs = ax.contourf(X, Y, Z, levels=levels, cmap=cmap, **style)
@@ -53,7 +47,7 @@ def plot_gp_field(gp: Any, xs: np.ndarray, ys: np.ndarray, *, what: str = "mean"
     """
     if what not in ("mean", "band"):
         raise ValueError(f"what must be 'mean' or 'band', got {what!r}")
-    ax = _axes(ax)
+    ax = axes_or_new(ax)
     X, Y = np.meshgrid(np.asarray(xs, dtype=float), np.asarray(ys, dtype=float))
     mu, sd = gp.predict(np.column_stack([X.ravel(), Y.ravel()]))
     Z = (mu if what == "mean" else 2.0 * beta * sd).reshape(X.shape)
@@ -70,7 +64,7 @@ def plot_field_along_path(gp: Any, path: np.ndarray, *, truth: Callable | None =
     """A 2-D GP along a path (points (k, 2)), against the path's first coordinate: the mean,
     the ``mean ± beta std`` band (optionally intersected with a known range ``clip``) and the
     truth."""
-    ax = _axes(ax)
+    ax = axes_or_new(ax)
     pts = np.asarray(path, dtype=float)
     mu, sd = gp.predict(pts)
     lo, hi = mu - beta * sd, mu + beta * sd
@@ -88,7 +82,7 @@ def plot_field_along_path(gp: Any, path: np.ndarray, *, truth: Callable | None =
 
 def plot_wind_quiver(g1: Callable, g2: Callable, ys: np.ndarray, zs: np.ndarray, *, ax: Any = None, **style: Any) -> Any:
     """Quiver of a wind ``(g_1(z), g_2(z))`` that depends on the altitude only, on ``ys × zs``."""
-    ax = _axes(ax)
+    ax = axes_or_new(ax)
     Y, Z = np.meshgrid(np.asarray(ys, dtype=float), np.asarray(zs, dtype=float))
     U = np.asarray(g1(Z.ravel()), dtype=float).reshape(Z.shape)
     V = np.asarray(g2(Z.ravel()), dtype=float).reshape(Z.shape)
@@ -99,7 +93,7 @@ def plot_wind_quiver(g1: Callable, g2: Callable, ys: np.ndarray, zs: np.ndarray,
 def plot_mode_history(result: Any, coord: int, *, ax: Any = None, label: str | None = None) -> Any:
     """One state coordinate of the true trajectory against time, with the control steps
     coloured by Algorithm 1's mode (explore / fallback / goal)."""
-    ax = _axes(ax)
+    ax = axes_or_new(ax)
     colors = {"explore": "tab:orange", "goal": "tab:green", "fallback": "tab:purple"}
     ax.plot(result.trajectory_times, result.trajectory[:, coord], color="k", linewidth=1.0)
     seen = set()
@@ -115,7 +109,7 @@ def plot_mode_history(result: Any, coord: int, *, ax: Any = None, label: str | N
 
 def plot_executed_path(result: Any, coords: Sequence[int], *, ax: Any = None, **style: Any) -> Any:
     """The whole executed true path (all steps) projected on ``coords``, with its end point."""
-    ax = _axes(ax)
+    ax = axes_or_new(ax)
     path = np.asarray(result.trajectory, dtype=float)
     ax.plot(path[:, coords[0]], path[:, coords[1]], **{"color": "k", "linewidth": 1.2, **style})
     ax.plot([path[-1, coords[0]]], [path[-1, coords[1]]], "*", color="tab:green", markersize=9)

@@ -10,16 +10,10 @@ from typing import Any, Callable, Sequence
 
 import numpy as np
 
+from ._axes import axes_or_new
+
 __all__ = ["plot_boxes", "plot_sets", "plot_field", "plot_algorithm1_step", "plot_learned_disturbance",
-           "pick_snapshots"]
-
-
-def _axes(ax: Any) -> Any:
-    if ax is None:
-        import matplotlib.pyplot as plt  # noqa: PLC0415
-
-        _fig, ax = plt.subplots()
-    return ax
+           "plot_solve_times", "pick_snapshots"]
 
 
 def _clip(lo: float, hi: float, view: tuple[float, float]) -> tuple[float, float]:
@@ -31,7 +25,7 @@ def plot_boxes(lower: np.ndarray, upper: np.ndarray, coords: Sequence[int] = (0,
     """Draw boxes ``[lower[i], upper[i]]`` (arrays (k, n)) projected on ``coords``."""
     from matplotlib.patches import Rectangle  # noqa: PLC0415
 
-    ax = _axes(ax)
+    ax = axes_or_new(ax)
     lo = np.atleast_2d(np.asarray(lower, dtype=float))
     hi = np.atleast_2d(np.asarray(upper, dtype=float))
     cx, cy = coords
@@ -48,7 +42,7 @@ def plot_boxes(lower: np.ndarray, upper: np.ndarray, coords: Sequence[int] = (0,
 
 def plot_sets(problem: Any, coords: Sequence[int] = (2, 3), *, ax: Any = None, view: tuple | None = None) -> Any:
     """The unsafe boxes (red, dashed), the safe set (blue) and the goal set (green)."""
-    ax = _axes(ax)
+    ax = axes_or_new(ax)
     for k, box in enumerate(problem.unsafe_sets):
         plot_boxes(box.lower, box.upper, coords, ax=ax, view=view, edgecolor="tab:red", linestyle="--",
                    linewidth=1.2, facecolor=(1, 0, 0, 0.08), fill=True, label="unsafe" if k == 0 else None)
@@ -65,7 +59,7 @@ def plot_sets(problem: Any, coords: Sequence[int] = (2, 3), *, ax: Any = None, v
 def plot_field(field: Callable[[np.ndarray, np.ndarray], tuple[np.ndarray, np.ndarray]], xs: np.ndarray,
                ys: np.ndarray, *, ax: Any = None, **style: Any) -> Any:
     """Quiver plot of a planar vector field ``field(X, Y) -> (U, V)`` on the grid ``xs × ys``."""
-    ax = _axes(ax)
+    ax = axes_or_new(ax)
     X, Y = np.meshgrid(xs, ys)
     U, V = field(X, Y)
     ax.quiver(X, Y, U, V, **{"color": "0.6", "width": 0.003, **style})
@@ -78,7 +72,7 @@ def plot_algorithm1_step(result: Any, step: int, coords: Sequence[int] = (2, 3),
     """One snapshot of an Algorithm 1 run: sets, optional flow field, the stored plan's
     certified tube at ``step`` (boxes at the integration points, control instants darker),
     the executed path up to that step (the whole run with ``full_path``) and the position."""
-    ax = _axes(ax)
+    ax = axes_or_new(ax)
     problem = result.problem
     if field is not None and field_grid is not None:
         plot_field(field, *field_grid, ax=ax)
@@ -115,7 +109,7 @@ def plot_learned_disturbance(model: Any, component: int, grid: np.ndarray, *, tr
                              beta: float = 3.0, ax: Any = None, label: str | None = None) -> Any:
     """The learned GP of one disturbance component along a 1-D input grid: mean, the
     ``mean ± beta std`` band, the observations and (optionally) the truth."""
-    ax = _axes(ax)
+    ax = axes_or_new(ax)
     gp = model.gps[component]
     g = np.asarray(grid, dtype=float)
     mu, sd = gp.predict(g[:, None])
@@ -128,6 +122,23 @@ def plot_learned_disturbance(model: Any, component: int, grid: np.ndarray, *, tr
     if X.shape[1] == 1:
         ax.plot(X[:, 0], y, ".", color="tab:red", markersize=4, label="observations")
     ax.set_ylabel(name)
+    return ax
+
+
+def plot_solve_times(result: Any, *, ax: Any = None, h: float | None = None) -> Any:
+    """Stacked bars of the goal and explore MPC solve times of every step of an
+    Algorithm 1 run, with the control period ``h`` as a dotted line when given."""
+    ax = axes_or_new(ax)
+    idx = np.arange(len(result.records))
+    gt = np.array([r.goal_time for r in result.records])
+    et = np.array([r.explore_time for r in result.records])
+    ax.bar(idx, gt, color="tab:green", label="goal MPC")
+    ax.bar(idx, et, bottom=gt, color="tab:orange", label="explore MPC")
+    if h is not None:
+        ax.axhline(h, color="k", linestyle=":", label=f"h = {h:g} s")
+    ax.set_xlabel("step")
+    ax.set_ylabel("solve time [s]")
+    ax.legend(fontsize=7)
     return ax
 
 

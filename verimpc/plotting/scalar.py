@@ -4,20 +4,14 @@ from __future__ import annotations
 
 from typing import Any, Callable, Mapping, Sequence
 
-import matplotlib.pyplot as plt
 import numpy as np
 
 from ..scalar import ScalarPlan, ScalarProblem
+from ._axes import axes_or_new
 
 __all__ = ["plot_scalar_instance", "plot_cost_cdf"]
 
 _COLORS = {"pessimistic": "tab:red", "optimistic": "tab:blue", "pessimism": "tab:red", "optimism": "tab:blue"}
-
-
-def _axes(ax: Any) -> Any:
-    if ax is None:
-        _fig, ax = plt.subplots()
-    return ax
 
 
 def plot_scalar_instance(problem: ScalarProblem, plans: Mapping[str, ScalarPlan] | Sequence[ScalarPlan] = (), *,
@@ -45,7 +39,7 @@ def plot_scalar_instance(problem: ScalarProblem, plans: Mapping[str, ScalarPlan]
     -------
     The axes.
     """
-    ax = _axes(ax)
+    ax = axes_or_new(ax)
     items = list(plans.items()) if isinstance(plans, Mapping) else [(p.strategy, p) for p in plans]
     beta = problem.beta_max if beta is None else float(beta)
     X = problem.gp.X[:, 0]
@@ -97,7 +91,7 @@ def plot_cost_cdf(costs: Mapping[str, Any], *, ax: Any = None, xlabel: str = "in
     -------
     The axes.
     """
-    ax = _axes(ax)
+    ax = axes_or_new(ax)
     for j, (label, values) in enumerate(costs.items()):
         v = np.sort(np.asarray(values, dtype=float))
         v = v[np.isfinite(v)]
