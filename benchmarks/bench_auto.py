@@ -28,17 +28,8 @@ from verimpc.auto import mixed_monotone
 from verimpc.boxes import Box
 from verimpc.models import boat, planar_multirotor
 from verimpc.reach import embedding_tube, embedding_tube_function
+from _timing import best_of  # noqa: E402  (benchmarks/_timing.py)
 
-
-def best_of(fn, repeat=5, number=1):
-    """Minimum wall time of ``number`` calls over ``repeat`` runs (seconds per call)."""
-    times = []
-    for _ in range(repeat):
-        t0 = time.perf_counter()
-        for _ in range(number):
-            fn()
-        times.append((time.perf_counter() - t0) / number)
-    return min(times)
 
 
 def case(name, rng, K):

@@ -24,17 +24,8 @@ import numpy as np
 from verimpc.boxes import Box
 from verimpc.gp import DisturbanceModel, GaussianProcess, interval_bounds
 from verimpc.models.fields import BOAT_GP, boat_river
+from _timing import best_of  # noqa: E402  (benchmarks/_timing.py)
 
-
-def best_of(fn, repeat=5, number=1):
-    """Minimum wall time of ``number`` calls, over ``repeat`` runs (seconds per call)."""
-    times = []
-    for _ in range(repeat):
-        t0 = time.perf_counter()
-        for _ in range(number):
-            fn()
-        times.append((time.perf_counter() - t0) / number)
-    return min(times)
 
 
 def bench_predict(rng):

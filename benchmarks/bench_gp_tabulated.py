@@ -27,17 +27,8 @@ from verimpc.boxes import Box
 from verimpc.gp import TabulatedBounds
 from verimpc.models import boat_problem
 from verimpc.reach import embedding_tube
+from _timing import best_of  # noqa: E402  (benchmarks/_timing.py)
 
-
-def best_of(fn, repeat=5, number=1):
-    """Minimum wall time of ``number`` calls, over ``repeat`` runs (seconds per call)."""
-    times = []
-    for _ in range(repeat):
-        t0 = time.perf_counter()
-        for _ in range(number):
-            fn()
-        times.append((time.perf_counter() - t0) / number)
-    return min(times)
 
 
 def boat_model(problem, n_obs, rng):
