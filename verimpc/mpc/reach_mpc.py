@@ -2,13 +2,28 @@
 
 Formulation
 -----------
-Single shooting: the decision variables are the ``D`` zero-order-hold moves (and, for
-(27), the confidence multipliers ``beta_lo``, ``beta_hi``, plus any auxiliary variables
-of the cost).  The tube is the RK4 embedding tube of :func:`verimpc.reach.embedding_tube_function`
-with the disturbance bounds of a *provider* (see :mod:`verimpc.mpc.providers`), inlined
-into one SX graph so Ipopt gets exact first and second derivatives from CasADi.  The
-current box, the provider's data (e.g. the tabulated GP posterior) and a fixed beta are
-NLP *parameters*: the NLP is built once per problem and re-solved every step.
+Single shooting: the decision variables are the ``D`` zero-order-hold moves (normalised
+to ``[-1, 1]``), for (27) the confidence multipliers ``beta_lo``, ``beta_hi``, and any
+auxiliary variables of the cost.  The tube is the RK4 embedding tube of
+:func:`verimpc.reach.embedding_tube_function` inlined into one SX graph, so Ipopt gets
+exact first and second derivatives from CasADi.  The current box, the provider's data
+and a fixed beta are NLP *parameters*: the NLP is built once and re-solved every step.
+
+Disturbance bounds come from a *provider* (:mod:`verimpc.mpc.providers`):
+
+* *explicit* providers (a known constant box, the true field at the box centre, the
+  tabulated :class:`verimpc.gp.ParametricBounds`) are evaluated inside every RK stage
+  (eq. 11 as written);
+* *implicit* providers (:class:`verimpc.mpc.GPSurrogate`, the default for the GP) make
+  the disturbance box ``W[d]`` of every move a decision variable: the move's tube uses
+  it as constant bounds (eq. 7) and constraints require it to contain the GP bounds at
+  samples of the hull of all boxes of that move, with a quadratic penalty (zero at the
+  tightest such box) pinning it.  This needs a few dozen GP evaluations per NLP instead
+  of one set per RK stage, and keeps Ipopt's derivatives cheap.
+
+``smooth > 0`` builds the tube with log-sum-exp minima/maxima (conservative, smooth;
+the tight functions' kinks otherwise stall Ipopt), an optional ``tail_system`` continues
+the tube under ``pi_safe``, and ``terminal_penalty`` makes the target constraint elastic.
 
 Box avoidance
 -------------
@@ -24,9 +39,10 @@ soft maxima/minima of the two rows (conservative).
 
 Acceptance
 ----------
-:meth:`ReachMPC.solve` reports Ipopt's status; ``success`` means Ipopt converged
-(``Solve_Succeeded`` or ``Solved_To_Acceptable_Level``).  A plan is *used* only after
-:func:`verimpc.mpc.verify_plan` certifies it (Algorithm 1 does that), so an
+:meth:`ReachMPC.solve` reports Ipopt's status; ``success`` means converged (see
+:data:`CONVERGED_STATUSES`; an iteration callback keeps the best feasible iterate and
+stops Ipopt when it stagnates).  A plan is *used* only after
+:func:`verimpc.mpc.verify_plan` certifies it (the closed loops do that), so an
 iteration-limit exit is never accepted unverified.
 """
 
