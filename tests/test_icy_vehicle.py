@@ -25,6 +25,7 @@ from hypothesis import Phase, given, settings
 from hypothesis import strategies as st
 from scipy.integrate import solve_ivp
 
+from decomposition_conditions import assert_sign_conditions  # tests/decomposition_conditions.py
 from proofs_checks.theorem1 import check_persistent_safety
 from verimpc import Box, embedding_rhs, embedding_tube
 from verimpc.algorithms import Algorithm1Controller, run_algorithm1
@@ -147,32 +148,6 @@ def test_problem_data_match_the_sheet():
 
 
 # ------------------------------------------------------ conditions (1)-(4) of Sec. 5.1
-def _unit(size, j):
-    e = np.zeros(size)
-    e[j] = 1.0
-    return e
-
-
-def assert_sign_conditions(system, x, u, w, xh, wh, step):
-    n, p = system.n, system.p
-    step = np.broadcast_to(np.asarray(step, dtype=float), (x.shape[0],))[:, None]
-    scale = 1.0 + np.abs(system.delta(x, u, w, xh, wh))
-    tol = 1e-10 * scale
-    for j in range(n):
-        e = _unit(n, j) * step
-        dx = system.delta(x + e, u, w, xh, wh) - system.delta(x - e, u, w, xh, wh)
-        off = np.arange(n) != j
-        assert not (dx[:, off] < -tol[:, off]).any(), f"condition (2) fails for x_{j}"
-        dxh = system.delta(x, u, w, xh + e, wh) - system.delta(x, u, w, xh - e, wh)
-        assert not (dxh > tol).any(), f"condition (3) fails for xh_{j}"
-    for k in range(p):
-        e = _unit(p, k) * step
-        dw = system.delta(x, u, w + e, xh, wh) - system.delta(x, u, w - e, xh, wh)
-        assert not (dw < -tol).any(), f"condition (4) fails for w_{k}"
-        dwh = system.delta(x, u, w, xh, wh + e) - system.delta(x, u, w, xh, wh - e)
-        assert not (dwh > tol).any(), f"condition (4) fails for wh_{k}"
-
-
 @pytest.mark.parametrize("system", [SYS, RAW], ids=["clipped", "raw"])
 def test_condition_1(system):
     x, u, w, _, _ = random_args(np.random.default_rng(2), 20000)

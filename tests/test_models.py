@@ -24,6 +24,7 @@ import pytest
 from hypothesis import given
 from hypothesis import strategies as st
 
+from decomposition_conditions import assert_sign_conditions  # tests/decomposition_conditions.py
 from verimpc import Box, MixedMonotoneSystem, embedding_rhs, embedding_tube
 from verimpc.models import GRAVITY, MEAN_FLOW, boat, boat_river, multirotor_wind, planar_multirotor
 from verimpc.models.fields import BOAT_GP, MULTIROTOR_GP
@@ -55,35 +56,6 @@ def random_args(name, rng, N):
     wtie = rng.random((N, p)) < 0.15
     wh[wtie] = w[wtie]
     return x, u, w, xh, wh
-
-
-def _unit(size, j):
-    e = np.zeros(size)
-    e[j] = 1.0
-    return e
-
-
-def assert_sign_conditions(system, x, u, w, xh, wh, step):
-    """Conditions (2)-(4) for moves of size ``step`` (array (N,) or scalar) of each
-    coordinate; with a tiny step this is a central finite difference."""
-    n, p = system.n, system.p
-    step = np.broadcast_to(np.asarray(step, dtype=float), (x.shape[0],))[:, None]
-    scale = 1.0 + np.abs(system.delta(x, u, w, xh, wh))
-    tol = 1e-10 * scale
-    for j in range(n):
-        e = _unit(n, j) * step
-        dx = system.delta(x + e, u, w, xh, wh) - system.delta(x - e, u, w, xh, wh)
-        off = np.arange(n) != j
-        bad = dx[:, off] < -tol[:, off]
-        assert not bad.any(), f"condition (2) fails for x_{j}: {dx[:, off][bad][:3]}"
-        dxh = system.delta(x, u, w, xh + e, wh) - system.delta(x, u, w, xh - e, wh)
-        assert not (dxh > tol).any(), f"condition (3) fails for xh_{j}: {dxh[dxh > tol][:3]}"
-    for k in range(p):
-        e = _unit(p, k) * step
-        dw = system.delta(x, u, w + e, xh, wh) - system.delta(x, u, w - e, xh, wh)
-        assert not (dw < -tol).any(), f"condition (4) fails for w_{k}"
-        dwh = system.delta(x, u, w, xh, wh + e) - system.delta(x, u, w, xh, wh - e)
-        assert not (dwh > tol).any(), f"condition (4) fails for wh_{k}"
 
 
 # ---------------------------------------------------------------------- condition (1)
