@@ -23,13 +23,12 @@ import time
 
 import casadi as ca
 import numpy as np
+from _timing import best_of  # noqa: E402  (benchmarks/_timing.py)
 
 from verimpc.auto import mixed_monotone
 from verimpc.boxes import Box
 from verimpc.models import boat, planar_multirotor
 from verimpc.reach import embedding_tube, embedding_tube_function
-from _timing import best_of  # noqa: E402  (benchmarks/_timing.py)
-
 
 
 def case(name, rng, K):
@@ -65,16 +64,21 @@ def run(name, make, K, repeat):
         F = embedding_tube_function(system, K, 0.2, wbox)
         t_fb = time.perf_counter() - t0
         t_eval = best_of(lambda: F(box0.lower, box0.upper, inputs, params), repeat=repeat, number=20)
-        rows.append((label, t_build.get(label, float("nan")), t_np, t_fb, F.n_instructions(), t_eval,
-                     ratio.max(), ratio.min()))
+        rows.append(
+            (label, t_build.get(label, float("nan")), t_np, t_fb, F.n_instructions(), t_eval, ratio.max(), ratio.min())
+        )
     hand_np, hand_eval, hand_ins = rows[0][2], rows[0][5], rows[0][4]
     print(f"\n{name} (K = {K}, h = 0.2 s, 5 substeps)")
-    print(f"{'version':>9} {'build':>9} {'numpy tube':>12} {'x hand':>7} {'F build':>8} {'SX instr':>9} "
-          f"{'x hand':>7} {'F eval':>9} {'x hand':>7} {'width ratio - 1 (max, min)':>28}")
+    print(
+        f"{'version':>9} {'build':>9} {'numpy tube':>12} {'x hand':>7} {'F build':>8} {'SX instr':>9} "
+        f"{'x hand':>7} {'F eval':>9} {'x hand':>7} {'width ratio - 1 (max, min)':>28}"
+    )
     for label, tb, tn, tfb, ins, te, rmax, rmin in rows:
         build = "-" if label == "hand" else f"{tb * 1e3:7.1f}ms"
-        print(f"{label:>9} {build:>9} {tn * 1e3:10.2f}ms {tn / hand_np:6.2f}x {tfb:7.2f}s {ins:9d} "
-              f"{ins / hand_ins:6.2f}x {te * 1e3:7.3f}ms {te / hand_eval:6.2f}x {rmax - 1:+10.2e}, {rmin - 1:+10.2e}")
+        print(
+            f"{label:>9} {build:>9} {tn * 1e3:10.2f}ms {tn / hand_np:6.2f}x {tfb:7.2f}s {ins:9d} "
+            f"{ins / hand_ins:6.2f}x {te * 1e3:7.3f}ms {te / hand_eval:6.2f}x {rmax - 1:+10.2e}, {rmin - 1:+10.2e}"
+        )
     return rows
 
 

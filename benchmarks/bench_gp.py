@@ -20,12 +20,11 @@ import time
 
 import casadi as ca
 import numpy as np
+from _timing import best_of  # noqa: E402  (benchmarks/_timing.py)
 
 from verimpc.boxes import Box
 from verimpc.gp import DisturbanceModel, GaussianProcess, interval_bounds
 from verimpc.models.fields import BOAT_GP, boat_river
-from _timing import best_of  # noqa: E402  (benchmarks/_timing.py)
-
 
 
 def bench_predict(rng):
@@ -54,12 +53,16 @@ def bench_updates(rng):
         Kmat = 3.0 * np.exp(-0.5 * ((X[:, 0, None] - X[None, :, 0]) / 2.0) ** 2)
         t_chol = best_of(lambda: np.linalg.cholesky(Kmat + 1e-4 * np.eye(t + 1)), repeat=3, number=1)
         rows.append((t, t_add, t_fit))
-        print(f"  t = {t:4d}: add_observation {t_add * 1e3:8.3f} ms   refit {t_fit * 1e3:8.3f} ms "
-              f"(Cholesky alone {t_chol * 1e3:8.3f} ms)   ratio refit/add {t_fit / t_add:6.1f}"
-              + ("   [extra size]" if t == 3200 else ""))
-    for (t1, a1, f1), (t2, a2, f2) in zip(rows[1:], rows[2:]):
-        print(f"  empirical exponents t = {t1} -> {t2}: add ~ t^{math.log(a2 / a1) / math.log(t2 / t1):.2f}, "
-              f"refit ~ t^{math.log(f2 / f1) / math.log(t2 / t1):.2f}")
+        print(
+            f"  t = {t:4d}: add_observation {t_add * 1e3:8.3f} ms   refit {t_fit * 1e3:8.3f} ms "
+            f"(Cholesky alone {t_chol * 1e3:8.3f} ms)   ratio refit/add {t_fit / t_add:6.1f}"
+            + ("   [extra size]" if t == 3200 else "")
+        )
+    for (t1, a1, f1), (t2, a2, f2) in zip(rows[1:], rows[2:], strict=True):
+        print(
+            f"  empirical exponents t = {t1} -> {t2}: add ~ t^{math.log(a2 / a1) / math.log(t2 / t1):.2f}, "
+            f"refit ~ t^{math.log(f2 / f1) / math.log(t2 / t1):.2f}"
+        )
 
 
 def boat_model(n_obs, rng):
@@ -74,7 +77,7 @@ def boat_model(n_obs, rng):
 def bench_interval(rng):
     m = boat_model(30, rng)
     gp = m.gps[0]
-    boxes = [(lo, lo + w) for lo, w in zip(rng.uniform(-2, 10, 50), rng.uniform(0.05, 2.0, 50))]
+    boxes = [(lo, lo + w) for lo, w in zip(rng.uniform(-2, 10, 50), rng.uniform(0.05, 2.0, 50), strict=True)]
 
     def run(method, **kw):
         return lambda: [interval_bounds(gp, [a], [b], 3.0, method, **kw) for a, b in boxes]
@@ -87,15 +90,21 @@ def bench_interval(rng):
         xs = np.linspace(a, b, 4001)
         mu, s = gp.predict(xs)
         true_lo = np.min(mu - 3 * s)
-        gaps.append((true_lo - interval_bounds(gp, [a], [b], 3.0)[0],
-                     true_lo - interval_bounds(gp, [a], [b], 3.0, n_points=11)[0],
-                     true_lo - interval_bounds(gp, [a], [b], 3.0, "sampled")[0]))
+        gaps.append(
+            (
+                true_lo - interval_bounds(gp, [a], [b], 3.0)[0],
+                true_lo - interval_bounds(gp, [a], [b], 3.0, n_points=11)[0],
+                true_lo - interval_bounds(gp, [a], [b], 3.0, "sampled")[0],
+            )
+        )
     g = np.array(gaps)
     print("interval_bounds per box (1-D, t = 33, beta = 3, 50 random boxes of width 0.05-2):")
     print(f"  sound (default grid, spacing 0.005 l): {t_sound * 1e3:.3f} ms; looseness max {g[:, 0].max():.4f}")
     print(f"  sound (11 nodes):                      {t_sound11 * 1e3:.3f} ms; looseness max {g[:, 1].max():.4f}")
-    print(f"  sampled (11 samples, not guaranteed):  {t_sampled * 1e3:.3f} ms; "
-          f"misses the true minimum by up to {-g[:, 2].min():.4f}")
+    print(
+        f"  sampled (11 samples, not guaranteed):  {t_sampled * 1e3:.3f} ms; "
+        f"misses the true minimum by up to {-g[:, 2].min():.4f}"
+    )
 
 
 def bench_parametric(rng):
@@ -112,9 +121,11 @@ def bench_parametric(rng):
         lo, hi = np.array([0, 0, 1.0, 2.0]), np.array([0, 0, 2.0, 3.5])
         t_eval = best_of(lambda: fn(lo, hi, v, 3.0, 3.0), repeat=5, number=20)
         t_np = best_of(lambda: pb.bounds(lo, hi, v, 3.0), repeat=5, number=5)
-        print(f"  t = {n_obs + 0:4d}: values() {t_val * 1e3:.3f} ms (n_params = {pb.n_params}); "
-              f"casadi bounds eval {t_eval * 1e3:.3f} ms; numpy bounds {t_np * 1e3:.3f} ms; "
-              f"build {t_build:.2f} s")
+        print(
+            f"  t = {n_obs + 0:4d}: values() {t_val * 1e3:.3f} ms (n_params = {pb.n_params}); "
+            f"casadi bounds eval {t_eval * 1e3:.3f} ms; numpy bounds {t_np * 1e3:.3f} ms; "
+            f"build {t_build:.2f} s"
+        )
     # graph size: 20 symbolic calls (e.g. stages of a tube)
     L, U, P = ca.SX.sym("L", 4), ca.SX.sym("U", 4), ca.SX.sym("P", pb.n_params)
     t0 = time.perf_counter()
@@ -122,8 +133,10 @@ def bench_parametric(rng):
     f20 = ca.Function("f20", [L, U, P], [ca.vertcat(*outs)])
     t_graph = time.perf_counter() - t0
     t_e20 = best_of(lambda: f20(lo, hi, v), repeat=5, number=5)
-    print(f"  20 symbolic calls: graph {t_graph * 1e3:.1f} ms to build, {f20.n_instructions()} instructions, "
-          f"eval {t_e20 * 1e3:.3f} ms")
+    print(
+        f"  20 symbolic calls: graph {t_graph * 1e3:.1f} ms to build, {f20.n_instructions()} instructions, "
+        f"eval {t_e20 * 1e3:.3f} ms"
+    )
 
 
 def main() -> int:

@@ -21,14 +21,13 @@ import contextlib
 import time
 
 import numpy as np
+from _timing import best_of  # noqa: E402  (benchmarks/_timing.py)
 
 from verimpc._threads import limit_threads
 from verimpc.boxes import Box
 from verimpc.gp import TabulatedBounds
 from verimpc.models import boat_problem
 from verimpc.reach import embedding_tube
-from _timing import best_of  # noqa: E402  (benchmarks/_timing.py)
-
 
 
 def boat_model(problem, n_obs, rng):
@@ -43,8 +42,11 @@ def boat_model(problem, n_obs, rng):
 
 
 def bench_rebuild(problem, rng):
-    print(f"table rebuild (boat, both components, domain x {problem.gp_domain.lower[2]:g}..{problem.gp_domain.upper[2]:g}, "
-          f"y {problem.gp_domain.lower[3]:g}..{problem.gp_domain.upper[3]:g}):")
+    print(
+        f"table rebuild (boat, both components, "
+        f"domain x {problem.gp_domain.lower[2]:g}..{problem.gp_domain.upper[2]:g}, "
+        f"y {problem.gp_domain.lower[3]:g}..{problem.gp_domain.upper[3]:g}):"
+    )
     for spacing in (None, 0.005):
         for t in (10, 50, 200):
             m = boat_model(problem, t, rng)
@@ -57,8 +59,10 @@ def bench_rebuild(problem, rng):
                 tb.bounds(np.zeros(4), np.zeros(4), 3.0)  # + the per-beta cell tables
                 times.append(time.perf_counter() - t0)
             label = "default 0.01 l" if spacing is None else f"{spacing} l"
-            print(f"  spacing {label:>14}, t = {m.gps[0].n_observations:3d}: nodes {tb.n_nodes}, "
-                  f"rebuild {min(times) * 1e3:7.2f} ms (posterior tables {tb.rebuild_time * 1e3:6.2f} ms)")
+            print(
+                f"  spacing {label:>14}, t = {m.gps[0].n_observations:3d}: nodes {tb.n_nodes}, "
+                f"rebuild {min(times) * 1e3:7.2f} ms (posterior tables {tb.rebuild_time * 1e3:6.2f} ms)"
+            )
 
 
 def bench_queries(problem, rng):
@@ -73,8 +77,10 @@ def bench_queries(problem, rng):
         for _ in range(20):
             lo = np.array([0.0, 0.0, *rng.uniform(dom.lower[2:] + 0.5, dom.upper[2:] - width - 0.5)])
             boxes.append((lo, lo + np.array([0.2, 0.1, width, width])))
-        t_fast = {q: best_of(lambda f=f: [f(a, b) for a, b in boxes], repeat=5, number=5) / len(boxes)
-                  for q, f in fast.items()}
+        t_fast = {
+            q: best_of(lambda f=f: [f(a, b) for a, b in boxes], repeat=5, number=5) / len(boxes)
+            for q, f in fast.items()
+        }
         t_old = best_of(lambda: [old(a, b) for a, b in boxes], repeat=3) / len(boxes)
         gap_fast, gap_old = 0.0, 0.0
         for a, b in boxes:
@@ -87,9 +93,11 @@ def bench_queries(problem, rng):
             o_lo, o_hi = old(a, b)
             gap_fast = max(gap_fast, float(np.max(np.r_[g_lo - f_lo, f_hi - g_hi])))
             gap_old = max(gap_old, float(np.max(np.r_[g_lo - o_lo, o_hi - g_hi])))
-        print(f"  width {width:3.1f} m: tabulated sparse {t_fast['sparse'] * 1e6:7.1f} us, "
-              f"slice {t_fast['slice'] * 1e6:7.1f} us; method='sound' (interval grid) {t_old * 1e3:8.3f} ms "
-              f"(x{t_old / t_fast['sparse']:7.0f}); looseness max: tabulated {gap_fast:.4f}, interval {gap_old:.4f}")
+        print(
+            f"  width {width:3.1f} m: tabulated sparse {t_fast['sparse'] * 1e6:7.1f} us, "
+            f"slice {t_fast['slice'] * 1e6:7.1f} us; method='sound' (interval grid) {t_old * 1e3:8.3f} ms "
+            f"(x{t_old / t_fast['sparse']:7.0f}); looseness max: tabulated {gap_fast:.4f}, interval {gap_old:.4f}"
+        )
     s_lo, _ = tab["sparse"].slack(3.0)
     print(f"  documented worst-case extra looseness (TabulatedBounds.slack, beta = 3): {np.round(s_lo, 4).tolist()}")
 
@@ -109,8 +117,10 @@ def bench_tube(problem, rng):
         tf = embedding_tube(system, box0, u, problem.h, fast, substeps=24)
         to = embedding_tube(system, box0, u, problem.h, old, substeps=24)
         wf, wo = tf.final_box.width[2:], to.final_box.width[2:]
-        print(f"  t = {t:3d}: tabulated {t_fast * 1e3:7.2f} ms, method='sound' without domain {t_old * 1e3:8.1f} ms; "
-              f"final (x, y) widths tabulated {np.round(wf, 4).tolist()} vs interval {np.round(wo, 4).tolist()}")
+        print(
+            f"  t = {t:3d}: tabulated {t_fast * 1e3:7.2f} ms, method='sound' without domain {t_old * 1e3:8.1f} ms; "
+            f"final (x, y) widths tabulated {np.round(wf, 4).tolist()} vs interval {np.round(wo, 4).tolist()}"
+        )
         m.observe(np.array([0.0, 0.0, 0.3, 14.2]), problem.true_disturbance(np.array([0.0, 0.0, 0.3, 14.2])))
         t0 = time.perf_counter()
         fast(box0.lower, box0.upper)

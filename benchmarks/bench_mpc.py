@@ -21,8 +21,11 @@ from verimpc.algorithms import Algorithm1Controller, run_algorithm1
 def _problem(name: str):
     import verimpc.models as models  # noqa: PLC0415
 
-    factory = {"boat": "boat_problem", "icy_vehicle": "icy_vehicle_problem",
-               "wind_multirotor": "wind_multirotor_problem"}[name]
+    factory = {
+        "boat": "boat_problem",
+        "icy_vehicle": "icy_vehicle_problem",
+        "wind_multirotor": "wind_multirotor_problem",
+    }[name]
     return getattr(models, factory, None)
 
 
@@ -31,8 +34,10 @@ def main(argv=None) -> int:
     ap.add_argument("--steps", type=int, default=12)
     ap.add_argument("--problems", default="boat,icy_vehicle,wind_multirotor")
     args = ap.parse_args(argv)
-    print(f"{'problem':16s} {'build s':>8s} {'goal med':>9s} {'goal p95':>9s} {'expl med':>9s} {'expl p95':>9s} "
-          f"{'step med':>9s} {'RTF':>6s} {'steps':>6s}")
+    print(
+        f"{'problem':16s} {'build s':>8s} {'goal med':>9s} {'goal p95':>9s} {'expl med':>9s} {'expl p95':>9s} "
+        f"{'step med':>9s} {'RTF':>6s} {'steps':>6s}"
+    )
     for name in args.problems.split(","):
         factory = _problem(name.strip())
         if factory is None:
@@ -51,8 +56,10 @@ def main(argv=None) -> int:
             return float(np.percentile(a, q)) if a.size else float("nan")
 
         med = stat(steps, 50)
-        print(f"{name:16s} {build:8.2f} {stat(goal, 50):9.3f} {stat(goal, 95):9.3f} {stat(expl, 50):9.3f} "
-              f"{stat(expl, 95):9.3f} {med:9.3f} {med / problem.h:6.2f} {res.steps:6d}")
+        print(
+            f"{name:16s} {build:8.2f} {stat(goal, 50):9.3f} {stat(goal, 95):9.3f} {stat(expl, 50):9.3f} "
+            f"{stat(expl, 95):9.3f} {med:9.3f} {med / problem.h:6.2f} {res.steps:6d}"
+        )
         print(f"{'':16s} {res.summary()}")
     return 0
 

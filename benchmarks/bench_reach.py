@@ -88,8 +88,9 @@ def main(argv=None) -> int:
     err = max(np.abs(lo_ca - tube.lower).max(), np.abs(hi_ca - tube.upper).max())
     assert err < 1e-12 and tube.success, f"numpy and casadi tubes differ by {err}"
 
-    t_np = _median_time(lambda: embedding_tube(system, box0, inputs, H, W_BOX, substeps=SUBSTEPS),
-                        max(20, args.repeat // 4))
+    t_np = _median_time(
+        lambda: embedding_tube(system, box0, inputs, H, W_BOX, substeps=SUBSTEPS), max(20, args.repeat // 4)
+    )
     t_call = _median_time(lambda: F(box0.lower, box0.upper, inputs, np.zeros(0)), args.repeat, 10)
 
     buf, evaluate = F.buffer()
@@ -106,10 +107,12 @@ def main(argv=None) -> int:
     t_buf = _median_time(evaluate, args.repeat, 10)
 
     N = args.batch
-    lo0 = np.column_stack([rng.uniform(-1, 1, N), rng.uniform(-np.pi, np.pi, N), rng.uniform(-2, 12, N),
-                           rng.uniform(-5, 15, N)])
-    hi0 = lo0 + np.column_stack([rng.uniform(0, 0.5, N), rng.uniform(0, 0.5, N), rng.uniform(0, 0.3, N),
-                                 rng.uniform(0, 0.3, N)])
+    lo0 = np.column_stack(
+        [rng.uniform(-1, 1, N), rng.uniform(-np.pi, np.pi, N), rng.uniform(-2, 12, N), rng.uniform(-5, 15, N)]
+    )
+    hi0 = lo0 + np.column_stack(
+        [rng.uniform(0, 0.5, N), rng.uniform(0, 0.5, N), rng.uniform(0, 0.3, N), rng.uniform(0, 0.3, N)]
+    )
     U = np.stack([rng.uniform(-10, 10, (N, K)), rng.uniform(-np.pi / 2, np.pi / 2, (N, K))], axis=-1)
     Fmap = F.map(N, "thread", 2)
     U_wide = np.hstack([U[i] for i in range(N)])  # (K, N*m): the mapped argument layout
@@ -121,13 +124,15 @@ def main(argv=None) -> int:
     for i in (0, N // 2, N - 1):
         ref = embedding_tube(system, Box(lo0[i], hi0[i]), U[i], H, W_BOX, substeps=SUBSTEPS)
         assert np.abs(lo_b[i] - ref.lower).max() < 1e-12 and np.abs(hi_b[i] - ref.upper).max() < 1e-12
-        assert np.abs(lo_map[:, i * system.n:(i + 1) * system.n] - ref.lower).max() < 1e-12
+        assert np.abs(lo_map[:, i * system.n : (i + 1) * system.n] - ref.lower).max() < 1e-12
     t_map = _median_time(lambda: Fmap(*map_args), max(5, args.repeat // 20))
     t_nb = _median_time(lambda: _numpy_batch(system, lo0, hi0, U, dt), max(5, args.repeat // 20))
 
-    print(f"boat tube: K={K}, substeps={SUBSTEPS}, h={H}, constant w box; "
-          f"casadi Function: {F.n_instructions()} SX instructions, built in {build:.2f} s; "
-          f"load average {os.getloadavg()[0]:.2f} on {os.cpu_count()} cores")
+    print(
+        f"boat tube: K={K}, substeps={SUBSTEPS}, h={H}, constant w box; "
+        f"casadi Function: {F.n_instructions()} SX instructions, built in {build:.2f} s; "
+        f"load average {os.getloadavg()[0]:.2f} on {os.cpu_count()} cores"
+    )
     print(f"{'variant':<46}{'wall/call':>12}{'CPU/call':>12}{'wall/tube':>12}{'CPU/tube':>12}")
     rows = [
         ("numpy/float embedding_tube (1 tube)", t_np, 1),

@@ -39,12 +39,19 @@ def main(argv=None) -> int:
     compile_time = time.perf_counter() - t0
     misses = scalar._block_lp.cache_info().misses
 
-    print(f"scalar Theorem 2 planner, {args.n} random instances per row; LP compile + first solves: {compile_time:.2f} s")
-    print(f"{'strategy':12s} {'mode':26s} {'instances/s':>12s} {'ms/instance':>12s} {'LP solves/inst':>15s} {'max gap':>9s}")
+    print(
+        f"scalar Theorem 2 planner, {args.n} random instances per row; LP compile + first solves: {compile_time:.2f} s"
+    )
+    print(
+        f"{'strategy':12s} {'mode':26s} {'instances/s':>12s} {'ms/instance':>12s} "
+        f"{'LP solves/inst':>15s} {'max gap':>9s}"
+    )
     figures = {}
     for s in STRATEGIES:
-        for mode, run in (("plan (one at a time)", lambda: [plan(p, s) for p in problems]),
-                          ("plan_many (batch=16)", lambda: plan_many(problems, s, batch=16))):
+        for mode, run in (
+            ("plan (one at a time)", lambda: [plan(p, s) for p in problems]),
+            ("plan_many (batch=16)", lambda: plan_many(problems, s, batch=16)),
+        ):
             t0 = time.perf_counter()
             plans = run()
             dt = time.perf_counter() - t0
@@ -60,8 +67,11 @@ def main(argv=None) -> int:
     print("no LP recompiled during the timed runs (DPP parameter re-solves only)")
     best = {s: max(v for (k, _m), v in figures.items() if k == s) for s in STRATEGIES}
     verdict = all(v >= 200 for v in best.values())
-    print("target >= 200 instances/s per strategy (best mode): "
-          + ", ".join(f"{s} {v:.0f}/s" for s, v in best.items()) + (" -> met" if verdict else " -> NOT met"))
+    print(
+        "target >= 200 instances/s per strategy (best mode): "
+        + ", ".join(f"{s} {v:.0f}/s" for s, v in best.items())
+        + (" -> met" if verdict else " -> NOT met")
+    )
     return 0
 
 

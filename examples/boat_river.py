@@ -29,8 +29,12 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--steps", type=int, default=100, help="maximum control steps (default 100)")
     ap.add_argument("--seed", type=int, default=0)
-    ap.add_argument("--explore-cost", choices=("authors", "paper"), default="authors",
-                    help="exploration cost: the authors' eq. (48) (default) or eq. (49) as printed")
+    ap.add_argument(
+        "--explore-cost",
+        choices=("authors", "paper"),
+        default="authors",
+        help="exploration cost: the authors' eq. (48) (default) or eq. (49) as printed",
+    )
     ap.add_argument("--out", default="results/boat_river.png")
     args = ap.parse_args(argv)
 
@@ -48,9 +52,10 @@ def main(argv=None) -> int:
     grid = (np.arange(-2, 13, 1.0), np.arange(-6, 17, 1.0))
     steps = pick_snapshots(result, 4)
     fig, axes = plt.subplots(1, max(1, len(steps)), figsize=(4.2 * max(1, len(steps)), 5.2), squeeze=False)
-    for i, (ax, k) in enumerate(zip(axes[0], steps)):
-        plot_algorithm1_step(result, k, coords=(2, 3), ax=ax, view=view, field=flow, field_grid=grid,
-                             full_path=i == len(steps) - 1)
+    for i, (ax, k) in enumerate(zip(axes[0], steps, strict=True)):
+        plot_algorithm1_step(
+            result, k, coords=(2, 3), ax=ax, view=view, field=flow, field_grid=grid, full_path=i == len(steps) - 1
+        )
     axes[0][0].legend(loc="lower left", fontsize=7)
     fig.suptitle(result.summary(), fontsize=8)
     fig.tight_layout()

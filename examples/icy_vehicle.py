@@ -60,17 +60,26 @@ def main(argv=None) -> int:
     xs, ys = np.linspace(*view[0], 81), np.linspace(*view[1], 81)
     steps = pick_snapshots(result, 3)
     fig, axes = plt.subplots(2, 4, figsize=(17, 8.4))
-    for ax, k in zip(axes[0], steps):
+    for ax, k in zip(axes[0], steps, strict=True):
         plot_scalar_field(gamma, xs, ys, ax=ax, levels=np.linspace(0, 0.25, 11), cmap="Blues", alpha=0.6)
         plot_algorithm1_step(result, k, coords=(0, 1), ax=ax, view=view)
     last = axes[0][len(steps)] if len(steps) < 4 else axes[0][3]
-    plot_scalar_field(gamma, xs, ys, ax=last, levels=np.linspace(0, 0.25, 11), cmap="Blues", alpha=0.6,
-                      colorbar=True, label="true ice coefficient gamma")
+    plot_scalar_field(
+        gamma,
+        xs,
+        ys,
+        ax=last,
+        levels=np.linspace(0, 0.25, 11),
+        cmap="Blues",
+        alpha=0.6,
+        colorbar=True,
+        label="true ice coefficient gamma",
+    )
     plot_sets(problem, (0, 1), ax=last, view=view)
     plot_executed_path(result, (0, 1), ax=last)
     last.set_title(f"executed path, {result.steps} steps")
     last.set_aspect("equal", adjustable="box")
-    for ax in axes[0][len(steps) + 1:]:
+    for ax in axes[0][len(steps) + 1 :]:
         ax.axis("off")
     axes[0][0].legend(loc="lower left", fontsize=7)
     plot_gp_field(learned, xs, ys, what="mean", ax=axes[1][0], levels=np.linspace(-0.05, 0.25, 13))
@@ -95,8 +104,10 @@ def main(argv=None) -> int:
     fig.savefig(out, dpi=120)
     plt.close(fig)
     print(result.summary())
-    print(f"modes: {' '.join(m[0] for m in result.modes)}; NLP build {build:.1f} s; run {result.wall_time:.1f} s; "
-          f"Theorem 1 audit: {'passed' if check.passed else 'FAILED'}")
+    print(
+        f"modes: {' '.join(m[0] for m in result.modes)}; NLP build {build:.1f} s; run {result.wall_time:.1f} s; "
+        f"Theorem 1 audit: {'passed' if check.passed else 'FAILED'}"
+    )
     print(f"figure written to {out}")
     return 0 if result.reached_goal and not result.violations and check.passed else 1
 

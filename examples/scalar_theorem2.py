@@ -42,24 +42,27 @@ def main(argv=None) -> int:
     costs = {}
     for s in STRATEGIES:
         pls = plan_many(problems, s)
-        costs[s] = np.array([realized_cost(p, pl, inst.g_true) for p, pl, inst in zip(problems, pls, instances)])
+        triples = zip(problems, pls, instances, strict=True)
+        costs[s] = np.array([realized_cost(p, pl, inst.g_true) for p, pl, inst in triples])
     d = costs["optimistic"] - costs["pessimistic"]
     se = d.std(ddof=1) / np.sqrt(d.size)
 
     fig, (ax1, ax2) = plt.subplots(1, 2, figsize=(12, 4.5))
-    plot_scalar_instance(shown.problem, {"Pessimism": plans["pessimistic"], "Optimism": plans["optimistic"]},
-                         ax=ax1, g_true=shown.g_true)
+    plot_scalar_instance(
+        shown.problem, {"Pessimism": plans["pessimistic"], "Optimism": plans["optimistic"]}, ax=ax1, g_true=shown.g_true
+    )
     ax1.set_title("one instance of (31)")
     plot_cost_cdf({"Optimism": costs["optimistic"], "Pessimism": costs["pessimistic"]}, ax=ax2)
-    ax2.set_title(f"incurred costs, {args.n} instances\n"
-                  f"E[J_O - J_P] = {d.mean():.3f} ± {2.576 * se:.3f} (99% CI)")
+    ax2.set_title(f"incurred costs, {args.n} instances\nE[J_O - J_P] = {d.mean():.3f} ± {2.576 * se:.3f} (99% CI)")
     fig.tight_layout()
     out = Path(args.out)
     out.parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(out, dpi=130)
     plt.close(fig)
-    print(f"E[J_O] = {costs['optimistic'].mean():.4f}, E[J_P] = {costs['pessimistic'].mean():.4f}, "
-          f"mean difference {d.mean():.4f} (standard error {se:.4f}, n = {d.size})")
+    print(
+        f"E[J_O] = {costs['optimistic'].mean():.4f}, E[J_P] = {costs['pessimistic'].mean():.4f}, "
+        f"mean difference {d.mean():.4f} (standard error {se:.4f}, n = {d.size})"
+    )
     print(f"wrote {out}")
     return 0
 

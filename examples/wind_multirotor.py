@@ -44,8 +44,12 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--steps", type=int, default=100, help="maximum control steps (default 100)")
     ap.add_argument("--seed", type=int, default=0)
-    ap.add_argument("--explore-cost", choices=("paper", "authors"), default="paper",
-                    help="eq. (49) on the altitude (default) or the authors' eq. (48)")
+    ap.add_argument(
+        "--explore-cost",
+        choices=("paper", "authors"),
+        default="paper",
+        help="eq. (49) on the altitude (default) or the authors' eq. (48)",
+    )
     ap.add_argument("--out", default="results/wind_multirotor.png")
     args = ap.parse_args(argv)
 
@@ -56,15 +60,20 @@ def main(argv=None) -> int:
     result = run_algorithm1(problem, max_steps=args.steps, seed=args.seed, controller=controller)
     check = check_persistent_safety(result)
     g1, g2 = problem.true_fields
-    learned = DisturbanceModel([GaussianProcess(*hyp).fit(X, y) for hyp, (X, y)
-                                in zip(problem.gp_hyperparameters, result.observations)], problem.disturbance_inputs,
-                               names=["g_1 (horizontal wind)", "g_2 (vertical wind)"])
+    learned = DisturbanceModel(
+        [
+            GaussianProcess(*hyp).fit(X, y)
+            for hyp, (X, y) in zip(problem.gp_hyperparameters, result.observations, strict=True)
+        ],
+        problem.disturbance_inputs,
+        names=["g_1 (horizontal wind)", "g_2 (vertical wind)"],
+    )
 
     view = ((-6.5, 6.5), (-3.0, 12.0))
     ys, zs = np.arange(-6.0, 6.5, 1.0), np.arange(-2.0, 12.5, 1.0)
     steps = pick_snapshots(result, 3)
     fig, axes = plt.subplots(2, 4, figsize=(17, 9.5))
-    for ax, k in zip(axes[0], steps):
+    for ax, k in zip(axes[0], steps, strict=True):
         plot_wind_quiver(g1, g2, ys, zs, ax=ax)
         plot_algorithm1_step(result, k, coords=(0, 2), ax=ax, view=view)
     last = axes[0][min(len(steps), 3)]
@@ -75,11 +84,11 @@ def main(argv=None) -> int:
     last.set_xlabel("y")
     last.set_ylabel("z")
     last.set_aspect("equal", adjustable="box")
-    for ax in axes[0][len(steps) + 1:]:
+    for ax in axes[0][len(steps) + 1 :]:
         ax.axis("off")
     axes[0][0].legend(loc="upper left", fontsize=7)
     grid = np.linspace(-3.0, 12.0, 301)
-    for i, (ax, truth) in enumerate(zip(axes[1][:2], (g1, g2))):
+    for i, (ax, truth) in enumerate(zip(axes[1][:2], (g1, g2), strict=True)):
         plot_learned_disturbance(learned, i, grid, truth=truth, beta=problem.beta, ax=ax)
         ax.set_xlabel("z")
         ax.axvspan(problem.goal_set.lower[2], problem.goal_set.upper[2], color="tab:green", alpha=0.1)
@@ -99,8 +108,10 @@ def main(argv=None) -> int:
     fig.savefig(out, dpi=120)
     plt.close(fig)
     print(result.summary())
-    print(f"modes: {' '.join(m[0] for m in result.modes)}; NLP build {build:.1f} s; run {result.wall_time:.1f} s; "
-          f"Theorem 1 audit: {'passed' if check.passed else 'FAILED'}")
+    print(
+        f"modes: {' '.join(m[0] for m in result.modes)}; NLP build {build:.1f} s; run {result.wall_time:.1f} s; "
+        f"Theorem 1 audit: {'passed' if check.passed else 'FAILED'}"
+    )
     print(f"figure written to {out}")
     return 0 if result.reached_goal and not result.violations and check.passed else 1
 

@@ -24,7 +24,8 @@ _DOMAINS: dict[str, dict[str, Any]] = {
         "tube_x": ([-3, -_PI, -2, -5], [3, _PI, 12, 15]),
         "tube_u": ([-10, -_PI / 2], [10, _PI / 2]),
         "tube_w": ([-3.5, -3.5], [3.5, 3.5]),
-        "h": 0.2, "K": 3,
+        "h": 0.2,
+        "K": 3,
     },
     "planar multirotor": {
         "x": ([-6, -8, -2, -8, -2 * _PI, -3 * _PI], [6, 8, 12, 8, 2 * _PI, 3 * _PI]),
@@ -33,7 +34,8 @@ _DOMAINS: dict[str, dict[str, Any]] = {
         "tube_x": ([-5, -2, 0, -2, -0.5, -1], [5, 2, 10, 2, 0.5, 1]),
         "tube_u": ([0, -3], [20, 3]),
         "tube_w": ([-5, -3], [5, 3]),
-        "h": 0.2, "K": 3,
+        "h": 0.2,
+        "K": 3,
     },
 }
 _ALIASES = {"multirotor": "planar multirotor", "quadrotor": "planar multirotor"}
@@ -61,9 +63,16 @@ def default_domain(system: MixedMonotoneSystem) -> dict[str, Any]:
         dom = _DOMAINS[name]
     else:
         n, m, p = system.n, system.m, system.p
-        dom = {"x": ([-3] * n, [3] * n), "u": ([-3] * m, [3] * m), "w": ([-3] * p, [3] * p),
-               "tube_x": ([-1] * n, [1] * n), "tube_u": ([-1] * m, [1] * m), "tube_w": ([-1] * p, [1] * p),
-               "h": 0.1, "K": 3}
+        dom = {
+            "x": ([-3] * n, [3] * n),
+            "u": ([-3] * m, [3] * m),
+            "w": ([-3] * p, [3] * p),
+            "tube_x": ([-1] * n, [1] * n),
+            "tube_u": ([-1] * m, [1] * m),
+            "tube_w": ([-1] * p, [1] * p),
+            "h": 0.1,
+            "K": 3,
+        }
     out = {}
     for k, v in dom.items():
         out[k] = (np.asarray(v[0], dtype=float), np.asarray(v[1], dtype=float)) if isinstance(v, tuple) else v

@@ -4,7 +4,8 @@ system is monotone with respect to the southeast order)."""
 from __future__ import annotations
 
 import time
-from typing import Any, Callable
+from collections.abc import Callable
+from typing import Any
 
 import numpy as np
 
@@ -30,8 +31,9 @@ def _steps(rng: np.random.Generator, bounds: tuple[np.ndarray, np.ndarray], k: i
     return frac * (hi - lo) * (rng.random((k, lo.size)) > 0.3)
 
 
-def check_decomposition(*, system: Any = "boat", quick: bool = False, seed: int = 0, n: int | None = None,
-                        domain: dict | None = None) -> CheckResult:
+def check_decomposition(
+    *, system: Any = "boat", quick: bool = False, seed: int = 0, n: int | None = None, domain: dict | None = None
+) -> CheckResult:
     """Check that ``system.delta`` is a decomposition function of ``system.f`` (Sec. 5.1):
 
     (1) ``delta(x, u, w, x, w) = f(x, u, w)``; (2) ``delta_i`` is non-decreasing in ``x_j``,
@@ -107,19 +109,36 @@ def check_decomposition(*, system: Any = "boat", quick: bool = False, seed: int 
     bad = sum(c[0] for c in counts.values())
     total = sum(c[1] for c in counts.values())
     return CheckResult(
-        "decomposition", f"delta of the {sysm.name} satisfies conditions (1)-(4) of Sec. 5.1",
-        "Sec. 5.1 (1)-(4)", passed=(bad == 0), statistic=bad / total,
-        statistic_name="fraction of sampled pairs violating a condition", ci=clopper_pearson(bad, total),
-        n=total, seed=seed, wall_time=time.perf_counter() - start,
-        details={"system": sysm.name, "base_points": k,
-                 "conditions": {lab: {"violations": c[0], "pairs": c[1], "worst_violation": worst[lab]}
-                                for lab, c in counts.items()}},
+        "decomposition",
+        f"delta of the {sysm.name} satisfies conditions (1)-(4) of Sec. 5.1",
+        "Sec. 5.1 (1)-(4)",
+        passed=(bad == 0),
+        statistic=bad / total,
+        statistic_name="fraction of sampled pairs violating a condition",
+        ci=clopper_pearson(bad, total),
+        n=total,
+        seed=seed,
+        wall_time=time.perf_counter() - start,
+        details={
+            "system": sysm.name,
+            "base_points": k,
+            "conditions": {
+                lab: {"violations": c[0], "pairs": c[1], "worst_violation": worst[lab]} for lab, c in counts.items()
+            },
+        },
     )
 
 
-def check_embedding_monotone(*, system: Any = "boat", quick: bool = False, seed: int = 0, n: int | None = None,
-                             tube_fn: Callable[..., Any] = embedding_tube, domain: dict | None = None,
-                             tol: float = 1e-7) -> CheckResult:
+def check_embedding_monotone(
+    *,
+    system: Any = "boat",
+    quick: bool = False,
+    seed: int = 0,
+    n: int | None = None,
+    tube_fn: Callable[..., Any] = embedding_tube,
+    domain: dict | None = None,
+    tol: float = 1e-7,
+) -> CheckResult:
     """Check eq. (8): ``a <=_SE a'`` and ``c <=_SE c'`` imply ``Phi(t; a, u, c) <=_SE Phi(t; a', u, c')``.
 
     Samples an initial box ``[[a]]`` and a box ``[[a']]`` inside it, a disturbance box ``W``
@@ -158,7 +177,9 @@ def check_embedding_monotone(*, system: Any = "boat", quick: bool = False, seed:
         outer = Box(centre - half, centre + half)
         f1 = rng.random(sysm.n)
         f2 = rng.random(sysm.n) * (1 - f1)
-        inner = Box(outer.lower + f1 * outer.width, np.maximum(outer.upper - f2 * outer.width, outer.lower + f1 * outer.width))
+        inner = Box(
+            outer.lower + f1 * outer.width, np.maximum(outer.upper - f2 * outer.width, outer.lower + f1 * outer.width)
+        )
         wc = wlo + rng.random(sysm.p) * (whi - wlo)
         wr = rng.random(sysm.p) * 0.5 * (whi - wlo) / 2
         W = Box(wc - wr, wc + wr)
@@ -171,11 +192,16 @@ def check_embedding_monotone(*, system: Any = "boat", quick: bool = False, seed:
         Ti = tube_fn(sysm, inner, inputs, h, Wi)
         lo, hi = np.asarray(T.lower), np.asarray(T.upper)
         ilo, ihi = np.asarray(Ti.lower), np.asarray(Ti.upper)
-        if not (np.all(np.isfinite(lo)) and np.all(np.isfinite(hi)) and np.all(np.isfinite(ilo)) and np.all(np.isfinite(ihi))):
+        if not (
+            np.all(np.isfinite(lo))
+            and np.all(np.isfinite(hi))
+            and np.all(np.isfinite(ilo))
+            and np.all(np.isfinite(ihi))
+        ):
             skipped += 1
             continue
         scale = 1.0 + np.maximum(np.abs(lo), np.abs(hi))
-        viol = np.maximum(lo - ilo, ihi - hi) / scale           # > 0: the inner tube pokes out
+        viol = np.maximum(lo - ilo, ihi - hi) / scale  # > 0: the inner tube pokes out
         row_bad = np.any(viol > tol, axis=1)
         rows += row_bad.size
         bad_rows += int(np.count_nonzero(row_bad))
@@ -185,10 +211,24 @@ def check_embedding_monotone(*, system: Any = "boat", quick: bool = False, seed:
         worst = max(worst, float(np.max(viol)))
     total = max(rows, 1)
     return CheckResult(
-        "embedding_order", f"the embedding system (7) of the {sysm.name} is monotone in the SE order (eq. 8)",
-        "(8)", passed=(bad_rows == 0 and rows > 0), statistic=bad_rows / total,
+        "embedding_order",
+        f"the embedding system (7) of the {sysm.name} is monotone in the SE order (eq. 8)",
+        "(8)",
+        passed=(bad_rows == 0 and rows > 0),
+        statistic=bad_rows / total,
         statistic_name="fraction of tube rows where the nested tube leaves the outer one",
-        ci=clopper_pearson(bad_rows, total), n=rows, seed=seed, wall_time=time.perf_counter() - start,
-        details={"system": sysm.name, "tube_pairs": k, "skipped_non_finite": skipped, "K": K, "h": h,
-                 "worst_relative_violation": worst, "tolerance": tol, "example": example},
+        ci=clopper_pearson(bad_rows, total),
+        n=rows,
+        seed=seed,
+        wall_time=time.perf_counter() - start,
+        details={
+            "system": sysm.name,
+            "tube_pairs": k,
+            "skipped_non_finite": skipped,
+            "K": K,
+            "h": h,
+            "worst_relative_violation": worst,
+            "tolerance": tol,
+            "example": example,
+        },
     )

@@ -23,15 +23,18 @@ from __future__ import annotations
 import math
 import tempfile
 import time
+from collections.abc import Sequence
 from pathlib import Path
-from typing import Any, Sequence
+from typing import Any
 
 from .result import CheckResult, mean_ci
 
 __all__ = ["check_optimism", "MIN_SEEDS", "QUICK_MAX_STEPS"]
 
-CLAIM = ("Optimism costs less than Pessimism on the multirotor Monte Carlo (Sec. 8.2, Table 1): the paired mean "
-         "difference cost(Opt2) - cost(Pessimism) is negative at 99 % confidence")
+CLAIM = (
+    "Optimism costs less than Pessimism on the multirotor Monte Carlo (Sec. 8.2, Table 1): the paired mean "
+    "difference cost(Opt2) - cost(Pessimism) is negative at 99 % confidence"
+)
 EQUATION = "Sec. 8.2, Table 1"
 MIN_SEEDS = 20
 QUICK_MAX_STEPS = 15
@@ -42,16 +45,21 @@ PAPER = {"Opt2": {"mean": -16.5, "se": 7.4}, "others": "|t| < 0.8"}
 
 def _paired(table: dict, name: str, seeds: Sequence[int] | None, level: float) -> dict | None:
     ref, runs = table.get("Pessimism", {}), table.get(name, {})
-    pairs = [s for s, o in runs.items() if o.reached and s in ref and ref[s].reached
-             and (seeds is None or s in seeds)]
+    pairs = [s for s, o in runs.items() if o.reached and s in ref and ref[s].reached and (seeds is None or s in seeds)]
     if not pairs:
         return None
     d = [runs[s].cost - ref[s].cost for s in pairs]
     mean, se, ci = mean_ci(d, level)
     t = mean / se if se and math.isfinite(se) and se > 0 else math.nan
-    return {"n": len(pairs), "mean": mean, "se": se, "t": t, "ci": list(ci),
-            "reached": sum(o.reached for s, o in runs.items() if seeds is None or s in seeds),
-            "runs": sum(1 for s in runs if seeds is None or s in seeds)}
+    return {
+        "n": len(pairs),
+        "mean": mean,
+        "se": se,
+        "t": t,
+        "ci": list(ci),
+        "reached": sum(o.reached for s, o in runs.items() if seeds is None or s in seeds),
+        "runs": sum(1 for s in runs if seeds is None or s in seeds),
+    }
 
 
 def _matlab_reference(level: float) -> dict | str:
@@ -63,9 +71,14 @@ def _matlab_reference(level: float) -> dict | str:
         return "not available (matlab_costs_seeds501-600.csv not found)"
     table = load_matlab_costs(path)
     kept, _ = authors_filter(table)
-    return {"csv": str(path), "all": {n: _paired(table, n, None, level) for n in VARIANTS},
-            "authors_filter": {"kept_seeds": len(kept), "paired_vs_pessimism":
-                               {n: _paired(table, n, set(kept), level) for n in VARIANTS}}}
+    return {
+        "csv": str(path),
+        "all": {n: _paired(table, n, None, level) for n in VARIANTS},
+        "authors_filter": {
+            "kept_seeds": len(kept),
+            "paired_vs_pessimism": {n: _paired(table, n, set(kept), level) for n in VARIANTS},
+        },
+    }
 
 
 def _covered(records: Sequence[dict]) -> int:
@@ -76,8 +89,14 @@ def _covered(records: Sequence[dict]) -> int:
     return len(seeds["Pessimism"] & seeds["Opt2"])
 
 
-def check_optimism(quick: bool = True, seed: int = 0, runs: Sequence[dict] | None = None, out: Any = None,
-                   level: float = 0.99, progress: bool = False) -> CheckResult:
+def check_optimism(
+    quick: bool = True,
+    seed: int = 0,
+    runs: Sequence[dict] | None = None,
+    out: Any = None,
+    level: float = 0.99,
+    progress: bool = False,
+) -> CheckResult:
     """The Sec. 8.2 claim as a paired test (see the module docstring).
 
     Parameters
@@ -125,36 +144,68 @@ def check_optimism(quick: bool = True, seed: int = 0, runs: Sequence[dict] | Non
                 target = Path(out) if out is not None else Path(tmp)
                 path = multirotor_campaign(seeds, strategies, out=target, max_steps=max_steps, progress=progress)
                 records = [r for r in load_runs(path) if int(r["seed"]) in seeds and r["strategy"] in strategies]
-            source = (f"fresh campaign: seeds {seeds[0]}-{seeds[-1]} x {', '.join(strategies)}"
-                      + (f", max_steps {max_steps}" if max_steps else "") + (f" in {out}" if out is not None else ""))
+            source = (
+                f"fresh campaign: seeds {seeds[0]}-{seeds[-1]} x {', '.join(strategies)}"
+                + (f", max_steps {max_steps}" if max_steps else "")
+                + (f" in {out}" if out is not None else "")
+            )
     table = outcomes_from_records(records)
     per_variant = {name: _paired(table, name, None, level) for name in VARIANTS if name in table}
     kept, _dropped = authors_filter(table)
-    filtered = ({name: _paired(table, name, set(kept), level) for name in VARIANTS if name in table}
-                if kept else None)
+    filtered = {name: _paired(table, name, set(kept), level) for name in VARIANTS if name in table} if kept else None
     main = per_variant.get("Opt2")
     seeds_all = sorted({int(r["seed"]) for r in records})
     details: dict[str, Any] = {
-        "source": source, "seeds": len(seeds_all), "level": level,
+        "source": source,
+        "seeds": len(seeds_all),
+        "level": level,
         "treatment": "paired over the seeds where both strategies reached the goal (failed runs excluded)",
         "paired_vs_pessimism": per_variant,
-        "authors_filter": {"kept_seeds": len(kept), "paired_vs_pessimism": filtered} if filtered else
-        "not applicable (needs Opt4, Pessimism and Best)",
+        "authors_filter": {"kept_seeds": len(kept), "paired_vs_pessimism": filtered}
+        if filtered
+        else "not applicable (needs Opt4, Pessimism and Best)",
         "pessimism_reached": sum(o.reached for o in table.get("Pessimism", {}).values()),
         "paper": PAPER,
     }
     details["matlab_data"] = _matlab_reference(level)
     if main is None or main["n"] < 2:
         details["reason"] = "fewer than 2 seeds where both Opt2 and Pessimism reached the goal"
-        return CheckResult("optimism", CLAIM, EQUATION, False, statistic=main["mean"] if main else math.nan,
-                           statistic_name="mean paired cost difference Opt2 - Pessimism",
-                           n=main["n"] if main else 0, seed=seed, ci_level=level,
-                           wall_time=time.perf_counter() - start, details=details)
+        return CheckResult(
+            "optimism",
+            CLAIM,
+            EQUATION,
+            False,
+            statistic=main["mean"] if main else math.nan,
+            statistic_name="mean paired cost difference Opt2 - Pessimism",
+            n=main["n"] if main else 0,
+            seed=seed,
+            ci_level=level,
+            wall_time=time.perf_counter() - start,
+            details=details,
+        )
     passed = bool(main["ci"][1] < 0)
-    details["verdict"] = (f"Opt2 - Pessimism = {main['mean']:.2f} (SE {main['se']:.2f}, t {main['t']:.2f}, n "
-                          f"{main['n']}); {int(level * 100)} % CI [{main['ci'][0]:.2f}, {main['ci'][1]:.2f}]: "
-                          + ("Opt2 is cheaper" if passed else "no significant difference at this level"
-                             if main["ci"][0] < 0 else "Opt2 is more expensive"))
-    return CheckResult("optimism", CLAIM, EQUATION, passed, statistic=main["mean"],
-                       statistic_name="mean paired cost difference Opt2 - Pessimism", ci=tuple(main["ci"]),
-                       ci_level=level, n=main["n"], seed=seed, wall_time=time.perf_counter() - start, details=details)
+    details["verdict"] = (
+        f"Opt2 - Pessimism = {main['mean']:.2f} (SE {main['se']:.2f}, t {main['t']:.2f}, n "
+        f"{main['n']}); {int(level * 100)} % CI [{main['ci'][0]:.2f}, {main['ci'][1]:.2f}]: "
+        + (
+            "Opt2 is cheaper"
+            if passed
+            else "no significant difference at this level"
+            if main["ci"][0] < 0
+            else "Opt2 is more expensive"
+        )
+    )
+    return CheckResult(
+        "optimism",
+        CLAIM,
+        EQUATION,
+        passed,
+        statistic=main["mean"],
+        statistic_name="mean paired cost difference Opt2 - Pessimism",
+        ci=tuple(main["ci"]),
+        ci_level=level,
+        n=main["n"],
+        seed=seed,
+        wall_time=time.perf_counter() - start,
+        details=details,
+    )

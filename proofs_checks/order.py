@@ -3,7 +3,8 @@
 from __future__ import annotations
 
 import time
-from typing import Any, Callable
+from collections.abc import Callable
+from typing import Any
 
 import numpy as np
 
@@ -60,9 +61,14 @@ def _vertices_inside(outer_lo, outer_hi, inner_lo, inner_hi) -> bool:
     return bool(np.all((corners >= outer_lo) & (corners <= outer_hi)))
 
 
-def check_order(*, quick: bool = False, seed: int = 0, n: int | None = None,
-                se_leq: Callable[[Any, Any], Any] = se_leq,
-                contains: Callable[..., bool] = _box_contains) -> CheckResult:
+def check_order(
+    *,
+    quick: bool = False,
+    seed: int = 0,
+    n: int | None = None,
+    se_leq: Callable[[Any, Any], Any] = se_leq,
+    contains: Callable[..., bool] = _box_contains,
+) -> CheckResult:
     """Check eq. (1) on sampled pairs of boxes.
 
     Parameters
@@ -100,9 +106,21 @@ def check_order(*, quick: bool = False, seed: int = 0, n: int | None = None,
             examples.append({"outer": [lo, hi], "inner": [ilo, ihi], "se_leq": got, "contains": inc, "reference": ref})
     ci = clopper_pearson(bad_pairs, count)
     return CheckResult(
-        "order", CLAIM, "(1)", passed=(bad_pairs == 0), statistic=bad_pairs / count,
+        "order",
+        CLAIM,
+        "(1)",
+        passed=(bad_pairs == 0),
+        statistic=bad_pairs / count,
         statistic_name="fraction of pairs where se_leq or box inclusion disagrees with the corner test",
-        ci=ci, n=count, seed=seed, wall_time=time.perf_counter() - start,
-        details={"pairs_nested": nested, "pairs_not_nested": count - nested, "se_leq_disagreements": bad_order,
-                 "inclusion_disagreements": bad_box, "examples": examples},
+        ci=ci,
+        n=count,
+        seed=seed,
+        wall_time=time.perf_counter() - start,
+        details={
+            "pairs_nested": nested,
+            "pairs_not_nested": count - nested,
+            "se_leq_disagreements": bad_order,
+            "inclusion_disagreements": bad_box,
+            "examples": examples,
+        },
     )

@@ -14,8 +14,9 @@ the theorem, which has its own gating check).
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from dataclasses import dataclass, field
-from typing import Any, Mapping
+from typing import Any
 
 __all__ = ["CheckSpec", "REGISTRY", "get", "names"]
 
@@ -49,20 +50,107 @@ class CheckSpec:
 
 
 REGISTRY: tuple[CheckSpec, ...] = (
-    CheckSpec("order", "proofs_checks.order:check_order", "(1)", "(x, x') <=_SE (y, y') iff [y, y'] is a subset of [x, x'] (eq. 1)"),
-    CheckSpec("decomposition_boat", "proofs_checks.monotonicity:check_decomposition", "Sec. 5.1 (1)-(4)", "eq. (46) is a decomposition function of the boat (45)", {"system": "boat"}),
-    CheckSpec("decomposition_multirotor", "proofs_checks.monotonicity:check_decomposition", "Sec. 5.1 (1)-(4)", "eq. (51) is a decomposition function of the multirotor (50)", {"system": "multirotor"}),
-    CheckSpec("embedding_order_boat", "proofs_checks.monotonicity:check_embedding_monotone", "(8)", "the boat's embedding system (7) is monotone in the SE order (eq. 8)", {"system": "boat"}),
-    CheckSpec("embedding_order_multirotor", "proofs_checks.monotonicity:check_embedding_monotone", "(8)", "the multirotor's embedding system (7) is monotone in the SE order (eq. 8)", {"system": "multirotor"}),
-    CheckSpec("tube_soundness_boat", "proofs_checks.soundness:check_tube_soundness", "(9)", "embedding tubes contain every true boat trajectory (eq. 9)", {"system": "boat"}),
-    CheckSpec("tube_soundness_multirotor", "proofs_checks.soundness:check_tube_soundness", "(9)", "embedding tubes contain every true multirotor trajectory (eq. 9)", {"system": "multirotor"}),
-    CheckSpec("gp_soundness", "proofs_checks.soundness:check_gp_soundness", "(17), (20)-(22)", "the gamma bounds with beta_t of (17) contain g with probability >= 1 - eta (eq. 22)"),
-    CheckSpec("theorem1_boat", "proofs_checks.theorem1:check_theorem1_boat", "Theorem 1", "Algorithm 1 keeps the boat persistently safe: every stored plan certified or a certified pi_safe tail, no unsafe state (Theorem 1)"),
-    CheckSpec("theorem1_icy_vehicle", "proofs_checks.theorem1_ref10:check_theorem1_icy_vehicle", "Theorem 1", "Algorithm 1 keeps the icy-road vehicle of ref. [10] persistently safe, with a safety controller verified to satisfy Assumption 1 (Theorem 1)"),
-    CheckSpec("theorem1_wind_multirotor", "proofs_checks.theorem1_ref10:check_theorem1_wind_multirotor", "Theorem 1", "Algorithm 1 keeps the planar multirotor of ref. [10] in a wind field persistently safe, with a safety controller verified to satisfy Assumption 1 (Theorem 1)"),
-    CheckSpec("theorem2_proof", "proofs_checks.theorem2:check_theorem2_steps", "(33)-(43)", "the per-instance steps (33), (35), (38), (40)-(43) of the proof of Theorem 2", gating=False),
-    CheckSpec("theorem2", "proofs_checks.theorem2:check_theorem2", "(44)", "E[J_O] <= E[J_P]: Optimism costs less than Pessimism in expectation (Theorem 2, eq. 44)"),
-    CheckSpec("optimism", "proofs_checks.optimism:check_optimism", "Sec. 8.2, Table 1", "Optimism costs less than Pessimism on the multirotor Monte Carlo (Sec. 8.2)", gating=False),
+    CheckSpec(
+        "order",
+        "proofs_checks.order:check_order",
+        "(1)",
+        "(x, x') <=_SE (y, y') iff [y, y'] is a subset of [x, x'] (eq. 1)",
+    ),
+    CheckSpec(
+        "decomposition_boat",
+        "proofs_checks.monotonicity:check_decomposition",
+        "Sec. 5.1 (1)-(4)",
+        "eq. (46) is a decomposition function of the boat (45)",
+        {"system": "boat"},
+    ),
+    CheckSpec(
+        "decomposition_multirotor",
+        "proofs_checks.monotonicity:check_decomposition",
+        "Sec. 5.1 (1)-(4)",
+        "eq. (51) is a decomposition function of the multirotor (50)",
+        {"system": "multirotor"},
+    ),
+    CheckSpec(
+        "embedding_order_boat",
+        "proofs_checks.monotonicity:check_embedding_monotone",
+        "(8)",
+        "the boat's embedding system (7) is monotone in the SE order (eq. 8)",
+        {"system": "boat"},
+    ),
+    CheckSpec(
+        "embedding_order_multirotor",
+        "proofs_checks.monotonicity:check_embedding_monotone",
+        "(8)",
+        "the multirotor's embedding system (7) is monotone in the SE order (eq. 8)",
+        {"system": "multirotor"},
+    ),
+    CheckSpec(
+        "tube_soundness_boat",
+        "proofs_checks.soundness:check_tube_soundness",
+        "(9)",
+        "embedding tubes contain every true boat trajectory (eq. 9)",
+        {"system": "boat"},
+    ),
+    CheckSpec(
+        "tube_soundness_multirotor",
+        "proofs_checks.soundness:check_tube_soundness",
+        "(9)",
+        "embedding tubes contain every true multirotor trajectory (eq. 9)",
+        {"system": "multirotor"},
+    ),
+    CheckSpec(
+        "gp_soundness",
+        "proofs_checks.soundness:check_gp_soundness",
+        "(17), (20)-(22)",
+        "the gamma bounds with beta_t of (17) contain g with probability >= 1 - eta (eq. 22)",
+    ),
+    CheckSpec(
+        "theorem1_boat",
+        "proofs_checks.theorem1:check_theorem1_boat",
+        "Theorem 1",
+        (
+            "Algorithm 1 keeps the boat persistently safe: every stored plan certified or a certified "
+            "pi_safe tail, no unsafe state (Theorem 1)"
+        ),
+    ),
+    CheckSpec(
+        "theorem1_icy_vehicle",
+        "proofs_checks.theorem1_ref10:check_theorem1_icy_vehicle",
+        "Theorem 1",
+        (
+            "Algorithm 1 keeps the icy-road vehicle of ref. [10] persistently safe, with a safety "
+            "controller verified to satisfy Assumption 1 (Theorem 1)"
+        ),
+    ),
+    CheckSpec(
+        "theorem1_wind_multirotor",
+        "proofs_checks.theorem1_ref10:check_theorem1_wind_multirotor",
+        "Theorem 1",
+        (
+            "Algorithm 1 keeps the planar multirotor of ref. [10] in a wind field persistently safe, with a "
+            "safety controller verified to satisfy Assumption 1 (Theorem 1)"
+        ),
+    ),
+    CheckSpec(
+        "theorem2_proof",
+        "proofs_checks.theorem2:check_theorem2_steps",
+        "(33)-(43)",
+        "the per-instance steps (33), (35), (38), (40)-(43) of the proof of Theorem 2",
+        gating=False,
+    ),
+    CheckSpec(
+        "theorem2",
+        "proofs_checks.theorem2:check_theorem2",
+        "(44)",
+        "E[J_O] <= E[J_P]: Optimism costs less than Pessimism in expectation (Theorem 2, eq. 44)",
+    ),
+    CheckSpec(
+        "optimism",
+        "proofs_checks.optimism:check_optimism",
+        "Sec. 8.2, Table 1",
+        "Optimism costs less than Pessimism on the multirotor Monte Carlo (Sec. 8.2)",
+        gating=False,
+    ),
 )
 
 

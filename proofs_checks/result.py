@@ -82,16 +82,27 @@ class CheckResult:
 
     def to_dict(self) -> dict[str, Any]:
         """A JSON-safe dictionary (non-finite floats become the strings ``"inf"``, ``"nan"``)."""
-        return jsonable({
-            "name": self.name, "claim": self.claim, "equation": self.equation, "status": self.status,
-            "passed": self.passed, "gating": self.gating, "statistic": self.statistic,
-            "statistic_name": self.statistic_name, "ci": list(self.ci) if self.ci is not None else None,
-            "ci_level": self.ci_level, "n": self.n, "seed": self.seed, "wall_time": self.wall_time,
-            "details": self.details,
-        })
+        return jsonable(
+            {
+                "name": self.name,
+                "claim": self.claim,
+                "equation": self.equation,
+                "status": self.status,
+                "passed": self.passed,
+                "gating": self.gating,
+                "statistic": self.statistic,
+                "statistic_name": self.statistic_name,
+                "ci": list(self.ci) if self.ci is not None else None,
+                "ci_level": self.ci_level,
+                "n": self.n,
+                "seed": self.seed,
+                "wall_time": self.wall_time,
+                "details": self.details,
+            }
+        )
 
     @classmethod
-    def not_available(cls, name: str, claim: str, equation: str, reason: str, seed: int | None = None) -> "CheckResult":
+    def not_available(cls, name: str, claim: str, equation: str, reason: str, seed: int | None = None) -> CheckResult:
         """A result for a check whose implementation cannot be imported yet."""
         return cls(name, claim, equation, False, seed=seed, status="not available", details={"reason": reason})
 

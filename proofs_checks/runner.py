@@ -10,8 +10,9 @@ import math
 import platform
 import time
 import traceback
+from collections.abc import Callable, Iterable, Sequence
 from pathlib import Path
-from typing import Any, Callable, Iterable, Sequence
+from typing import Any
 
 from . import registry as _registry
 from .registry import CheckSpec, get
@@ -46,8 +47,15 @@ def _accepted(fn: Callable[..., Any], candidates: dict[str, Any]) -> dict[str, A
     return {k: v for k, v in candidates.items() if k in params}
 
 
-def run_check(spec: CheckSpec | str, *, quick: bool = False, seed: int = 0, n: int | None = None,
-              progress: bool = False, **overrides: Any) -> CheckResult:
+def run_check(
+    spec: CheckSpec | str,
+    *,
+    quick: bool = False,
+    seed: int = 0,
+    n: int | None = None,
+    progress: bool = False,
+    **overrides: Any,
+) -> CheckResult:
     """Run one check; never raises (a crash is a ``status="error"`` result).
 
     ``n`` and ``progress`` are passed only to functions that accept them; ``overrides``
@@ -57,10 +65,17 @@ def run_check(spec: CheckSpec | str, *, quick: bool = False, seed: int = 0, n: i
     try:
         fn, reason = load_check(spec)
     except Exception as exc:  # noqa: BLE001 - a broken module is an error, not "not available"
-        return CheckResult(spec.name, spec.claim, spec.equation, False, seed=seed, status="error",
-                           gating=spec.gating, wall_time=time.perf_counter() - start,
-                           details={"error": f"import failed: {type(exc).__name__}: {exc}",
-                                    "traceback": traceback.format_exc()})
+        return CheckResult(
+            spec.name,
+            spec.claim,
+            spec.equation,
+            False,
+            seed=seed,
+            status="error",
+            gating=spec.gating,
+            wall_time=time.perf_counter() - start,
+            details={"error": f"import failed: {type(exc).__name__}: {exc}", "traceback": traceback.format_exc()},
+        )
     if fn is None:
         res = CheckResult.not_available(spec.name, spec.claim, spec.equation, reason, seed=seed)
         res.gating = spec.gating
@@ -76,21 +91,44 @@ def run_check(spec: CheckSpec | str, *, quick: bool = False, seed: int = 0, n: i
             res = fn(**kwargs)
     except Exception as exc:  # noqa: BLE001 - reported, counts as a failure
         logger.exception("check %s crashed", spec.name)
-        return CheckResult(spec.name, spec.claim, spec.equation, False, seed=seed, status="error",
-                           gating=spec.gating, wall_time=time.perf_counter() - start,
-                           details={"error": f"{type(exc).__name__}: {exc}", "traceback": traceback.format_exc()})
+        return CheckResult(
+            spec.name,
+            spec.claim,
+            spec.equation,
+            False,
+            seed=seed,
+            status="error",
+            gating=spec.gating,
+            wall_time=time.perf_counter() - start,
+            details={"error": f"{type(exc).__name__}: {exc}", "traceback": traceback.format_exc()},
+        )
     if not isinstance(res, CheckResult):
-        return CheckResult(spec.name, spec.claim, spec.equation, False, seed=seed, status="error",
-                           gating=spec.gating, wall_time=time.perf_counter() - start,
-                           details={"error": f"{spec.target} returned {type(res).__name__}, not a CheckResult"})
+        return CheckResult(
+            spec.name,
+            spec.claim,
+            spec.equation,
+            False,
+            seed=seed,
+            status="error",
+            gating=spec.gating,
+            wall_time=time.perf_counter() - start,
+            details={"error": f"{spec.target} returned {type(res).__name__}, not a CheckResult"},
+        )
     res.name = spec.name
     res.gating = spec.gating
     res.wall_time = time.perf_counter() - start
     return res
 
 
-def run_checks(names: Iterable[str] | None = None, *, quick: bool = False, seed: int = 0, n: int | None = None,
-               progress: bool = False, on_result: Callable[[CheckResult], None] | None = None) -> list[CheckResult]:
+def run_checks(
+    names: Iterable[str] | None = None,
+    *,
+    quick: bool = False,
+    seed: int = 0,
+    n: int | None = None,
+    progress: bool = False,
+    on_result: Callable[[CheckResult], None] | None = None,
+) -> list[CheckResult]:
     """Run the registered checks (all, or ``names`` in registry order)."""
     table = _registry.REGISTRY  # looked up at call time (tests may swap the table)
     if names is None:
@@ -145,8 +183,9 @@ def _rows(results: Sequence[CheckResult]) -> list[list[str]]:
     for r in results:
         ci = "-" if r.ci is None else f"[{_fmt(float(r.ci[0]))}, {_fmt(float(r.ci[1]))}]"
         stat = _fmt(float(r.statistic)) if r.status in ("passed", "failed") else "-"
-        rows.append([r.name, r.claim, r.equation, status_label(r), stat, ci, str(r.n) if r.n else "-",
-                     f"{r.wall_time:.1f}s"])
+        rows.append(
+            [r.name, r.claim, r.equation, status_label(r), stat, ci, str(r.n) if r.n else "-", f"{r.wall_time:.1f}s"]
+        )
     return rows
 
 
@@ -160,7 +199,7 @@ def format_table(results: Sequence[CheckResult], claim_width: int = 48) -> str:
         if len(row[1]) > claim_width:
             row[1] = row[1][: claim_width - 3] + "..."
     widths = [max(len(h), *(len(r[i]) for r in rows)) if rows else len(h) for i, h in enumerate(_HEAD)]
-    line = lambda cells: "  ".join(c.ljust(w) for c, w in zip(cells, widths)).rstrip()  # noqa: E731
+    line = lambda cells: "  ".join(c.ljust(w) for c, w in zip(cells, widths, strict=True)).rstrip()  # noqa: E731
     out = [line(_HEAD), line(["-" * w for w in widths])] + [line(r) for r in rows]
     out.append("")
     out.append(_summary(results))
@@ -190,12 +229,24 @@ def format_markdown(results: Sequence[CheckResult], meta: dict[str, Any] | None 
         lines.append("| " + " | ".join(c.replace("|", "\\|") for c in row) + " |")
     lines += ["", _summary(results), ""]
     for r in results:
-        lines += [f"## {r.name} — {status_label(r)}", "", f"*Claim:* {r.claim}  ", f"*Equation:* {r.equation}"
-                  + ("" if r.gating else "  \n*Non-gating:* reported, does not change the exit code"), ""]
+        lines += [
+            f"## {r.name} — {status_label(r)}",
+            "",
+            f"*Claim:* {r.claim}  ",
+            f"*Equation:* {r.equation}"
+            + ("" if r.gating else "  \n*Non-gating:* reported, does not change the exit code"),
+            "",
+        ]
         if r.statistic_name:
-            lines.append(f"*Statistic:* {r.statistic_name} = {_fmt(float(r.statistic))}"
-                         + ("" if r.ci is None else f", {int(round(100 * r.ci_level))}% CI "
-                            f"[{_fmt(float(r.ci[0]))}, {_fmt(float(r.ci[1]))}]") + f"; n = {r.n}; seed = {r.seed}.")
+            lines.append(
+                f"*Statistic:* {r.statistic_name} = {_fmt(float(r.statistic))}"
+                + (
+                    ""
+                    if r.ci is None
+                    else f", {int(round(100 * r.ci_level))}% CI [{_fmt(float(r.ci[0]))}, {_fmt(float(r.ci[1]))}]"
+                )
+                + f"; n = {r.n}; seed = {r.seed}."
+            )
             lines.append("")
         if r.details:
             details = {k: v for k, v in r.details.items() if k != "traceback"}
@@ -203,7 +254,9 @@ def format_markdown(results: Sequence[CheckResult], meta: dict[str, Any] | None 
     return "\n".join(lines)
 
 
-def write_results(results: Sequence[CheckResult], out_dir: str | Path, meta: dict[str, Any] | None = None) -> tuple[Path, Path]:
+def write_results(
+    results: Sequence[CheckResult], out_dir: str | Path, meta: dict[str, Any] | None = None
+) -> tuple[Path, Path]:
     """Write ``out_dir/checks.json`` and ``out_dir/checks.md``; returns their paths."""
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)

@@ -5,7 +5,8 @@ from __future__ import annotations
 
 import math
 import time
-from typing import Any, Callable
+from collections.abc import Callable
+from typing import Any
 
 import numpy as np
 from scipy.integrate import solve_ivp
@@ -20,8 +21,16 @@ from .result import CheckResult, clopper_pearson, single_blas_thread
 __all__ = ["check_tube_soundness", "check_gp_soundness", "simulate_zoh"]
 
 
-def simulate_zoh(system: MixedMonotoneSystem, x0: np.ndarray, inputs: np.ndarray, h: float, substeps: int,
-                 w_fn: Callable[[float, np.ndarray], np.ndarray], rtol: float = 1e-10, atol: float = 1e-10) -> np.ndarray:
+def simulate_zoh(
+    system: MixedMonotoneSystem,
+    x0: np.ndarray,
+    inputs: np.ndarray,
+    h: float,
+    substeps: int,
+    w_fn: Callable[[float, np.ndarray], np.ndarray],
+    rtol: float = 1e-10,
+    atol: float = 1e-10,
+) -> np.ndarray:
     """True trajectory of ``x' = f(x, u, w(t, x))`` under zero-order-hold inputs (scipy
     ``solve_ivp``, DOP853), sampled at the tube's times ``i h / substeps``; shape (K*substeps+1, n)."""
     out = [np.asarray(x0, dtype=float)]
@@ -29,8 +38,15 @@ def simulate_zoh(system: MixedMonotoneSystem, x0: np.ndarray, inputs: np.ndarray
     for k, u in enumerate(np.asarray(inputs, dtype=float)):
         t0 = k * h
         t_eval = t0 + h * np.arange(1, substeps + 1) / substeps
-        sol = solve_ivp(lambda t, s: np.asarray(system.f(s, u, w_fn(t, s)), dtype=float), (t0, t0 + h), x,
-                        method="DOP853", t_eval=t_eval, rtol=rtol, atol=atol)
+        sol = solve_ivp(
+            lambda t, s: np.asarray(system.f(s, u, w_fn(t, s)), dtype=float),
+            (t0, t0 + h),
+            x,
+            method="DOP853",
+            t_eval=t_eval,
+            rtol=rtol,
+            atol=atol,
+        )
         if not sol.success or sol.y.shape[1] != substeps:
             raise RuntimeError(f"solve_ivp failed: {sol.message}")
         out.extend(sol.y.T)
@@ -55,9 +71,18 @@ def _disturbance(rng: np.random.Generator, W: Box, n: int) -> Callable[[float, n
     return lambda t, x: W.lower + W.width * (0.5 + 0.5 * np.sin(kappa @ x + phase))
 
 
-def check_tube_soundness(*, system: Any = "boat", quick: bool = False, seed: int = 0, n: int | None = None,
-                         tube_fn: Callable[..., Any] = embedding_tube, trajectories: int | None = None,
-                         domain: dict | None = None, tol: float = 1e-6, progress: bool = False) -> CheckResult:
+def check_tube_soundness(
+    *,
+    system: Any = "boat",
+    quick: bool = False,
+    seed: int = 0,
+    n: int | None = None,
+    tube_fn: Callable[..., Any] = embedding_tube,
+    trajectories: int | None = None,
+    domain: dict | None = None,
+    tol: float = 1e-6,
+    progress: bool = False,
+) -> CheckResult:
     """Check eq. (9): every true trajectory that starts in ``X0`` and whose disturbance stays in
     ``[w, wh]`` lies in the box of the embedding tube at every recorded time.
 
@@ -124,15 +149,35 @@ def check_tube_soundness(*, system: Any = "boat", quick: bool = False, seed: int
                 escaped += 1
                 if example is None:
                     i = int(np.argmax(np.max(np.nan_to_num(excess - slack, nan=np.inf), axis=1)))
-                    example = {"row": i, "time": i * h / substeps, "state": traj[i], "tube": [lo[i], hi[i]],
-                               "W": [W.lower, W.upper], "inputs": inputs}
+                    example = {
+                        "row": i,
+                        "time": i * h / substeps,
+                        "state": traj[i],
+                        "tube": [lo[i], hi[i]],
+                        "W": [W.lower, W.upper],
+                        "inputs": inputs,
+                    }
     return CheckResult(
-        "tube_soundness", f"embedding tubes of the {sysm.name} contain the true reachable set (eq. 9)", "(9)",
-        passed=(escaped == 0 and total > 0), statistic=escaped / max(total, 1),
-        statistic_name="fraction of true trajectories leaving the tube", ci=clopper_pearson(escaped, total),
-        n=total, seed=seed, wall_time=time.perf_counter() - start,
-        details={"system": sysm.name, "tubes": n_tubes, "trajectories_per_tube": per, "K": K, "h": h,
-                 "tolerance": tol, "max_relative_excess (<= 0: inside)": worst, "example": example},
+        "tube_soundness",
+        f"embedding tubes of the {sysm.name} contain the true reachable set (eq. 9)",
+        "(9)",
+        passed=(escaped == 0 and total > 0),
+        statistic=escaped / max(total, 1),
+        statistic_name="fraction of true trajectories leaving the tube",
+        ci=clopper_pearson(escaped, total),
+        n=total,
+        seed=seed,
+        wall_time=time.perf_counter() - start,
+        details={
+            "system": sysm.name,
+            "tubes": n_tubes,
+            "trajectories_per_tube": per,
+            "K": K,
+            "h": h,
+            "tolerance": tol,
+            "max_relative_excess (<= 0: inside)": worst,
+            "example": example,
+        },
     )
 
 
@@ -165,12 +210,23 @@ def derivative_tail_constants(signal_variance: float, lengthscale: float, r: flo
     return 2.0 * math.exp(m * m / (2.0 * s1 * s1)), 2.0 * s1
 
 
-def check_gp_soundness(*, quick: bool = False, seed: int = 0, n: int | None = None, progress: bool = False,
-                       bounds: Callable[..., tuple[float, float]] | None = None,
-                       beta_fn: Callable[..., float] | None = None, tau_fn: Callable[..., float] | None = None,
-                       method: str = "paper", eta: float = 0.05, hyper: tuple[float, float, float] = (2.0, 5.0, 0.01),
-                       domain: tuple[float, float] = (-2.0, 12.0), t_max: int = 5, boxes: int = 15,
-                       grid_step: float = 0.02) -> CheckResult:
+def check_gp_soundness(
+    *,
+    quick: bool = False,
+    seed: int = 0,
+    n: int | None = None,
+    progress: bool = False,
+    bounds: Callable[..., tuple[float, float]] | None = None,
+    beta_fn: Callable[..., float] | None = None,
+    tau_fn: Callable[..., float] | None = None,
+    method: str = "paper",
+    eta: float = 0.05,
+    hyper: tuple[float, float, float] = (2.0, 5.0, 0.01),
+    domain: tuple[float, float] = (-2.0, 12.0),
+    t_max: int = 5,
+    boxes: int = 15,
+    grid_step: float = 0.02,
+) -> CheckResult:
     """Check (22) (through (10), (17), (20)-(21)): with ``beta = sqrt(beta_t)`` the gamma bounds
     contain ``g`` — and the tubes of (11) contain the true trajectory — for ALL boxes and all
     ``t`` simultaneously, in at least ``1 - eta`` of the draws ``g ~ GP prior``.
@@ -203,6 +259,7 @@ def check_gp_soundness(*, quick: bool = False, seed: int = 0, n: int | None = No
     start = time.perf_counter()
     try:
         from verimpc.gp import GaussianProcess  # noqa: PLC0415
+
         if bounds is None:
             from verimpc.gp import interval_bounds as bounds  # noqa: PLC0415
         if beta_fn is None:
@@ -210,15 +267,52 @@ def check_gp_soundness(*, quick: bool = False, seed: int = 0, n: int | None = No
         if tau_fn is None:
             from verimpc.gp import tau_t as tau_fn  # noqa: PLC0415
     except ImportError as exc:
-        return CheckResult.not_available("gp_soundness", "GP bounds with beta_t of (17) hold w.p. >= 1 - eta (eq. 22)",
-                                         "(17), (20)-(22)", f"{type(exc).__name__}: {exc}", seed=seed)
+        return CheckResult.not_available(
+            "gp_soundness",
+            "GP bounds with beta_t of (17) hold w.p. >= 1 - eta (eq. 22)",
+            "(17), (20)-(22)",
+            f"{type(exc).__name__}: {exc}",
+            seed=seed,
+        )
     with single_blas_thread():
-        return _gp_soundness(quick, seed, n, progress, bounds, beta_fn, tau_fn, method, eta, hyper, domain, t_max,
-                             boxes, grid_step, GaussianProcess, start)
+        return _gp_soundness(
+            quick,
+            seed,
+            n,
+            progress,
+            bounds,
+            beta_fn,
+            tau_fn,
+            method,
+            eta,
+            hyper,
+            domain,
+            t_max,
+            boxes,
+            grid_step,
+            GaussianProcess,
+            start,
+        )
 
 
-def _gp_soundness(quick, seed, n, progress, bounds, beta_fn, tau_fn, method, eta, hyper, domain, t_max, boxes,
-                  grid_step, GaussianProcess, start) -> CheckResult:
+def _gp_soundness(
+    quick,
+    seed,
+    n,
+    progress,
+    bounds,
+    beta_fn,
+    tau_fn,
+    method,
+    eta,
+    hyper,
+    domain,
+    t_max,
+    boxes,
+    grid_step,
+    GaussianProcess,
+    start,
+) -> CheckResult:
     from scipy.interpolate import CubicSpline  # noqa: PLC0415
     from tqdm import tqdm  # noqa: PLC0415
 
@@ -236,8 +330,10 @@ def _gp_soundness(quick, seed, n, progress, bounds, beta_fn, tau_fn, method, eta
     system = _integrator_system()
 
     def extra(t: int) -> dict:
-        return {"method": method, **({"domain": (np.array([dlo]), np.array([dhi])), "t": t, "tau": taus[t]}
-                                     if method == "paper" else {})}
+        return {
+            "method": method,
+            **({"domain": (np.array([dlo]), np.array([dhi])), "t": t, "tau": taus[t]} if method == "paper" else {}),
+        }
 
     failed = box_fail = tube_fail = left_domain = tests = 0
     worst = -math.inf
@@ -271,22 +367,47 @@ def _gp_soundness(quick, seed, n, progress, bounds, beta_fn, tau_fn, method, eta
         except ValueError:  # the tube left D (method "paper" needs boxes inside D)
             left_domain += 1
         else:
-            traj = simulate_zoh(system, np.array([x0]), inputs, 0.2, (len(tube) - 1) // 3,
-                                lambda _t, s: np.array([float(spline(s[0]))]), rtol=1e-9, atol=1e-9)
+            traj = simulate_zoh(
+                system,
+                np.array([x0]),
+                inputs,
+                0.2,
+                (len(tube) - 1) // 3,
+                lambda _t, s: np.array([float(spline(s[0]))]),
+                rtol=1e-9,
+                atol=1e-9,
+            )
             if not np.all(tube.contains_states(traj, tol=1e-6)):
                 bad = True
                 tube_fail += 1
         failed += bad
     ci = clopper_pearson(failed, draws)
     return CheckResult(
-        "gp_soundness", f"the gamma bounds (20)-(21) with beta_t of (17) contain g, and the tubes (11) the true "
+        "gp_soundness",
+        f"the gamma bounds (20)-(21) with beta_t of (17) contain g, and the tubes (11) the true "
         f"trajectory, for all boxes and t <= {t_max}, with probability >= 1 - eta = {1 - eta} (eq. 22)",
-        "(17), (20)-(22)", passed=(ci[0] <= eta), statistic=failed / draws,
+        "(17), (20)-(22)",
+        passed=(ci[0] <= eta),
+        statistic=failed / draws,
         statistic_name="fraction of prior draws for which some bound or tube fails (claim: <= eta)",
-        ci=ci, n=draws, seed=seed, wall_time=time.perf_counter() - start,
-        details={"eta": eta, "method": method, "hyper (lengthscale, signal variance, noise variance)": hyper,
-                 "domain": domain, "a": a, "b": b, "sqrt_beta_t": betas, "tau_t": taus,
-                 "box_tests": tests, "failed_box_tests": box_fail, "failed_tubes": tube_fail,
-                 "tubes_leaving_domain": left_domain, "max_excess_over_bound (< 0: inside)": worst,
-                 "pass_rule": "Clopper-Pearson 99% lower bound of the failure probability <= eta"},
+        ci=ci,
+        n=draws,
+        seed=seed,
+        wall_time=time.perf_counter() - start,
+        details={
+            "eta": eta,
+            "method": method,
+            "hyper (lengthscale, signal variance, noise variance)": hyper,
+            "domain": domain,
+            "a": a,
+            "b": b,
+            "sqrt_beta_t": betas,
+            "tau_t": taus,
+            "box_tests": tests,
+            "failed_box_tests": box_fail,
+            "failed_tubes": tube_fail,
+            "tubes_leaving_domain": left_domain,
+            "max_excess_over_bound (< 0: inside)": worst,
+            "pass_rule": "Clopper-Pearson 99% lower bound of the failure probability <= eta",
+        },
     )

@@ -32,15 +32,17 @@ from .result import CheckResult
 
 __all__ = ["check_persistent_safety", "check_theorem1", "check_theorem1_boat"]
 
-CLAIM = ("Algorithm 1 is persistently safe (Theorem 1, Lemmas 1-2): every stored plan either ends in X_safe "
-         "(or X_goal) with a tube that avoids X_unsafe or is the pi_safe tail of one that did, and the true "
-         "trajectory never enters X_unsafe")
+CLAIM = (
+    "Algorithm 1 is persistently safe (Theorem 1, Lemmas 1-2): every stored plan either ends in X_safe "
+    "(or X_goal) with a tube that avoids X_unsafe or is the pi_safe tail of one that did, and the true "
+    "trajectory never enters X_unsafe"
+)
 
 
 def _same_plan(a: list, b: list) -> bool:
     if len(a) != len(b):
         return False
-    for x, y in zip(a, b):
+    for x, y in zip(a, b, strict=True):
         if (x is None) != (y is None):
             return False
         if x is not None and not np.allclose(np.asarray(x, dtype=float), np.asarray(y, dtype=float), atol=0, rtol=0):
@@ -52,8 +54,9 @@ def _inside(box_lo: np.ndarray, box_hi: np.ndarray, x: np.ndarray, tol: float) -
     return bool(np.all(x >= box_lo - tol) and np.all(x <= box_hi + tol))
 
 
-def check_persistent_safety(result: Any, problem: Any = None, *, tube_tol: float = 1e-6,
-                            name: str = "theorem1") -> CheckResult:
+def check_persistent_safety(
+    result: Any, problem: Any = None, *, tube_tol: float = 1e-6, name: str = "theorem1"
+) -> CheckResult:
     """Audit an Algorithm 1 run against Theorem 1 (see the module docstring).
 
     Parameters
@@ -113,8 +116,9 @@ def check_persistent_safety(result: Any, problem: Any = None, *, tube_tol: float
                 sep = float(hull_separation(tube.lower, tube.upper, unsafe).min())
                 min_sep = min(min_sep, sep)
                 if sep < 0:
-                    failures.append(f"step {k}: certified tube of the stored plan intersects unsafe set {j} "
-                                    f"(separation {sep:.4g})")
+                    failures.append(
+                        f"step {k}: certified tube of the stored plan intersects unsafe set {j} (separation {sep:.4g})"
+                    )
         # the true state lies in the certified tube of the plan it executes: the plan's own
         # tube, then the certified pi_safe tail that continues it; beyond both the fallback
         # has no certificate (Assumption 1 is not verified for the authors' problems)
@@ -142,8 +146,9 @@ def check_persistent_safety(result: Any, problem: Any = None, *, tube_tol: float
                 else:
                     failures.append(f"step {k}: the true state left the certified tube of step {rec.plan_origin}")
             elif rec.mode == "fallback":
-                failures.append(f"step {k}: fallback beyond the certified horizon of the plan of step "
-                                f"{rec.plan_origin}")
+                failures.append(
+                    f"step {k}: fallback beyond the certified horizon of the plan of step {rec.plan_origin}"
+                )
         prev = rec
     # the true trajectory
     traj_viol = 0
@@ -164,13 +169,22 @@ def check_persistent_safety(result: Any, problem: Any = None, *, tube_tol: float
         "failures": failures[:50],
         "n_failures": len(failures),
     }
-    return CheckResult(name, CLAIM, "Theorem 1", not failures, statistic=float(min_sep),
-                       statistic_name="min separation of certified tubes from X_unsafe", n=len(records),
-                       wall_time=time.perf_counter() - start, details=details)
+    return CheckResult(
+        name,
+        CLAIM,
+        "Theorem 1",
+        not failures,
+        statistic=float(min_sep),
+        statistic_name="min separation of certified tubes from X_unsafe",
+        n=len(records),
+        wall_time=time.perf_counter() - start,
+        details=details,
+    )
 
 
-def check_theorem1(problem: Any, *, max_steps: int = 100, seed: int = 0, name: str = "theorem1",
-                   run: Any = None, **run_options: Any) -> CheckResult:
+def check_theorem1(
+    problem: Any, *, max_steps: int = 100, seed: int = 0, name: str = "theorem1", run: Any = None, **run_options: Any
+) -> CheckResult:
     """Run Algorithm 1 on ``problem`` (or audit a given ``run``) and check Theorem 1."""
     from verimpc.algorithms import run_algorithm1  # noqa: PLC0415
 
@@ -191,5 +205,6 @@ def check_theorem1_boat(quick: bool = True, seed: int = 0) -> CheckResult:
 
     # the authors' pi_safe fails Assumption 1 from their safe set, so the run is made with
     # assume_safe=True and this check audits every step instead
-    return check_theorem1(boat_problem(), max_steps=15 if quick else 100, seed=seed, name="theorem1_boat",
-                          assume_safe=True)
+    return check_theorem1(
+        boat_problem(), max_steps=15 if quick else 100, seed=seed, name="theorem1_boat", assume_safe=True
+    )

@@ -7,11 +7,8 @@ unsafe set for D periods) and refuses the problem otherwise, so a passing check 
 that the replacement safety controllers pass that verification.  The run is then audited by
 :func:`proofs_checks.theorem1.check_persistent_safety`.
 
-:func:`ref10_controller` builds the NLPs of Algorithm 1 for these problems: the default
-:class:`~verimpc.algorithms.Algorithm1Controller` with the problem's
-``metadata["surrogate_options"]`` and, when ``metadata["explore_cost_object"]`` is set (the
-vehicle's 2-D exploration cost, which :func:`verimpc.algorithms.build_mpcs` does not read),
-an explore MPC with that cost and otherwise the same options as ``build_mpcs``.
+The runs use the default :class:`~verimpc.algorithms.Algorithm1Controller`, which reads the
+problem's surrogate options and, for the vehicle, its 2-D exploration cost.
 """
 
 from __future__ import annotations
@@ -21,7 +18,7 @@ from typing import Any
 from .result import CheckResult
 from .theorem1 import check_theorem1
 
-__all__ = ["ref10_controller", "check_theorem1_icy_vehicle", "check_theorem1_wind_multirotor"]
+__all__ = ["check_theorem1_icy_vehicle", "check_theorem1_wind_multirotor"]
 
 
 def _check(problem: Any, name: str, max_steps: int, seed: int) -> CheckResult:

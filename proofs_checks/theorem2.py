@@ -18,7 +18,8 @@ from __future__ import annotations
 
 import math
 import time
-from typing import Any, Callable, Sequence
+from collections.abc import Callable, Sequence
+from typing import Any
 
 import numpy as np
 from scipy.stats import norm
@@ -29,7 +30,9 @@ from .result import CheckResult, clopper_pearson, mean_ci
 
 __all__ = ["check_theorem2", "check_theorem2_steps", "expected_u1"]
 
-CLAIM_44 = "E[J_O] <= E[J_P]: the Optimistic strategy incurs lower expected cost than the Pessimistic one (Theorem 2, eq. 44)"
+CLAIM_44 = (
+    "E[J_O] <= E[J_P]: the Optimistic strategy incurs lower expected cost than the Pessimistic one (Theorem 2, eq. 44)"
+)
 CLAIM_STEPS = "per-instance steps (33), (35), (38), (40)-(43) of the proof of Theorem 2"
 
 
@@ -37,15 +40,15 @@ def _plan_both(problems: list[ScalarProblem], planner: Callable, progress: bool,
     from tqdm import tqdm  # noqa: PLC0415
 
     P: list[ScalarPlan] = []
-    O: list[ScalarPlan] = []
+    Opt: list[ScalarPlan] = []
     with tqdm(total=2 * len(problems), desc="theorem 2 plans", disable=not progress, leave=False) as bar:
         for i in range(0, len(problems), chunk):
-            part = problems[i:i + chunk]
+            part = problems[i : i + chunk]
             P.extend(planner(part, "pessimistic"))
             bar.update(len(part))
-            O.extend(planner(part, "optimistic"))
+            Opt.extend(planner(part, "optimistic"))
             bar.update(len(part))
-    return P, O
+    return P, Opt
 
 
 def expected_u1(goal_lo: Any, goal_hi: Any, x1: Any, mu: Any, sd: Any) -> tuple[np.ndarray, np.ndarray]:
@@ -67,16 +70,31 @@ def expected_u1(goal_lo: Any, goal_hi: Any, x1: Any, mu: Any, sd: Any) -> tuple[
 
 def _arrays(problems: Sequence[ScalarProblem], plans: Sequence[ScalarPlan]) -> dict[str, np.ndarray]:
     f = lambda attr: np.array([getattr(p, attr) for p in plans], dtype=float)  # noqa: E731
-    return {"u0": f("u0"), "u1": f("u1"), "cost": f("cost"), "x1": f("x1"), "mu1": f("mu1"), "sigma1": f("sigma1"),
-            "gap": f("gap_bound"), "reaches_at": f("reaches_at"),
-            "feasible": np.array([p.feasible for p in plans]), "status": [p.status for p in plans]}
+    return {
+        "u0": f("u0"),
+        "u1": f("u1"),
+        "cost": f("cost"),
+        "x1": f("x1"),
+        "mu1": f("mu1"),
+        "sigma1": f("sigma1"),
+        "gap": f("gap_bound"),
+        "reaches_at": f("reaches_at"),
+        "feasible": np.array([p.feasible for p in plans]),
+        "status": [p.status for p in plans],
+    }
 
 
-def check_theorem2(*, quick: bool = False, seed: int = 0, n: int | None = None, progress: bool = False,
-                   planner: Callable[[list, str], list] = plan_many,
-                   realize: Callable[[ScalarProblem, ScalarPlan, Any], float] = realized_cost,
-                   sampler: Callable[[np.random.Generator], Any] = random_problem,
-                   level: float = 0.99) -> CheckResult:
+def check_theorem2(
+    *,
+    quick: bool = False,
+    seed: int = 0,
+    n: int | None = None,
+    progress: bool = False,
+    planner: Callable[[list, str], list] = plan_many,
+    realize: Callable[[ScalarProblem, ScalarPlan, Any], float] = realized_cost,
+    sampler: Callable[[np.random.Generator], Any] = random_problem,
+    level: float = 0.99,
+) -> CheckResult:
     """Check (44): ``E[J_O] - E[J_P] <= 0`` with a paired ``level`` confidence interval.
 
     Parameters
@@ -101,44 +119,68 @@ def check_theorem2(*, quick: bool = False, seed: int = 0, n: int | None = None, 
     rng = np.random.default_rng(seed)
     instances = [sampler(rng) for _ in range(N)]
     problems = [inst[0] for inst in instances]
-    P, O = _plan_both(problems, planner, progress)
-    JP = np.array([realize(pr, pl, inst[1]) for pr, pl, inst in zip(problems, P, instances)], dtype=float)
-    JO = np.array([realize(pr, pl, inst[1]) for pr, pl, inst in zip(problems, O, instances)], dtype=float)
+    P, Opt = _plan_both(problems, planner, progress)
+    JP = np.array([realize(pr, pl, inst[1]) for pr, pl, inst in zip(problems, P, instances, strict=True)], dtype=float)
+    JO = np.array(
+        [realize(pr, pl, inst[1]) for pr, pl, inst in zip(problems, Opt, instances, strict=True)], dtype=float
+    )
     finite = np.isfinite(JP) & np.isfinite(JO)
     D = JO - JP
     mean, se, ci = mean_ci(D, level) if np.all(finite) else (math.nan, math.nan, (math.nan, math.nan))
     passed = bool(np.all(finite) and ci[1] <= 0.0)
     # model-based (Rao-Blackwellised) version: E[J | instance] under the GP posterior
-    a_P, a_O = _arrays(problems, P), _arrays(problems, O)
+    a_P, a_O = _arrays(problems, P), _arrays(problems, Opt)
     glo = np.array([p.goal_lo for p in problems])
     ghi = np.array([p.goal_hi for p in problems])
     _, eP = expected_u1(glo, ghi, a_P["x1"], a_P["mu1"], a_P["sigma1"])
     _, eO = expected_u1(glo, ghi, a_O["x1"], a_O["mu1"], a_O["sigma1"])
     D_model = (np.abs(a_O["u0"]) + eO) - (np.abs(a_P["u0"]) + eP)
-    m_mean, m_se, m_ci = mean_ci(D_model, level) if np.all(np.isfinite(D_model)) else (math.nan, math.nan, (math.nan, math.nan))
+    m_mean, m_se, m_ci = (
+        mean_ci(D_model, level) if np.all(np.isfinite(D_model)) else (math.nan, math.nan, (math.nan, math.nan))
+    )
     return CheckResult(
-        "theorem2", CLAIM_44, "(44)", passed=passed, statistic=mean,
-        statistic_name="mean paired difference J_O - J_P of realised costs", ci=ci, ci_level=level, n=N, seed=seed,
+        "theorem2",
+        CLAIM_44,
+        "(44)",
+        passed=passed,
+        statistic=mean,
+        statistic_name="mean paired difference J_O - J_P of realised costs",
+        ci=ci,
+        ci_level=level,
+        n=N,
+        seed=seed,
         wall_time=time.perf_counter() - start,
         details={
             "mean_J_O": float(np.mean(JO)) if np.all(finite) else math.nan,
             "mean_J_P": float(np.mean(JP)) if np.all(finite) else math.nan,
-            "standard_error": se, "non_finite_costs": int(np.count_nonzero(~finite)),
-            "fraction_J_O_lt_J_P": float(np.mean(JO < JP - 1e-9)), "fraction_J_O_gt_J_P": float(np.mean(JO > JP + 1e-9)),
-            "model_based_mean_difference": m_mean, "model_based_standard_error": m_se, "model_based_ci": m_ci,
+            "standard_error": se,
+            "non_finite_costs": int(np.count_nonzero(~finite)),
+            "fraction_J_O_lt_J_P": float(np.mean(JO < JP - 1e-9)),
+            "fraction_J_O_gt_J_P": float(np.mean(JO > JP + 1e-9)),
+            "model_based_mean_difference": m_mean,
+            "model_based_standard_error": m_se,
+            "model_based_ci": m_ci,
             "pessimist_reaches_at_2": float(np.mean(a_P["reaches_at"] == 2)),
             "optimist_reaches_at_2": float(np.mean(a_O["reaches_at"] == 2)),
-            "plan_status_counts": {s: int(sum(x == s for x in a_P["status"] + a_O["status"]))
-                                   for s in sorted(set(a_P["status"] + a_O["status"]))},
+            "plan_status_counts": {
+                s: int(sum(x == s for x in a_P["status"] + a_O["status"]))
+                for s in sorted(set(a_P["status"] + a_O["status"]))
+            },
             "max_certified_gap": float(np.nanmax(np.concatenate([a_P["gap"], a_O["gap"]]))),
             "ci_method": f"Student-t, level {level}, paired over instances",
         },
     )
 
 
-def check_theorem2_steps(*, quick: bool = False, seed: int = 0, n: int | None = None, progress: bool = False,
-                         planner: Callable[[list, str], list] = plan_many,
-                         sampler: Callable[[np.random.Generator], Any] = random_problem) -> CheckResult:
+def check_theorem2_steps(
+    *,
+    quick: bool = False,
+    seed: int = 0,
+    n: int | None = None,
+    progress: bool = False,
+    planner: Callable[[list, str], list] = plan_many,
+    sampler: Callable[[np.random.Generator], Any] = random_problem,
+) -> CheckResult:
     """Check the per-instance steps of the proof of Theorem 2.
 
     Steps (premise -> claim; ``M = max{sigma(x_P^0[1]) beta_MAX, |u_P^0[1]|}``):
@@ -169,8 +211,8 @@ def check_theorem2_steps(*, quick: bool = False, seed: int = 0, n: int | None = 
     rng = np.random.default_rng(seed)
     instances = [sampler(rng) for _ in range(N)]
     problems = [inst[0] for inst in instances]
-    P, O = _plan_both(problems, planner, progress)
-    a_P, a_O = _arrays(problems, P), _arrays(problems, O)
+    P, Opt = _plan_both(problems, planner, progress)
+    a_P, a_O = _arrays(problems, P), _arrays(problems, Opt)
     glo = np.array([p.goal_lo for p in problems])
     ghi = np.array([p.goal_hi for p in problems])
     x0 = np.array([p.x0 for p in problems])
@@ -198,11 +240,18 @@ def check_theorem2_steps(*, quick: bool = False, seed: int = 0, n: int | None = 
         steps = {
             "(33) J_P^0 - J_O^0 >= max{sigma beta_MAX, |u_P^0[1]|}": (two_P & a_O["feasible"], JP0 - JO0 >= M - tol),
             "(35) u_P^0[1] = x_G - (x_P^0[1] + mu -/+ sigma beta_MAX) under (34)": (
-                case34 | case34m, np.abs(a_P["u1"] - u35) <= small),
-            "(38) x^0[1] = x0 + u^0[0] + g(x0)": (feas_any, (np.abs(a_P["x1"] - (x0 + a_P["u0"] + g0)) <= small)
-                                                  & (np.abs(a_O["x1"] - (x0 + a_O["u0"] + g0)) <= small)),
-            "(40) E[u_O^0[1] - u_O^1[1]] = 0": (a_O["feasible"] & (a_O["reaches_at"] == 2) & outside_O,
-                                                 np.abs(a_O["u1"] - EuO) <= small),
+                case34 | case34m,
+                np.abs(a_P["u1"] - u35) <= small,
+            ),
+            "(38) x^0[1] = x0 + u^0[0] + g(x0)": (
+                feas_any,
+                (np.abs(a_P["x1"] - (x0 + a_P["u0"] + g0)) <= small)
+                & (np.abs(a_O["x1"] - (x0 + a_O["u0"] + g0)) <= small),
+            ),
+            "(40) E[u_O^0[1] - u_O^1[1]] = 0": (
+                a_O["feasible"] & (a_O["reaches_at"] == 2) & outside_O,
+                np.abs(a_O["u1"] - EuO) <= small,
+            ),
             "(41) E[J_O] = J_O^0": (a_O["feasible"], np.abs(EJO - JO0) <= small),
             "(41) E[J_O] <= J_P^0 - max{...}": (two_P & a_O["feasible"], EJO <= JP0 - M + tol),
             "(42) E[|u_P^0[1]| - |u_P^1[1]|] <= max{...}": (two_P, uP1 - EabsP <= M + small),
@@ -216,21 +265,37 @@ def check_theorem2_steps(*, quick: bool = False, seed: int = 0, n: int | None = 
         k_prem = int(np.count_nonzero(premise))
         k_hold = int(np.count_nonzero(premise & holds))
         frac = k_hold / k_prem if k_prem else math.nan
-        table[name] = {"premise_fraction": k_prem / N, "instances_with_premise": k_prem,
-                       "holds_fraction_given_premise": frac, "violations": k_prem - k_hold,
-                       "ci_holds_fraction": clopper_pearson(k_hold, k_prem) if k_prem else None}
+        table[name] = {
+            "premise_fraction": k_prem / N,
+            "instances_with_premise": k_prem,
+            "holds_fraction_given_premise": frac,
+            "violations": k_prem - k_hold,
+            "ci_holds_fraction": clopper_pearson(k_hold, k_prem) if k_prem else None,
+        }
         if k_prem and frac < worst_frac:
             worst_name, worst_frac, worst_ci = name, frac, clopper_pearson(k_hold, k_prem)
-    passed = all(v["violations"] == 0 for v in table.values()) and any(v["instances_with_premise"] for v in table.values())
+    passed = all(v["violations"] == 0 for v in table.values()) and any(
+        v["instances_with_premise"] for v in table.values()
+    )
 
     def summary(premise, holds):
         k = int(np.count_nonzero(premise))
-        return {"instances_with_premise": k, "holds_fraction_given_premise": (int(np.count_nonzero(premise & holds)) / k) if k else math.nan}
+        return {
+            "instances_with_premise": k,
+            "holds_fraction_given_premise": (int(np.count_nonzero(premise & holds)) / k) if k else math.nan,
+        }
 
     return CheckResult(
-        "theorem2_proof", CLAIM_STEPS, "(33)-(43)", passed=passed, statistic=worst_frac,
+        "theorem2_proof",
+        CLAIM_STEPS,
+        "(33)-(43)",
+        passed=passed,
+        statistic=worst_frac,
         statistic_name=f"smallest fraction of premise instances in which a step holds: {worst_name}",
-        ci=worst_ci, n=N, seed=seed, wall_time=time.perf_counter() - start,
+        ci=worst_ci,
+        n=N,
+        seed=seed,
+        wall_time=time.perf_counter() - start,
         details={
             "steps": table,
             "not_in_verdict": {

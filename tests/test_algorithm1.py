@@ -13,17 +13,21 @@ from hypothesis import strategies as st
 from proofs_checks.theorem1 import check_persistent_safety
 from verimpc import Box
 from verimpc.algorithms import Algorithm1Controller, run_algorithm1
-from verimpc.models import AnchorField, BOAT_GOAL, BOAT_SAFE, boat_problem
+from verimpc.models import BOAT_GOAL, BOAT_SAFE, AnchorField, boat_problem
 from verimpc.models.fields import BOAT_GP
 from verimpc.mpc import MPCResult
 
 
-def _known_river(problem, x_obs=np.arange(-1.0, 3.01, 0.5), y_obs=np.arange(6.0, 15.01, 0.5)):
+def _known_river(problem, x_obs=None, y_obs=None):
     """The problem with extra exact initial observations of the river (a well-explored bank)."""
+    x_obs = np.arange(-1.0, 3.01, 0.5) if x_obs is None else x_obs
+    y_obs = np.arange(6.0, 15.01, 0.5) if y_obs is None else y_obs
     gx, gy = problem.true_fields
     (Xx, yx), (Xy, yy) = problem.initial_observations
-    obs = [(np.vstack([Xx, x_obs[:, None]]), np.concatenate([yx, np.asarray(gx(x_obs), dtype=float)])),
-           (np.vstack([Xy, y_obs[:, None]]), np.concatenate([yy, np.asarray(gy(y_obs), dtype=float)]))]
+    obs = [
+        (np.vstack([Xx, x_obs[:, None]]), np.concatenate([yx, np.asarray(gx(x_obs), dtype=float)])),
+        (np.vstack([Xy, y_obs[:, None]]), np.concatenate([yy, np.asarray(gy(y_obs), dtype=float)])),
+    ]
     return dataclasses.replace(problem, initial_observations=obs)
 
 
@@ -114,8 +118,12 @@ def test_fault_injection_never_leads_to_an_unsafe_state(controller, seed):
 
 
 @settings(max_examples=3, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
-@given(st.lists(st.floats(-3.0, 3.0), min_size=7, max_size=7), st.lists(st.floats(-3.0, 3.0), min_size=9, max_size=9),
-       st.floats(-1.5, 0.5), st.floats(-1.0, 13.0))
+@given(
+    st.lists(st.floats(-3.0, 3.0), min_size=7, max_size=7),
+    st.lists(st.floats(-3.0, 3.0), min_size=9, max_size=9),
+    st.floats(-1.5, 0.5),
+    st.floats(-1.0, 13.0),
+)
 def test_random_rivers_stay_safe(controller, gx_vals, gy_vals, x_start, y_start):
     """Random rivers (GP-mean fields through random anchors) and random starts in the
     safe set: no unsafe state, every stored plan certified (Theorem 1 check)."""
@@ -129,8 +137,13 @@ def test_random_rivers_stay_safe(controller, gx_vals, gy_vals, x_start, y_start)
         from verimpc.algorithms import safety_tail  # noqa: PLC0415
 
         model = problem.disturbance_model()
-        tail = safety_tail(problem, problem.state_box(problem.x0), problem.D,
-                           model.w_bounds(beta=3.0, domain=problem.gp_domain), margin=1e-3)
+        tail = safety_tail(
+            problem,
+            problem.state_box(problem.x0),
+            problem.D,
+            model.w_bounds(beta=3.0, domain=problem.gp_domain),
+            margin=1e-3,
+        )
         assert not tail.success
         return
     assert res.violations == []

@@ -183,10 +183,14 @@ def test_automatic_system_in_an_ipopt_problem():
         end = 0.5 * (lo[-1, :] + hi[-1, :]).T
         cost = ca.sumsqr(end - target) + 0.1 * ca.sumsqr(hi[-1, :] - lo[-1, :]) + 1e-3 * ca.sumsqr(U)
         nlp = {"x": ca.vec(U), "f": cost}
-        solver = ca.nlpsol("s", "ipopt", nlp, {"ipopt.print_level": 0, "print_time": False,
-                                                "ipopt.sb": "yes", "ipopt.tol": 1e-10})
-        sol = solver(x0=np.full(2 * K, 0.5), lbx=np.tile([0.0, -1.0], (K, 1)).T.ravel(),
-                     ubx=np.tile([5.0, 1.0], (K, 1)).T.ravel())
+        solver = ca.nlpsol(
+            "s", "ipopt", nlp, {"ipopt.print_level": 0, "print_time": False, "ipopt.sb": "yes", "ipopt.tol": 1e-10}
+        )
+        sol = solver(
+            x0=np.full(2 * K, 0.5),
+            lbx=np.tile([0.0, -1.0], (K, 1)).T.ravel(),
+            ubx=np.tile([5.0, 1.0], (K, 1)).T.ravel(),
+        )
         assert solver.stats()["success"], solver.stats()["return_status"]
         results.append((float(sol["f"]), np.array(sol["x"]).ravel()))
     assert results[1][0] == pytest.approx(results[0][0], rel=1e-8, abs=1e-10)

@@ -32,8 +32,28 @@ from verimpc.reach import embedding_tube
 N, M, P = 2, 1, 1
 METHODS = ("natural", "jacobian", "best")
 
-UNARY = ("neg", "sin", "cos", "atan", "tanh", "abs", "sq", "cube", "pow4", "exp", "sqrt", "log", "inv",
-         "inv_neg", "pow_m2", "rpow", "tan", "sinh", "erf", "scale")
+UNARY = (
+    "neg",
+    "sin",
+    "cos",
+    "atan",
+    "tanh",
+    "abs",
+    "sq",
+    "cube",
+    "pow4",
+    "exp",
+    "sqrt",
+    "log",
+    "inv",
+    "inv_neg",
+    "pow_m2",
+    "rpow",
+    "tan",
+    "sinh",
+    "erf",
+    "scale",
+)
 BINARY = ("add", "sub", "mul", "div", "fmin", "fmax", "pow")
 
 
@@ -84,11 +104,11 @@ def build(tree, x, u, w, B):
     if op in fn:
         return fn[op](a)
     if op == "sq":
-        return a ** 2
+        return a**2
     if op == "cube":
-        return a ** 3
+        return a**3
     if op == "pow4":
-        return a ** 4
+        return a**4
     if op == "exp":
         return B.exp(B.sin(a) + 0.3 * a) if k % 2 else B.exp(B.tanh(a))
     if op == "sqrt":
@@ -208,8 +228,10 @@ def true_trajectories(f, box0, wbox, inputs, seed):
     return np.stack(out)  # (K*SUBSTEPS + 1, TRAJ, N)
 
 
-@settings(max_examples=150, suppress_health_check=[HealthCheck.too_slow, HealthCheck.filter_too_much,
-                                                   HealthCheck.data_too_large])
+@settings(
+    max_examples=150,
+    suppress_health_check=[HealthCheck.too_slow, HealthCheck.filter_too_much, HealthCheck.data_too_large],
+)
 @given(random_systems())
 def test_random_systems_condition_one_and_soundness(case):
     ts, box0, wbox, inputs = case

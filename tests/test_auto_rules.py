@@ -90,18 +90,18 @@ UNARY = {
     "log": (ca.log, np.log, _box(0.01, 10)),
     "sqrt": (ca.sqrt, np.sqrt, _box(0.0, 10)),
     "abs": (ca.fabs, np.abs, _box(-5, 5)),
-    "sq": (lambda a: a ** 2, lambda a: a ** 2, _box(-3, 3)),
-    "cube": (lambda a: a ** 3, lambda a: a ** 3, _box(-3, 3)),
-    "pow4": (lambda a: a ** 4, lambda a: a ** 4, _box(-2, 2)),
-    "pow5": (lambda a: a ** 5, lambda a: a ** 5, _box(-2, 2)),
-    "pow6": (lambda a: a ** 6, lambda a: a ** 6, _box(-2, 2)),
-    "pow7": (lambda a: a ** 7, lambda a: a ** 7, _box(-1.5, 1.5)),
-    "mul_self_sq": (lambda a: a * a * a * a, lambda a: a ** 4, _box(-2, 2)),
+    "sq": (lambda a: a**2, lambda a: a**2, _box(-3, 3)),
+    "cube": (lambda a: a**3, lambda a: a**3, _box(-3, 3)),
+    "pow4": (lambda a: a**4, lambda a: a**4, _box(-2, 2)),
+    "pow5": (lambda a: a**5, lambda a: a**5, _box(-2, 2)),
+    "pow6": (lambda a: a**6, lambda a: a**6, _box(-2, 2)),
+    "pow7": (lambda a: a**7, lambda a: a**7, _box(-1.5, 1.5)),
+    "mul_self_sq": (lambda a: a * a * a * a, lambda a: a**4, _box(-2, 2)),
     "inv": (lambda a: 1 / a, lambda a: 1 / a, _one_sided(0.05, 5)),
-    "pow_m2": (lambda a: a ** -2, lambda a: a ** -2.0, _one_sided(0.1, 5)),
-    "pow_m3": (lambda a: a ** -3, lambda a: a ** -3.0, _one_sided(0.2, 5)),
-    "pow_1.5": (lambda a: a ** 1.5, lambda a: a ** 1.5, _box(0.0, 5)),
-    "pow_m0.5": (lambda a: a ** -0.5, lambda a: a ** -0.5, _box(0.05, 5)),
+    "pow_m2": (lambda a: a**-2, lambda a: a**-2.0, _one_sided(0.1, 5)),
+    "pow_m3": (lambda a: a**-3, lambda a: a**-3.0, _one_sided(0.2, 5)),
+    "pow_1.5": (lambda a: a**1.5, lambda a: a**1.5, _box(0.0, 5)),
+    "pow_m0.5": (lambda a: a**-0.5, lambda a: a**-0.5, _box(0.05, 5)),
     "pow_third": (lambda a: a ** (1 / 3), lambda a: a ** (1 / 3), _box(0.0, 5)),
     "sinh": (ca.sinh, np.sinh, _box(-3, 3)),
     "cosh": (ca.cosh, np.cosh, _box(-3, 3)),
@@ -130,7 +130,7 @@ BINARY = {
     "div": (lambda a, b: a / b, lambda a, b: a / b, _box(-3, 3), _one_sided(0.1, 3)),
     "fmin": (ca.fmin, np.minimum, _box(-3, 3), _box(-3, 3)),
     "fmax": (ca.fmax, np.maximum, _box(-3, 3), _box(-3, 3)),
-    "pow": (lambda a, b: a ** b, np.power, _box(0.1, 3), _box(-2, 2)),
+    "pow": (lambda a, b: a**b, np.power, _box(0.1, 3), _box(-2, 2)),
     "hypot": (ca.hypot, np.hypot, _box(-3, 3), _box(-3, 3)),
 }
 INDICATORS = {
@@ -200,8 +200,9 @@ def _binary_grid(ref, a0, a1, b0, b1, k=121):
         vals = ref(ya[:, :, None], yb[:, None, :])
     n = vals.shape[0]
     # the largest neighbour step along either axis bounds the grid error
-    step = np.maximum(np.max(np.abs(np.diff(vals, axis=1)), axis=(1, 2)),
-                      np.max(np.abs(np.diff(vals, axis=2)), axis=(1, 2)))
+    step = np.maximum(
+        np.max(np.abs(np.diff(vals, axis=1)), axis=(1, 2)), np.max(np.abs(np.diff(vals, axis=2)), axis=(1, 2))
+    )
     return vals.reshape(n, -1), step
 
 
@@ -244,7 +245,7 @@ def test_if_else_rule_sound():
     lo, hi = _ends(system, np.stack([a0, b0], 1), np.stack([a1, b1], 1))
     vals, _ = _binary_grid(lambda a, b: np.where(a < b, a * b, -a), a0, a1, b0, b1, k=41)
     assert np.all(lo <= vals.min(axis=1) + 1e-12) and np.all(hi >= vals.max(axis=1) - 1e-12)
-    certain = (a1 < b0)  # condition certainly true: the rule is the product's
+    certain = a1 < b0  # condition certainly true: the rule is the product's
     np.testing.assert_allclose(lo[certain], vals.min(axis=1)[certain], atol=0.2)
 
 
@@ -252,12 +253,16 @@ def test_integer_powers_are_recognised_in_every_form():
     """casadi writes x**3 as x*sq(x) and x**-2 as 1/sq(x); the graph gets one powi node,
     so over [-2, 1] the cube has the exact range [-8, 1] (the product of the dependent
     intervals x and x**2 would give [-8, 4])."""
-    for expr, exact in ((lambda a: a ** 3, (-8.0, 1.0)), (lambda a: a * a * a, (-8.0, 1.0)),
-                        (lambda a: a ** 2 * a ** 3, (-32.0, 1.0)), (lambda a: (a ** 2) ** 2 / a, (-8.0, 1.0))):
+    for expr, exact in (
+        (lambda a: a**3, (-8.0, 1.0)),
+        (lambda a: a * a * a, (-8.0, 1.0)),
+        (lambda a: a**2 * a**3, (-32.0, 1.0)),
+        (lambda a: (a**2) ** 2 / a, (-8.0, 1.0)),
+    ):
         system = _sys(expr, 1)
         lo, hi = _ends(system, np.array([[-2.0]]), np.array([[1.0]]))
         assert (lo[0], hi[0]) == pytest.approx(exact, abs=1e-12)
-    ops = {n.op for n in _sys(lambda a: a ** 5, 1).delta.graph.nodes}
+    ops = {n.op for n in _sys(lambda a: a**5, 1).delta.graph.nodes}
     assert "powi" in ops and "mul" not in ops
 
 
@@ -297,9 +302,16 @@ def test_rule_monotone_on_non_comparable_pairs(name):
         assert np.any((W[:, 0] < WH[:, 0]) != (W[:, 1] < WH[:, 1]))  # non-comparable pairs were drawn
 
 
-@pytest.mark.parametrize("fn,dom_a,dom_b", [(D.d_div, (-3, 3), (0.2, 3)), (D.d_pow, (0.2, 3), (-3, 3)),
-                                             (D.d_fmin, (-3, 3), (-3, 3)), (D.d_fmax, (-3, 3), (-3, 3)),
-                                             (D.d_mul, (-3, 3), (-3, 3))])
+@pytest.mark.parametrize(
+    "fn,dom_a,dom_b",
+    [
+        (D.d_div, (-3, 3), (0.2, 3)),
+        (D.d_pow, (0.2, 3), (-3, 3)),
+        (D.d_fmin, (-3, 3), (-3, 3)),
+        (D.d_fmax, (-3, 3), (-3, 3)),
+        (D.d_mul, (-3, 3), (-3, 3)),
+    ],
+)
 def test_binary_primitives_monotone_non_comparable(fn, dom_a, dom_b):
     rng = np.random.default_rng(5)
     a, ah = rng.uniform(*dom_a, 4000), rng.uniform(*dom_a, 4000)
@@ -320,10 +332,15 @@ def test_primitives_three_backends_agree():
     rng = np.random.default_rng(6)
     a, ah = rng.uniform(-3, 3, 50), rng.uniform(-3, 3, 50)
     cases = [
-        (D.d_inv, (a, ah)), (D.d_tan, (a, ah)), (lambda x, y: D.d_powi(-2, x, y), (a, ah)),
-        (lambda x, y: D.d_powi(3, x, y), (a, ah)), (lambda x, y: D.d_powi(4, x, y), (a, ah)),
-        (lambda x, y: D.d_powr(1.5, x, y), (np.abs(a), np.abs(ah))), (D.d_cosh, (a, ah)),
-        (D.d_sqrt, (np.abs(a), np.abs(ah))), (D.d_log, (np.abs(a) + 0.1, np.abs(ah) + 0.1)),
+        (D.d_inv, (a, ah)),
+        (D.d_tan, (a, ah)),
+        (lambda x, y: D.d_powi(-2, x, y), (a, ah)),
+        (lambda x, y: D.d_powi(3, x, y), (a, ah)),
+        (lambda x, y: D.d_powi(4, x, y), (a, ah)),
+        (lambda x, y: D.d_powr(1.5, x, y), (np.abs(a), np.abs(ah))),
+        (D.d_cosh, (a, ah)),
+        (D.d_sqrt, (np.abs(a), np.abs(ah))),
+        (D.d_log, (np.abs(a) + 0.1, np.abs(ah) + 0.1)),
     ]
     for fn, args in cases:
         ref = fn(*args)
@@ -339,8 +356,14 @@ def test_pair_primitives_three_backends_agree():
     rng = np.random.default_rng(9)
     a, ah, b, bh = rng.uniform(-4, 4, (4, 60))
     a[:5], b[5:10] = 0.0, 0.0
-    for fn, args in ((D.d_sin_pair, (a, ah)), (D.d_cos_pair, (a, ah)), (D.d_mul_pair, (a, b, ah, bh)),
-                     (D.d_scale_pair, (b, a, ah)), (D.d_square_pair, (a, ah)), (D.d_abs_pair, (a, ah))):
+    for fn, args in (
+        (D.d_sin_pair, (a, ah)),
+        (D.d_cos_pair, (a, ah)),
+        (D.d_mul_pair, (a, b, ah, bh)),
+        (D.d_scale_pair, (b, a, ah)),
+        (D.d_square_pair, (a, ah)),
+        (D.d_abs_pair, (a, ah)),
+    ):
         ref = np.array(fn(*args))
         syms = [ca.SX.sym(f"s{k}") for k in range(len(args))]
         F = ca.Function("F", syms, list(fn(*syms))).map(60)
@@ -359,8 +382,10 @@ def test_pair_primitives_equal_two_single_calls():
     bh = np.where(rng.random(N) < 0.15, b, rng.uniform(-3, 3, N))
     c = rng.normal(size=N)
     for pair, single, args, swapped in (
-        (D.d_sin_pair, D.d_sin, (a, ah), (ah, a)), (D.d_cos_pair, D.d_cos, (a, ah), (ah, a)),
-        (D.d_square_pair, D.d_square, (a, ah), (ah, a)), (D.d_abs_pair, D.d_abs, (a, ah), (ah, a)),
+        (D.d_sin_pair, D.d_sin, (a, ah), (ah, a)),
+        (D.d_cos_pair, D.d_cos, (a, ah), (ah, a)),
+        (D.d_square_pair, D.d_square, (a, ah), (ah, a)),
+        (D.d_abs_pair, D.d_abs, (a, ah), (ah, a)),
         (D.d_mul_pair, D.d_mul, (a, b, ah, bh), (ah, bh, a, b)),
         (D.d_scale_pair, D.d_scale, (c, a, ah), (c, ah, a)),
     ):
@@ -387,17 +412,20 @@ def test_primitive_singular_values():
 
 
 # ------------------------------------------------------------- singular boxes
-@pytest.mark.parametrize("expr,box", [
-    (lambda a: 1 / a, (-1.0, 1.0)),
-    (lambda a: 2.0 / a, (0.0, 1.0)),
-    (lambda a: a ** -3, (-0.5, 0.5)),
-    (lambda a: a ** -2, (-0.5, 0.5)),
-    (lambda a: ca.tan(a), (1.0, 2.0)),
-    (lambda a: ca.tan(a), (-2.0, -1.5)),
-    (lambda a: ca.log(a), (0.0, 1.0)),
-    (lambda a: ca.sin(1 / a), (-0.1, 0.1)),
-    (lambda a: ca.atanh(a), (0.5, 1.0)),
-])
+@pytest.mark.parametrize(
+    "expr,box",
+    [
+        (lambda a: 1 / a, (-1.0, 1.0)),
+        (lambda a: 2.0 / a, (0.0, 1.0)),
+        (lambda a: a**-3, (-0.5, 0.5)),
+        (lambda a: a**-2, (-0.5, 0.5)),
+        (lambda a: ca.tan(a), (1.0, 2.0)),
+        (lambda a: ca.tan(a), (-2.0, -1.5)),
+        (lambda a: ca.log(a), (0.0, 1.0)),
+        (lambda a: ca.sin(1 / a), (-0.1, 0.1)),
+        (lambda a: ca.atanh(a), (0.5, 1.0)),
+    ],
+)
 def test_pole_inside_box_gives_unbounded_result(expr, box):
     """Division by (and poles of tan/log/negative powers in) an interval containing the
     singularity: lower end -inf, upper end +inf; on every backend; and the casadi
@@ -422,14 +450,17 @@ def test_a_box_beside_the_pole_is_finite_and_tight():
     np.testing.assert_allclose(hi, [2.0, -0.5])
 
 
-@pytest.mark.parametrize("expr,box", [
-    (lambda a: ca.sqrt(a), (-1.0, 1.0)),
-    (lambda a: ca.log(a), (-1.0, 1.0)),
-    (lambda a: a ** 1.5, (-0.1, 1.0)),
-    (lambda a: ca.asin(a), (0.5, 1.5)),
-    (lambda a: ca.sin(ca.sqrt(a)) * 3.0, (-1.0, 4.0)),  # the nan must not vanish in a later fmin
-    (lambda a: ca.fmin(ca.sqrt(a), 1.0), (-1.0, 4.0)),
-])
+@pytest.mark.parametrize(
+    "expr,box",
+    [
+        (lambda a: ca.sqrt(a), (-1.0, 1.0)),
+        (lambda a: ca.log(a), (-1.0, 1.0)),
+        (lambda a: a**1.5, (-0.1, 1.0)),
+        (lambda a: ca.asin(a), (0.5, 1.5)),
+        (lambda a: ca.sin(ca.sqrt(a)) * 3.0, (-1.0, 4.0)),  # the nan must not vanish in a later fmin
+        (lambda a: ca.fmin(ca.sqrt(a), 1.0), (-1.0, 4.0)),
+    ],
+)
 def test_box_leaving_the_domain_gives_nan(expr, box):
     system = _sys(expr, 1)
     lo, hi = _ends(system, np.array([[box[0]]]), np.array([[box[1]]]))
@@ -445,13 +476,16 @@ def test_tube_through_a_pole_reports_non_finite():
 
 
 # ------------------------------------------------------------ unsupported ops
-@pytest.mark.parametrize("expr,opname", [
-    (lambda a, b: ca.atan2(a, b), "atan2"),
-    (lambda a, b: ca.fmod(a, b), "fmod"),
-    (lambda a, b: ca.if_else(a == b, a, b), "eq"),
-    (lambda a, b: ca.copysign(a, b), "copysign"),
-    (lambda a, b: ca.if_else(a, b, 1.0), "non-boolean"),
-])
+@pytest.mark.parametrize(
+    "expr,opname",
+    [
+        (lambda a, b: ca.atan2(a, b), "atan2"),
+        (lambda a, b: ca.fmod(a, b), "fmod"),
+        (lambda a, b: ca.if_else(a == b, a, b), "eq"),
+        (lambda a, b: ca.copysign(a, b), "copysign"),
+        (lambda a, b: ca.if_else(a, b, 1.0), "non-boolean"),
+    ],
+)
 def test_unsupported_operation_is_a_clear_error(expr, opname):
     with pytest.raises(UnsupportedOperationError, match=opname):
         _sys(expr, 2)

@@ -101,7 +101,7 @@ def test_box_basic_properties(box):
     assert round_trip == box and hash(round_trip) == hash(box)
     assert box.to_embedding().shape == (2 * box.n,)
     V = box.vertices()
-    assert V.shape == (2 ** box.n, box.n)
+    assert V.shape == (2**box.n, box.n)
     assert np.all(box.contains(V))
     # every sign pattern of lower/upper appears exactly once
     pattern = (V == box.upper) & (box.width > 0)
@@ -148,7 +148,7 @@ def test_sample_uniform_over_whole_box_and_seeded():
     # uniform: each coordinate's mean/variance match U(lower, upper) (5 sigma)
     w = box.width
     assert np.all(np.abs(X.mean(0) - box.center) <= 5 * w / np.sqrt(12 * 20000) + 1e-15)
-    assert np.allclose(X.var(0), w ** 2 / 12, rtol=0.05, atol=1e-15)
+    assert np.allclose(X.var(0), w**2 / 12, rtol=0.05, atol=1e-15)
     # covers the corners' neighbourhoods (not only the centre)
     assert np.all(X.min(0) - box.lower <= 0.01 * w + 1e-15)
     assert np.all(box.upper - X.max(0) <= 0.01 * w + 1e-15)

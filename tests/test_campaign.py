@@ -19,9 +19,18 @@ import pytest
 from scipy import stats
 
 from verimpc.boxes import Box
-from verimpc.experiments import (ConfigMismatchError, authors_filter, load_matlab_costs, load_runs,
-                                 multirotor_campaign, multirotor_report, parse_seeds, parse_strategies,
-                                 record_content, run_task)
+from verimpc.experiments import (
+    ConfigMismatchError,
+    authors_filter,
+    load_matlab_costs,
+    load_runs,
+    multirotor_campaign,
+    multirotor_report,
+    parse_seeds,
+    parse_strategies,
+    record_content,
+    run_task,
+)
 from verimpc.experiments.campaign import campaign_settings
 from verimpc.models.multirotor_scenario import MULTIROTOR_GOAL, multirotor_problem
 
@@ -99,8 +108,22 @@ def test_killed_campaign_resumes_to_identical_results(reference, tmp_path):
     ref_out, _ = reference
     out = tmp_path / "killed"
     path = out / "runs.jsonl"
-    cmd = [sys.executable, "-c", "import sys; from verimpc.cli import main; sys.exit(main(sys.argv[1:]))", "montecarlo", "multirotor", "--seeds", "501-502", "--strategies",
-           ",".join(STRATS), "--max-steps", str(STEPS), "--out", str(out), "--no-progress"]
+    cmd = [
+        sys.executable,
+        "-c",
+        "import sys; from verimpc.cli import main; sys.exit(main(sys.argv[1:]))",
+        "montecarlo",
+        "multirotor",
+        "--seeds",
+        "501-502",
+        "--strategies",
+        ",".join(STRATS),
+        "--max-steps",
+        str(STEPS),
+        "--out",
+        str(out),
+        "--no-progress",
+    ]
     proc = subprocess.Popen(cmd, cwd=tmp_path, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     deadline = time.monotonic() + 90
     try:
@@ -117,7 +140,7 @@ def test_killed_campaign_resumes_to_identical_results(reference, tmp_path):
     written = path.read_bytes().count(b"\n")
     assert 1 <= written < len(SEEDS) * len(STRATS)
     # a kill in the middle of a write leaves a truncated last line
-    partial = json.dumps(json.loads(_lines(path)[0]))[: 40]
+    partial = json.dumps(json.loads(_lines(path)[0]))[:40]
     with open(path, "a") as fh:
         fh.write(partial)
     assert len(load_runs(out)) == written  # the truncated line is ignored when reading
@@ -133,10 +156,12 @@ def test_killed_campaign_resumes_to_identical_results(reference, tmp_path):
 def test_loky_and_dask_backends_give_the_same_numbers(reference, tmp_path):
     pytest.importorskip("distributed")
     ref_out, _ = reference
-    multirotor_campaign(SEEDS, STRATS, out=tmp_path / "loky", max_steps=STEPS, workers=2, backend="loky",
-                        progress=False)
-    multirotor_campaign(SEEDS, STRATS, out=tmp_path / "dask", max_steps=STEPS, workers=2, backend="dask",
-                        progress=False)
+    multirotor_campaign(
+        SEEDS, STRATS, out=tmp_path / "loky", max_steps=STEPS, workers=2, backend="loky", progress=False
+    )
+    multirotor_campaign(
+        SEEDS, STRATS, out=tmp_path / "dask", max_steps=STEPS, workers=2, backend="dask", progress=False
+    )
     ref = _contents(ref_out)
     assert len(ref) == len(SEEDS) * len(STRATS)
     assert _contents(tmp_path / "loky") == ref
@@ -191,8 +216,9 @@ def narrow_vy_goal(seed, **options):
 
 
 def test_infeasible_strategy_is_recorded_and_does_not_stop_the_others(tmp_path):
-    path = multirotor_campaign([501], ["Pessimism", "Best"], out=tmp_path, max_steps=STEPS, progress=False,
-                               problem_factory=narrow_vy_goal)
+    path = multirotor_campaign(
+        [501], ["Pessimism", "Best"], out=tmp_path, max_steps=STEPS, progress=False, problem_factory=narrow_vy_goal
+    )
     recs = {r["strategy"]: r for r in load_runs(path)}
     assert set(recs) == {"Pessimism", "Best"}
     pes, best = recs["Pessimism"], recs["Best"]
@@ -205,8 +231,16 @@ def test_infeasible_strategy_is_recorded_and_does_not_stop_the_others(tmp_path):
 
 # ---------------------------------------------------------------------------- the report
 def _fake(seed, strategy, cost, reached=True, failure=None):
-    return {"seed": seed, "strategy": strategy, "cost": cost, "reached": reached, "failure": failure,
-            "steps": 5, "config": "x", "code": "c"}
+    return {
+        "seed": seed,
+        "strategy": strategy,
+        "cost": cost,
+        "reached": reached,
+        "failure": failure,
+        "steps": 5,
+        "config": "x",
+        "code": "c",
+    }
 
 
 def test_report_statistics_against_scipy(tmp_path):
@@ -215,14 +249,18 @@ def test_report_statistics_against_scipy(tmp_path):
     pes = rng.uniform(60, 250, len(seeds))
     opt = pes + rng.normal(-10, 30, len(seeds))
     best = np.minimum(pes, opt) - rng.uniform(1, 20, len(seeds))
-    best[3] = pes[3] + 5.0            # Best not the smallest: dropped by the filter
+    best[3] = pes[3] + 5.0  # Best not the smallest: dropped by the filter
     opt4 = pes + 30.0
     records = []
     for i, s in enumerate(seeds):
-        records += [_fake(s, "Pessimism", pes[i]), _fake(s, "Opt2", opt[i]), _fake(s, "Best", best[i]),
-                    _fake(s, "Opt4", opt4[i])]
-    records[4 * 7 + 1] = _fake(seeds[7], "Opt2", 12.0, False, "max-steps")   # failed: excluded
-    records[4 * 9 + 3] = _fake(seeds[9], "Opt4", 0.0, False, "infeasible")   # cost 0: dropped by the filter
+        records += [
+            _fake(s, "Pessimism", pes[i]),
+            _fake(s, "Opt2", opt[i]),
+            _fake(s, "Best", best[i]),
+            _fake(s, "Opt4", opt4[i]),
+        ]
+    records[4 * 7 + 1] = _fake(seeds[7], "Opt2", 12.0, False, "max-steps")  # failed: excluded
+    records[4 * 9 + 3] = _fake(seeds[9], "Opt4", 0.0, False, "infeasible")  # cost 0: dropped by the filter
     (tmp_path / "runs.jsonl").write_text("".join(json.dumps(r) + "\n" for r in records))
     res = multirotor_report(tmp_path, matlab_csv=None)
     assert res["matlab_comparison"] is None and "skipped" in res["note"]
@@ -266,13 +304,19 @@ def test_matlab_costs_failures_and_filter(tmp_path):
 
     with open(MATLAB) as fh:
         rows = list(csv.DictReader(fh))
-    expect = [int(r["seed"]) for r in rows
-              if min(float(r["Opt4"]), float(r["Pes"]), float(r["Best"])) >= 1e-3
-              and float(r["Best"]) <= min(float(r["Opt4"]), float(r["Pes"]))]
+    expect = [
+        int(r["seed"])
+        for r in rows
+        if min(float(r["Opt4"]), float(r["Pes"]), float(r["Best"])) >= 1e-3
+        and float(r["Best"]) <= min(float(r["Opt4"]), float(r["Pes"]))
+    ]
     assert kept == expect
     # a campaign file with these very costs compares to MATLAB with zero differences
-    recs = [_fake(s, name, o.cost, o.reached, None if o.reached else "infeasible")
-            for name, runs in m.items() for s, o in runs.items()]
+    recs = [
+        _fake(s, name, o.cost, o.reached, None if o.reached else "infeasible")
+        for name, runs in m.items()
+        for s, o in runs.items()
+    ]
     (tmp_path / "runs.jsonl").write_text("".join(json.dumps(r) + "\n" for r in recs))
     res = multirotor_report(tmp_path, matlab_csv=MATLAB, figures=False)
     summary = json.loads(res["summary"].read_text())
@@ -290,8 +334,9 @@ def test_check_optimism_on_given_runs():
 
     rng = np.random.default_rng(7)
     pes = rng.uniform(80, 250, 30)
-    cheaper = [_fake(501 + i, "Pessimism", pes[i]) for i in range(30)] + \
-              [_fake(501 + i, "Opt2", pes[i] - 20 + rng.normal(0, 5)) for i in range(30)]
+    cheaper = [_fake(501 + i, "Pessimism", pes[i]) for i in range(30)] + [
+        _fake(501 + i, "Opt2", pes[i] - 20 + rng.normal(0, 5)) for i in range(30)
+    ]
     res = check_optimism(runs=cheaper)
     d = np.array([r["cost"] for r in cheaper[30:]]) - pes
     t = stats.ttest_rel(d + pes, pes)

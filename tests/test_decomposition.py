@@ -93,7 +93,7 @@ def check_tight_and_sound(name, fn, phi, curvature, x, xh):
     x, xh = np.asarray(x, dtype=float), np.asarray(xh, dtype=float)
     lo, hi = np.minimum(x, xh), np.maximum(x, xh)
     smin, smax, step = grid_range(phi, lo, hi)
-    slack = curvature * step ** 2 / 8 + 1e-12
+    slack = curvature * step**2 / 8 + 1e-12
     v = three_backends(name, fn, x, xh)
     vr = three_backends(name, fn, xh, x)
     # min mode where x <= xh, max mode otherwise
@@ -119,8 +119,12 @@ widths = st.one_of(
     st.sampled_from([math.pi, TWO_PI, TWO_PI - 1e-9, TWO_PI + 1e-9]),
 )
 # intervals starting at / around extrema of sin and cos
-extremum = st.builds(lambda k, q, eps: k * TWO_PI + q * math.pi / 2 + eps,
-                     st.integers(-5, 5), st.integers(0, 3), st.sampled_from([0.0, 1e-12, -1e-12, 1e-6, -1e-3]))
+extremum = st.builds(
+    lambda k, q, eps: k * TWO_PI + q * math.pi / 2 + eps,
+    st.integers(-5, 5),
+    st.integers(0, 3),
+    st.sampled_from([0.0, 1e-12, -1e-12, 1e-6, -1e-3]),
+)
 left = st.one_of(centre, extremum)
 
 
@@ -149,8 +153,9 @@ def test_trig_batch_all_widths(name, fn, phi):
     rng = np.random.default_rng(1)
     N = 3000
     x = rng.uniform(-30, 30, N)
-    w = np.concatenate([np.zeros(300), rng.uniform(0, 1e-6, 300), rng.uniform(0, 2, 1200),
-                        rng.uniform(2, 5 * TWO_PI, 1200)])
+    w = np.concatenate(
+        [np.zeros(300), rng.uniform(0, 1e-6, 300), rng.uniform(0, 2, 1200), rng.uniform(2, 5 * TWO_PI, 1200)]
+    )
     xh = np.where(rng.random(N) < 0.5, x + w, x - w)
     check_tight_and_sound(name, fn, phi, 1.0, x, xh)
     # any interval of width >= 2 pi: -1 (min mode) / +1 (max mode)
@@ -191,6 +196,7 @@ def minmax_reference(b1, b2, b1h, b2h, n=61):
     """Brute-force value of the documented decomposition of y1*y2: for each coordinate
     the interval between b_i and bh_i; min over min-mode coordinates (b_i <= bh_i) of
     max over max-mode coordinates, on grids containing the endpoints and 0."""
+
     def grid(a, b):
         lo, hi = min(a, b), max(a, b)
         g = np.linspace(lo, hi, n)

@@ -10,8 +10,7 @@ from hypothesis import strategies as st
 from scipy import stats
 from scipy.special import erf
 
-from verimpc.gp import (GaussianProcess, beta_t, coverage_probability, interval_bounds, symmetric_beta,
-                        tau_t)
+from verimpc.gp import GaussianProcess, beta_t, coverage_probability, interval_bounds, symmetric_beta, tau_t
 
 
 def _random_gp(seed, d=1, t=12, ls=None, sf=None, noise=None):
@@ -36,10 +35,14 @@ def _dense_extrema(gp, lo, hi, beta, rng, k=600):
 
 # --------------------------------------------------------------------------- soundness
 @settings(max_examples=40)
-@given(seed=st.integers(0, 10_000), d=st.sampled_from([1, 1, 2]), beta=st.floats(0.0, 4.0),
-       lo_frac=st.lists(st.floats(-1.0, 1.0), min_size=2, max_size=2),
-       width=st.lists(st.floats(0.0, 1.0), min_size=2, max_size=2),
-       n_points=st.sampled_from([None, 2, 5, 11]))
+@given(
+    seed=st.integers(0, 10_000),
+    d=st.sampled_from([1, 1, 2]),
+    beta=st.floats(0.0, 4.0),
+    lo_frac=st.lists(st.floats(-1.0, 1.0), min_size=2, max_size=2),
+    width=st.lists(st.floats(0.0, 1.0), min_size=2, max_size=2),
+    n_points=st.sampled_from([None, 2, 5, 11]),
+)
 def test_sound_bounds_contain_every_point(seed, d, beta, lo_frac, width, n_points):
     """>= 40 boxes x 600 random points (+ corners): never a violation, not even by rounding."""
     gp = _random_gp(seed, d)
@@ -108,8 +111,9 @@ def test_sound_sigma_peak_between_nodes(n_points):
     nodes = np.linspace(0, 2, 2)
     mu, var = gp.predict_mean_var(nodes)
     big = np.full(2, 1e6)  # disable branch A by a huge sigma bound at the nodes
-    lo, hi = cell_bounds(Ops(False), (2,), mu, mu, big, var + c.eps_var, [2.0], c.M, c.Mvar, c.lengthscale,
-                         c.signal_variance, 3.0, 3.0)
+    lo, hi = cell_bounds(
+        Ops(False), (2,), mu, mu, big, var + c.eps_var, [2.0], c.M, c.Mvar, c.lengthscale, c.signal_variance, 3.0, 3.0
+    )
     assert lo <= np.min(m - 3 * s) and hi >= np.max(m + 3 * s)
 
 
@@ -146,8 +150,10 @@ def test_smooth_bounds_are_conservative():
 
 
 # --------------------------------------------------------------------------- casadi
-@pytest.mark.parametrize("method, d, smooth", [("sound", 1, None), ("sound", 2, None), ("sound", 1, 0.05),
-                                               ("sampled", 1, None), ("sampled", 2, 0.05)])
+@pytest.mark.parametrize(
+    "method, d, smooth",
+    [("sound", 1, None), ("sound", 2, None), ("sound", 1, 0.05), ("sampled", 1, None), ("sampled", 2, 0.05)],
+)
 def test_casadi_equals_numpy_and_beta_gradient(method, d, smooth):
     gp = _random_gp(20 + d, d, t=8)
     n_pts = 9 if d == 1 else (4, 5)
@@ -169,8 +175,10 @@ def test_casadi_equals_numpy_and_beta_gradient(method, d, smooth):
         assert J[0, 0] < 0 and J[1, 1] > 0 and J[0, 1] == 0 and J[1, 0] == 0
         # derivative = finite difference of the numpy bound
         eps = 1e-6
-        fd = (interval_bounds(gp, lo, hi, (b1, b2 + eps), method, n_points=n_pts, smooth=smooth)[1]
-              - interval_bounds(gp, lo, hi, (b1, b2 - eps), method, n_points=n_pts, smooth=smooth)[1]) / (2 * eps)
+        fd = (
+            interval_bounds(gp, lo, hi, (b1, b2 + eps), method, n_points=n_pts, smooth=smooth)[1]
+            - interval_bounds(gp, lo, hi, (b1, b2 - eps), method, n_points=n_pts, smooth=smooth)[1]
+        ) / (2 * eps)
         assert abs(fd - J[1, 1]) < 1e-4 * (1 + abs(fd))
     # a zero-width box (the boat's first stage) keeps finite derivatives
     x0 = np.full(d, 0.3)
@@ -191,12 +199,21 @@ def test_beta_t_and_tau_t_closed_form():
     assert beta_t(7, 0.01, n, p, a, b, r) > beta_t(7, 0.1, n, p, a, b, r)
 
 
-@pytest.mark.parametrize("kwargs, match", [
-    (dict(eta=0.0), "eta"), (dict(eta=1.0), "eta"), (dict(eta=-0.5), "eta"), (dict(t=0.5), "t must be"),
-    (dict(a=0.0), "a must be positive"), (dict(b=-1.0), "b must be positive"), (dict(r=0.0), "r must be positive"),
-    (dict(n=0), "n must be a positive integer"), (dict(p=1.5), "p must be a positive integer"),
-    (dict(a=1e-6), "log"),
-])
+@pytest.mark.parametrize(
+    "kwargs, match",
+    [
+        (dict(eta=0.0), "eta"),
+        (dict(eta=1.0), "eta"),
+        (dict(eta=-0.5), "eta"),
+        (dict(t=0.5), "t must be"),
+        (dict(a=0.0), "a must be positive"),
+        (dict(b=-1.0), "b must be positive"),
+        (dict(r=0.0), "r must be positive"),
+        (dict(n=0), "n must be a positive integer"),
+        (dict(p=1.5), "p must be a positive integer"),
+        (dict(a=1e-6), "log"),
+    ],
+)
 def test_beta_t_bad_input(kwargs, match):
     args = dict(t=3, eta=0.1, n=1, p=2, a=1.0, b=1.0, r=5.0)
     args.update(kwargs)
@@ -260,7 +277,7 @@ def test_paper_method_matches_brute_force():
     grid = -5.0 + np.arange(N + 1) * 10.0 / N
     k_lo = np.max(np.flatnonzero(grid <= lo[0]))
     k_hi = np.min(np.flatnonzero(grid >= hi[0]))
-    m, s = gp.predict(grid[k_lo:k_hi + 1])
+    m, s = gp.predict(grid[k_lo : k_hi + 1])
     assert w_lo == pytest.approx(np.min(m - 2 * s) - 1 / t**2, abs=1e-12)
     assert w_hi == pytest.approx(np.max(m + 2 * s) + 1 / t**2, abs=1e-12)
     with pytest.raises(ValueError, match="inside the domain"):
@@ -276,7 +293,7 @@ def _prior_draws(ls, sf, X_obs, grid, n_draws, rng):
     K = sf * np.exp(-0.5 * ((pts[:, None] - pts[None, :]) / ls) ** 2)
     L = np.linalg.cholesky(K + 1e-9 * sf * np.eye(pts.size))
     F = L @ rng.standard_normal((pts.size, n_draws))
-    return F[: X_obs.size], F[X_obs.size:]
+    return F[: X_obs.size], F[X_obs.size :]
 
 
 def _coverage_experiment(beta, n_draws, seed, method="paper"):
@@ -300,7 +317,7 @@ def _coverage_experiment(beta, n_draws, seed, method="paper"):
         y = F_obs[:, j] + math.sqrt(noise) * rng.standard_normal(t)
         gp = GaussianProcess(ls, sf, noise).fit(X_obs, y)
         good = True
-        for lo, hi in zip(edges[:-1], edges[1:]):
+        for lo, hi in zip(edges[:-1], edges[1:], strict=True):
             kw = dict(domain=([0.0], [r]), t=t, tau=tau) if method == "paper" else {}
             w_lo, w_hi = interval_bounds(gp, [lo], [hi], mult, method, **kw)
             sel = (dense >= lo) & (dense <= hi)

@@ -140,9 +140,12 @@ def test_parametric_numpy_equals_casadi(boat_pb):
 
 
 @settings(max_examples=30)
-@given(lo=st.lists(st.floats(-9.0, 18.0), min_size=2, max_size=2),
-       width=st.lists(st.floats(0.0, 1.0), min_size=2, max_size=2),
-       beta_lo=st.floats(0.0, 4.0), beta_hi=st.floats(0.0, 4.0))
+@given(
+    lo=st.lists(st.floats(-9.0, 18.0), min_size=2, max_size=2),
+    width=st.lists(st.floats(0.0, 1.0), min_size=2, max_size=2),
+    beta_lo=st.floats(0.0, 4.0),
+    beta_hi=st.floats(0.0, 4.0),
+)
 def test_parametric_sound_contains_truth(boat_pb, lo, width, beta_lo, beta_hi):
     """Boxes inside, partly outside and wholly outside the domain (x in [-4, 14], y in [-7, 17])."""
     m, pb, _ = boat_pb
@@ -248,7 +251,7 @@ def test_parametric_2d_component():
     v = pb.values()
     fn = pb.function()
     rng = np.random.default_rng(5)
-    for k in range(10):
+    for _ in range(10):
         lo = rng.uniform(-1.0, 5.0, 3)
         hi = lo + rng.uniform(0, 1.5, 3)
         b = rng.uniform(0, 3)
@@ -312,6 +315,14 @@ def test_paper_method_through_model_projects_domain():
     lo, hi = np.array([0, 0, 1.0, 2.0]), np.array([0, 0, 1.5, 2.2])
     w_lo, w_hi = m.bounds(lo, hi, 2.0, method="paper", domain=BOAT_DOMAIN, t=5, tau=200.0)
     for i, idx in enumerate([2, 3]):
-        ref = interval_bounds(m.gps[i], lo[[idx]], hi[[idx]], 2.0, "paper",
-                              domain=([BOAT_DOMAIN.lower[idx]], [BOAT_DOMAIN.upper[idx]]), t=5, tau=200.0)
+        ref = interval_bounds(
+            m.gps[i],
+            lo[[idx]],
+            hi[[idx]],
+            2.0,
+            "paper",
+            domain=([BOAT_DOMAIN.lower[idx]], [BOAT_DOMAIN.upper[idx]]),
+            t=5,
+            tau=200.0,
+        )
         assert (w_lo[i], w_hi[i]) == pytest.approx(ref, abs=1e-14)

@@ -41,11 +41,11 @@ def test_add_observation_equals_refit_and_is_incremental():
     ref = GaussianProcess([1.0, 1.5], 1.7, 1e-3).fit(X, y)
     np.testing.assert_allclose(gp.cholesky, ref.cholesky, atol=1e-10)
     Q = rng.uniform(-6, 6, (100, 2))
-    for a, b in zip(gp.predict(Q), ref.predict(Q)):
+    for a, b in zip(gp.predict(Q), ref.predict(Q), strict=True):
         np.testing.assert_allclose(a, b, atol=1e-10)
     # starting from no data
     gp0 = GaussianProcess(0.8, 1.0, 0.01)
-    for x, v in zip([0.0, 1.0, 2.5], [1.0, -1.0, 0.3]):
+    for x, v in zip([0.0, 1.0, 2.5], [1.0, -1.0, 0.3], strict=True):
         gp0.add_observation([x], v)
     ref0 = GaussianProcess(0.8, 1.0, 0.01).fit([0.0, 1.0, 2.5], [1.0, -1.0, 0.3])
     np.testing.assert_allclose(gp0.predict([0.3, 1.7])[0], ref0.predict([0.3, 1.7])[0], atol=1e-12)

@@ -53,14 +53,17 @@ BOAT_DOMAIN = Box([-10.0, -20.0, -6.0, -8.0], [10.0, 20.0, 16.0, 18.0])
 
 # --------------------------------------------------------------------------- soundness
 @settings(max_examples=40)
-@given(seed=st.integers(0, 5_000),
-       frac=st.lists(st.floats(-1.4, 1.4), min_size=3, max_size=3),
-       width=st.lists(st.floats(0.0, 1.0), min_size=3, max_size=3),
-       beta_lo=st.floats(-0.5, 4.0), beta_hi=st.floats(-0.5, 4.0),
-       outside=st.sampled_from(["lipschitz", "interval"]), swap=st.booleans(),
-       spacing=st.sampled_from([0.05, 0.3, 1.0]))
-def test_sound_on_random_boxes_inside_and_partly_outside(seed, frac, width, beta_lo, beta_hi, outside, swap,
-                                                         spacing):
+@given(
+    seed=st.integers(0, 5_000),
+    frac=st.lists(st.floats(-1.4, 1.4), min_size=3, max_size=3),
+    width=st.lists(st.floats(0.0, 1.0), min_size=3, max_size=3),
+    beta_lo=st.floats(-0.5, 4.0),
+    beta_hi=st.floats(-0.5, 4.0),
+    outside=st.sampled_from(["lipschitz", "interval"]),
+    swap=st.booleans(),
+    spacing=st.sampled_from([0.05, 0.3, 1.0]),
+)
+def test_sound_on_random_boxes_inside_and_partly_outside(seed, frac, width, beta_lo, beta_hi, outside, swap, spacing):
     """Whole random boxes (corners up to 40 % beyond the domain, widths up to 4 units): the
     bounds contain mu -/+ beta sigma at 600 random points + corners of the box, per component.
     Coarse tables (up to one lengthscale per cell) make the between-node margins matter."""
@@ -93,8 +96,10 @@ def test_sound_many_points_default_spacing_fixed_seed():
         beta = rng.uniform(0, 4)
         comp0 = tb._components[0]
         node = comp0.axes[0][rng.integers(0, comp0.G[0])]
-        boxes = [(np.array([0.1, node, 0.2, 0.0]), np.array([0.1, node, 0.2, 0.0])),  # a point on a node
-                 (DOMAIN.lower.copy(), DOMAIN.upper.copy())]
+        boxes = [
+            (np.array([0.1, node, 0.2, 0.0]), np.array([0.1, node, 0.2, 0.0])),  # a point on a node
+            (DOMAIN.lower.copy(), DOMAIN.upper.copy()),
+        ]
         for _ in range(3):
             lo = rng.uniform(DOMAIN.lower, DOMAIN.upper)
             boxes.append((lo, np.minimum(lo + rng.uniform(0, 2.5, 4), DOMAIN.upper)))

@@ -21,11 +21,11 @@ import math
 import casadi as ca
 import numpy as np
 import pytest
+from decomposition_conditions import assert_sign_conditions  # tests/decomposition_conditions.py
 from hypothesis import Phase, given, settings
 from hypothesis import strategies as st
 from scipy.integrate import solve_ivp
 
-from decomposition_conditions import assert_sign_conditions  # tests/decomposition_conditions.py
 from proofs_checks.theorem1 import check_persistent_safety
 from verimpc import Box, embedding_rhs, embedding_tube
 from verimpc.algorithms import Algorithm1Controller, run_algorithm1
@@ -165,6 +165,7 @@ def test_sign_conditions_finite_differences_and_monotone_sampling(system):
 @given(data=st.data())
 def test_conditions_property(data):
     """Hypothesis draws whole-space pairs (any order, ties likely) and a step."""
+
     def vec(s):
         return np.array([data.draw(st.one_of(st.floats(-float(b), float(b)), st.just(0.0))) for b in s])
 
@@ -185,16 +186,21 @@ def test_delta_is_tight_on_ordered_boxes():
     rng = np.random.default_rng(4)
     for trial in range(15):
         lo = rng.uniform(-1, 1, 4) * SX_RANGE / 2
-        hi = lo + rng.uniform(0, 1, 4) * np.where(trial % 5 == 0, [3, 3, 7, 20], [1, 1, 1.5, 5]) \
-            * (rng.random(4) < 0.85)
+        hi = lo + rng.uniform(0, 1, 4) * np.where(trial % 5 == 0, [3, 3, 7, 20], [1, 1, 1.5, 5]) * (
+            rng.random(4) < 0.85
+        )
         u = rng.uniform(-1, 1, 2) * SU_RANGE
         wlo = rng.uniform(-0.4, 1.0, 1)
         whi = wlo + rng.uniform(0, 0.6, 1)
         low, high = embedding_rhs(SYS, lo, hi, u, wlo, whi)
         for i in range(4):
             for end, pick in ((lo, np.min), (hi, np.max)):
-                axes = [np.array([end[i]]) if j == i else
-                        (np.linspace(lo[j], hi[j], 2001) if j == 2 else np.unique([lo[j], hi[j]])) for j in range(4)]
+                axes = [
+                    np.array([end[i]])
+                    if j == i
+                    else (np.linspace(lo[j], hi[j], 2001) if j == 2 else np.unique([lo[j], hi[j]]))
+                    for j in range(4)
+                ]
                 axes.append(np.linspace(wlo[0], whi[0], 41))
                 mesh = np.meshgrid(*axes, indexing="ij")
                 pts = np.stack([m.ravel() for m in mesh], axis=-1)
@@ -284,8 +290,11 @@ def disturbances(rng, wbox, M, n_pieces):
     def wfun(t, X, piece):
         smooth = 0.5 + 0.5 * np.sin(omega * t + phase)
         feedback = 0.5 + 0.5 * np.tanh(gain * np.take_along_axis(X, coord, axis=1))
-        s = np.select([kind[:, None] == 0, kind[:, None] == 1, kind[:, None] == 2],
-                      [smooth, levels[piece], corners[piece]], feedback)
+        s = np.select(
+            [kind[:, None] == 0, kind[:, None] == 1, kind[:, None] == 2],
+            [smooth, levels[piece], corners[piece]],
+            feedback,
+        )
         return wbox.lower + s * wbox.width
 
     return wfun
@@ -293,7 +302,7 @@ def disturbances(rng, wbox, M, n_pieces):
 
 @st.composite
 def scenario(draw):
-    vec = lambda lo, hi: np.array([draw(st.floats(a, b)) for a, b in zip(lo, hi)])  # noqa: E731
+    vec = lambda lo, hi: np.array([draw(st.floats(a, b)) for a, b in zip(lo, hi, strict=True)])  # noqa: E731
     lower = vec([-3, -3, -math.pi, -30], [3, 3, math.pi, 30])
     widths = np.array([draw(st.one_of(st.just(0.0), st.floats(0.0, m))) for m in (0.5, 0.5, 0.6, 5.0)])
     inputs = np.array([vec([-600, -1.0], [600, 1.0]) for _ in range(K)])
@@ -366,8 +375,9 @@ def test_algorithm1_reaches_the_goal_safely(run):
     assert "explore" in run.modes and run.modes[-1] == "goal"
     # the true path never enters an obstacle or a road edge (fine samples)
     for box in ICY_UNSAFE:
-        assert not np.any(np.all((run.trajectory[:, :2] >= box.lower[:2]) & (run.trajectory[:, :2] <= box.upper[:2]),
-                                 axis=1))
+        assert not np.any(
+            np.all((run.trajectory[:, :2] >= box.lower[:2]) & (run.trajectory[:, :2] <= box.upper[:2]), axis=1)
+        )
     check = check_persistent_safety(run)
     assert check.passed, check.details["failures"]
     assert check.statistic > 0.0
@@ -377,8 +387,13 @@ def test_ref10_plots_of_the_run(run):
     import matplotlib.pyplot as plt
 
     from verimpc.gp import GaussianProcess
-    from verimpc.plotting import (plot_executed_path, plot_field_along_path, plot_gp_field, plot_mode_history,
-                                  plot_scalar_field)
+    from verimpc.plotting import (
+        plot_executed_path,
+        plot_field_along_path,
+        plot_gp_field,
+        plot_mode_history,
+        plot_scalar_field,
+    )
 
     gp = GaussianProcess(*ICY_GP).fit(*run.observations[0])
     assert gp.n_observations == 9 + run.steps  # one observation per executed step

@@ -21,10 +21,10 @@ import math
 import casadi as ca
 import numpy as np
 import pytest
+from decomposition_conditions import assert_sign_conditions  # tests/decomposition_conditions.py
 from hypothesis import given
 from hypothesis import strategies as st
 
-from decomposition_conditions import assert_sign_conditions  # tests/decomposition_conditions.py
 from verimpc import Box, MixedMonotoneSystem, embedding_rhs, embedding_tube
 from verimpc.models import GRAVITY, MEAN_FLOW, boat, boat_river, multirotor_wind, planar_multirotor
 from verimpc.models.fields import BOAT_GP, MULTIROTOR_GP
@@ -76,12 +76,21 @@ def test_vector_field_matches_equations(name):
     x, u, w, _, _ = random_args(name, rng, 200)
     if name == "boat":
         v, psi = x[:, 0], x[:, 1]
-        want = np.column_stack([-v + u[:, 0], 0.15 * v * u[:, 1], v * np.cos(psi) + w[:, 0],
-                                -v * np.sin(psi) - MEAN_FLOW + w[:, 1]])
+        want = np.column_stack(
+            [-v + u[:, 0], 0.15 * v * u[:, 1], v * np.cos(psi) + w[:, 0], -v * np.sin(psi) - MEAN_FLOW + w[:, 1]]
+        )
     else:
         th = x[:, 4]
-        want = np.column_stack([x[:, 1], -u[:, 0] * np.sin(th) + w[:, 0], x[:, 3],
-                                u[:, 0] * np.cos(th) - GRAVITY + w[:, 1], x[:, 5], u[:, 1]])
+        want = np.column_stack(
+            [
+                x[:, 1],
+                -u[:, 0] * np.sin(th) + w[:, 0],
+                x[:, 3],
+                u[:, 0] * np.cos(th) - GRAVITY + w[:, 1],
+                x[:, 5],
+                u[:, 1],
+            ]
+        )
     np.testing.assert_allclose(system.f(x, u, w), want, rtol=1e-14, atol=1e-12)
     X, U, W = ca.SX.sym("x", system.n), ca.SX.sym("u", system.m), ca.SX.sym("w", system.p)
     F = ca.Function("f", [X, U, W], [system.f(X, U, W)]).map(200)
@@ -181,7 +190,7 @@ def test_deltas_are_tight_on_ordered_boxes(name):
         for i in range(system.n):
             smin, _, step = _sampled_range(system, name, lo, hi, u, wlo, whi, i, lo[i])
             _, smax, _ = _sampled_range(system, name, lo, hi, u, wlo, whi, i, hi[i])
-            slack = curv * step ** 2 / 8 + 1e-12 * (1 + abs(smin) + abs(smax))
+            slack = curv * step**2 / 8 + 1e-12 * (1 + abs(smin) + abs(smax))
             assert smin - slack <= low[i] <= smin + 1e-12 * (1 + abs(smin)), (name, i, low[i], smin)
             assert smax - 1e-12 * (1 + abs(smax)) <= high[i] <= smax + slack, (name, i, high[i], smax)
 
@@ -266,7 +275,7 @@ def test_models_metadata():
 def _gp_mean_closed_form(X, y, hyper, s):
     """Independent GP posterior mean: K_*^T (K + sn^2 I)^{-1} y (case_studies.md §0)."""
     ell, sf, sn2 = hyper
-    k = lambda a, b: sf * np.exp(-((a[:, None] - b[None, :]) ** 2) / (2 * ell ** 2))  # noqa: E731
+    k = lambda a, b: sf * np.exp(-((a[:, None] - b[None, :]) ** 2) / (2 * ell**2))  # noqa: E731
     alpha = np.linalg.solve(k(X, X) + sn2 * np.eye(X.size), y)
     return k(np.asarray(s, dtype=float), X) @ alpha
 

@@ -13,8 +13,15 @@ from hypothesis import strategies as st
 from verimpc import Box, embedding_tube
 from verimpc.backend import smooth_minmax
 from verimpc.models import BOAT_UNSAFE, boat, boat_problem
-from verimpc.mpc import (ConstantDisturbance, GoalDistanceCost, GPSurrogate, InputForceCost, ReachMPC, hull_separation,
-                         verify_plan)
+from verimpc.mpc import (
+    ConstantDisturbance,
+    GoalDistanceCost,
+    GPSurrogate,
+    InputForceCost,
+    ReachMPC,
+    hull_separation,
+    verify_plan,
+)
 from verimpc.mpc.smooth import lower_softmax, softmax, softmin
 
 W_BOX = Box([-0.3, -0.3], [0.3, 0.3])
@@ -26,9 +33,20 @@ SAFE = Box([-5000, -6 * math.pi, -2, -5], [5000, 6 * math.pi, 1, 15])
 def constant_mpc():
     """An explore-type MPC (target X_safe, rocks) with a known constant disturbance box."""
     prob = boat_problem()
-    return ReachMPC(boat(), ConstantDisturbance(W_BOX), D=5, h=0.2, substeps=6, input_box=prob.input_box,
-                    target_set=SAFE, unsafe_sets=list(BOAT_UNSAFE), cost=GoalDistanceCost(prob.goal_center),
-                    smooth=0.01, max_iter=150, initial_guesses=[np.zeros((5, 2))])
+    return ReachMPC(
+        boat(),
+        ConstantDisturbance(W_BOX),
+        D=5,
+        h=0.2,
+        substeps=6,
+        input_box=prob.input_box,
+        target_set=SAFE,
+        unsafe_sets=list(BOAT_UNSAFE),
+        cost=GoalDistanceCost(prob.goal_center),
+        smooth=0.01,
+        max_iter=150,
+        initial_guesses=[np.zeros((5, 2))],
+    )
 
 
 def test_constant_disturbance_plan_is_certified(constant_mpc):
@@ -36,8 +54,17 @@ def test_constant_disturbance_plan_is_certified(constant_mpc):
     assert res.success, res.message
     assert res.inputs.shape == (5, 2)
     assert res.constraint_violation <= 1e-6
-    cert = verify_plan(boat(), BOX0, res.inputs, h=0.2, substeps=6, w_bounds=W_BOX, target_set=SAFE,
-                       unsafe_sets=list(BOAT_UNSAFE), input_box=constant_mpc.input_box)
+    cert = verify_plan(
+        boat(),
+        BOX0,
+        res.inputs,
+        h=0.2,
+        substeps=6,
+        w_bounds=W_BOX,
+        target_set=SAFE,
+        unsafe_sets=list(BOAT_UNSAFE),
+        input_box=constant_mpc.input_box,
+    )
     assert cert.success, cert.message
     # the NLP's own tube agrees with an independent numpy tube of the same inputs (RK4,
     # same step, exact decomposition): the smoothed planning model is only wider
@@ -63,13 +90,30 @@ def test_verify_plan_rejects_garbage_and_unsafe_plans():
     assert cert.status == "invalid-inputs" and "outside the input box" in cert.message
     # full throttle into the river for 1 s: the tube crosses rocks / leaves the safe set
     dash = np.tile([200.0, 0.0], (5, 1))
-    cert = verify_plan(sysb, BOX0, dash, h=0.2, substeps=6, w_bounds=W_BOX, target_set=SAFE,
-                       unsafe_sets=list(BOAT_UNSAFE), input_box=prob.input_box)
+    cert = verify_plan(
+        sysb,
+        BOX0,
+        dash,
+        h=0.2,
+        substeps=6,
+        w_bounds=W_BOX,
+        target_set=SAFE,
+        unsafe_sets=list(BOAT_UNSAFE),
+        input_box=prob.input_box,
+    )
     assert not cert.success and cert.status in ("unsafe", "target-missed")
     # a plan that stays put is safe and ends in the safe set
     hold = np.zeros((5, 2))
-    cert = verify_plan(sysb, BOX0, hold, h=0.2, substeps=6, w_bounds=Box([-0.05, -0.05], [0.05, 0.05]),
-                       target_set=Box([-5000, -20, -2, -5], [5000, 20, 1, 15]), unsafe_sets=list(BOAT_UNSAFE))
+    cert = verify_plan(
+        sysb,
+        BOX0,
+        hold,
+        h=0.2,
+        substeps=6,
+        w_bounds=Box([-0.05, -0.05], [0.05, 0.05]),
+        target_set=Box([-5000, -20, -2, -5], [5000, 20, 1, 15]),
+        unsafe_sets=list(BOAT_UNSAFE),
+    )
     assert cert.success, cert.message
 
 
@@ -159,9 +203,21 @@ def test_beta_bounds_and_chance_constraint_overrides():
     prob = multirotor_problem(501, max_steps=3)
     model = prob.disturbance_model()
     sur = GPSurrogate(model, prob.gp_domain, gap_margin=0.0)
-    mpc = ReachMPC(prob.system, sur, D=prob.D, h=prob.h, substeps=prob.substeps, input_box=prob.input_box,
-                   target_set=prob.goal_set, cost=InputForceCost(0.5), beta=(0.0, 3.0), min_probability=0.0,
-                   smooth=0.01, max_iter=100, initial_guesses=[np.tile([9.81, 0.0], (prob.D, 1))])
+    mpc = ReachMPC(
+        prob.system,
+        sur,
+        D=prob.D,
+        h=prob.h,
+        substeps=prob.substeps,
+        input_box=prob.input_box,
+        target_set=prob.goal_set,
+        cost=InputForceCost(0.5),
+        beta=(0.0, 3.0),
+        min_probability=0.0,
+        smooth=0.01,
+        max_iter=100,
+        initial_guesses=[np.tile([9.81, 0.0], (prob.D, 1))],
+    )
     box0 = prob.state_box(prob.x0)
     res = mpc.solve(box0, beta_bounds=(3.0, 3.0), min_probability=0.4)
     assert res.beta_lo == pytest.approx(3.0) and res.beta_hi == pytest.approx(3.0)
@@ -190,13 +246,33 @@ def test_mpc_runs_unchanged_on_the_automatic_decomposition():
     and gives a certified plan; its tube equals the hand-derived one for those inputs."""
     prob = boat_problem()
     auto = boat(auto=True)
-    mpc = ReachMPC(auto, ConstantDisturbance(W_BOX), D=5, h=0.2, substeps=6, input_box=prob.input_box,
-                   target_set=SAFE, unsafe_sets=list(BOAT_UNSAFE), cost=GoalDistanceCost(prob.goal_center),
-                   smooth=0.01, max_iter=150, initial_guesses=[np.zeros((5, 2))])
+    mpc = ReachMPC(
+        auto,
+        ConstantDisturbance(W_BOX),
+        D=5,
+        h=0.2,
+        substeps=6,
+        input_box=prob.input_box,
+        target_set=SAFE,
+        unsafe_sets=list(BOAT_UNSAFE),
+        cost=GoalDistanceCost(prob.goal_center),
+        smooth=0.01,
+        max_iter=150,
+        initial_guesses=[np.zeros((5, 2))],
+    )
     res = mpc.solve(BOX0)
     assert res.feasible, res.message
-    cert = verify_plan(auto, BOX0, res.inputs, h=0.2, substeps=6, w_bounds=W_BOX, target_set=SAFE,
-                       unsafe_sets=list(BOAT_UNSAFE), input_box=prob.input_box)
+    cert = verify_plan(
+        auto,
+        BOX0,
+        res.inputs,
+        h=0.2,
+        substeps=6,
+        w_bounds=W_BOX,
+        target_set=SAFE,
+        unsafe_sets=list(BOAT_UNSAFE),
+        input_box=prob.input_box,
+    )
     assert cert.success, cert.message
     hand = embedding_tube(boat(), BOX0, res.inputs, 0.2, W_BOX, substeps=6)
     auto_tube = embedding_tube(auto, BOX0, res.inputs, 0.2, W_BOX, substeps=6)

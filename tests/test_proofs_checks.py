@@ -44,8 +44,17 @@ def test_mean_ci_matches_scipy():
 
 
 def test_check_result_json_and_status():
-    r = CheckResult("x", "claim (1)", "(1)", True, statistic=math.inf, ci=(0.0, math.nan), n=3, seed=1,
-                    details={"a": np.float64(2.0), "b": np.array([1, 2]), "c": (math.inf, -math.inf)})
+    r = CheckResult(
+        "x",
+        "claim (1)",
+        "(1)",
+        True,
+        statistic=math.inf,
+        ci=(0.0, math.nan),
+        n=3,
+        seed=1,
+        details={"a": np.float64(2.0), "b": np.array([1, 2]), "c": (math.inf, -math.inf)},
+    )
     d = json.loads(json.dumps(r.to_dict()))
     assert d["status"] == "passed" and d["statistic"] == "inf" and d["ci"] == [0.0, "nan"]
     assert d["details"] == {"a": 2.0, "b": [1, 2], "c": ["inf", "-inf"]}
@@ -165,10 +174,12 @@ def _flipped(system: MixedMonotoneSystem) -> MixedMonotoneSystem:
 
 def _cos_sign(system: MixedMonotoneSystem) -> MixedMonotoneSystem:
     """Boat delta with a flipped sign in the x row: ``-d_mul(...) + w_x`` instead of ``+d_mul(...) + w_x``."""
+
     def delta(x, u, w, xh, wh):
         d = np.array(system.delta(x, u, w, xh, wh), dtype=float)
         d[..., 2] = 2.0 * np.asarray(w)[..., 0] - d[..., 2]
         return d
+
     return _with_delta(system, delta)
 
 
@@ -226,7 +237,7 @@ def test_derivative_tail_constants_bound_the_sampled_sup():
     L = np.linalg.cholesky(K + 1e-9 * np.eye(x.size))
     sup = np.abs(L @ np.random.default_rng(0).standard_normal((x.size, 2000))).max(axis=0)
     for level in (2.0, 4.0, 6.0):
-        assert np.mean(sup > level) <= min(1.0, a * math.exp(-level**2 / b**2)) + 0.02
+        assert np.mean(sup > level) <= min(1.0, a * math.exp(-(level**2) / b**2)) + 0.02
 
 
 def test_gp_soundness_check_passes():
@@ -267,8 +278,10 @@ def _over_cautious(problems, strategy):
     """A broken 'Optimist' that doubles beta instead of relaxing it."""
     if strategy != "optimistic":
         return plan_many(problems, strategy)
-    return [dataclasses.replace(pl, strategy="optimistic")
-            for pl in plan_many([dataclasses.replace(p, beta_max=2 * p.beta_max) for p in problems], "pessimistic")]
+    return [
+        dataclasses.replace(pl, strategy="optimistic")
+        for pl in plan_many([dataclasses.replace(p, beta_max=2 * p.beta_max) for p in problems], "pessimistic")
+    ]
 
 
 def test_theorem2_check_passes():
@@ -295,8 +308,12 @@ def test_theorem2_steps_report():
     for key in ("(35)", "(38)", "(42)", "(43)"):
         (name,) = [k for k in holds if k.startswith(key)]
         assert holds[name] == 1.0, name
-    assert r.details["not_in_verdict"]["(33) with min instead of max (what the trimming argument gives)"][
-        "holds_fraction_given_premise"] == 1.0
+    assert (
+        r.details["not_in_verdict"]["(33) with min instead of max (what the trimming argument gives)"][
+            "holds_fraction_given_premise"
+        ]
+        == 1.0
+    )
     # (33) as printed (with max) fails on most two-step instances: the check reports it
     (k33,) = [k for k in holds if k.startswith("(33)")]
     assert steps[k33]["instances_with_premise"] > 20 and holds[k33] < 0.5
@@ -320,8 +337,15 @@ def test_quick_suite_passes():
     res = run_checks(quick=True, seed=0)
     by = {r.name: r for r in res}
     assert exit_code(res) == 0
-    for name in ("order", "decomposition_boat", "decomposition_multirotor", "embedding_order_boat",
-                 "tube_soundness_boat", "gp_soundness", "theorem2"):
+    for name in (
+        "order",
+        "decomposition_boat",
+        "decomposition_multirotor",
+        "embedding_order_boat",
+        "tube_soundness_boat",
+        "gp_soundness",
+        "theorem2",
+    ):
         assert by[name].passed, name
 
 

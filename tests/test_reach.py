@@ -114,8 +114,11 @@ def disturbance_signals(rng, wbox, M, n_pieces, n):
     def wfun(t, X, piece):
         smooth = 0.5 + 0.5 * np.sin(omega * t + phase)
         feedback = 0.5 + 0.5 * np.tanh(gain * np.take_along_axis(X, coord, axis=1))
-        s = np.select([kind[:, None] == 0, kind[:, None] == 1, kind[:, None] == 2],
-                      [smooth, levels[piece], corners[piece]], feedback)
+        s = np.select(
+            [kind[:, None] == 0, kind[:, None] == 1, kind[:, None] == 2],
+            [smooth, levels[piece], corners[piece]],
+            feedback,
+        )
         return lo + s * width
 
     return wfun
@@ -140,7 +143,7 @@ def max_violation(tube, traj, fine=None):
 
 # ------------------------------------------------------------------------- strategies
 def vec(lo, hi):
-    return st.tuples(*[st.floats(a, b) for a, b in zip(lo, hi)]).map(np.array)
+    return st.tuples(*[st.floats(a, b) for a, b in zip(lo, hi, strict=True)]).map(np.array)
 
 
 @st.composite
@@ -154,7 +157,7 @@ def scenario(draw, name):
     inputs = np.array([draw(vec(u_lo, u_hi)) for _ in range(K)])
     w_lo = draw(vec([-3.0, -3.0], [3.0, 3.0]))
     w_w = draw(st.tuples(*[st.one_of(st.just(0.0), st.floats(0.0, 2.0))] * 2).map(np.array))
-    seed = draw(st.integers(0, 2 ** 32 - 1))
+    seed = draw(st.integers(0, 2**32 - 1))
     return Box(lower, lower + widths), inputs, Box(w_lo, w_lo + w_w), seed
 
 
@@ -219,8 +222,10 @@ def test_rk4_fourth_order_convergence():
     """The tube converges like dt**4 when the step is refined (the documented
     discretisation): halving the step divides the error by about 16."""
     rng = np.random.default_rng(8)
-    for system, box0 in ((BOAT, Box([0.5, 0.2, 0.0, 0.0], [0.9, 0.6, 0.2, 0.1])),
-                         (QUAD, Box([0.0, 0.0, 0.0, 0.0, 0.1, -0.2], [0.2, 0.1, 0.1, 0.3, 0.3, 0.2]))):
+    for system, box0 in (
+        (BOAT, Box([0.5, 0.2, 0.0, 0.0], [0.9, 0.6, 0.2, 0.1])),
+        (QUAD, Box([0.0, 0.0, 0.0, 0.0, 0.1, -0.2], [0.2, 0.1, 0.1, 0.3, 0.3, 0.2])),
+    ):
         U = rng.uniform(-3, 3, (3, 2)) + np.array([10.0, 0.0])
         wbox = Box([-1.0, -0.5], [0.0, 0.5])
         ref = embedding_tube(system, box0, U, 0.2, wbox, substeps=2, steps_per_substep=64)
@@ -280,8 +285,15 @@ def test_soundness_state_dependent_bounds(sc):
     box0, inputs, _, seed = sc
     system, K, h, S, sps = CONFIGS["boat"]
     X0 = initial_states(np.random.default_rng(seed), box0)
-    traj = simulate(system, X0, inputs, h, S, lambda t, X, piece: np.stack([GX(X[:, 2]), GY(X[:, 3])], axis=-1),
-                    pieces_per_substep=1)
+    traj = simulate(
+        system,
+        X0,
+        inputs,
+        h,
+        S,
+        lambda t, X, piece: np.stack([GX(X[:, 2]), GY(X[:, 3])], axis=-1),
+        pieces_per_substep=1,
+    )
     tube = embedding_tube(system, box0, inputs, h, river_bounds, substeps=S)
     fine = embedding_tube(system, box0, inputs, h, river_bounds, substeps=S, steps_per_substep=2)
     assert tube.success
@@ -386,6 +398,7 @@ def test_numpy_tube_equals_casadi_function_callable_with_params():
     inputs = rng.uniform([-10, -1.5], [10, 1.5], (K, 2))
     F = embedding_tube_function(system, K, h, _param_bounds, substeps=S, n_params=3)
     for prm in (np.array([0.1, -0.2, 0.3]), np.array([-1.0, 0.5, 0.05])):
+
         def bounds(lo, hi, prm=prm):  # noqa: B023  (numpy: parameters fixed)
             return _param_bounds(lo, hi, prm)
 
@@ -395,10 +408,10 @@ def test_numpy_tube_equals_casadi_function_callable_with_params():
         np.testing.assert_allclose(lo, ref.lower, rtol=0, atol=1e-12)
         np.testing.assert_allclose(hi, ref.upper, rtol=0, atol=1e-12)
     # a two-argument callable of CasADi expressions (no parameters)
-    G = embedding_tube_function(system, K, h, lambda lo, hi: _param_bounds(lo, hi, ca.DM([0.0, 0.0, 0.2])),
-                                substeps=S)
-    ref = embedding_tube(system, box0, inputs, h, lambda lo, hi: _param_bounds(lo, hi, np.array([0.0, 0.0, 0.2])),
-                         substeps=S)
+    G = embedding_tube_function(system, K, h, lambda lo, hi: _param_bounds(lo, hi, ca.DM([0.0, 0.0, 0.2])), substeps=S)
+    ref = embedding_tube(
+        system, box0, inputs, h, lambda lo, hi: _param_bounds(lo, hi, np.array([0.0, 0.0, 0.2])), substeps=S
+    )
     np.testing.assert_allclose(_casadi_tube(G, box0, inputs)[0], ref.lower, rtol=0, atol=1e-12)
 
 
@@ -416,7 +429,7 @@ def test_batched_numpy_step_equals_single_tubes():
     for _ in range(S):
         bl, bh = rk4_embedding_step(system, bl, bh, U, dt, lambda a, b: (wbox.lower, wbox.upper))
     for i in range(0, N, 7):
-        t = embedding_tube(system, Box(lo[i], hi[i]), U[i:i + 1], h, wbox, substeps=S)
+        t = embedding_tube(system, Box(lo[i], hi[i]), U[i : i + 1], h, wbox, substeps=S)
         np.testing.assert_allclose(bl[i], t.lower[-1], atol=1e-12)
         np.testing.assert_allclose(bh[i], t.upper[-1], atol=1e-12)
 
@@ -458,8 +471,7 @@ def test_tube_status_unordered_and_non_finite():
     boxes = tube.boxes()  # still usable: each box is the hull of its corners
     assert all(b.lower[0] <= b.upper[0] for b in boxes)
     # a finite-time blow-up (x' = exp(x)) with a large step: overflow -> non-finite
-    blowup = MixedMonotoneSystem(1, 1, 1, lambda x, u, w: [math.exp(x[0])],
-                                 lambda x, u, w, xh, wh: [math.exp(x[0])])
+    blowup = MixedMonotoneSystem(1, 1, 1, lambda x, u, w: [math.exp(x[0])], lambda x, u, w, xh, wh: [math.exp(x[0])])
     tube = embedding_tube(blowup, Box([5.0], [6.0]), [[0.0]], 50.0, Box([0.0], [0.0]), substeps=5)
     assert not tube.success and tube.status == "non-finite"
     # constructed directly
@@ -556,8 +568,9 @@ def test_system_shape_checks_and_check_inputs():
         BOAT.dynamics(np.zeros(3), np.zeros(2), np.zeros(2))
     with pytest.raises(ValueError, match=r"wh must have last dimension 2"):
         BOAT.decomposition(np.zeros(4), np.zeros(2), np.zeros(2), np.zeros(4), np.zeros(3))
-    np.testing.assert_allclose(BOAT.dynamics(np.ones(4), np.ones(2), np.zeros(2)),
-                               BOAT.f(np.ones(4), np.ones(2), np.zeros(2)))
+    np.testing.assert_allclose(
+        BOAT.dynamics(np.ones(4), np.ones(2), np.zeros(2)), BOAT.f(np.ones(4), np.ones(2), np.zeros(2))
+    )
     assert check_inputs([1.0, 2.0], 1).shape == (2, 1)
     with pytest.raises(ValueError, match=r"u_seq must have shape \(K, 2\)"):
         check_inputs(np.zeros((2, 3)), 2, name="u_seq")

@@ -98,7 +98,9 @@ def test_vehicle_braking_is_safe_forever_for_every_admissible_ice():
         rep = verify_safety_controller(problem, horizon=horizon, w_bounds=PHYSICAL_GAMMA, keep_tubes=True)
         assert rep.success
         tube = rep.tubes[0]
-        growth = np.concatenate([ICY_SAFE.lower[:2] - tube.lower.min(0)[:2], tube.upper.max(0)[:2] - ICY_SAFE.upper[:2]])
+        growth = np.concatenate(
+            [ICY_SAFE.lower[:2] - tube.lower.min(0)[:2], tube.upper.max(0)[:2] - ICY_SAFE.upper[:2]]
+        )
         assert np.all(growth <= 0.25 + 1e-6) and np.all(growth >= 0.0)
         if horizon == 100:
             np.testing.assert_allclose(growth, 0.25, atol=1e-4)
@@ -119,11 +121,16 @@ def test_vehicle_braking_trajectories_stay_in_the_verified_tube():
     tube = rep.tubes[0]
     X0 = start_states(ICY_SAFE, rng, 200)
     assert X0.shape[0] >= 200
-    for trial in range(2):
+    for _ in range(2):
         pts = np.column_stack([rng.uniform(-3, 8, 8), rng.uniform(-6, 6, 8)])
         field = IcyField(np.column_stack([pts, rng.uniform(-0.3, 1.1, 8)]))
-        traj = closed_loop(problem, X0, tube.times[-1], len(tube.times),
-                           field=lambda X, f=field: np.asarray(f(X[:, :2]), dtype=float)[:, None])
+        traj = closed_loop(
+            problem,
+            X0,
+            tube.times[-1],
+            len(tube.times),
+            field=lambda X, f=field: np.asarray(f(X[:, :2]), dtype=float)[:, None],
+        )
         tol = 1e-6
         assert np.all(traj >= tube.lower[:, None, :] - tol) and np.all(traj <= tube.upper[:, None, :] + tol)
         path = np.sum(np.linalg.norm(np.diff(traj[:, :, :2], axis=0), axis=-1), axis=0)

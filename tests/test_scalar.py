@@ -14,8 +14,18 @@ from hypothesis import strategies as st
 
 from verimpc import scalar
 from verimpc.gp.posterior import GaussianProcess
-from verimpc.scalar import (STRATEGIES, GPPriorDraw, ScalarPlan, ScalarProblem, beta_range, plan, plan_many,
-                            random_problem, realized_cost, realized_u1)
+from verimpc.scalar import (
+    STRATEGIES,
+    GPPriorDraw,
+    ScalarPlan,
+    ScalarProblem,
+    beta_range,
+    plan,
+    plan_many,
+    random_problem,
+    realized_cost,
+    realized_u1,
+)
 
 
 # ----------------------------------------------------------------------------- references
@@ -108,9 +118,15 @@ def test_plan_matches_brute_force_and_is_feasible(seed):
 
 
 @settings(max_examples=25)
-@given(x0=st.floats(-3, 3), goal_lo=st.floats(-6, 6), goal_w=st.floats(0.0, 3.0),
-       obs=st.lists(st.tuples(st.floats(-4, 4), st.floats(-2, 2)), min_size=0, max_size=4),
-       g0=st.floats(-2, 2), beta=st.floats(0.0, 4.0), ell=st.floats(0.5, 2.0))
+@given(
+    x0=st.floats(-3, 3),
+    goal_lo=st.floats(-6, 6),
+    goal_w=st.floats(0.0, 3.0),
+    obs=st.lists(st.tuples(st.floats(-4, 4), st.floats(-2, 2)), min_size=0, max_size=4),
+    g0=st.floats(-2, 2),
+    beta=st.floats(0.0, 4.0),
+    ell=st.floats(0.5, 2.0),
+)
 def test_plan_property_vs_brute_force(x0, goal_lo, goal_w, obs, g0, beta, ell):
     X = [x0] + [o[0] for o in obs]
     y = [g0] + [o[1] for o in obs]
@@ -203,7 +219,7 @@ def test_plan_many_equals_plan():
     problems = [random_problem(s).problem for s in range(20, 31)]
     for s in STRATEGIES:
         many = plan_many(problems, s, batch=4)
-        for p, m in zip(problems, many):
+        for p, m in zip(problems, many, strict=True):
             one = plan(p, s)
             assert m.cost == pytest.approx(one.cost, abs=m.gap_bound + one.gap_bound + 1e-7)
             assert_plan_feasible(p, m)
@@ -289,6 +305,9 @@ def test_plotting_package_is_lazy_and_guarded(monkeypatch):
     monkeypatch.setitem(plotting._index(), "plot_missing", "no_such_submodule")
     with pytest.raises(AttributeError, match="unavailable"):
         plotting.plot_missing  # noqa: B018
-    code = "import sys, verimpc.plotting; print('matplotlib.pyplot' in sys.modules, 'verimpc.plotting.scalar' in sys.modules)"
+    code = (
+        "import sys, verimpc.plotting; "
+        "print('matplotlib.pyplot' in sys.modules, 'verimpc.plotting.scalar' in sys.modules)"
+    )
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout.split()
     assert out == ["False", "False"]

@@ -66,7 +66,7 @@ def test_problem_data_match_the_sheet():
     assert yz == [(-6, -5, -1, 10), (5, 6, -1, 10), (-1, 1, 4, 7)]
     assert WIND_SAFE.lower[2] == -2.0 and WIND_SAFE.upper[2] == 0.0  # the sheet's altitude band
     assert p.disturbance_inputs == [(2,), (2,)]
-    for (X, y), want in zip(p.initial_observations, ([1.966, 0.910, 1.008], [4.991, 5.241, 4.999])):
+    for (X, y), want in zip(p.initial_observations, ([1.966, 0.910, 1.008], [4.991, 5.241, 4.999]), strict=True):
         np.testing.assert_array_equal(X[:, 0], [-2.0, -1.0, 0.0])
         np.testing.assert_allclose(y, want, atol=6e-4)
     assert p.system.state_names == planar_multirotor().state_names
@@ -88,7 +88,9 @@ def test_hover_controller_on_every_backend():
         np.testing.assert_allclose(pi(list(X[i])), U[i], atol=1e-12)
     # the law itself, written out
     u1 = np.clip(pi.T0 - pi.k_vz * X[:, 3], 0.0, 40.0)
-    u2 = np.clip(-pi.k_theta * (X[:, 4] - np.clip(pi.theta_ff, -0.5, 0.5)) - pi.k_omega * X[:, 5], -2 * np.pi, 2 * np.pi)
+    u2 = np.clip(
+        -pi.k_theta * (X[:, 4] - np.clip(pi.theta_ff, -0.5, 0.5)) - pi.k_omega * X[:, 5], -2 * np.pi, 2 * np.pi
+    )
     np.testing.assert_allclose(U, np.column_stack([u1, u2]), atol=1e-12)
 
 
@@ -96,8 +98,9 @@ def _audit(res):
     assert res.reached_goal and res.violations == [], res.summary()
     assert WIND_GOAL.contains(res.trajectory[-1])
     for box in WIND_UNSAFE:
-        inside = np.all((res.trajectory[:, [0, 2]] >= box.lower[[0, 2]]) & (res.trajectory[:, [0, 2]] <= box.upper[[0, 2]]),
-                        axis=1)
+        inside = np.all(
+            (res.trajectory[:, [0, 2]] >= box.lower[[0, 2]]) & (res.trajectory[:, [0, 2]] <= box.upper[[0, 2]]), axis=1
+        )
         assert not inside.any()
     check = check_persistent_safety(res)
     assert check.passed, check.details["failures"]

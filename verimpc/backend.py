@@ -25,9 +25,10 @@ Conventions
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from contextlib import contextmanager
 from types import SimpleNamespace
-from typing import Any, Sequence
+from typing import Any
 
 import casadi as ca
 import numpy as np
@@ -133,12 +134,12 @@ def _sc_sign(x: float) -> float:
 
 
 def _sc_axpy(a: float, x: list, y: list) -> list:
-    return [yi + a * xi for xi, yi in zip(x, y)]
+    return [yi + a * xi for xi, yi in zip(x, y, strict=True)]
 
 
 def _sc_rk4_sum(y: list, dt: float, k1: list, k2: list, k3: list, k4: list) -> list:
     c = dt / 6.0
-    return [yi + c * (a + 2.0 * (b + cc) + d) for yi, a, b, cc, d in zip(y, k1, k2, k3, k4)]
+    return [yi + c * (a + 2.0 * (b + cc) + d) for yi, a, b, cc, d in zip(y, k1, k2, k3, k4, strict=True)]
 
 
 def _sc_swap(cond: Any, a: Any, b: Any) -> tuple[Any, Any]:
@@ -150,8 +151,8 @@ SCALAR = SimpleNamespace(
     swap=_sc_swap,
     axpy=_sc_axpy,
     rk4_sum=_sc_rk4_sum,
-    emin=lambda a, b: [min(x, y) for x, y in zip(a, b)],
-    emax=lambda a, b: [max(x, y) for x, y in zip(a, b)],
+    emin=lambda a, b: [min(x, y) for x, y in zip(a, b, strict=True)],
+    emax=lambda a, b: [max(x, y) for x, y in zip(a, b, strict=True)],
     pi=math.pi,
     sin=math.sin,
     cos=math.cos,
@@ -221,8 +222,10 @@ def _ca_swap(cond: Any, a: Any, b: Any) -> tuple[Any, Any]:
             # (c ? a : 0) + (!c ? b : 0), sharing the negation between the two outputs
             nc = ca.logic_not(c)
             ifz = ca.OP_IF_ELSE_ZERO
-            return (ca.SX.binary(ifz, c, a) + ca.SX.binary(ifz, nc, b),
-                    ca.SX.binary(ifz, c, b) + ca.SX.binary(ifz, nc, a))
+            return (
+                ca.SX.binary(ifz, c, a) + ca.SX.binary(ifz, nc, b),
+                ca.SX.binary(ifz, c, b) + ca.SX.binary(ifz, nc, a),
+            )
     return ca.if_else(cond, a, b), ca.if_else(cond, b, a)
 
 
@@ -290,15 +293,17 @@ def smooth_minmax(tau: float):
     boxes, so the smoothed embeddings give valid, slightly wider bounds (tested in
     tests/test_mpc.py, degenerate boxes included).  A single-end function such as
     :func:`~verimpc.decomposition.d_sin` decides its orientation by ``x <= xh`` and at an
-    exact tie computes both ends as minima, so there the offset may go either way. :class:`verimpc.mpc.ReachMPC` builds its planning
+    exact tie computes both ends as minima, so there the offset may go either way.
+    :class:`verimpc.mpc.ReachMPC` builds its planning
     model this way (option ``smooth``) to give Ipopt smooth derivatives, while plans are
     certified with the exact functions.  numpy and float evaluation are unaffected."""
     if not tau > 0:
         raise ValueError(f"tau must be positive, got {tau!r}")
     previous = _ACTIVE["casadi"]
     smin, smax = _soft_min2(float(tau)), _soft_max2(float(tau))
-    _ACTIVE["casadi"] = SimpleNamespace(**{**vars(CASADI), "minimum": smin, "maximum": smax, "emin": smin,
-                                           "emax": smax, "name": "casadi"})
+    _ACTIVE["casadi"] = SimpleNamespace(
+        **{**vars(CASADI), "minimum": smin, "maximum": smax, "emin": smin, "emax": smax, "name": "casadi"}
+    )
     try:
         yield
     finally:

@@ -121,7 +121,7 @@ class Box:
         return hash((self._lower.tobytes(), self._upper.tobytes()))
 
     # ------------------------------------------------------------------ predicates
-    def _check_other(self, other: "Box", name: str) -> None:
+    def _check_other(self, other: Box, name: str) -> None:
         if not isinstance(other, Box):
             raise TypeError(f"{name} must be a Box, got {type(other).__name__}")
         if other.n != self.n:
@@ -136,12 +136,12 @@ class Box:
         inside = np.all((p >= self._lower - tol) & (p <= self._upper + tol), axis=-1)
         return bool(inside) if inside.ndim == 0 else inside
 
-    def contains_box(self, other: "Box", tol: float = 0.0) -> bool:
+    def contains_box(self, other: Box, tol: float = 0.0) -> bool:
         """True if ``other ⊆ self`` (closed boxes, enlarged by ``tol``)."""
         self._check_other(other, "other")
         return bool(np.all(other._lower >= self._lower - tol) and np.all(other._upper <= self._upper + tol))
 
-    def intersects(self, other: "Box") -> bool:
+    def intersects(self, other: Box) -> bool:
         """True if the closed boxes share a point (a shared face counts)."""
         self._check_other(other, "other")
         return bool(np.all(self._lower <= other._upper) and np.all(other._lower <= self._upper))
@@ -160,26 +160,26 @@ class Box:
 
     def vertices(self) -> np.ndarray:
         """All ``2**n`` corners, shape (2**n, n)."""
-        idx = (np.arange(2 ** self.n)[:, None] >> np.arange(self.n)[None, :]) & 1
+        idx = (np.arange(2**self.n)[:, None] >> np.arange(self.n)[None, :]) & 1
         return np.where(idx == 1, self._upper, self._lower)
 
-    def inflate(self, amount: Any) -> "Box":
+    def inflate(self, amount: Any) -> Box:
         """The box enlarged by ``amount`` (scalar or shape (n,)) on every side."""
         a = np.broadcast_to(np.asarray(amount, dtype=float), (self.n,))
         return Box(self._lower - a, self._upper + a, allow_inf=True)
 
-    def hull(self, other: "Box") -> "Box":
+    def hull(self, other: Box) -> Box:
         """Smallest box containing both."""
         self._check_other(other, "other")
         return Box(np.minimum(self._lower, other._lower), np.maximum(self._upper, other._upper), allow_inf=True)
 
-    def project(self, indices: Any) -> "Box":
+    def project(self, indices: Any) -> Box:
         """The box of the coordinates ``indices``."""
         idx = np.asarray(indices, dtype=int)
         return Box(self._lower[idx], self._upper[idx], allow_inf=True)
 
     @classmethod
-    def from_point(cls, point: Any, radius: Any = 0.0) -> "Box":
+    def from_point(cls, point: Any, radius: Any = 0.0) -> Box:
         """The box ``point ± radius``."""
         p = as_vector(point, "point")
         r = np.broadcast_to(np.asarray(radius, dtype=float), p.shape)
@@ -188,7 +188,7 @@ class Box:
         return cls(p - r, p + r)
 
     @classmethod
-    def from_embedding(cls, a: Any) -> "Box":
+    def from_embedding(cls, a: Any) -> Box:
         """The paper's ``[[a]]``: for ``a = (x, y)`` in ``R^{2n}`` the box ``[x, y]``."""
         vec = as_vector(a, "a", allow_inf=True)
         if vec.size % 2:

@@ -12,11 +12,21 @@ from .cli import register
 def _check_command():
     def configure(p):
         p.add_argument("--quick", action="store_true", help="small sample sizes (the whole run takes a few minutes)")
-        p.add_argument("--only", action="append", metavar="NAME", default=None,
-                       help="run only this check (repeatable, or comma-separated); see --list")
+        p.add_argument(
+            "--only",
+            action="append",
+            metavar="NAME",
+            default=None,
+            help="run only this check (repeatable, or comma-separated); see --list",
+        )
         p.add_argument("--seed", type=int, default=0, help="seed passed to every check (default 0)")
-        p.add_argument("--n", type=int, default=None, metavar="N",
-                       help="sample count for the checks that take one (overrides their quick/full default)")
+        p.add_argument(
+            "--n",
+            type=int,
+            default=None,
+            metavar="N",
+            help="sample count for the checks that take one (overrides their quick/full default)",
+        )
         p.add_argument("--out", default="results", metavar="DIR", help="output directory (default: results)")
         p.add_argument("--list", action="store_true", help="list the registered checks and exit")
 
@@ -52,11 +62,17 @@ def _check_command():
             done[0] += 1
             print(f"[{done[0]}/{total}] {res.name}: {status_label(res)} ({res.wall_time:.1f} s)", flush=True)
 
-        results = run_checks(names, quick=args.quick, seed=args.seed, n=args.n,
-                             progress=sys.stderr.isatty(), on_result=report)
+        results = run_checks(
+            names, quick=args.quick, seed=args.seed, n=args.n, progress=sys.stderr.isatty(), on_result=report
+        )
         print()
         print(format_table(results))
-        meta = {"quick": args.quick, "seed": args.seed, "n": args.n, "total_time_s": round(time.perf_counter() - start, 1)}
+        meta = {
+            "quick": args.quick,
+            "seed": args.seed,
+            "n": args.n,
+            "total_time_s": round(time.perf_counter() - start, 1),
+        }
         jpath, mpath = write_results(results, args.out, meta)
         print(f"wrote {jpath} and {mpath}")
         return exit_code(results)
@@ -69,29 +85,64 @@ def _check_command():
 def _montecarlo_command():
     def configure(p):
         p.add_argument("family", choices=["multirotor"], help="the case study (the planar multirotor of Sec. 8.2)")
-        p.add_argument("--seeds", default="501-600", help="seeds: ranges and comma lists, e.g. 501-600 or 501,505-507 "
-                       "(default 501-600, the authors' seeds)")
-        p.add_argument("--strategies", default="all", help="'all' or comma-separated names among Pessimism, Opt5, "
-                       "Opt4, Opt3, Opt2, Opt1, Opt05, Opt01, Best (default all)")
+        p.add_argument(
+            "--seeds",
+            default="501-600",
+            help="seeds: ranges and comma lists, e.g. 501-600 or 501,505-507 (default 501-600, the authors' seeds)",
+        )
+        p.add_argument(
+            "--strategies",
+            default="all",
+            help="'all' or comma-separated names among Pessimism, Opt5, "
+            "Opt4, Opt3, Opt2, Opt1, Opt05, Opt01, Best (default all)",
+        )
         p.add_argument("--workers", type=int, default=1, help="parallel worker processes (default 1)")
-        p.add_argument("--backend", choices=["loky", "dask"], default="loky", help="local joblib/loky processes "
-                       "(default) or a dask.distributed cluster")
-        p.add_argument("--dask", metavar="ADDRESS", default=None, help="scheduler address of a running dask cluster "
-                       "(implies --backend dask; without it --backend dask starts a LocalCluster of --workers)")
-        p.add_argument("--out", default="results/multirotor/", metavar="DIR",
-                       help="output directory (runs.jsonl, config.json; default results/multirotor/)")
-        p.add_argument("--max-steps", type=int, default=None, metavar="N", help="cap on closed-loop steps per run "
-                       "(default: the problem's 100)")
-        p.add_argument("--goal-relaxation", choices=["authors", "paper"], default="authors",
-                       help="goal constraint after the first step: the authors' hit_goal (default) or eq. (27)")
+        p.add_argument(
+            "--backend",
+            choices=["loky", "dask"],
+            default="loky",
+            help="local joblib/loky processes (default) or a dask.distributed cluster",
+        )
+        p.add_argument(
+            "--dask",
+            metavar="ADDRESS",
+            default=None,
+            help="scheduler address of a running dask cluster "
+            "(implies --backend dask; without it --backend dask starts a LocalCluster of --workers)",
+        )
+        p.add_argument(
+            "--out",
+            default="results/multirotor/",
+            metavar="DIR",
+            help="output directory (runs.jsonl, config.json; default results/multirotor/)",
+        )
+        p.add_argument(
+            "--max-steps",
+            type=int,
+            default=None,
+            metavar="N",
+            help="cap on closed-loop steps per run (default: the problem's 100)",
+        )
+        p.add_argument(
+            "--goal-relaxation",
+            choices=["authors", "paper"],
+            default="authors",
+            help="goal constraint after the first step: the authors' hit_goal (default) or eq. (27)",
+        )
         p.add_argument("--no-progress", action="store_true", help="no progress bar")
 
     def run(args) -> int:
         import sys  # noqa: PLC0415
         import time  # noqa: PLC0415
 
-        from verimpc.experiments import (CampaignError, ConfigMismatchError, load_runs,  # noqa: PLC0415
-                                         multirotor_campaign, parse_seeds, parse_strategies)
+        from verimpc.experiments import (
+            CampaignError,
+            ConfigMismatchError,
+            load_runs,  # noqa: PLC0415
+            multirotor_campaign,
+            parse_seeds,
+            parse_strategies,
+        )
         from verimpc.experiments.report import outcomes_from_records, summarize  # noqa: PLC0415
 
         try:
@@ -105,14 +156,25 @@ def _montecarlo_command():
             return 2
         backend = "dask" if args.dask else args.backend
         options = {} if args.goal_relaxation == "authors" else {"goal_relaxation": args.goal_relaxation}
-        print(f"multirotor campaign: {len(seeds)} seeds x {len(strategies)} strategies into {args.out} "
-              f"({backend}, {args.workers} worker(s))", flush=True)
+        print(
+            f"multirotor campaign: {len(seeds)} seeds x {len(strategies)} strategies into {args.out} "
+            f"({backend}, {args.workers} worker(s))",
+            flush=True,
+        )
         start = time.perf_counter()
         status = 0
         try:
-            path = multirotor_campaign(seeds, strategies, workers=args.workers, backend=backend, address=args.dask,
-                                       out=args.out, progress=not args.no_progress, max_steps=args.max_steps,
-                                       problem_options=options or None)
+            path = multirotor_campaign(
+                seeds,
+                strategies,
+                workers=args.workers,
+                backend=backend,
+                address=args.dask,
+                out=args.out,
+                progress=not args.no_progress,
+                max_steps=args.max_steps,
+                problem_options=options or None,
+            )
         except ConfigMismatchError as exc:
             print(f"error: {exc}", file=sys.stderr)
             return 2
@@ -123,13 +185,17 @@ def _montecarlo_command():
 
             path = Path(args.out) / "runs.jsonl"
         records = [r for r in load_runs(path) if int(r["seed"]) in set(seeds) and r["strategy"] in strategies]
-        print(f"{len(records)}/{len(seeds) * len(strategies)} runs recorded in {path} "
-              f"({time.perf_counter() - start:.1f} s)")
+        print(
+            f"{len(records)}/{len(seeds) * len(strategies)} runs recorded in {path} "
+            f"({time.perf_counter() - start:.1f} s)"
+        )
         for row in summarize(outcomes_from_records(records)):
             st = row["stats"]
             mean = f"{st['mean']:.2f}" if st["n"] else "-"
-            print(f"  {row['strategy']:10s} reached {row['reached']:3d}/{row['runs']:3d}  mean cost {mean:>8s}  "
-                  f"(infeasible {row['infeasible']}, max-steps {row['max_steps']})")
+            print(
+                f"  {row['strategy']:10s} reached {row['reached']:3d}/{row['runs']:3d}  mean cost {mean:>8s}  "
+                f"(infeasible {row['infeasible']}, max-steps {row['max_steps']})"
+            )
         return status
 
     return configure, run
@@ -140,11 +206,19 @@ def _montecarlo_command():
 def _report_command():
     def configure(p):
         p.add_argument("family", choices=["multirotor"], help="the case study (the planar multirotor of Sec. 8.2)")
-        p.add_argument("--out", default="results/multirotor/", metavar="DIR",
-                       help="campaign directory (default results/multirotor/)")
-        p.add_argument("--matlab", default="auto", metavar="PATH",
-                       help="the authors' per-seed costs (default: ../shared/reference/"
-                            "matlab_costs_seeds501-600.csv relative to the working directory); 'none' skips")
+        p.add_argument(
+            "--out",
+            default="results/multirotor/",
+            metavar="DIR",
+            help="campaign directory (default results/multirotor/)",
+        )
+        p.add_argument(
+            "--matlab",
+            default="auto",
+            metavar="PATH",
+            help="the authors' per-seed costs (default: ../shared/reference/"
+            "matlab_costs_seeds501-600.csv relative to the working directory); 'none' skips",
+        )
         p.add_argument("--no-figures", action="store_true", help="write the tables only")
 
     def run(args) -> int:
@@ -170,8 +244,11 @@ def _report_command():
             for row in rows:
                 st, pr = row["stats"], row["paired"]
                 mean = f"{st['mean']:.2f}" if st["n"] else "-"
-                diff = (f"  diff vs Pessimism {pr['mean']:+.2f} (SE {pr['se']:.2f}, n {pr['n']})"
-                        if pr and pr["n"] > 1 else "")
+                diff = (
+                    f"  diff vs Pessimism {pr['mean']:+.2f} (SE {pr['se']:.2f}, n {pr['n']})"
+                    if pr and pr["n"] > 1
+                    else ""
+                )
                 print(f"  {row['strategy']:10s} n {st['n']:3d}  mean {mean:>8s}{diff}")
         return 0
 

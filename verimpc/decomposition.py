@@ -29,7 +29,8 @@ Every function works element-wise on numpy arrays (with broadcasting) and on Cas
 from __future__ import annotations
 
 import math
-from typing import Any, Callable
+from collections.abc import Callable
+from typing import Any
 
 from .backend import backend_of
 
@@ -238,7 +239,7 @@ def _sc_div(a: float, b: float) -> float:
 
 def _sc_powi(a: float, k: int) -> float:
     try:
-        return float(a ** k)
+        return float(a**k)
     except ZeroDivisionError:  # 0.0 ** negative
         return math.copysign(_INF, a) if k % 2 else _INF
     except OverflowError:
@@ -251,7 +252,7 @@ def _sc_powr(a: float, r: float) -> float:
     if a == 0:
         return 0.0 if r > 0 else (_INF if r < 0 else 1.0)
     try:
-        return a ** r
+        return a**r
     except OverflowError:
         return _INF
 
@@ -264,7 +265,7 @@ def _sc_pow(a: float, b: float) -> float:
     if a < 0 and not float(b).is_integer():
         return _NAN
     try:
-        return float(a ** b)
+        return float(a**b)
     except ZeroDivisionError:
         return math.copysign(_INF, a) if float(b).is_integer() and int(b) % 2 else _INF
     except OverflowError:
@@ -320,30 +321,64 @@ def _np_powr(a: Any, r: float) -> Any:
 
 
 def _ca_powi(a: Any, k: int) -> Any:
-    return 1.0 / a if k == -1 else a ** k
+    return 1.0 / a if k == -1 else a**k
 
 
 # Operations the backend namespaces lack (or whose float version raises), per backend.
 _EXTRAS = {
     "numpy": SimpleNamespace(
-        div=_np_quiet(np.true_divide), sign=np.sign, powi=_np_powi, powr=_np_powr, pow=_np_quiet(np.power),
-        sqrt=_np_quiet(np.sqrt), log=_np_quiet(np.log), sinh=np.sinh, cosh=np.cosh, asinh=np.arcsinh,
-        acosh=_np_quiet(np.arccosh), asin=_np_quiet(np.arcsin), acos=_np_quiet(np.arccos),
-        atanh=_np_quiet(np.arctanh), expm1=np.expm1, log1p=_np_quiet(np.log1p),
+        div=_np_quiet(np.true_divide),
+        sign=np.sign,
+        powi=_np_powi,
+        powr=_np_powr,
+        pow=_np_quiet(np.power),
+        sqrt=_np_quiet(np.sqrt),
+        log=_np_quiet(np.log),
+        sinh=np.sinh,
+        cosh=np.cosh,
+        asinh=np.arcsinh,
+        acosh=_np_quiet(np.arccosh),
+        asin=_np_quiet(np.arcsin),
+        acos=_np_quiet(np.arccos),
+        atanh=_np_quiet(np.arctanh),
+        expm1=np.expm1,
+        log1p=_np_quiet(np.log1p),
     ),
     "scalar": SimpleNamespace(
-        div=_sc_div, powi=_sc_powi, powr=_sc_powr, pow=_sc_pow, sign=_sc_sign,
-        sqrt=_sc_sqrt, log=_sc_log, sinh=math.sinh, cosh=math.cosh, asinh=math.asinh,
+        div=_sc_div,
+        powi=_sc_powi,
+        powr=_sc_powr,
+        pow=_sc_pow,
+        sign=_sc_sign,
+        sqrt=_sc_sqrt,
+        log=_sc_log,
+        sinh=math.sinh,
+        cosh=math.cosh,
+        asinh=math.asinh,
         acosh=_sc_domain(math.acosh, 1.0, _INF, 0.0, _INF),
         asin=_sc_domain(math.asin, -1.0, 1.0, -0.5 * math.pi, 0.5 * math.pi),
         acos=_sc_domain(math.acos, -1.0, 1.0, math.pi, 0.0),
         atanh=_sc_domain(math.atanh, -1.0, 1.0, -_INF, _INF),
-        expm1=math.expm1, log1p=_sc_domain(math.log1p, -1.0, _INF, -_INF, _INF),
+        expm1=math.expm1,
+        log1p=_sc_domain(math.log1p, -1.0, _INF, -_INF, _INF),
     ),
     "casadi": SimpleNamespace(
-        div=lambda a, b: a / b, sign=ca.sign, powi=_ca_powi, powr=lambda a, r: a ** r, pow=lambda a, b: a ** b,
-        sqrt=ca.sqrt, log=ca.log, sinh=ca.sinh, cosh=ca.cosh, asinh=ca.asinh, acosh=ca.acosh,
-        asin=ca.asin, acos=ca.acos, atanh=ca.atanh, expm1=ca.expm1, log1p=ca.log1p,
+        div=lambda a, b: a / b,
+        sign=ca.sign,
+        powi=_ca_powi,
+        powr=lambda a, r: a**r,
+        pow=lambda a, b: a**b,
+        sqrt=ca.sqrt,
+        log=ca.log,
+        sinh=ca.sinh,
+        cosh=ca.cosh,
+        asinh=ca.asinh,
+        acosh=ca.acosh,
+        asin=ca.asin,
+        acos=ca.acos,
+        atanh=ca.atanh,
+        expm1=ca.expm1,
+        log1p=ca.log1p,
     ),
 }
 
@@ -597,7 +632,8 @@ def d_mul_pair(b1: Any, b2: Any, b1h: Any, b2h: Any) -> tuple[Any, Any]:
     mx4 = B.maximum(mx_1, mx_1h)
     both_zero = B.logical_and(
         B.logical_and(B.minimum(b1, b1h) <= 0, B.maximum(b1, b1h) >= 0),
-        B.logical_and(B.minimum(b2, b2h) <= 0, B.maximum(b2, b2h) >= 0))
+        B.logical_and(B.minimum(b2, b2h) <= 0, B.maximum(b2, b2h) >= 0),
+    )
     m12 = B.where(both_zero, 0.0, B.minimum(mx_1, mx_1h))
     m21 = B.where(both_zero, 0.0, B.minimum(B.maximum(c11, c21), B.maximum(c12, c22)))
     o1 = b1 <= b1h

@@ -9,8 +9,9 @@ and the safety controller ``pi_safe`` of Assumption 1.
 
 from __future__ import annotations
 
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
-from typing import Any, Callable, Sequence
+from typing import Any
 
 import numpy as np
 
@@ -61,7 +62,11 @@ class _GPScenario:
             value = getattr(self, label)
             if not isinstance(value, (int, np.integer)) or isinstance(value, bool) or value < 1:
                 raise ValueError(f"{label} must be a positive integer, got {value!r}")
-        if len(self.disturbance_inputs) != p or len(self.gp_hyperparameters) != p or len(self.initial_observations) != p:
+        if (
+            len(self.disturbance_inputs) != p
+            or len(self.gp_hyperparameters) != p
+            or len(self.initial_observations) != p
+        ):
             raise ValueError(f"disturbance_inputs, gp_hyperparameters and initial_observations need p = {p} entries")
         self.disturbance_inputs = [tuple(int(i) for i in idx) for idx in self.disturbance_inputs]
         for idx in self.disturbance_inputs:
@@ -83,8 +88,10 @@ class _GPScenario:
 
     def new_gps(self) -> list[GaussianProcess]:
         """Fresh GPs fitted to the initial observations (one per component)."""
-        return [GaussianProcess(ls, sf, sn2).fit(X, y)
-                for (ls, sf, sn2), (X, y) in zip(self.gp_hyperparameters, self.initial_observations)]
+        return [
+            GaussianProcess(ls, sf, sn2).fit(X, y)
+            for (ls, sf, sn2), (X, y) in zip(self.gp_hyperparameters, self.initial_observations, strict=True)
+        ]
 
     def disturbance_model(self):
         """A :class:`verimpc.gp.DisturbanceModel` holding the initial observations."""
@@ -208,7 +215,6 @@ class SafeExplorationProblem(_GPScenario):
             if box.contains(x):
                 return j
         return None
-
 
 
 @dataclass

@@ -29,14 +29,15 @@ from __future__ import annotations
 
 import inspect
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, field
-from typing import Any, Callable, Sequence
+from typing import Any
 
 import casadi as ca
 import numpy as np
 
 from .backend import CASADI, NUMPY, SCALAR, backend_of
-from .boxes import Box, as_vector
+from .boxes import Box
 from .system import MixedMonotoneSystem, embedding_rhs
 
 __all__ = ["Tube", "embedding_tube", "embedding_tube_function", "rk4_embedding_step", "check_inputs"]
@@ -85,8 +86,9 @@ class Tube:
         self.upper = np.asarray(self.upper, dtype=float)
         self.times = np.asarray(self.times, dtype=float)
         if self.lower.shape != self.upper.shape or self.lower.ndim != 2:
-            raise ValueError("lower and upper must be (N+1, n) arrays of one shape, "
-                             f"got {self.lower.shape}, {self.upper.shape}")
+            raise ValueError(
+                f"lower and upper must be (N+1, n) arrays of one shape, got {self.lower.shape}, {self.upper.shape}"
+            )
         if self.times.shape != (self.lower.shape[0],):
             raise ValueError("times must have one entry per tube row")
         if not (np.all(np.isfinite(self.lower)) and np.all(np.isfinite(self.upper))):
@@ -112,11 +114,21 @@ class Tube:
         """All boxes, one per row (time-major)."""
         return [self.box(i) for i in range(len(self))]
 
-    def at_control_steps(self) -> "Tube":
+    def at_control_steps(self) -> Tube:
         """The sub-tube at the control instants ``0, h, 2h, ...`` (rows 0, s, 2s, ...)."""
         idx = np.arange(0, len(self), self.substeps)
-        return Tube(self.lower[idx], self.upper[idx], self.times[idx], self.h, 1, self.inputs,
-                    self.success, self.status, self.message, self.compute_time)
+        return Tube(
+            self.lower[idx],
+            self.upper[idx],
+            self.times[idx],
+            self.h,
+            1,
+            self.inputs,
+            self.success,
+            self.status,
+            self.message,
+            self.compute_time,
+        )
 
     @property
     def final_box(self) -> Box:
@@ -184,6 +196,7 @@ def rk4_embedding_step(
         def rhs(a, b):
             return embedding_rhs(system, a, b, u, w_lo, w_hi)
     else:
+
         def rhs(a, b):
             w_lo, w_hi = bounds(B.emin(a, b), B.emax(a, b))
             return embedding_rhs(system, a, b, u, w_lo, w_hi)
@@ -295,8 +308,15 @@ def embedding_tube(
             rows_lo.append(lo)
             rows_hi.append(hi)
     times = np.arange(K * substeps + 1) * (h / substeps)
-    return Tube(np.array(rows_lo), np.array(rows_hi), times, float(h), int(substeps), u_seq,
-                compute_time=time.perf_counter() - start)
+    return Tube(
+        np.array(rows_lo),
+        np.array(rows_hi),
+        times,
+        float(h),
+        int(substeps),
+        u_seq,
+        compute_time=time.perf_counter() - start,
+    )
 
 
 # ---------------------------------------------------------------------- casadi
@@ -345,7 +365,7 @@ def embedding_tube_function(
         n_params = max(n_params, 2 * p)
     params = sym.sym("params", n_params)
     if w_bounds is None:
-        w_lo_p, w_hi_p = params[:p], params[p:2 * p]
+        w_lo_p, w_hi_p = params[:p], params[p : 2 * p]
         bounds = lambda lower, upper: (w_lo_p, w_hi_p)  # noqa: E731
     else:
         bounds = _make_bounds(w_bounds, p, CASADI, params)

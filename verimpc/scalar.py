@@ -72,9 +72,10 @@ from __future__ import annotations
 import logging
 import math
 import time
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from functools import lru_cache
-from typing import Any, Callable, NamedTuple, Sequence
+from typing import Any, NamedTuple
 
 import cvxpy as cp
 import numpy as np
@@ -303,9 +304,13 @@ class _BlockLP:
         self.n, self.bounded = n, bounded
         P = cp.Parameter
         self.params = {
-            "x1": P(n, name="x1"), "mu": P(n, name="mu"), "sigma": P(n, nonneg=True, name="sigma"),
-            "goal_lo": P(n, name="goal_lo"), "goal_hi": P(n, name="goal_hi"),
-            "beta_min": P(n, nonneg=True, name="beta_min"), "beta_max": P(n, nonneg=True, name="beta_max"),
+            "x1": P(n, name="x1"),
+            "mu": P(n, name="mu"),
+            "sigma": P(n, nonneg=True, name="sigma"),
+            "goal_lo": P(n, name="goal_lo"),
+            "goal_hi": P(n, name="goal_hi"),
+            "beta_min": P(n, nonneg=True, name="beta_min"),
+            "beta_max": P(n, nonneg=True, name="beta_max"),
         }
         q = self.params
         self.u1 = cp.Variable(n, name="u1")
@@ -313,9 +318,14 @@ class _BlockLP:
         bh = cp.Variable(n, name="beta_hi")
         self.s = cp.Variable((2, n), nonneg=True, name="goal_slack")
         centre = q["x1"] + self.u1 + q["mu"]
-        cons = [bl >= q["beta_min"], bl <= q["beta_max"], bh >= q["beta_min"], bh <= q["beta_max"],
-                centre - cp.multiply(q["sigma"], bl) + self.s[0] >= q["goal_lo"],
-                centre + cp.multiply(q["sigma"], bh) - self.s[1] <= q["goal_hi"]]
+        cons = [
+            bl >= q["beta_min"],
+            bl <= q["beta_max"],
+            bh >= q["beta_min"],
+            bh <= q["beta_max"],
+            centre - cp.multiply(q["sigma"], bl) + self.s[0] >= q["goal_lo"],
+            centre + cp.multiply(q["sigma"], bh) - self.s[1] <= q["goal_hi"],
+        ]
         slack = cp.sum(self.s)
         if bounded:
             q["u_max"] = P(n, nonneg=True, name="u_max")
@@ -385,14 +395,19 @@ class _GPBounds:
 
     def evaluate(self, c: np.ndarray) -> dict[str, np.ndarray]:
         """``mu, sigma`` (eqs. 13, 15), ``dmu = mu'``, ``var = sigma^2`` and ``dvar = var'`` at ``c`` (n,)."""
-        diff = c[None, :] - self.X[:, None]                      # (t, n)
+        diff = c[None, :] - self.X[:, None]  # (t, n)
         k = self.sf2 * np.exp(-0.5 * (diff / self.ell) ** 2)
         dk = -k * diff / self.ell**2
         v = self.Linv @ k
         dv = self.Linv @ dk
         var = np.clip(self.sf2 - np.sum(v * v, axis=0), 0.0, None)
-        return {"mu": self.alpha @ k, "dmu": self.alpha @ dk, "sd": np.sqrt(var), "var": var,
-                "dvar": -2.0 * np.sum(v * dv, axis=0)}
+        return {
+            "mu": self.alpha @ k,
+            "dmu": self.alpha @ dk,
+            "sd": np.sqrt(var),
+            "var": var,
+            "dvar": -2.0 * np.sum(v * dv, axis=0),
+        }
 
     def L_mu(self, c: np.ndarray, r: np.ndarray) -> np.ndarray:
         """Bound of ``|mu'|`` on the cells ``[c - r, c + r]``."""
@@ -458,9 +473,15 @@ class _Search:
         x1, mu, sd = self.pending, self.pending_ev["mu"], self.pending_ev["sd"]
         if self.pending_one_step:  # x1 := x0 + g0, mu = sigma = 0: u1 plays u[0]
             x1, mu, sd = np.append(x1, self.a), np.append(mu, 0.0), np.append(sd, 0.0)
-        vals = {"x1": x1, "mu": mu, "sigma": sd, "goal_lo": np.full(m, p.goal_lo),
-                "goal_hi": np.full(m, p.goal_hi), "beta_min": np.full(m, self.beta_min),
-                "beta_max": np.full(m, self.beta_max)}
+        vals = {
+            "x1": x1,
+            "mu": mu,
+            "sigma": sd,
+            "goal_lo": np.full(m, p.goal_lo),
+            "goal_hi": np.full(m, p.goal_hi),
+            "beta_min": np.full(m, self.beta_min),
+            "beta_max": np.full(m, self.beta_max),
+        }
         if math.isfinite(p.u_max):
             vals["u_max"] = np.full(m, p.u_max)
         return vals
@@ -490,7 +511,7 @@ class _Search:
         M = g.M_mu + (beta * np.where(smooth, M_sd, 0.0) if beta > 0 else 0.0)
         L_mu = g.L_mu(c, r)
         A = p.goal_lo + beta * sd - mu
-        nB = beta * sd + mu - p.goal_hi            # -B
+        nB = beta * sd + mu - p.goal_hi  # -B
         quad = 0.5 * M * r * r
         lip_var = np.minimum(np.abs(dmu) * r + 0.5 * g.M_mu * r * r, L_mu * r) + beta * g.L_sigma * r
         bdsd = beta * dsd
@@ -507,10 +528,13 @@ class _Search:
         inside = dist_a < r
         h = np.maximum(0.0, np.maximum(A - c, c + nB))
         J_ext = np.where(np.isfinite(J_lp), J_lp, dist_a + h)
-        bounds = [np.zeros_like(c), dist_a - r,
-                  J_ext - (2.0 + L_mu + beta * g.L_sigma) * r,
-                  lower(A - self.a, 0.0, -1.0),                 # J >= A(x) - a
-                  lower(self.a + nB, 0.0, 1.0)]                 # J >= a - B(x)
+        bounds = [
+            np.zeros_like(c),
+            dist_a - r,
+            J_ext - (2.0 + L_mu + beta * g.L_sigma) * r,
+            lower(A - self.a, 0.0, -1.0),  # J >= A(x) - a
+            lower(self.a + nB, 0.0, 1.0),
+        ]  # J >= a - B(x)
         # on a cell not containing a: J >= s (x - a) + A(x) - x and J >= s (x - a) + x - B(x)
         p2 = lower(dist_a + A - c, side - 1.0, -1.0)
         p3 = lower(dist_a + c + nB, side + 1.0, 1.0)
@@ -582,21 +606,39 @@ class _Search:
     def result(self) -> ScalarPlan:
         p = self.problem
         gap = self.gap()
-        common = dict(n_solves=self.n_solves, n_candidates=self.n_candidates,
-                      solve_time=time.perf_counter() - self.t_start)
+        common = dict(
+            n_solves=self.n_solves, n_candidates=self.n_candidates, solve_time=time.perf_counter() - self.t_start
+        )
         one = self.J1 if (self.one_step_ok and self.one_step_feasible) else math.inf
         two = self.best_two[0] if self.best_two is not None else math.inf
         if not math.isfinite(min(one, two)):
-            msg = "no input pair reaches X_G" if gap == 0.0 else "no feasible candidate found (infeasibility not certified)"
+            msg = (
+                "no input pair reaches X_G"
+                if gap == 0.0
+                else "no feasible candidate found (infeasibility not certified)"
+            )
             return ScalarPlan(self.strategy, "infeasible", gap_bound=gap, message=msg, **common)
         status = "optimal" if gap <= self.tol else "suboptimal"
         msg = "" if status == "optimal" else f"gap {gap:.3g} > tol after {self.n_solves} solves"
         if one <= two:
             x1 = self.a + self.one_step_u0
             mu1, sd1 = (float(v[0]) for v in p.gp.predict([x1]))
-            return ScalarPlan(self.strategy, status, u0=self.one_step_u0, u1=0.0, beta_lo=self.beta_max,
-                              beta_hi=self.beta_max, cost=abs(self.one_step_u0), reaches_at=1, x1=x1,
-                              mu1=mu1, sigma1=sd1, gap_bound=gap, message=msg, **common)
+            return ScalarPlan(
+                self.strategy,
+                status,
+                u0=self.one_step_u0,
+                u1=0.0,
+                beta_lo=self.beta_max,
+                beta_hi=self.beta_max,
+                cost=abs(self.one_step_u0),
+                reaches_at=1,
+                x1=x1,
+                mu1=mu1,
+                sigma1=sd1,
+                gap_bound=gap,
+                message=msg,
+                **common,
+            )
         _J, x1, u1, mu1, sd1 = self.best_two
         centre = x1 + u1 + mu1
         if sd1 > 0:
@@ -604,17 +646,33 @@ class _Search:
             bhi = min(self.beta_max, max(self.beta_min, (p.goal_hi - centre) / sd1))
         else:
             blo = bhi = self.beta_max
-        return ScalarPlan(self.strategy, status, u0=x1 - self.a, u1=u1, beta_lo=blo, beta_hi=bhi,
-                          cost=abs(x1 - self.a) + abs(u1), reaches_at=2, x1=x1, x2_lo=centre - blo * sd1,
-                          x2_hi=centre + bhi * sd1, mu1=mu1, sigma1=sd1, gap_bound=gap, message=msg, **common)
+        return ScalarPlan(
+            self.strategy,
+            status,
+            u0=x1 - self.a,
+            u1=u1,
+            beta_lo=blo,
+            beta_hi=bhi,
+            cost=abs(x1 - self.a) + abs(u1),
+            reaches_at=2,
+            x1=x1,
+            x2_lo=centre - blo * sd1,
+            x2_hi=centre + bhi * sd1,
+            mu1=mu1,
+            sigma1=sd1,
+            gap_bound=gap,
+            message=msg,
+            **common,
+        )
 
 
 class _SolverFailure(RuntimeError):
     pass
 
 
-def _run_queue(problems: list[ScalarProblem], strategy: str, grid: int, tol: float, max_passes: int,
-               slots: int, bounded: bool) -> list[ScalarPlan]:
+def _run_queue(
+    problems: list[ScalarProblem], strategy: str, grid: int, tol: float, max_passes: int, slots: int, bounded: bool
+) -> list[ScalarPlan]:
     """Branch and bound of many instances sharing one LP of ``slots * (grid + 1)`` blocks.
 
     Every pass packs the pending blocks of the running instances (first come, first served)
@@ -649,13 +707,13 @@ def _run_queue(problems: list[ScalarProblem], strategy: str, grid: int, tol: flo
         vals = {name: np.zeros(pool) for name in lp.params}
         for _i, s, off, m in batch:
             for name, arr in s.block_values().items():
-                vals[name][off:off + m] = arr
+                vals[name][off : off + m] = arr
         if not lp.solve(vals):
             raise _SolverFailure(str(lp.problem.status))
         u1, slack = lp.u1.value, lp.slack()
         finished = set()
         for i, s, off, m in batch:
-            s.ingest(u1[off:off + m], slack[off:off + m])
+            s.ingest(u1[off : off + m], slack[off : off + m])
             if s.gap() <= s.tol or s.n_solves >= max_passes or not s.next_pass():
                 out[i] = s.result()
                 finished.add(i)
@@ -663,8 +721,15 @@ def _run_queue(problems: list[ScalarProblem], strategy: str, grid: int, tol: flo
     return out  # type: ignore[return-value]
 
 
-def plan_many(problems: Sequence[ScalarProblem], strategy: str, *, grid: int = _GRID, tol: float = 1e-3,
-              max_passes: int = 12, batch: int = 16) -> list[ScalarPlan]:
+def plan_many(
+    problems: Sequence[ScalarProblem],
+    strategy: str,
+    *,
+    grid: int = _GRID,
+    tol: float = 1e-3,
+    max_passes: int = 12,
+    batch: int = 16,
+) -> list[ScalarPlan]:
     """Solve (31) for many instances; up to ``batch`` instances share each LP solve.
 
     Parameters
@@ -714,13 +779,14 @@ def plan_many(problems: Sequence[ScalarProblem], strategy: str, *, grid: int = _
                     res = [plan_many([q], strategy, grid=grid, tol=tol, max_passes=max_passes, batch=1)[0] for q in sub]
                 else:
                     res = [ScalarPlan(strategy, "solver_error", message=f"Clarabel status {exc}")]
-            for i, pl in zip(idx, res):
+            for i, pl in zip(idx, res, strict=True):
                 out[i] = pl
     return out  # type: ignore[return-value]
 
 
-def plan(problem: ScalarProblem, strategy: str, *, grid: int = _GRID, tol: float = 1e-3,
-         max_passes: int = 12) -> ScalarPlan:
+def plan(
+    problem: ScalarProblem, strategy: str, *, grid: int = _GRID, tol: float = 1e-3, max_passes: int = 12
+) -> ScalarPlan:
     """Solve problem (31) for one strategy (see the module docstring).
 
     Parameters
@@ -750,8 +816,9 @@ def realized_u1(problem: ScalarProblem, x1: float, g1: float) -> float:
     return float(_proj0(lo - x1 - g1, hi - x1 - g1))
 
 
-def realized_cost(problem: ScalarProblem, strategy: "str | ScalarPlan", g_true: Callable[[float], float],
-                  **plan_kwargs: Any) -> float:
+def realized_cost(
+    problem: ScalarProblem, strategy: str | ScalarPlan, g_true: Callable[[float], float], **plan_kwargs: Any
+) -> float:
     """The cost actually incurred (protocol of the proof, eqs. 37-39).
 
     Apply ``u^0[0]`` (then ``x[1] = x0 + u0 + g0`` exactly, eq. 38); if ``x[1] in X_G`` stop;
@@ -851,11 +918,20 @@ class ScalarInstance(NamedTuple):
     g_true: GPPriorDraw
 
 
-def random_problem(rng: Any, *, lengthscale: float = 1.0, signal_variance: float = 1.0,
-                   noise_variance: float = 1e-4, n_obs: int = 3, obs_range: tuple[float, float] = (-3.0, 3.0),
-                   x0: float = 0.0, goal_distance: tuple[float, float] = (1.0, 4.0),
-                   goal_width: tuple[float, float] = (0.5, 2.0), beta_max: float = 3.0,
-                   u_max: float = math.inf) -> ScalarInstance:
+def random_problem(
+    rng: Any,
+    *,
+    lengthscale: float = 1.0,
+    signal_variance: float = 1.0,
+    noise_variance: float = 1e-4,
+    n_obs: int = 3,
+    obs_range: tuple[float, float] = (-3.0, 3.0),
+    x0: float = 0.0,
+    goal_distance: tuple[float, float] = (1.0, 4.0),
+    goal_width: tuple[float, float] = (0.5, 2.0),
+    beta_max: float = 3.0,
+    u_max: float = math.inf,
+) -> ScalarInstance:
     """A random instance of Theorem 2: ``g`` drawn from the GP prior, observed exactly at
     ``x0`` and ``n_obs`` uniform points of ``obs_range``.
 

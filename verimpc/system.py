@@ -2,8 +2,9 @@
 
 from __future__ import annotations
 
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
-from typing import Any, Callable, Sequence
+from typing import Any
 
 import numpy as np
 
@@ -86,9 +87,7 @@ class MixedMonotoneSystem:
         )
 
 
-def embedding_rhs(
-    system: MixedMonotoneSystem, x: Any, xh: Any, u: Any, w_lo: Any, w_hi: Any
-) -> tuple[Any, Any]:
+def embedding_rhs(system: MixedMonotoneSystem, x: Any, xh: Any, u: Any, w_lo: Any, w_hi: Any) -> tuple[Any, Any]:
     """The two halves of the embedding system, eq. (7):
 
     ``x'  = delta(x,  u, w_lo, xh, w_hi)`` and ``xh' = delta(xh, u, w_hi, x, w_lo)``.

@@ -3,14 +3,36 @@
 
 from .algorithm1 import Algorithm1Controller, Algorithm1Result, StepRecord, build_mpcs, run_algorithm1
 from .plant import simulate_step
-from .safety import (SafetyControllerReport, SafetyTailResult, closed_loop_system, safety_tail,
-                     verify_safety_controller)
-from .strategies import (STRATEGIES, CostAwareController, Strategy, StrategyRun, run_optimistic, run_pessimistic,
-                         run_strategy, run_true_model)
+from .safety import SafetyControllerReport, SafetyTailResult, closed_loop_system, safety_tail, verify_safety_controller
+from .strategies import (
+    STRATEGIES,
+    CostAwareController,
+    Strategy,
+    StrategyRun,
+    run_optimistic,
+    run_pessimistic,
+    run_strategy,
+    run_true_model,
+)
 
 __all__ = [
-    "run_algorithm1", "Algorithm1Result", "StepRecord", "Algorithm1Controller", "build_mpcs", "simulate_step",
-    "closed_loop_system", "safety_tail", "verify_safety_controller", "SafetyTailResult", "SafetyControllerReport",
-    "STRATEGIES", "Strategy", "StrategyRun", "CostAwareController", "run_strategy", "run_pessimistic",
-    "run_optimistic", "run_true_model",
+    "run_algorithm1",
+    "Algorithm1Result",
+    "StepRecord",
+    "Algorithm1Controller",
+    "build_mpcs",
+    "simulate_step",
+    "closed_loop_system",
+    "safety_tail",
+    "verify_safety_controller",
+    "SafetyTailResult",
+    "SafetyControllerReport",
+    "STRATEGIES",
+    "Strategy",
+    "StrategyRun",
+    "CostAwareController",
+    "run_strategy",
+    "run_pessimistic",
+    "run_optimistic",
+    "run_true_model",
 ]

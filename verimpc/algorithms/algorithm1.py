@@ -24,23 +24,40 @@ from __future__ import annotations
 
 import logging
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, field
-from typing import Any, Callable
+from typing import Any
 
 import numpy as np
 from tqdm.auto import tqdm
 
-from ..boxes import Box
-from ..mpc import (AuthorsExplorationCost, ExplorationCost, GoalDistanceCost, GPSurrogate, MeanDisturbance, MPCResult,
-                   PlanCertificate, ReachMPC, verify_plan)
 from .._threads import single_threaded_blas
+from ..boxes import Box
+from ..mpc import (
+    AuthorsExplorationCost,
+    ExplorationCost,
+    GoalDistanceCost,
+    GPSurrogate,
+    MeanDisturbance,
+    MPCResult,
+    PlanCertificate,
+    ReachMPC,
+    verify_plan,
+)
 from ..problem import SafeExplorationProblem
 from ..reach import Tube
 from .plant import simulate_step
 from .safety import safety_tail, verify_safety_controller
 
-__all__ = ["run_algorithm1", "Algorithm1Result", "StepRecord", "Algorithm1Controller", "build_mpcs", "seeded_goal_solve",
-           "SolveHook"]
+__all__ = [
+    "run_algorithm1",
+    "Algorithm1Result",
+    "StepRecord",
+    "Algorithm1Controller",
+    "build_mpcs",
+    "seeded_goal_solve",
+    "SolveHook",
+]
 
 log = logging.getLogger("verimpc.algorithms")
 
@@ -164,10 +181,12 @@ class Algorithm1Result:
         st = self.solve_times
         med = float(np.median(st)) if st.size else float("nan")
         mx = float(np.max(st)) if st.size else float("nan")
-        return (f"{self.problem.name if self.problem else 'run'}: {self.steps} steps "
-                f"(explore {counts['explore']}, fallback {counts['fallback']}, goal {counts['goal']}), "
-                f"reached goal: {self.reached_goal}, violations: {len(self.violations)}, "
-                f"median/max solve time {med:.3f}/{mx:.3f} s")
+        return (
+            f"{self.problem.name if self.problem else 'run'}: {self.steps} steps "
+            f"(explore {counts['explore']}, fallback {counts['fallback']}, goal {counts['goal']}), "
+            f"reached goal: {self.reached_goal}, violations: {len(self.violations)}, "
+            f"median/max solve time {med:.3f}/{mx:.3f} s"
+        )
 
 
 def build_mpcs(problem: SafeExplorationProblem, provider: Any, **options: Any) -> tuple[ReachMPC, ReachMPC]:
@@ -182,14 +201,29 @@ def build_mpcs(problem: SafeExplorationProblem, provider: Any, **options: Any) -
     finite widths (elastic).  Its plan seeds the goal MPC (see :func:`seeded_goal_solve`):
     the tube NLP is strongly non-convex and local, and a certainty-equivalent path is a
     good start."""
-    common = dict(D=problem.D, h=problem.h, substeps=problem.substeps, input_box=problem.input_box,
-                  unsafe_sets=problem.unsafe_sets, beta=problem.beta,
-                  initial_guesses=problem.metadata.get("initial_guesses"))
+    common = dict(
+        D=problem.D,
+        h=problem.h,
+        substeps=problem.substeps,
+        input_box=problem.input_box,
+        unsafe_sets=problem.unsafe_sets,
+        beta=problem.beta,
+        initial_guesses=problem.metadata.get("initial_guesses"),
+    )
     common.update(options)
-    goal_options = {"terminal_penalty": GOAL_TERMINAL_PENALTY, **common,
-                    "max_iter": max(int(common.get("max_iter", 60)), GOAL_MAX_ITER)}
-    goal = ReachMPC(problem.system, provider, target_set=problem.goal_set,
-                    cost=GoalDistanceCost(problem.goal_center), name="goal_mpc", **goal_options)
+    goal_options = {
+        "terminal_penalty": GOAL_TERMINAL_PENALTY,
+        **common,
+        "max_iter": max(int(common.get("max_iter", 60)), GOAL_MAX_ITER),
+    }
+    goal = ReachMPC(
+        problem.system,
+        provider,
+        target_set=problem.goal_set,
+        cost=GoalDistanceCost(problem.goal_center),
+        name="goal_mpc",
+        **goal_options,
+    )
     if problem.metadata.get("explore_cost_object") is not None:  # a problem-specific cost object
         cost = problem.metadata["explore_cost_object"]
     elif problem.explore_cost == "paper":
@@ -199,16 +233,26 @@ def build_mpcs(problem: SafeExplorationProblem, provider: Any, **options: Any) -
         cost = ExplorationCost(terms, problem.goal_center)
     else:
         cost = AuthorsExplorationCost(problem.goal_center)
-    explore = ReachMPC(problem.system, provider, target_set=problem.explore_target, cost=cost, name="explore_mpc",
-                       **common)
+    explore = ReachMPC(
+        problem.system, provider, target_set=problem.explore_target, cost=cost, name="explore_mpc", **common
+    )
     if getattr(provider, "kind", "explicit") == "implicit":
         g = problem.goal_set
         inset = np.where(np.isfinite(g.width), 0.25 * np.where(np.isfinite(g.width), g.width, 0.0), 0.0)
-        shrunk = Box(np.where(np.isfinite(g.lower), g.lower + inset, g.lower),
-                     np.where(np.isfinite(g.upper), g.upper - inset, g.upper), allow_inf=True)
+        shrunk = Box(
+            np.where(np.isfinite(g.lower), g.lower + inset, g.lower),
+            np.where(np.isfinite(g.upper), g.upper - inset, g.upper),
+            allow_inf=True,
+        )
         nominal_options = {**goal_options, "substeps": max(1, problem.substeps // 2), "max_iter": 100}
-        goal.nominal = ReachMPC(problem.system, MeanDisturbance(provider), target_set=shrunk,
-                                cost=GoalDistanceCost(problem.goal_center), name="nominal_mpc", **nominal_options)
+        goal.nominal = ReachMPC(
+            problem.system,
+            MeanDisturbance(provider),
+            target_set=shrunk,
+            cost=GoalDistanceCost(problem.goal_center),
+            name="nominal_mpc",
+            **nominal_options,
+        )
     return goal, explore
 
 
@@ -257,8 +301,9 @@ class Algorithm1Controller:
         over ``problem.metadata["surrogate_options"]``).
     """
 
-    def __init__(self, problem: SafeExplorationProblem, *, mpc_options: dict | None = None,
-                 surrogate_options: dict | None = None) -> None:
+    def __init__(
+        self, problem: SafeExplorationProblem, *, mpc_options: dict | None = None, surrogate_options: dict | None = None
+    ) -> None:
         start = time.perf_counter()
         self.model = problem.disturbance_model()
         sur = {**DEFAULT_SURROGATE, **problem.metadata.get("surrogate_options", {}), **(surrogate_options or {})}
@@ -292,8 +337,9 @@ def _default_solver(rng: np.random.Generator) -> SolveHook:
     return solve
 
 
-def run_algorithm1(problem: SafeExplorationProblem, max_steps: int = 100, seed: int = 0, progress: bool = False,
-                   **options: Any) -> Algorithm1Result:
+def run_algorithm1(
+    problem: SafeExplorationProblem, max_steps: int = 100, seed: int = 0, progress: bool = False, **options: Any
+) -> Algorithm1Result:
     """Run Algorithm 1 on the true continuous-time system (see :func:`_run_algorithm1`
     for the options).  Native BLAS pools are limited to one thread during the run (the
     GP solves are tiny and a multi-threaded BLAS makes them many times slower)."""
@@ -308,7 +354,7 @@ def _run_algorithm1(
     progress: bool = False,
     *,
     solve: SolveHook | None = None,
-    controller: "Algorithm1Controller | None" = None,
+    controller: Algorithm1Controller | None = None,
     mpc_options: dict | None = None,
     surrogate_options: dict | None = None,
     verify_refine: int = 4,
@@ -367,11 +413,14 @@ def _run_algorithm1(
     if not isinstance(max_steps, (int, np.integer)) or max_steps < 1:
         raise ValueError(f"max_steps must be a positive integer, got {max_steps!r}")
     if not assume_safe:
-        report = verify_safety_controller(problem, horizon=problem.D,
-                                          partition=problem.metadata.get("safety_partition"))
+        report = verify_safety_controller(
+            problem, horizon=problem.D, partition=problem.metadata.get("safety_partition")
+        )
         if not report.success:
-            raise ValueError(f"{problem.name}: the safety controller fails Assumption 1 ({report.message}); fix "
-                             "pi_safe or the safe set, or pass assume_safe=True to run anyway")
+            raise ValueError(
+                f"{problem.name}: the safety controller fails Assumption 1 ({report.message}); fix "
+                "pi_safe or the safe set, or pass assume_safe=True to run anyway"
+            )
     rng = np.random.default_rng(seed)
     solve = solve or _default_solver(rng)
     system, h, D = problem.system, problem.h, problem.D
@@ -387,10 +436,19 @@ def _run_algorithm1(
     n_tail = 1 if tail_steps is None else int(tail_steps)
 
     def certify(inputs: np.ndarray, box0: Box, target: Box) -> PlanCertificate:
-        cert = verify_plan(system, box0, inputs, h=h, substeps=problem.substeps,
-                           w_bounds=sound_bounds, target_set=target,
-                           unsafe_sets=problem.unsafe_sets, input_box=problem.input_box, refine=verify_refine,
-                           margin=verify_margin)
+        cert = verify_plan(
+            system,
+            box0,
+            inputs,
+            h=h,
+            substeps=problem.substeps,
+            w_bounds=sound_bounds,
+            target_set=target,
+            unsafe_sets=problem.unsafe_sets,
+            input_box=problem.input_box,
+            refine=verify_refine,
+            margin=verify_margin,
+        )
         if cert.success and target is problem.explore_target and n_tail > 0:
             # the fallback appends pi_safe after this plan (line 12): certify that tail too,
             # because X_safe need not be invariant under pi_safe (Assumption 1)
@@ -431,8 +489,10 @@ def _run_algorithm1(
     # Lemma 1's base case: the initial all-pi_safe plan must be safe from the initial box
     init_tail = safety_tail(problem, problem.state_box(problem.x0), problem.D, sound_bounds, margin=verify_margin)
     if not init_tail.success:
-        raise ValueError(f"{problem.name}: the initial all-pi_safe plan is not certified safe from the initial box "
-                         f"({init_tail.message}); Algorithm 1 cannot start safely")
+        raise ValueError(
+            f"{problem.name}: the initial all-pi_safe plan is not certified safe from the initial box "
+            f"({init_tail.message}); Algorithm 1 cannot start safely"
+        )
     plan_tail: Tube | None = init_tail.tube
     reached = problem.goal_set.contains(x)
     goal_queue: list[np.ndarray] = []
@@ -470,7 +530,12 @@ def _run_algorithm1(
                     plan = plan[1:] + [None]
         rec.plan = list(plan)
         rec.tail_tube = plan_tail
-        rec.plan_tube, rec.plan_origin, rec.plan_offset, rec.plan_kind = plan_tube, plan_origin, k - plan_origin, plan_kind
+        rec.plan_tube, rec.plan_origin, rec.plan_offset, rec.plan_kind = (
+            plan_tube,
+            plan_origin,
+            k - plan_origin,
+            plan_kind,
+        )
         slot = plan[0]
         if slot is None:
             control: Any = problem.pi_safe
@@ -478,9 +543,8 @@ def _run_algorithm1(
         else:
             control = np.asarray(slot, dtype=float)
             rec.applied = control.copy()
-        x_next, times, states = simulate_step(system, problem.true_disturbance, x, control, h,
-                                              samples=samples_per_step)
-        for ti, si in zip(times[1:], states[1:]):
+        x_next, times, states = simulate_step(system, problem.true_disturbance, x, control, h, samples=samples_per_step)
+        for ti, si in zip(times[1:], states[1:], strict=True):
             j = problem.in_unsafe(si)
             if j is not None:
                 violations.append((k * h + float(ti), si.copy(), j))
@@ -501,6 +565,17 @@ def _run_algorithm1(
     if violations:
         status, message = "unsafe", f"{len(violations)} trajectory samples entered the unsafe set"
     model_obs = [(gp.X, gp.y) for gp in getattr(model, "gps", [])]
-    return Algorithm1Result(records, np.vstack(traj_x), np.concatenate(traj_t), bool(reached), k, violations,
-                            bool(reached and not violations), status, message, time.perf_counter() - start,
-                            problem, model_obs)
+    return Algorithm1Result(
+        records,
+        np.vstack(traj_x),
+        np.concatenate(traj_t),
+        bool(reached),
+        k,
+        violations,
+        bool(reached and not violations),
+        status,
+        message,
+        time.perf_counter() - start,
+        problem,
+        model_obs,
+    )

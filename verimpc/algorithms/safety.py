@@ -20,8 +20,9 @@ CasADi symbols), e.g. ``B.minimum``/``B.maximum`` for saturation.
 from __future__ import annotations
 
 import time
+from collections.abc import Sequence
 from dataclasses import dataclass, field
-from typing import Any, Sequence
+from typing import Any
 
 import numpy as np
 
@@ -31,8 +32,13 @@ from ..mpc.certificate import hull_separation
 from ..reach import Tube, embedding_tube
 from ..system import MixedMonotoneSystem
 
-__all__ = ["closed_loop_system", "safety_tail", "SafetyTailResult", "verify_safety_controller",
-           "SafetyControllerReport"]
+__all__ = [
+    "closed_loop_system",
+    "safety_tail",
+    "SafetyTailResult",
+    "verify_safety_controller",
+    "SafetyControllerReport",
+]
 
 _CACHE: dict[int, MixedMonotoneSystem] = {}
 
@@ -57,8 +63,15 @@ def closed_loop_system(problem: Any) -> MixedMonotoneSystem:
             ux = B.stack(list(ux))
         return system.f(x, ux, w)
 
-    cl = mixed_monotone(f_cl, system.n, 0, system.p, name=f"{system.name} under pi_safe",
-                        state_names=system.state_names, disturbance_names=system.disturbance_names)
+    cl = mixed_monotone(
+        f_cl,
+        system.n,
+        0,
+        system.p,
+        name=f"{system.name} under pi_safe",
+        state_names=system.state_names,
+        disturbance_names=system.disturbance_names,
+    )
     object.__setattr__(cl, "_problem_ref", problem)
     _CACHE[key] = cl
     return cl
@@ -76,8 +89,9 @@ class SafetyTailResult:
     compute_time: float
 
 
-def safety_tail(problem: Any, box: Box, steps: int, w_bounds: Any, *, margin: float = 0.0,
-                substeps: int | None = None) -> SafetyTailResult:
+def safety_tail(
+    problem: Any, box: Box, steps: int, w_bounds: Any, *, margin: float = 0.0, substeps: int | None = None
+) -> SafetyTailResult:
     """The embedding tube of ``x' = f(x, pi_safe(x), w)`` from ``box`` over ``steps``
     control periods, with ``w_bounds`` (a Box or a callable of the box), checked against
     ``problem.unsafe_sets`` on the hulls of consecutive integration boxes.
@@ -105,10 +119,22 @@ def safety_tail(problem: Any, box: Box, steps: int, w_bounds: Any, *, margin: fl
         sep = float(hull_separation(tube.lower, tube.upper, unsafe).min())
         worst = min(worst, sep)
         if sep < margin:
-            return SafetyTailResult(False, "unsafe", f"the pi_safe tail reaches unsafe set {j} (separation {sep:.4g})",
-                                    tube, worst, time.perf_counter() - start)
-    return SafetyTailResult(True, "safe", f"the pi_safe tail avoids the unsafe set for {steps} periods", tube, worst,
-                            time.perf_counter() - start)
+            return SafetyTailResult(
+                False,
+                "unsafe",
+                f"the pi_safe tail reaches unsafe set {j} (separation {sep:.4g})",
+                tube,
+                worst,
+                time.perf_counter() - start,
+            )
+    return SafetyTailResult(
+        True,
+        "safe",
+        f"the pi_safe tail avoids the unsafe set for {steps} periods",
+        tube,
+        worst,
+        time.perf_counter() - start,
+    )
 
 
 @dataclass
@@ -132,7 +158,7 @@ def _partition(box: Box, splits: Sequence[int]) -> list[Box]:
     axes = []
     for i, k in enumerate(splits):
         edges = np.linspace(box.lower[i], box.upper[i], int(k) + 1)
-        axes.append(list(zip(edges[:-1], edges[1:])))
+        axes.append(list(zip(edges[:-1], edges[1:], strict=True)))
     boxes = []
     for combo in np.ndindex(*[len(a) for a in axes]):
         lo = [axes[i][j][0] for i, j in enumerate(combo)]
@@ -141,9 +167,17 @@ def _partition(box: Box, splits: Sequence[int]) -> list[Box]:
     return boxes
 
 
-def verify_safety_controller(problem: Any, horizon: int, *, w_bounds: Any = None, region: Box | None = None,
-                             partition: Sequence[int] | None = None, require_return: bool = False,
-                             margin: float = 0.0, keep_tubes: bool = False) -> SafetyControllerReport:
+def verify_safety_controller(
+    problem: Any,
+    horizon: int,
+    *,
+    w_bounds: Any = None,
+    region: Box | None = None,
+    partition: Sequence[int] | None = None,
+    require_return: bool = False,
+    margin: float = 0.0,
+    keep_tubes: bool = False,
+) -> SafetyControllerReport:
     """Check Assumption 1 for ``horizon`` control periods: the closed-loop tube of
     ``pi_safe`` from the safe set (or from every box of a partition of it) avoids the
     unsafe set; with ``require_return`` its final box must also lie in the safe set.
@@ -201,8 +235,21 @@ def verify_safety_controller(problem: Any, horizon: int, *, w_bounds: Any = None
         if keep_tubes:
             tubes.append(res.tube)
     success = not failures
-    message = (f"pi_safe keeps all {len(cells)} start boxes safe for {horizon} periods" if success else
-               f"{len(failures)} of {len(cells)} start boxes fail: {failures[0][1]}")
-    return SafetyControllerReport(success, "verified" if success else "failed", message, int(horizon), len(cells),
-                                  len(failures), float(worst), returns, time.perf_counter() - start,
-                                  failures, tubes)
+    message = (
+        f"pi_safe keeps all {len(cells)} start boxes safe for {horizon} periods"
+        if success
+        else f"{len(failures)} of {len(cells)} start boxes fail: {failures[0][1]}"
+    )
+    return SafetyControllerReport(
+        success,
+        "verified" if success else "failed",
+        message,
+        int(horizon),
+        len(cells),
+        len(failures),
+        float(worst),
+        returns,
+        time.perf_counter() - start,
+        failures,
+        tubes,
+    )

@@ -36,8 +36,16 @@ from ..mpc import AnchorFieldDisturbance, GPSurrogate, InputForceCost, ReachMPC,
 from ..problem import CostAwareProblem
 from .plant import simulate_step
 
-__all__ = ["Strategy", "STRATEGIES", "StrategyRun", "CostAwareController", "run_strategy", "run_pessimistic",
-           "run_optimistic", "run_true_model"]
+__all__ = [
+    "Strategy",
+    "STRATEGIES",
+    "StrategyRun",
+    "CostAwareController",
+    "run_strategy",
+    "run_pessimistic",
+    "run_optimistic",
+    "run_true_model",
+]
 
 log = logging.getLogger("verimpc.algorithms")
 
@@ -191,8 +199,9 @@ class CostAwareController:
     DEFAULT_MPC = {"smooth": 0.01, "max_iter": 100, "hessian": "limited-memory"}
     DEFAULT_SURROGATE = {"gap_margin": 0.0}
 
-    def __init__(self, problem: CostAwareProblem, *, mpc_options: dict | None = None,
-                 surrogate_options: dict | None = None) -> None:
+    def __init__(
+        self, problem: CostAwareProblem, *, mpc_options: dict | None = None, surrogate_options: dict | None = None
+    ) -> None:
         self.template = problem
         self.mpc_options = {**self.DEFAULT_MPC, **(mpc_options or {})}
         self.surrogate_options = {**self.DEFAULT_SURROGATE, **(surrogate_options or {})}
@@ -222,11 +231,23 @@ class CostAwareController:
         if key not in self._mpcs:
             t0 = time.perf_counter()
             prob = self.template
-            guess = np.tile(np.clip(np.array([9.81, 0.0]), prob.input_box.lower, prob.input_box.upper), (prob.D, 1)) \
-                if prob.system.m == 2 else np.tile(prob.input_box.center, (prob.D, 1))
-            options = dict(D=prob.D, h=prob.h, substeps=prob.substeps, input_box=prob.input_box,
-                           target_set=prob.goal_set, unsafe_sets=prob.unsafe_sets, cost=self.cost, terminal=rule,
-                           initial_guesses=[guess], name=f"{kind}_{rule}")
+            guess = (
+                np.tile(np.clip(np.array([9.81, 0.0]), prob.input_box.lower, prob.input_box.upper), (prob.D, 1))
+                if prob.system.m == 2
+                else np.tile(prob.input_box.center, (prob.D, 1))
+            )
+            options = dict(
+                D=prob.D,
+                h=prob.h,
+                substeps=prob.substeps,
+                input_box=prob.input_box,
+                target_set=prob.goal_set,
+                unsafe_sets=prob.unsafe_sets,
+                cost=self.cost,
+                terminal=rule,
+                initial_guesses=[guess],
+                name=f"{kind}_{rule}",
+            )
             if kind == "gp":
                 options.update(beta=(0.0, float(prob.beta_max)), min_probability=0.0)
             else:
@@ -249,22 +270,46 @@ class CostAwareController:
             mpc.reset()
 
 
-def _certify(problem: CostAwareProblem, strategy: Strategy, model: Any, controller: CostAwareController,
-             box0: Any, res: Any, rule: str) -> bool:
+def _certify(
+    problem: CostAwareProblem,
+    strategy: Strategy,
+    model: Any,
+    controller: CostAwareController,
+    box0: Any,
+    res: Any,
+    rule: str,
+) -> bool:
     if strategy.kind == "gp":
-        w_bounds = model.w_bounds(beta_lo=max(res.beta_lo, 0.0), beta_hi=max(res.beta_hi, 0.0), method="sound",
-                                  domain=problem.gp_domain)
+        w_bounds = model.w_bounds(
+            beta_lo=max(res.beta_lo, 0.0), beta_hi=max(res.beta_hi, 0.0), method="sound", domain=problem.gp_domain
+        )
     else:
         w_bounds = controller._provider("true").w_bounds()
-    cert = verify_plan(problem.system, box0, res.inputs, h=problem.h, substeps=problem.substeps, w_bounds=w_bounds,
-                       target_set=problem.goal_set, unsafe_sets=problem.unsafe_sets, input_box=problem.input_box,
-                       target_rule=rule)
+    cert = verify_plan(
+        problem.system,
+        box0,
+        res.inputs,
+        h=problem.h,
+        substeps=problem.substeps,
+        w_bounds=w_bounds,
+        target_set=problem.goal_set,
+        unsafe_sets=problem.unsafe_sets,
+        input_box=problem.input_box,
+        target_rule=rule,
+    )
     return cert.success
 
 
-def run_strategy(problem: CostAwareProblem, strategy: Strategy | str, *, controller: CostAwareController | None = None,
-                 verify: bool = True, max_steps: int | None = None, samples_per_step: int = 11,
-                 keep_plans: bool = False) -> StrategyRun:
+def run_strategy(
+    problem: CostAwareProblem,
+    strategy: Strategy | str,
+    *,
+    controller: CostAwareController | None = None,
+    verify: bool = True,
+    max_steps: int | None = None,
+    samples_per_step: int = 11,
+    keep_plans: bool = False,
+) -> StrategyRun:
     """Run one strategy in closed loop on ``problem`` (see the module docstring).
 
     Parameters
@@ -292,8 +337,15 @@ def run_strategy(problem: CostAwareProblem, strategy: Strategy | str, *, control
     if not isinstance(problem, CostAwareProblem):
         raise TypeError("problem must be a CostAwareProblem")
     with single_threaded_blas():
-        return _run(problem, strat, controller or CostAwareController(problem), verify,
-                    problem.max_steps if max_steps is None else int(max_steps), samples_per_step, keep_plans)
+        return _run(
+            problem,
+            strat,
+            controller or CostAwareController(problem),
+            verify,
+            problem.max_steps if max_steps is None else int(max_steps),
+            samples_per_step,
+            keep_plans,
+        )
 
 
 def _run(problem, strat, controller, verify, max_steps, samples_per_step, keep_plans) -> StrategyRun:
@@ -317,14 +369,17 @@ def _run(problem, strat, controller, verify, max_steps, samples_per_step, keep_p
             warm = np.vstack([rest, np.repeat(rest[-1:], problem.D - len(rest), axis=0)])
         kwargs = {}
         if strat.kind == "gp":
-            kwargs = dict(beta_bounds=(strat.beta_min, strat.beta_max),
-                          min_probability=0.0 if strat.min_probability is None else strat.min_probability)
+            kwargs = dict(
+                beta_bounds=(strat.beta_min, strat.beta_max),
+                min_probability=0.0 if strat.min_probability is None else strat.min_probability,
+            )
         res = mpc.solve(box0, warm_start=warm, **kwargs)
         solve_times.append(res.solve_time)
         statuses.append(res.status)
         # an unconverged but feasible iterate may be used, but only once certified
-        ok = (res.success or (verify and res.feasible)) and \
-            (not verify or _certify(problem, strat, model, controller, box0, res, rule))
+        ok = (res.success or (verify and res.feasible)) and (
+            not verify or _certify(problem, strat, model, controller, box0, res, rule)
+        )
         accepted.append(ok)
         if ok:
             plan = [u.copy() for u in res.inputs]
@@ -338,8 +393,9 @@ def _run(problem, strat, controller, verify, max_steps, samples_per_step, keep_p
         c = float(problem.move_cost(u))
         cost += c
         step_costs.append(c)
-        x, times, traj = simulate_step(problem.system, problem.true_disturbance, x, u, problem.h,
-                                       samples=samples_per_step)
+        x, times, traj = simulate_step(
+            problem.system, problem.true_disturbance, x, u, problem.h, samples=samples_per_step
+        )
         traj_t.append(k * problem.h + times[1:])
         traj_x.append(traj[1:])
         states.append(x.copy())
@@ -348,9 +404,24 @@ def _run(problem, strat, controller, verify, max_steps, samples_per_step, keep_p
         reached = problem.goal_set.contains(x)
     if not reached and failure is None:
         failure = "max-steps"
-    return StrategyRun(strat.name, problem.metadata.get("seed"), cost, k, bool(reached), failure, solve_times,
-                       statuses, accepted, betas, step_costs, np.array(states), np.vstack(traj_x),
-                       np.concatenate(traj_t), time.perf_counter() - start, plans)
+    return StrategyRun(
+        strat.name,
+        problem.metadata.get("seed"),
+        cost,
+        k,
+        bool(reached),
+        failure,
+        solve_times,
+        statuses,
+        accepted,
+        betas,
+        step_costs,
+        np.array(states),
+        np.vstack(traj_x),
+        np.concatenate(traj_t),
+        time.perf_counter() - start,
+        plans,
+    )
 
 
 def run_pessimistic(problem: CostAwareProblem, **options: Any) -> StrategyRun:
@@ -358,8 +429,14 @@ def run_pessimistic(problem: CostAwareProblem, **options: Any) -> StrategyRun:
     return run_strategy(problem, Strategy("Pessimism", "gp", problem.beta_max, problem.beta_max, None), **options)
 
 
-def run_optimistic(problem: CostAwareProblem, min_probability: float = 0.2, *, beta_min: float = 0.0,
-                   name: str | None = None, **options: Any) -> StrategyRun:
+def run_optimistic(
+    problem: CostAwareProblem,
+    min_probability: float = 0.2,
+    *,
+    beta_min: float = 0.0,
+    name: str | None = None,
+    **options: Any,
+) -> StrategyRun:
     """Algorithm 3: ``beta_lo, beta_hi in [beta_min, beta_MAX]`` with ``P >= 1 - eta_o``."""
     strat = Strategy(name or f"Opt(1-eta_o={min_probability:g})", "gp", beta_min, problem.beta_max, min_probability)
     return run_strategy(problem, strat, **options)

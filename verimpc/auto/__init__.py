@@ -10,4 +10,11 @@ of both (``"best"``).  See :func:`mixed_monotone`.
 from .build import AutoDecomposition, AutoEmbedding, AutoVectorField, mixed_monotone
 from .graph import SUPPORTED, UnsupportedOperationError
 
-__all__ = ["mixed_monotone", "AutoDecomposition", "AutoEmbedding", "AutoVectorField", "UnsupportedOperationError", "SUPPORTED"]
+__all__ = [
+    "mixed_monotone",
+    "AutoDecomposition",
+    "AutoEmbedding",
+    "AutoVectorField",
+    "UnsupportedOperationError",
+    "SUPPORTED",
+]

@@ -10,7 +10,8 @@ from __future__ import annotations
 
 import logging
 import time
-from typing import Any, Callable, Sequence
+from collections.abc import Callable, Sequence
+from typing import Any
 
 import casadi as ca
 import numpy as np
@@ -28,9 +29,25 @@ logger = logging.getLogger("verimpc.auto")
 
 _NAMESPACE = {
     name: getattr(_dec, name)
-    for name in ("d_mul", "d_scale", "d_sin", "d_cos", "d_square", "d_abs", "d_div", "d_tan", "d_powi",
-                 "d_pow", "d_cosh", "d_sin_pair", "d_cos_pair", "d_mul_pair", "d_scale_pair",
-                 "d_square_pair", "d_abs_pair")
+    for name in (
+        "d_mul",
+        "d_scale",
+        "d_sin",
+        "d_cos",
+        "d_square",
+        "d_abs",
+        "d_div",
+        "d_tan",
+        "d_powi",
+        "d_pow",
+        "d_cosh",
+        "d_sin_pair",
+        "d_cos_pair",
+        "d_mul_pair",
+        "d_scale_pair",
+        "d_square_pair",
+        "d_abs_pair",
+    )
 }
 _NAMESPACE.update(INF=float("inf"), NAN=float("nan"))
 
@@ -74,8 +91,9 @@ class _Generated:
 
     def _evaluate(self, *args: Any) -> Any:
         if _is_mx(*args):
-            out = self.casadi_function()(*[a if isinstance(a, ca.MX) else ca.MX(ca.DM(np.asarray(a, dtype=float)))
-                                          for a in args])
+            out = self.casadi_function()(
+                *[a if isinstance(a, ca.MX) else ca.MX(ca.DM(np.asarray(a, dtype=float))) for a in args]
+            )
             return tuple(out) if isinstance(out, (list, tuple)) else out
         B = backend_of(*args)
         X = _extras(B)
@@ -141,8 +159,9 @@ class AutoEmbedding(_Generated):
 
     def __init__(self, graph: Graph, method: str, jacobian: dict | None) -> None:
         self.method = method
-        super().__init__(generate_delta(graph, method, jacobian, joint=True),
-                         (graph.n, graph.n, graph.m, graph.p, graph.p))
+        super().__init__(
+            generate_delta(graph, method, jacobian, joint=True), (graph.n, graph.n, graph.m, graph.p, graph.p)
+        )
 
     def __call__(self, x: Any, xh: Any, u: Any, w: Any, wh: Any) -> tuple[Any, Any]:
         return self._evaluate(x, xh, u, w, wh)
@@ -255,7 +274,8 @@ def mixed_monotone(
                 if method == "jacobian":
                     raise UnsupportedOperationError(
                         f"method='jacobian' needs a Lipschitz f, but component {i} uses the discontinuous operation"
-                        f" '{op}'; use method='natural' or 'best'")
+                        f" '{op}'; use method='natural' or 'best'"
+                    )
                 logger.info("component %d uses '%s': method='best' falls back to the natural rule there", i, op)
                 continue
             jacobian[i] = {bit: graph.derivative(o, bit) for bit in graph.leaf_bits(graph.deps[o]) if bit != i}
@@ -264,9 +284,24 @@ def mixed_monotone(
     field = f if not isinstance(f, ca.Function) else AutoVectorField(graph)
     if name is None:
         name = f"{getattr(f, '__name__', None) or getattr(f, 'name', lambda: 'system')()} (automatic)"
-    system = MixedMonotoneSystem(n, m, p, field, delta, name=name, state_names=state_names,
-                                 input_names=input_names, disturbance_names=disturbance_names,
-                                 embedding=embedding)
-    logger.debug("mixed_monotone(%s, method=%s): %d graph nodes, %d generated lines, %.3f s", name, method,
-                 len(graph.nodes), delta.source.count("\n"), time.perf_counter() - start)
+    system = MixedMonotoneSystem(
+        n,
+        m,
+        p,
+        field,
+        delta,
+        name=name,
+        state_names=state_names,
+        input_names=input_names,
+        disturbance_names=disturbance_names,
+        embedding=embedding,
+    )
+    logger.debug(
+        "mixed_monotone(%s, method=%s): %d graph nodes, %d generated lines, %.3f s",
+        name,
+        method,
+        len(graph.nodes),
+        delta.source.count("\n"),
+        time.perf_counter() - start,
+    )
     return system

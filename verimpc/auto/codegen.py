@@ -91,8 +91,9 @@ class _Emitter:
 
     def radius(self, bit: int, side: int) -> str:
         """``(xh - x)/2`` in the lower call (side 0), ``(x - xh)/2`` in the upper one."""
-        return self.shared(("radius", bit, side),
-                           f"0.5 * ({self.leaf_name(bit, 1 - side)} - {self.leaf_name(bit, side)})")
+        return self.shared(
+            ("radius", bit, side), f"0.5 * ({self.leaf_name(bit, 1 - side)} - {self.leaf_name(bit, side)})"
+        )
 
     def center(self, bit: int) -> str:
         return self.shared(("center", bit), f"0.5 * ({self.leaf_name(bit, 0)} + {self.leaf_name(bit, 1)})")
@@ -142,13 +143,33 @@ class _Emitter:
 
     @staticmethod
     def _point_expr(op: str, a: list[str], value: Any) -> str:
-        binary = {"add": "{0} + {1}", "sub": "{0} - {1}", "mul": "{0} * {1}", "div": "X.div({0}, {1})",
-                  "pow": "X.pow({0}, {1})", "fmin": "B.minimum({0}, {1})", "fmax": "B.maximum({0}, {1})",
-                  "lt": "1.0 * ({0} < {1})", "le": "1.0 * ({0} <= {1})", "and": "{0} * {1}",
-                  "or": "B.maximum({0}, {1})", "ifz": "B.where({0}, {1}, 0.0)"}
-        unary_b = {"exp": "B.exp", "sin": "B.sin", "cos": "B.cos", "tan": "B.tan", "atan": "B.arctan",
-                   "tanh": "B.tanh", "fabs": "B.abs", "erf": "B.erf", "floor": "B.floor", "ceil": "B.ceil",
-                   "sign": "X.sign"}
+        binary = {
+            "add": "{0} + {1}",
+            "sub": "{0} - {1}",
+            "mul": "{0} * {1}",
+            "div": "X.div({0}, {1})",
+            "pow": "X.pow({0}, {1})",
+            "fmin": "B.minimum({0}, {1})",
+            "fmax": "B.maximum({0}, {1})",
+            "lt": "1.0 * ({0} < {1})",
+            "le": "1.0 * ({0} <= {1})",
+            "and": "{0} * {1}",
+            "or": "B.maximum({0}, {1})",
+            "ifz": "B.where({0}, {1}, 0.0)",
+        }
+        unary_b = {
+            "exp": "B.exp",
+            "sin": "B.sin",
+            "cos": "B.cos",
+            "tan": "B.tan",
+            "atan": "B.arctan",
+            "tanh": "B.tanh",
+            "fabs": "B.abs",
+            "erf": "B.erf",
+            "floor": "B.floor",
+            "ceil": "B.ceil",
+            "sign": "X.sign",
+        }
         unary_x = {"sqrt", "log", "sinh", "cosh", "asinh", "acosh", "asin", "acos", "atanh", "expm1", "log1p"}
         if op in binary:
             return binary[op].format(*a)
@@ -293,10 +314,24 @@ class _Emitter:
             return f"X.powr({E(a) if r > 0 else H(a)}, {_lit(r)})"
         if op == "pow":
             return f"d_pow({E(args[0])}, {E(args[1])}, {H(args[0])}, {H(args[1])})"
-        increasing = {"exp": "B.exp", "atan": "B.arctan", "tanh": "B.tanh", "erf": "B.erf", "floor": "B.floor",
-                      "ceil": "B.ceil", "sign": "X.sign", "sqrt": "X.sqrt", "log": "X.log", "sinh": "X.sinh",
-                      "asinh": "X.asinh", "acosh": "X.acosh", "asin": "X.asin", "atanh": "X.atanh",
-                      "expm1": "X.expm1", "log1p": "X.log1p"}
+        increasing = {
+            "exp": "B.exp",
+            "atan": "B.arctan",
+            "tanh": "B.tanh",
+            "erf": "B.erf",
+            "floor": "B.floor",
+            "ceil": "B.ceil",
+            "sign": "X.sign",
+            "sqrt": "X.sqrt",
+            "log": "X.log",
+            "sinh": "X.sinh",
+            "asinh": "X.asinh",
+            "acosh": "X.acosh",
+            "asin": "X.asin",
+            "atanh": "X.atanh",
+            "expm1": "X.expm1",
+            "log1p": "X.log1p",
+        }
         if op in increasing:
             return f"{increasing[op]}({E(a)})"
         if op == "acos":
@@ -328,8 +363,9 @@ class _Emitter:
             te = f"({H(aa)} <= {E(bb)})"
             th = f"({E(aa)} <= {H(bb)})"
             p_, q_ = E(pp), E(qq)
-            return (f"B.where({te}, B.where({th}, {p_}, B.maximum({p_}, {q_})), "
-                    f"B.where({th}, B.minimum({p_}, {q_}), {q_}))")
+            return (
+                f"B.where({te}, B.where({th}, {p_}, B.maximum({p_}, {q_})), B.where({th}, B.minimum({p_}, {q_}), {q_}))"
+            )
         raise AssertionError(f"no interval rule for {op}")  # pragma: no cover
 
     # --------------------------------------------------------------- flags
@@ -458,8 +494,9 @@ def _component(em: _Emitter, i: int, side: int, method: str, jac_row: dict[int, 
     return value
 
 
-def generate_delta(g: Graph, method: str, jacobian: dict[int, dict[int, int]] | None = None,
-                   joint: bool = False) -> str:
+def generate_delta(
+    g: Graph, method: str, jacobian: dict[int, dict[int, int]] | None = None, joint: bool = False
+) -> str:
     """Source of ``_delta(B, X, x, u, w, xh, wh)`` for ``method`` in
     ``{"natural", "jacobian", "best"}``, or with ``joint=True`` of
     ``_embedding(B, X, x, xh, u, w, wh) -> (delta(x, u, w, xh, wh), delta(xh, u, wh, x, w))``

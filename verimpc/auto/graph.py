@@ -26,8 +26,9 @@ generalised derivative), so Jacobian entries are evaluated by the same interval 
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass
-from typing import Any, Callable
+from typing import Any
 
 import casadi as ca
 import numpy as np
@@ -41,10 +42,45 @@ class UnsupportedOperationError(ValueError):
 
 #: Operations with an interval rule (names of :class:`Node` ops).
 SUPPORTED = (
-    "add", "sub", "mul", "div", "neg", "twice", "powi", "powr", "pow", "sqrt", "exp", "log",
-    "sin", "cos", "tan", "atan", "tanh", "fabs", "fmin", "fmax", "sinh", "cosh", "asinh",
-    "acosh", "asin", "acos", "atanh", "erf", "expm1", "log1p", "floor", "ceil", "sign",
-    "lt", "le", "not", "and", "or", "ifz",
+    "add",
+    "sub",
+    "mul",
+    "div",
+    "neg",
+    "twice",
+    "powi",
+    "powr",
+    "pow",
+    "sqrt",
+    "exp",
+    "log",
+    "sin",
+    "cos",
+    "tan",
+    "atan",
+    "tanh",
+    "fabs",
+    "fmin",
+    "fmax",
+    "sinh",
+    "cosh",
+    "asinh",
+    "acosh",
+    "asin",
+    "acos",
+    "atanh",
+    "erf",
+    "expm1",
+    "log1p",
+    "floor",
+    "ceil",
+    "sign",
+    "lt",
+    "le",
+    "not",
+    "and",
+    "or",
+    "ifz",
 )
 
 #: Operations that make ``f`` discontinuous (not allowed with ``method="jacobian"``).
@@ -54,14 +90,42 @@ BOOLEAN = frozenset({"lt", "le", "not", "and", "or"})
 _OP_NAMES = {getattr(ca, k): k[3:].lower() for k in dir(ca) if k.startswith("OP_")}
 
 _DIRECT = {
-    ca.OP_ADD: "add", ca.OP_SUB: "sub", ca.OP_MUL: "mul", ca.OP_DIV: "div", ca.OP_NEG: "neg",
-    ca.OP_TWICE: "twice", ca.OP_SQRT: "sqrt", ca.OP_EXP: "exp", ca.OP_LOG: "log", ca.OP_SIN: "sin",
-    ca.OP_COS: "cos", ca.OP_TAN: "tan", ca.OP_ATAN: "atan", ca.OP_TANH: "tanh", ca.OP_FABS: "fabs",
-    ca.OP_FMIN: "fmin", ca.OP_FMAX: "fmax", ca.OP_SINH: "sinh", ca.OP_COSH: "cosh",
-    ca.OP_ASINH: "asinh", ca.OP_ACOSH: "acosh", ca.OP_ASIN: "asin", ca.OP_ACOS: "acos",
-    ca.OP_ATANH: "atanh", ca.OP_ERF: "erf", ca.OP_EXPM1: "expm1", ca.OP_LOG1P: "log1p",
-    ca.OP_FLOOR: "floor", ca.OP_CEIL: "ceil", ca.OP_SIGN: "sign", ca.OP_LT: "lt", ca.OP_LE: "le",
-    ca.OP_NOT: "not", ca.OP_AND: "and", ca.OP_OR: "or", ca.OP_IF_ELSE_ZERO: "ifz",
+    ca.OP_ADD: "add",
+    ca.OP_SUB: "sub",
+    ca.OP_MUL: "mul",
+    ca.OP_DIV: "div",
+    ca.OP_NEG: "neg",
+    ca.OP_TWICE: "twice",
+    ca.OP_SQRT: "sqrt",
+    ca.OP_EXP: "exp",
+    ca.OP_LOG: "log",
+    ca.OP_SIN: "sin",
+    ca.OP_COS: "cos",
+    ca.OP_TAN: "tan",
+    ca.OP_ATAN: "atan",
+    ca.OP_TANH: "tanh",
+    ca.OP_FABS: "fabs",
+    ca.OP_FMIN: "fmin",
+    ca.OP_FMAX: "fmax",
+    ca.OP_SINH: "sinh",
+    ca.OP_COSH: "cosh",
+    ca.OP_ASINH: "asinh",
+    ca.OP_ACOSH: "acosh",
+    ca.OP_ASIN: "asin",
+    ca.OP_ACOS: "acos",
+    ca.OP_ATANH: "atanh",
+    ca.OP_ERF: "erf",
+    ca.OP_EXPM1: "expm1",
+    ca.OP_LOG1P: "log1p",
+    ca.OP_FLOOR: "floor",
+    ca.OP_CEIL: "ceil",
+    ca.OP_SIGN: "sign",
+    ca.OP_LT: "lt",
+    ca.OP_LE: "le",
+    ca.OP_NOT: "not",
+    ca.OP_AND: "and",
+    ca.OP_OR: "or",
+    ca.OP_IF_ELSE_ZERO: "ifz",
 }
 
 
@@ -91,17 +155,44 @@ def _fold(op: str, vals: list, value: Any) -> float:
     a = [np.float64(v) for v in vals]
     with np.errstate(all="ignore"):
         fns: dict[str, Callable[..., Any]] = {
-            "add": lambda x, y: x + y, "sub": lambda x, y: x - y, "mul": lambda x, y: x * y,
-            "div": lambda x, y: x / y, "neg": lambda x: -x, "twice": lambda x: 2.0 * x,
-            "powi": lambda x: np.power(x, float(value)), "powr": lambda x: np.power(x, float(value)),
-            "pow": np.power, "sqrt": np.sqrt, "exp": np.exp, "log": np.log, "sin": np.sin,
-            "cos": np.cos, "tan": np.tan, "atan": np.arctan, "tanh": np.tanh, "fabs": np.abs,
-            "fmin": np.fmin, "fmax": np.fmax, "sinh": np.sinh, "cosh": np.cosh, "asinh": np.arcsinh,
-            "acosh": np.arccosh, "asin": np.arcsin, "acos": np.arccos, "atanh": np.arctanh,
-            "erf": lambda x: np.float64(math.erf(x)), "expm1": np.expm1, "log1p": np.log1p,
-            "floor": np.floor, "ceil": np.ceil, "sign": np.sign, "lt": lambda x, y: float(x < y),
-            "le": lambda x, y: float(x <= y), "not": lambda x: float(x == 0),
-            "and": lambda x, y: float(x != 0 and y != 0), "or": lambda x, y: float(x != 0 or y != 0),
+            "add": lambda x, y: x + y,
+            "sub": lambda x, y: x - y,
+            "mul": lambda x, y: x * y,
+            "div": lambda x, y: x / y,
+            "neg": lambda x: -x,
+            "twice": lambda x: 2.0 * x,
+            "powi": lambda x: np.power(x, float(value)),
+            "powr": lambda x: np.power(x, float(value)),
+            "pow": np.power,
+            "sqrt": np.sqrt,
+            "exp": np.exp,
+            "log": np.log,
+            "sin": np.sin,
+            "cos": np.cos,
+            "tan": np.tan,
+            "atan": np.arctan,
+            "tanh": np.tanh,
+            "fabs": np.abs,
+            "fmin": np.fmin,
+            "fmax": np.fmax,
+            "sinh": np.sinh,
+            "cosh": np.cosh,
+            "asinh": np.arcsinh,
+            "acosh": np.arccosh,
+            "asin": np.arcsin,
+            "acos": np.arccos,
+            "atanh": np.arctanh,
+            "erf": lambda x: np.float64(math.erf(x)),
+            "expm1": np.expm1,
+            "log1p": np.log1p,
+            "floor": np.floor,
+            "ceil": np.ceil,
+            "sign": np.sign,
+            "lt": lambda x, y: float(x < y),
+            "le": lambda x, y: float(x <= y),
+            "not": lambda x: float(x == 0),
+            "and": lambda x, y: float(x != 0 and y != 0),
+            "or": lambda x, y: float(x != 0 or y != 0),
             "ifz": lambda c, x: x if c != 0 else 0.0,
             "sel": lambda x, y, p, q: p if x <= y else q,
         }
@@ -245,11 +336,13 @@ class Graph:
             for a in args:
                 if nodes[a].op not in BOOLEAN and nodes[a].op != "const":
                     raise UnsupportedOperationError(
-                        f"logical '{op}' of a non-boolean expression (operation '{nodes[a].op}') is not supported")
+                        f"logical '{op}' of a non-boolean expression (operation '{nodes[a].op}') is not supported"
+                    )
         if op == "ifz" and nodes[args[0]].op not in BOOLEAN:
             raise UnsupportedOperationError(
                 f"if_else with a non-boolean condition (operation '{nodes[args[0]].op}') is not supported;"
-                " use a comparison such as x < y as the condition")
+                " use a comparison such as x < y as the condition"
+            )
         idx = self._new(Node(op, tuple(args), value), deps, disc)
         if op == "powi" and self._powform[idx] == (idx, 1):
             self._powform[idx] = (args[0], int(value))
@@ -294,7 +387,9 @@ class Graph:
         if op in ("x", "w"):
             return self.one
         if op in DISCONTINUOUS:
-            raise UnsupportedOperationError(f"operation '{op}' is discontinuous: the Jacobian construction needs a Lipschitz f")
+            raise UnsupportedOperationError(
+                f"operation '{op}' is discontinuous: the Jacobian construction needs a Lipschitz f"
+            )
         d = [self.derivative(a, bit) for a in args]
         a0 = args[0] if args else None
         if op == "add":
@@ -379,8 +474,10 @@ def _as_column(value: Any, n: int) -> ca.SX:
     if isinstance(value, (int, float, np.ndarray, ca.DM)):
         value = ca.SX(ca.DM(np.asarray(value, dtype=float).reshape(-1, 1)))
     if isinstance(value, ca.MX):
-        raise TypeError("f returned an MX expression for SX arguments; write f with the verimpc backend or casadi"
-                        " operations that accept SX")
+        raise TypeError(
+            "f returned an MX expression for SX arguments; write f with the verimpc backend or casadi"
+            " operations that accept SX"
+        )
     if not isinstance(value, ca.SX):
         raise TypeError(f"f(x, u, w) must return a casadi expression or a list of them, got {type(value).__name__}")
     if value.numel() != n:
@@ -458,6 +555,7 @@ def _read(fun: ca.Function, n: int, m: int, p: int) -> Graph:
             name = _OP_NAMES.get(op, str(op))
             raise UnsupportedOperationError(
                 f"operation '{name}' (casadi OP_{name.upper()}) has no interval rule; supported: "
-                + ", ".join(SUPPORTED))
+                + ", ".join(SUPPORTED)
+            )
     g.outputs = outputs
     return g

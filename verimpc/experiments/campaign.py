@@ -54,15 +54,27 @@ import sys
 import threading
 import time
 import traceback
+from collections.abc import Callable, Iterable, Iterator, Sequence
 from pathlib import Path
-from typing import Any, Callable, Iterable, Iterator, Sequence
+from typing import Any
 
 from ..algorithms.strategies import STRATEGIES, CostAwareController, run_strategy
 
 __all__ = [
-    "multirotor_campaign", "load_runs", "parse_seeds", "parse_strategies", "record_content", "campaign_settings",
-    "run_task", "code_fingerprint", "CampaignError", "ConfigMismatchError", "RUNS_FILE", "CONFIG_FILE",
-    "TIMING_KEYS", "DEFAULT_OUT",
+    "multirotor_campaign",
+    "load_runs",
+    "parse_seeds",
+    "parse_strategies",
+    "record_content",
+    "campaign_settings",
+    "run_task",
+    "code_fingerprint",
+    "CampaignError",
+    "ConfigMismatchError",
+    "RUNS_FILE",
+    "CONFIG_FILE",
+    "TIMING_KEYS",
+    "DEFAULT_OUT",
 ]
 
 log = logging.getLogger("verimpc.experiments")
@@ -185,9 +197,15 @@ def _jsonable_options(value: Any, label: str) -> Any:
         raise TypeError(f"{label} must be JSON-serialisable (numbers, strings, lists, dicts)") from None
 
 
-def campaign_settings(*, max_steps: int | None = None, mpc_options: dict | None = None,
-                      problem_factory: Callable[..., Any] | None = None, problem_options: dict | None = None,
-                      verify: bool = True, samples_per_step: int = 11) -> dict:
+def campaign_settings(
+    *,
+    max_steps: int | None = None,
+    mpc_options: dict | None = None,
+    problem_factory: Callable[..., Any] | None = None,
+    problem_options: dict | None = None,
+    verify: bool = True,
+    samples_per_step: int = 11,
+) -> dict:
     """The configuration that determines the numbers of a run (see the module docstring).
 
     ``max_steps`` None resolves to the problem's own limit and ``mpc_options`` are merged
@@ -289,15 +307,26 @@ def run_task(seed: int, strategy: str, settings: dict, factory: Callable[..., An
             # build the true-wind NLPs (and their wind provider) before the run: a provider
             # created inside the run would be bound to the template's wind, not this seed's
             controller.mpc("true", "final")
-        run = run_strategy(problem, strategy, controller=controller, verify=settings["verify"],
-                           max_steps=settings["max_steps"], samples_per_step=settings["samples_per_step"])
+        run = run_strategy(
+            problem,
+            strategy,
+            controller=controller,
+            verify=settings["verify"],
+            max_steps=settings["max_steps"],
+            samples_per_step=settings["samples_per_step"],
+        )
         record = run.to_record()
         record["seed"] = int(seed)
         record.update(family=settings["family"], config=_hash(settings), code=code_fingerprint())
         return record
     except Exception as exc:  # noqa: BLE001 - reported by the campaign, which goes on with the others
-        return {"seed": int(seed), "strategy": strategy, "error": f"{type(exc).__name__}: {exc}",
-                "traceback": traceback.format_exc(), "wall_time": time.perf_counter() - start}
+        return {
+            "seed": int(seed),
+            "strategy": strategy,
+            "error": f"{type(exc).__name__}: {exc}",
+            "traceback": traceback.format_exc(),
+            "wall_time": time.perf_counter() - start,
+        }
 
 
 def _run_task_tuple(task: tuple) -> dict:
@@ -380,11 +409,12 @@ def _write_json(path: Path, obj: Any) -> None:
 
 
 def _now() -> str:
-    return _dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds")
+    return _dt.datetime.now(_dt.UTC).isoformat(timespec="seconds")
 
 
-def _merge_config(out: Path, settings: dict, strategies: Sequence[str], seeds: Sequence[int],
-                  records: Sequence[dict]) -> dict:
+def _merge_config(
+    out: Path, settings: dict, strategies: Sequence[str], seeds: Sequence[int], records: Sequence[dict]
+) -> dict:
     """The config of ``out`` extended by this call (``ConfigMismatchError`` if it differs)."""
     config_hash = _hash(settings)
     path = out / CONFIG_FILE
@@ -395,33 +425,52 @@ def _merge_config(out: Path, settings: dict, strategies: Sequence[str], seeds: S
         except json.JSONDecodeError as exc:
             raise ValueError(f"{path} is not valid JSON ({exc}); remove it or use another --out") from None
         if old.get("settings") != settings:
-            diff = sorted(k for k in set(old.get("settings", {})) | set(settings)
-                          if old.get("settings", {}).get(k) != settings.get(k))
+            diff = sorted(
+                k
+                for k in set(old.get("settings", {})) | set(settings)
+                if old.get("settings", {}).get(k) != settings.get(k)
+            )
             raise ConfigMismatchError(
                 f"{out} holds results of a different configuration (differs in: {', '.join(diff)}); "
                 f"recorded {json.dumps({k: old.get('settings', {}).get(k) for k in diff})}, "
-                f"requested {json.dumps({k: settings.get(k) for k in diff})}. Use another output directory.")
+                f"requested {json.dumps({k: settings.get(k) for k in diff})}. Use another output directory."
+            )
         for name, d in definitions.items():
             known = old.get("strategy_definitions", {}).get(name)
             if known is not None and known != d:
                 raise ConfigMismatchError(f"{out}: strategy {name!r} was recorded with {known}, now defined as {d}")
         config = old
     else:
-        config = {"format": _FORMAT, "settings": settings, "config_hash": config_hash, "created": _now(),
-                  "strategy_definitions": {}, "seeds": [], "strategies": [], "code_versions": []}
+        config = {
+            "format": _FORMAT,
+            "settings": settings,
+            "config_hash": config_hash,
+            "created": _now(),
+            "strategy_definitions": {},
+            "seeds": [],
+            "strategies": [],
+            "code_versions": [],
+        }
     bad = [r for r in records if r.get("config") != config_hash]
     if bad:
-        raise ConfigMismatchError(f"{out / RUNS_FILE}: {len(bad)} record(s) come from another configuration "
-                                  f"(config {bad[0].get('config')!r}, expected {config_hash!r}); use another "
-                                  "output directory")
+        raise ConfigMismatchError(
+            f"{out / RUNS_FILE}: {len(bad)} record(s) come from another configuration "
+            f"(config {bad[0].get('config')!r}, expected {config_hash!r}); use another "
+            "output directory"
+        )
     config["strategy_definitions"] = {**config.get("strategy_definitions", {}), **definitions}
     config["strategies"] = list(dict.fromkeys(list(config.get("strategies", [])) + list(strategies)))
     config["seeds"] = sorted(set(config.get("seeds", [])) | set(int(s) for s in seeds))
     code = code_fingerprint()
     versions = list(config.get("code_versions", []))
     if versions and code not in versions:
-        log.warning("%s: the library source changed since this campaign started (code %s, recorded %s); "
-                    "the report lists the code version of every record", out, code, ", ".join(versions))
+        log.warning(
+            "%s: the library source changed since this campaign started (code %s, recorded %s); "
+            "the report lists the code version of every record",
+            out,
+            code,
+            ", ".join(versions),
+        )
     if code not in versions:
         versions.append(code)
     config["code_versions"] = versions
@@ -455,8 +504,9 @@ def _execute_dask(tasks: list[tuple], workers: int, address: str | None) -> Iter
         raise ImportError("backend='dask' needs dask.distributed (pip install 'dask[distributed]')") from exc
     cluster = None
     if address is None:
-        cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True, dashboard_address=None,
-                               silence_logs=logging.ERROR)
+        cluster = LocalCluster(
+            n_workers=workers, threads_per_worker=1, processes=True, dashboard_address=None, silence_logs=logging.ERROR
+        )
         client = Client(cluster)
     else:
         client = Client(address)
@@ -471,11 +521,22 @@ def _execute_dask(tasks: list[tuple], workers: int, address: str | None) -> Iter
 
 
 # ---------------------------------------------------------------------------- the campaign
-def multirotor_campaign(seeds: Any, strategies: Any = "all", workers: int = 1, backend: str = "loky",
-                        address: str | None = None, out: Any = DEFAULT_OUT, progress: bool = True,
-                        max_steps: int | None = None, mpc_options: dict | None = None, *,
-                        problem_factory: Callable[..., Any] | None = None, problem_options: dict | None = None,
-                        verify: bool = True, samples_per_step: int = 11) -> Path:
+def multirotor_campaign(
+    seeds: Any,
+    strategies: Any = "all",
+    workers: int = 1,
+    backend: str = "loky",
+    address: str | None = None,
+    out: Any = DEFAULT_OUT,
+    progress: bool = True,
+    max_steps: int | None = None,
+    mpc_options: dict | None = None,
+    *,
+    problem_factory: Callable[..., Any] | None = None,
+    problem_options: dict | None = None,
+    verify: bool = True,
+    samples_per_step: int = 11,
+) -> Path:
     """Run (or resume) the Monte Carlo of Sec. 8.2 into ``out`` (see the module docstring).
 
     Parameters
@@ -526,8 +587,14 @@ def multirotor_campaign(seeds: Any, strategies: Any = "all", workers: int = 1, b
         backend = "dask"
     if backend not in ("loky", "dask"):
         raise ValueError(f"backend must be 'loky' or 'dask', got {backend!r}")
-    settings = campaign_settings(max_steps=max_steps, mpc_options=mpc_options, problem_factory=problem_factory,
-                                 problem_options=problem_options, verify=verify, samples_per_step=samples_per_step)
+    settings = campaign_settings(
+        max_steps=max_steps,
+        mpc_options=mpc_options,
+        problem_factory=problem_factory,
+        problem_options=problem_options,
+        verify=verify,
+        samples_per_step=samples_per_step,
+    )
     out = Path(out)
     path = out / RUNS_FILE
     start = time.perf_counter()
@@ -543,9 +610,15 @@ def multirotor_campaign(seeds: Any, strategies: Any = "all", workers: int = 1, b
         done = {(int(r["seed"]), str(r["strategy"])) for r in records}
         all_tasks = [(s, n) for s in seed_list for n in names]
         todo = [(s, n, settings, problem_factory) for s, n in all_tasks if (s, n) not in done]
-        log.info("campaign %s: %d tasks, %d already done, %d to run (%s, %d worker(s))", out, len(all_tasks),
-                 len(all_tasks) - len(todo), len(todo), backend if workers > 1 or backend == "dask" else "local",
-                 workers)
+        log.info(
+            "campaign %s: %d tasks, %d already done, %d to run (%s, %d worker(s))",
+            out,
+            len(all_tasks),
+            len(all_tasks) - len(todo),
+            len(todo),
+            backend if workers > 1 or backend == "dask" else "local",
+            workers,
+        )
         errors: list[dict] = []
         if todo:
             if backend == "dask":
@@ -556,8 +629,14 @@ def multirotor_campaign(seeds: Any, strategies: Any = "all", workers: int = 1, b
                 results = _execute_local(todo)
             from tqdm.auto import tqdm  # noqa: PLC0415
 
-            bar = tqdm(total=len(all_tasks), initial=len(all_tasks) - len(todo), unit="run", desc="multirotor",
-                       disable=not (progress and sys.stderr.isatty()), file=sys.stderr)
+            bar = tqdm(
+                total=len(all_tasks),
+                initial=len(all_tasks) - len(todo),
+                unit="run",
+                desc="multirotor",
+                disable=not (progress and sys.stderr.isatty()),
+                file=sys.stderr,
+            )
             with open(path, "a", encoding="utf-8") as fh, bar:
                 for rec in results:
                     if "error" in rec:
@@ -567,16 +646,30 @@ def multirotor_campaign(seeds: Any, strategies: Any = "all", workers: int = 1, b
                         fh.write(json.dumps(rec, sort_keys=True) + "\n")
                         fh.flush()
                         os.fsync(fh.fileno())
-                        log.info("seed %s %s: cost %.2f, %d steps, %s", rec["seed"], rec["strategy"], rec["cost"],
-                                 rec["steps"], "reached" if rec["reached"] else rec["failure"])
+                        log.info(
+                            "seed %s %s: cost %.2f, %d steps, %s",
+                            rec["seed"],
+                            rec["strategy"],
+                            rec["cost"],
+                            rec["steps"],
+                            "reached" if rec["reached"] else rec["failure"],
+                        )
                         bar.set_postfix_str(f"{rec['seed']} {rec['strategy']} {rec['cost']:.1f}", refresh=False)
                     bar.update(1)
         config["updated"] = _now()
         config["last_wall_time_s"] = round(time.perf_counter() - start, 1)
-        config["last_call"] = {"seeds": len(seed_list), "strategies": names, "ran": len(todo), "workers": workers,
-                               "backend": backend if (workers > 1 or backend == "dask") else "local"}
+        config["last_call"] = {
+            "seeds": len(seed_list),
+            "strategies": names,
+            "ran": len(todo),
+            "workers": workers,
+            "backend": backend if (workers > 1 or backend == "dask") else "local",
+        }
         _write_json(out / CONFIG_FILE, config)
     if errors:
-        raise CampaignError(f"{len(errors)} task(s) raised (first: seed {errors[0]['seed']} "
-                            f"{errors[0]['strategy']}: {errors[0]['error']}); the other tasks were recorded", errors)
+        raise CampaignError(
+            f"{len(errors)} task(s) raised (first: seed {errors[0]['seed']} "
+            f"{errors[0]['strategy']}: {errors[0]['error']}); the other tasks were recorded",
+            errors,
+        )
     return path

@@ -35,8 +35,9 @@ Everything is written once for numpy (1-D arrays) and CasADi (column vectors).
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from functools import lru_cache
-from typing import Any, Sequence
+from typing import Any
 
 import casadi as ca
 import numpy as np

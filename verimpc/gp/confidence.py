@@ -45,9 +45,7 @@ def _check_common(t: Any, eta: Any, n: Any, p: Any, a: Any, b: Any, r: Any) -> t
             raise ValueError(f"{name} must be a positive integer, got {v!r}")
     log_term = math.log(2.0 * p * n * a / eta)
     if log_term <= 0.0:
-        raise ValueError(
-            f"log(2 p n a / eta) = {log_term:.3g} <= 0: eq. (17) needs 2 p n a / eta > 1 (increase a)"
-        )
+        raise ValueError(f"log(2 p n a / eta) = {log_term:.3g} <= 0: eq. (17) needs 2 p n a / eta > 1 (increase a)")
     return t, eta, float(n), float(p), a, b, r, log_term
 
 

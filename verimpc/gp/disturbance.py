@@ -20,7 +20,8 @@ indices).  It provides
 
 from __future__ import annotations
 
-from typing import Any, Callable, Sequence
+from collections.abc import Callable, Sequence
+from typing import Any
 
 import casadi as ca
 import numpy as np
@@ -85,8 +86,11 @@ class DisturbanceModel:
                 raise ValueError(f"inputs[{i}] must be a non-empty tuple of non-negative state indices, got {idx!r}")
             if len(set(tup)) != len(tup):
                 raise ValueError(f"inputs[{i}] repeats a state index: {idx!r}")
-            d_gp = gps[i].input_dim if gps[i].input_dim is not None else (
-                gps[i].lengthscale.size if gps[i].lengthscale.size > 1 else None)
+            d_gp = (
+                gps[i].input_dim
+                if gps[i].input_dim is not None
+                else (gps[i].lengthscale.size if gps[i].lengthscale.size > 1 else None)
+            )
             if d_gp is not None and d_gp != len(tup):
                 raise ValueError(f"inputs[{i}] has {len(tup)} indices but gps[{i}] has input dimension {d_gp}")
             norm.append(tuple(int(j) for j in tup))
@@ -119,7 +123,7 @@ class DisturbanceModel:
             raise ValueError(f"{name} contains NaN or inf")
         return arr
 
-    def observe(self, x_state: Any, w: Any) -> "DisturbanceModel":
+    def observe(self, x_state: Any, w: Any) -> DisturbanceModel:
         """Add one observation per component: ``(x_state[inputs[i]], w[i])``.
 
         Parameters
@@ -133,7 +137,7 @@ class DisturbanceModel:
             raise ValueError(f"w must have p = {self.p} entries, got {wv.size}")
         if not np.all(np.isfinite(wv)):
             raise ValueError("w contains NaN or inf")
-        for gp, idx, wi in zip(self.gps, self.inputs, wv):
+        for gp, idx, wi in zip(self.gps, self.inputs, wv, strict=True):
             gp.add_observation(x[list(idx)], float(wi))
         return self
 
@@ -151,13 +155,14 @@ class DisturbanceModel:
             raise ValueError(f"states must have shape (k, n) with n >= {self.min_state_dim}, got {np.shape(states)}")
         mean = np.empty((S.shape[0], self.p))
         std = np.empty((S.shape[0], self.p))
-        for i, (gp, idx) in enumerate(zip(self.gps, self.inputs)):
+        for i, (gp, idx) in enumerate(zip(self.gps, self.inputs, strict=True)):
             mean[:, i], std[:, i] = gp.predict(S[:, list(idx)])
         return mean, std
 
     # ------------------------------------------------------------------ bounds
-    def bounds(self, lower: Any, upper: Any, beta_lo: Any = 3.0, beta_hi: Any = None, method: str = "sound",
-               **options: Any) -> tuple[Any, Any]:
+    def bounds(
+        self, lower: Any, upper: Any, beta_lo: Any = 3.0, beta_hi: Any = None, method: str = "sound", **options: Any
+    ) -> tuple[Any, Any]:
         """Eq. (25): ``(w_lo, w_hi)`` over the state box ``[lower, upper]``.
 
         Parameters
@@ -182,7 +187,7 @@ class DisturbanceModel:
             beta_hi = beta_lo
         symbolic = is_symbolic(lower, upper, beta_lo, beta_hi)
         los, his = [], []
-        for i, (gp, idx) in enumerate(zip(self.gps, self.inputs)):
+        for i, (gp, idx) in enumerate(zip(self.gps, self.inputs, strict=True)):
             if symbolic:
                 lo_c = _pick(lower, idx, "lower")
                 hi_c = _pick(upper, idx, "upper")
@@ -202,8 +207,15 @@ class DisturbanceModel:
             return ca.vertcat(*los), ca.vertcat(*his)
         return np.array(los, dtype=float), np.array(his, dtype=float)
 
-    def w_bounds(self, beta: Any = 3.0, method: str = "sound", beta_lo: Any = None, beta_hi: Any = None,
-                 domain: Box | None = None, **options: Any) -> Callable[[Any, Any], tuple[Any, Any]]:
+    def w_bounds(
+        self,
+        beta: Any = 3.0,
+        method: str = "sound",
+        beta_lo: Any = None,
+        beta_hi: Any = None,
+        domain: Box | None = None,
+        **options: Any,
+    ) -> Callable[[Any, Any], tuple[Any, Any]]:
         """The callable ``(lower, upper) -> (w_lo, w_hi)`` for ``embedding_tube`` (eq. 11).
 
         ``beta_lo``/``beta_hi`` default to ``beta``.  The callable works on numpy and on
@@ -223,8 +235,10 @@ class DisturbanceModel:
             tab_keys = {"spacing", "max_nodes", "outside", "range_query"}
             unknown = set(options) - tab_keys
             if unknown:
-                raise TypeError(f"w_bounds(method='sound', domain=...) does not accept {sorted(unknown)}; "
-                                f"expected any of {sorted(tab_keys)}")
+                raise TypeError(
+                    f"w_bounds(method='sound', domain=...) does not accept {sorted(unknown)}; "
+                    f"expected any of {sorted(tab_keys)}"
+                )
             table = self.tabulated(domain, **options)
             fast = table.w_bounds(beta_lo=b_lo, beta_hi=b_hi)
 
@@ -242,7 +256,7 @@ class DisturbanceModel:
 
         return w_bounds
 
-    def tabulated(self, domain: Box, spacing: float | None = None, **options: Any) -> "TabulatedBounds":  # noqa: F821
+    def tabulated(self, domain: Box, spacing: float | None = None, **options: Any) -> TabulatedBounds:  # noqa: F821
         """The cached :class:`~verimpc.gp.tabulated.TabulatedBounds` of this model on ``domain``.
 
         One object per (domain, spacing, options); its tables follow the GPs' data
@@ -260,13 +274,18 @@ class DisturbanceModel:
             table = cache[key] = TabulatedBounds(self, domain, spacing, **options)
         return table
 
-    def parametric(self, domain: Any, resolution: Any = None, method: str = "sound", n_samples: Any = 11,
-                   smooth: float | None = None) -> "ParametricBounds":  # noqa: F821
+    def parametric(
+        self,
+        domain: Any,
+        resolution: Any = None,
+        method: str = "sound",
+        n_samples: Any = 11,
+        smooth: float | None = None,
+    ) -> ParametricBounds:  # noqa: F821
         """Tabulated bounds for NLPs built once (see :class:`~verimpc.gp.parametric.ParametricBounds`)."""
         from .parametric import ParametricBounds
 
-        return ParametricBounds(self, domain, resolution=resolution, method=method, n_samples=n_samples,
-                                smooth=smooth)
+        return ParametricBounds(self, domain, resolution=resolution, method=method, n_samples=n_samples, smooth=smooth)
 
     def __getstate__(self) -> dict:
         # pickles (joblib workers) do not carry the cached tables; they are rebuilt lazily
@@ -274,12 +293,13 @@ class DisturbanceModel:
         state["_tabulated"] = {}
         return state
 
-    def copy(self) -> "DisturbanceModel":
+    def copy(self) -> DisturbanceModel:
         """An independent copy (the GPs are copied)."""
         return DisturbanceModel([g.copy() for g in self.gps], list(self.inputs), list(self.names))
 
     def __repr__(self) -> str:
-        parts = ", ".join(f"{n}{idx}:t={g.n_observations}" for n, idx, g in zip(self.names, self.inputs, self.gps))
+        triples = zip(self.names, self.inputs, self.gps, strict=True)
+        parts = ", ".join(f"{n}{idx}:t={g.n_observations}" for n, idx, g in triples)
         return f"DisturbanceModel({parts})"
 
 

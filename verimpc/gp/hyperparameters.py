@@ -89,17 +89,19 @@ def fit_hyperparameters(
     if l0 is None:
         raise ValueError(f"lengthscale must be a scalar or have {d} entries")
     l_init = l0 if per_dimension else float(np.mean(l0))
-    kernel = (ConstantKernel(init.signal_variance, _bounds(signal_variance_bounds, "signal_variance_bounds"))
-              * RBF(l_init, _bounds(lengthscale_bounds, "lengthscale_bounds"))
-              + WhiteKernel(init.noise_variance, _bounds(noise_variance_bounds, "noise_variance_bounds")))
-    reg = GaussianProcessRegressor(kernel=kernel, alpha=1e-10, normalize_y=False,
-                                   n_restarts_optimizer=int(n_restarts_optimizer), random_state=seed)
+    kernel = ConstantKernel(init.signal_variance, _bounds(signal_variance_bounds, "signal_variance_bounds")) * RBF(
+        l_init, _bounds(lengthscale_bounds, "lengthscale_bounds")
+    ) + WhiteKernel(init.noise_variance, _bounds(noise_variance_bounds, "noise_variance_bounds"))
+    reg = GaussianProcessRegressor(
+        kernel=kernel, alpha=1e-10, normalize_y=False, n_restarts_optimizer=int(n_restarts_optimizer), random_state=seed
+    )
     reg.fit(Xa, ya)
     k = reg.kernel_
     sf = float(k.k1.k1.constant_value)
     ls = np.atleast_1d(np.asarray(k.k1.k2.length_scale, dtype=float))
     noise = float(k.k2.noise_level) + 1e-10
-    _log.debug("fit_hyperparameters: sf=%g, l=%s, noise=%g, log-ML=%g", sf, ls, noise,
-               reg.log_marginal_likelihood_value_)
+    _log.debug(
+        "fit_hyperparameters: sf=%g, l=%s, noise=%g, log-ML=%g", sf, ls, noise, reg.log_marginal_likelihood_value_
+    )
     gp = GaussianProcess(ls if ls.size > 1 else float(ls[0]), sf, noise)
     return gp.fit(Xa, ya)

@@ -224,8 +224,21 @@ def interval_bounds(
     c = smoothness_constants(gp, d)
     var_hi = var + c.eps_var
     delta = [(hi[i] - lo[i]) / (shape[i] - 1) for i in range(d)]
-    w_lo, w_hi = cell_bounds(ops, shape, mean - c.eps_mu, mean + c.eps_mu, ops.sqrt(var_hi), var_hi, delta,
-                             c.M, c.Mvar, c.lengthscale, c.signal_variance, b_lo, b_hi)
+    w_lo, w_hi = cell_bounds(
+        ops,
+        shape,
+        mean - c.eps_mu,
+        mean + c.eps_mu,
+        ops.sqrt(var_hi),
+        var_hi,
+        delta,
+        c.M,
+        c.Mvar,
+        c.lengthscale,
+        c.signal_variance,
+        b_lo,
+        b_hi,
+    )
     # global caps |mu| <= sup_mu, sigma <= sqrt(sf)
     cap_lo = -c.sup_mu - c.eps_mu - ops.fmax(b_lo, 0.0) * c.sup_sigma
     cap_hi = c.sup_mu + c.eps_mu + ops.fmax(b_hi, 0.0) * c.sup_sigma

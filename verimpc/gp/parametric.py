@@ -56,7 +56,8 @@ fastest) -- CasADi's interpolant layout.
 from __future__ import annotations
 
 import math
-from typing import Any, Callable
+from collections.abc import Callable
+from typing import Any
 
 import casadi as ca
 import numpy as np
@@ -80,8 +81,9 @@ def default_resolution(d: int) -> int:
 class _Component:
     """Static data of one component's table."""
 
-    def __init__(self, index: int, inputs: tuple[int, ...], gp: Any, domain: Box, resolution: Any,
-                 n_samples: Any, offset: int) -> None:
+    def __init__(
+        self, index: int, inputs: tuple[int, ...], gp: Any, domain: Box, resolution: Any, n_samples: Any, offset: int
+    ) -> None:
         d = len(inputs)
         self.index = index
         self.inputs = inputs
@@ -118,8 +120,8 @@ class _Component:
         out = np.empty(self.size)
         out[: self.n_table] = np.column_stack([mean, np.sqrt(var), var]).ravel()
         M, lip_mu, sup_mu, eps_mu = data_constants(gp.rkhs_norm, float(np.sum(np.abs(gp.alpha))), self.sf, self.ls)
-        out[self.n_table: self.n_table + self.d] = M
-        out[self.n_table + self.d:] = (lip_mu, sup_mu, eps_mu)
+        out[self.n_table : self.n_table + self.d] = M
+        out[self.n_table + self.d :] = (lip_mu, sup_mu, eps_mu)
         return out
 
 
@@ -147,14 +149,23 @@ class ParametricBounds:
         Length of the parameter vector of :meth:`values`.
     """
 
-    def __init__(self, model: DisturbanceModel, domain: Box, resolution: Any = None, method: str = "sound",
-                 n_samples: Any = 11, smooth: float | None = None) -> None:
+    def __init__(
+        self,
+        model: DisturbanceModel,
+        domain: Box,
+        resolution: Any = None,
+        method: str = "sound",
+        n_samples: Any = 11,
+        smooth: float | None = None,
+    ) -> None:
         if not isinstance(model, DisturbanceModel):
             raise TypeError(f"model must be a DisturbanceModel, got {type(model).__name__}")
         if not isinstance(domain, Box):
             raise TypeError(f"domain must be a Box over the full state, got {type(domain).__name__}")
         if domain.n < model.min_state_dim:
-            raise ValueError(f"domain has dimension {domain.n} but the model uses state index {model.min_state_dim - 1}")
+            raise ValueError(
+                f"domain has dimension {domain.n} but the model uses state index {model.min_state_dim - 1}"
+            )
         if method not in ("sound", "sampled"):
             raise ValueError(f"method must be 'sound' or 'sampled', got {method!r}")
         Ops(False, smooth)  # validates smooth
@@ -165,7 +176,7 @@ class ParametricBounds:
         self.n = domain.n
         self.components: list[_Component] = []
         offset = 0
-        for i, (gp, idx) in enumerate(zip(model.gps, model.inputs)):
+        for i, (gp, idx) in enumerate(zip(model.gps, model.inputs, strict=True)):
             comp = _Component(i, idx, gp, domain, resolution, n_samples, offset)
             self.components.append(comp)
             offset += comp.size
@@ -179,10 +190,10 @@ class ParametricBounds:
     # ------------------------------------------------------------------ data
     def values(self) -> np.ndarray:
         """The parameter vector for the model's current data, shape (n_params,)."""
-        for comp, gp in zip(self.components, self.model.gps):
+        for comp, gp in zip(self.components, self.model.gps, strict=True):
             if gp.signal_variance != comp.sf or not np.allclose(gp._ls(comp.d), comp.ls):
                 raise ValueError(f"the hyperparameters of GP {comp.index} changed since the tables were built")
-        return np.concatenate([c.table_values(gp) for c, gp in zip(self.components, self.model.gps)])
+        return np.concatenate([c.table_values(gp) for c, gp in zip(self.components, self.model.gps, strict=True)])
 
     def _check_params(self, params: Any, symbolic: bool) -> Any:
         if symbolic:
@@ -223,8 +234,9 @@ class ParametricBounds:
         res = _multilinear(comp.axes, vals, np.asarray(S, dtype=float))
         return res[0], res[1], res[2]
 
-    def _component_bounds(self, comp: _Component, lo_s: Any, hi_s: Any, P: Any, b_lo: Any, b_hi: Any,
-                          symbolic: bool) -> tuple[Any, Any]:
+    def _component_bounds(
+        self, comp: _Component, lo_s: Any, hi_s: Any, P: Any, b_lo: Any, b_hi: Any, symbolic: bool
+    ) -> tuple[Any, Any]:
         """Bounds of one component over the GP-input box with corners ``lo_s``, ``hi_s`` (d,)."""
         ops = Ops(symbolic, self.smooth)
         d = comp.d
@@ -249,8 +261,21 @@ class ParametricBounds:
         var_hi = var + comp.m_h
         sig_hi = ops.fmin(sig + comp.e_s_h, ops.sqrt(var_hi))
         delta = [(chi[j] - clo[j]) / (comp.shape[j] - 1) for j in range(d)]
-        w_lo, w_hi = cell_bounds(ops, comp.shape, mu - e_mu_h - eps_mu, mu + e_mu_h + eps_mu, sig_hi, var_hi,
-                                 delta, M, comp.Mvar, comp.ls, comp.sf, b_lo, b_hi)
+        w_lo, w_hi = cell_bounds(
+            ops,
+            comp.shape,
+            mu - e_mu_h - eps_mu,
+            mu + e_mu_h + eps_mu,
+            sig_hi,
+            var_hi,
+            delta,
+            M,
+            comp.Mvar,
+            comp.ls,
+            comp.sf,
+            b_lo,
+            b_hi,
+        )
         bl, bh = ops.fmax(b_lo, 0.0), ops.fmax(b_hi, 0.0)
         sq = math.sqrt(comp.sf)
         dist = 0.0
@@ -269,13 +294,18 @@ class ParametricBounds:
             P = ca.SX.sym("P", comp.size)
             bl, bh = ca.SX.sym("beta_lo"), ca.SX.sym("beta_hi")
             wl, wh = self._component_bounds(comp, lo, hi, P, bl, bh, True)
-            comp.fn = ca.Function(f"gp_bounds_{comp.index}", [lo, hi, P, bl, bh], [wl, wh],
-                                  ["lo", "hi", "P", "beta_lo", "beta_hi"], ["w_lo", "w_hi"], {"never_inline": True})
+            comp.fn = ca.Function(
+                f"gp_bounds_{comp.index}",
+                [lo, hi, P, bl, bh],
+                [wl, wh],
+                ["lo", "hi", "P", "beta_lo", "beta_hi"],
+                ["w_lo", "w_hi"],
+                {"never_inline": True},
+            )
         return comp.fn
 
     # ------------------------------------------------------------------ public evaluation
-    def bounds(self, lower: Any, upper: Any, params: Any, beta_lo: Any = 3.0, beta_hi: Any = None
-               ) -> tuple[Any, Any]:
+    def bounds(self, lower: Any, upper: Any, params: Any, beta_lo: Any = 3.0, beta_hi: Any = None) -> tuple[Any, Any]:
         """Eq. (25) bounds ``(w_lo, w_hi)`` over the full-state box ``[lower, upper]``.
 
         Parameters
@@ -308,7 +338,7 @@ class ParametricBounds:
                 if not (math.isfinite(b_lo) and math.isfinite(b_hi)):
                     raise ValueError("beta_lo and beta_hi must be finite")
             idx = list(comp.inputs)
-            P = params[comp.offset: comp.offset + comp.size]
+            P = params[comp.offset : comp.offset + comp.size]
             if symbolic:
                 wl, wh = self._casadi_component(comp)(lower[idx], upper[idx], P, b_lo, b_hi)
             else:
@@ -338,10 +368,10 @@ class ParametricBounds:
         if symbolic:
             sv = _column(s, comp.d, "s")
             sv = ca.fmin(ca.fmax(sv, ca.DM(comp.lo)), ca.DM(comp.hi))
-            out = comp.interp(sv, params[comp.offset: comp.offset + comp.n_table])
+            out = comp.interp(sv, params[comp.offset : comp.offset + comp.n_table])
             return out[0], out[1]
         sv = np.clip(_vector(s, comp.d, "s"), comp.lo, comp.hi)
-        mu, sig, _ = self._interp(comp, sv[:, None], params[comp.offset: comp.offset + comp.size], False)
+        mu, sig, _ = self._interp(comp, sv[:, None], params[comp.offset : comp.offset + comp.size], False)
         return float(mu[0]), float(sig[0])
 
     def slack(self, beta: float, params: Any | None = None) -> np.ndarray:
@@ -352,7 +382,7 @@ class ParametricBounds:
         out = np.empty(self.p)
         b = max(float(beta), 0.0)
         for comp in self.components:
-            M, _, _, eps_mu = self._consts(comp, params[comp.offset: comp.offset + comp.size])
+            M, _, _, eps_mu = self._consts(comp, params[comp.offset : comp.offset + comp.size])
             e_mu_h = float(np.sum(np.asarray(M) * comp.h**2) / 8.0)
             out[comp.index] = 2 * e_mu_h + 2 * eps_mu + b * max(2 * comp.e_s_h, math.sqrt(2 * comp.m_h))
         return out
@@ -366,8 +396,9 @@ class ParametricBounds:
         par = sym.sym("params", self.n_params)
         bl, bh = sym.sym("beta_lo", self.p), sym.sym("beta_hi", self.p)
         wl, wh = self.bounds(lo, hi, par, bl, bh)
-        return ca.Function(name, [lo, hi, par, bl, bh], [wl, wh], ["lower", "upper", "params", "beta_lo", "beta_hi"],
-                           ["w_lo", "w_hi"])
+        return ca.Function(
+            name, [lo, hi, par, bl, bh], [wl, wh], ["lower", "upper", "params", "beta_lo", "beta_hi"], ["w_lo", "w_hi"]
+        )
 
     def tube_bounds(self, n_beta: int = 1) -> tuple[Callable[[Any, Any, Any], tuple[Any, Any]], int]:
         """A ``(lower, upper, params) -> (w_lo, w_hi)`` callable for ``embedding_tube_function``.
@@ -385,7 +416,7 @@ class ParametricBounds:
         N = self.n_params
 
         def w_bounds(lower: Any, upper: Any, params: Any) -> tuple[Any, Any]:
-            return self.bounds(lower, upper, params[:N], params[N:N + n_beta], params[N + n_beta:N + 2 * n_beta])
+            return self.bounds(lower, upper, params[:N], params[N : N + n_beta], params[N + n_beta : N + 2 * n_beta])
 
         return w_bounds, N + 2 * n_beta
 
@@ -402,7 +433,7 @@ def _multilinear(axes: list[np.ndarray], vals: np.ndarray, S: np.ndarray) -> np.
         idx.append(k)
         frac.append(np.clip((S[j] - ax[k]) / (ax[k + 1] - ax[k]), 0.0, 1.0))
     out = np.zeros((vals.shape[0], K))
-    for corner in range(2 ** d):
+    for corner in range(2**d):
         w = np.ones(K)
         sel = [slice(None)]
         for j in range(d):

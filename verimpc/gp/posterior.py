@@ -121,7 +121,11 @@ class GaussianProcess:
 
     def _as_inputs(self, X: Any, name: str) -> np.ndarray:
         arr = np.asarray(X, dtype=float)
-        d = self.input_dim if self.input_dim is not None else (self.lengthscale.size if self.lengthscale.size > 1 else None)
+        d = (
+            self.input_dim
+            if self.input_dim is not None
+            else (self.lengthscale.size if self.lengthscale.size > 1 else None)
+        )
         if arr.ndim == 0:
             arr = arr.reshape(1, 1)
         elif arr.ndim == 1:
@@ -145,7 +149,7 @@ class GaussianProcess:
                 continue
         raise np.linalg.LinAlgError("kernel matrix is not positive definite even with jitter")
 
-    def fit(self, X: Any, y: Any) -> "GaussianProcess":
+    def fit(self, X: Any, y: Any) -> GaussianProcess:
         """Condition on observations ``X`` (t, d) (or (t,) for d = 1) and ``y`` (t,)."""
         self._cache = {}
         self._version += 1
@@ -167,7 +171,7 @@ class GaussianProcess:
         self._alpha = solve_triangular(self._L, self._z, lower=True, trans="T", check_finite=False)
         return self
 
-    def add_observation(self, x: Any, y: float) -> "GaussianProcess":
+    def add_observation(self, x: Any, y: float) -> GaussianProcess:
         """Append one observation, extending the Cholesky factor in O(t^2).
 
         Equivalent to refitting on all data (up to rounding), but without the
@@ -309,7 +313,7 @@ class GaussianProcess:
         var = self.signal_variance - ca.dot(v, v)
         return mean, ca.sqrt(ca.fmax(var, floor))
 
-    def copy(self) -> "GaussianProcess":
+    def copy(self) -> GaussianProcess:
         """An independent copy (same hyperparameters and data)."""
         other = GaussianProcess(self.lengthscale.copy(), self.signal_variance, self.noise_variance)
         if self._X is not None:
@@ -320,5 +324,7 @@ class GaussianProcess:
         return other
 
     def __repr__(self) -> str:
-        return (f"GaussianProcess(lengthscale={self.lengthscale.tolist()}, signal_variance={self.signal_variance}, "
-                f"noise_variance={self.noise_variance}, t={self.n_observations})")
+        return (
+            f"GaussianProcess(lengthscale={self.lengthscale.tolist()}, signal_variance={self.signal_variance}, "
+            f"noise_variance={self.noise_variance}, t={self.n_observations})"
+        )

@@ -47,8 +47,14 @@ import numpy as np
 
 from .posterior import GaussianProcess
 
-__all__ = ["SmoothnessConstants", "smoothness_constants", "variance_allowance", "data_constants", "MVAR_FACTOR",
-           "REL_INFLATE"]
+__all__ = [
+    "SmoothnessConstants",
+    "smoothness_constants",
+    "variance_allowance",
+    "data_constants",
+    "MVAR_FACTOR",
+    "REL_INFLATE",
+]
 
 #: ``Mvar_i = MVAR_FACTOR * sf / l_i^2``.
 MVAR_FACTOR = 2.0 * (1.0 + math.sqrt(3.0))

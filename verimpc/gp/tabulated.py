@@ -79,7 +79,8 @@ import logging
 import math
 import time
 from array import array
-from typing import Any, Callable
+from collections.abc import Callable
+from typing import Any
 
 import numpy as np
 
@@ -147,11 +148,32 @@ def _sparse_levels(v: np.ndarray, fn: Callable) -> list[array]:
 class _CellTable:
     """Per-cell bounds of one component for one multiplier pair (+ 1-D edge data)."""
 
-    __slots__ = ("lo", "hi", "cap_lo", "cap_hi", "sparse", "widen_lo", "widen_hi", "b_lo", "b_hi",
-                 "a_lo", "a_hi", "m_lo", "m_hi")
+    __slots__ = (
+        "lo",
+        "hi",
+        "cap_lo",
+        "cap_hi",
+        "sparse",
+        "widen_lo",
+        "widen_hi",
+        "b_lo",
+        "b_hi",
+        "a_lo",
+        "a_hi",
+        "m_lo",
+        "m_hi",
+    )
 
-    def __init__(self, lo: np.ndarray, hi: np.ndarray, cap_lo: float, cap_hi: float, sparse: bool,
-                 widen_lo: float, widen_hi: float) -> None:
+    def __init__(
+        self,
+        lo: np.ndarray,
+        hi: np.ndarray,
+        cap_lo: float,
+        cap_hi: float,
+        sparse: bool,
+        widen_lo: float,
+        widen_hi: float,
+    ) -> None:
         self.cap_lo, self.cap_hi = cap_lo, cap_hi
         self.widen_lo, self.widen_hi = widen_lo, widen_hi
         self.sparse = sparse
@@ -165,8 +187,16 @@ class _CellTable:
 class _Component:
     """Grid, posterior table and per-beta cell tables of one disturbance component."""
 
-    def __init__(self, index: int, inputs: tuple[int, ...], gp: GaussianProcess, domain: Box,
-                 spacing: float | None, max_nodes: int, range_query: str) -> None:
+    def __init__(
+        self,
+        index: int,
+        inputs: tuple[int, ...],
+        gp: GaussianProcess,
+        domain: Box,
+        spacing: float | None,
+        max_nodes: int,
+        range_query: str,
+    ) -> None:
         d = len(inputs)
         self.index = index
         self.inputs = inputs
@@ -230,7 +260,7 @@ class _Component:
         mean = np.empty(K)
         var = np.empty(K)
         for s in range(0, K, chunk):
-            mean[s:s + chunk], var[s:s + chunk] = gp.predict_mean_var(self.nodes[s:s + chunk])
+            mean[s : s + chunk], var[s : s + chunk] = gp.predict_mean_var(self.nodes[s : s + chunk])
         self.mean, self.var = mean, var
         self.const = c = smoothness_constants(gp, self.d)
         if self.d == 1:
@@ -252,8 +282,21 @@ class _Component:
             return tab
         c = self.const
         var_hi = self.var + c.eps_var
-        lo, hi = cell_bounds(_PER_CELL, self.G, self.mean - c.eps_mu, self.mean + c.eps_mu, np.sqrt(var_hi), var_hi,
-                             self.delta, c.M, c.Mvar, c.lengthscale, c.signal_variance, b_lo, b_hi)
+        lo, hi = cell_bounds(
+            _PER_CELL,
+            self.G,
+            self.mean - c.eps_mu,
+            self.mean + c.eps_mu,
+            np.sqrt(var_hi),
+            var_hi,
+            self.delta,
+            c.M,
+            c.Mvar,
+            c.lengthscale,
+            c.signal_variance,
+            b_lo,
+            b_hi,
+        )
         bl, bh = max(b_lo, 0.0), max(b_hi, 0.0)
         cap_lo = -c.sup_mu - c.eps_mu - bl * c.sup_sigma
         cap_hi = c.sup_mu + c.eps_mu + bh * c.sup_sigma
@@ -261,8 +304,7 @@ class _Component:
         hi = np.minimum(np.asarray(hi, dtype=float), cap_hi).reshape(self.cell_shape)
         if self.sparse:
             lo, hi = lo.reshape(-1), hi.reshape(-1)
-        tab = _CellTable(lo, hi, cap_lo, cap_hi, self.sparse, c.lip_mu + bl * c.lip_sigma,
-                         c.lip_mu + bh * c.lip_sigma)
+        tab = _CellTable(lo, hi, cap_lo, cap_hi, self.sparse, c.lip_mu + bl * c.lip_sigma, c.lip_mu + bh * c.lip_sigma)
         if self.d == 1:  # node values for the partial edge cells (see edge())
             sig_hi = np.sqrt(var_hi)
             tab.b_lo, tab.b_hi = bl, bh
@@ -276,15 +318,15 @@ class _Component:
         return tab
 
     # -------------------------------------------------------------- queries
-    def cover(self, j: int, l: float, u: float) -> tuple[int, int]:
-        """Cells ``[k0, k1)`` of axis ``j`` covering ``[l, u]`` (inside the table):
-        ``s_{k0} = max{s_k <= l}``, ``s_{k1} = min{s_k >= u}`` (eqs. 18-19)."""
+    def cover(self, j: int, low: float, u: float) -> tuple[int, int]:
+        """Cells ``[k0, k1)`` of axis ``j`` covering ``[low, u]`` (inside the table):
+        ``s_{k0} = max{s_k <= low}``, ``s_{k1} = min{s_k >= u}`` (eqs. 18-19)."""
         nodes = self.node_lists[j]
         last = len(nodes) - 1
-        k0 = min(int((l - self.first[j]) / self.step[j]), last)
-        while k0 > 0 and nodes[k0] > l:
+        k0 = min(int((low - self.first[j]) / self.step[j]), last)
+        while k0 > 0 and nodes[k0] > low:
             k0 -= 1
-        while k0 < last and nodes[k0 + 1] <= l:
+        while k0 < last and nodes[k0 + 1] <= low:
             k0 += 1
         k1 = min(max(int(math.ceil((u - self.first[j]) / self.step[j])), 0), last)
         while k1 < last and nodes[k1] < u:
@@ -350,12 +392,12 @@ class _Component:
         covering cells (eqs. 18-19); in 1-D the two partially covered edge cells use
         :meth:`edge` instead of their whole-cell bounds."""
         if self.d == 1:
-            l, u = ls_[0], us_[0]
-            k0, k1 = self.cover(0, l, u)
+            low, u = ls_[0], us_[0]
+            k0, k1 = self.cover(0, low, u)
             if k1 - k0 == 1:
-                return self.edge(tab, k0, l, u)
+                return self.edge(tab, k0, low, u)
             nodes = self.node_lists[0]
-            lo, hi = self.edge(tab, k0, l, nodes[k0 + 1])
+            lo, hi = self.edge(tab, k0, low, nodes[k0 + 1])
             lo2, hi2 = self.edge(tab, k1 - 1, nodes[k1 - 1], u)
             if lo2 < lo:
                 lo = lo2
@@ -419,14 +461,24 @@ class TabulatedBounds:
         Table nodes per component.
     """
 
-    def __init__(self, model: DisturbanceModel, domain: Box, spacing: float | None = None, *,
-                 max_nodes: int = MAX_NODES, outside: str = "lipschitz", range_query: str = "auto") -> None:
+    def __init__(
+        self,
+        model: DisturbanceModel,
+        domain: Box,
+        spacing: float | None = None,
+        *,
+        max_nodes: int = MAX_NODES,
+        outside: str = "lipschitz",
+        range_query: str = "auto",
+    ) -> None:
         if not isinstance(model, DisturbanceModel):
             raise TypeError(f"model must be a DisturbanceModel, got {type(model).__name__}")
         if not isinstance(domain, Box):
             raise TypeError(f"domain must be a Box over the full state, got {type(domain).__name__}")
         if domain.n < model.min_state_dim:
-            raise ValueError(f"domain has dimension {domain.n} but the model uses state index {model.min_state_dim - 1}")
+            raise ValueError(
+                f"domain has dimension {domain.n} but the model uses state index {model.min_state_dim - 1}"
+            )
         if spacing is not None:
             if isinstance(spacing, bool) or not isinstance(spacing, (int, float, np.floating, np.integer)):
                 raise TypeError(f"spacing must be a positive float (in lengthscales) or None, got {spacing!r}")
@@ -472,7 +524,7 @@ class TabulatedBounds:
         """Wall time (s) of the last table rebuild, summed over the components."""
         return float(sum(c.rebuild_time for c in self._components))
 
-    def refresh(self) -> "TabulatedBounds":
+    def refresh(self) -> TabulatedBounds:
         """Bring every table up to date with the model's current data (done lazily by
         :meth:`bounds`; call it to control when the ``O(G t^2)`` work happens)."""
         for i in range(self.p):
@@ -539,8 +591,9 @@ class TabulatedBounds:
                 w_lo[i], w_hi[i] = self._outside(comp, tab, ls_, us_, b_lo[i], b_hi[i])
         return np.array(w_lo), np.array(w_hi)
 
-    def _outside(self, comp: _Component, tab: _CellTable, ls_: list[float], us_: list[float], b_lo: float,
-                 b_hi: float) -> tuple[float, float]:
+    def _outside(
+        self, comp: _Component, tab: _CellTable, ls_: list[float], us_: list[float], b_lo: float, b_hi: float
+    ) -> tuple[float, float]:
         """Bound of a box not inside the table (module docstring, ``outside=``)."""
         if not all(math.isfinite(v) for v in ls_ + us_):
             return tab.cap_lo, tab.cap_hi
@@ -592,8 +645,13 @@ class TabulatedBounds:
             hl = h / comp.ls
             e_s = 0.5 * c.lip_sigma * (float(hl[0]) if comp.d == 1 else math.sqrt(float(hl @ hl) + NORM_EPS**2))
             for out, b in ((out_lo, max(b_lo[i], 0.0)), (out_hi, max(b_hi[i], 0.0))):
-                out[i] = (2 * c.eps_mu + 2 * b * math.sqrt(c.eps_var) + e_mu + b * e_s
-                          + (c.lip_mu + b * c.lip_sigma) * float(np.sum(hl)))
+                out[i] = (
+                    2 * c.eps_mu
+                    + 2 * b * math.sqrt(c.eps_var)
+                    + e_mu
+                    + b * e_s
+                    + (c.lip_mu + b * c.lip_sigma) * float(np.sum(hl))
+                )
         return out_lo, out_hi
 
     def __repr__(self) -> str:

@@ -13,7 +13,8 @@ integration points each; x0 = (0, 0, -1, 14) (the authors re-inflate the measure
 from __future__ import annotations
 
 import math
-from typing import Any, Callable
+from collections.abc import Callable
+from typing import Any
 
 import numpy as np
 
@@ -145,6 +146,8 @@ def boat_problem(
         true_fields=[gx, gy],
         explore_cost=explore_cost,
         explore_weights=(1.0, 0.5),
-        metadata={"exploration_terms": [(0, 2, 1.0), (1, 3, 0.5)],
-                  "initial_guesses": [np.zeros((D, 2)), np.tile([20.0, 0.0], (D, 1))]},
+        metadata={
+            "exploration_terms": [(0, 2, 1.0), (1, 3, 0.5)],
+            "initial_guesses": [np.zeros((D, 2)), np.tile([20.0, 0.0], (D, 1))],
+        },
     )

@@ -37,8 +37,9 @@ class AnchorField:
     otherwise) and on CasADi expressions (a scalar or a (d, 1) column).
     """
 
-    def __init__(self, points: Any, values: Any, lengthscale: Any, signal_variance: float,
-                 noise_variance: float, name: str = "g") -> None:
+    def __init__(
+        self, points: Any, values: Any, lengthscale: Any, signal_variance: float, noise_variance: float, name: str = "g"
+    ) -> None:
         self.points = np.asarray(points, dtype=float)
         self.values = np.asarray(values, dtype=float).reshape(-1)
         self.name = name

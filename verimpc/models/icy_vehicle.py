@@ -37,7 +37,8 @@ in tests/test_icy_vehicle.py).
 from __future__ import annotations
 
 import math
-from typing import Any, Callable
+from collections.abc import Callable
+from typing import Any
 
 import numpy as np
 
@@ -50,9 +51,26 @@ from ..system import MixedMonotoneSystem
 from .boat import _excludes_zero, _mul_pair, _sin_cos_ranges
 from .fields import AnchorField
 
-__all__ = ["icy_vehicle", "slip_angle", "L_R", "L_F", "GAMMA_RANGE", "IcyExplorationCost", "IcyField", "icy_road",
-           "ICY_GP", "ICY_SAFE", "ICY_AUTHORS_SAFE", "ICY_GOAL", "ICY_UNSAFE", "ICY_INPUTS", "ICY_X0", "icy_pi_safe",
-           "icy_authors_pi_safe", "icy_vehicle_problem"]
+__all__ = [
+    "icy_vehicle",
+    "slip_angle",
+    "L_R",
+    "L_F",
+    "GAMMA_RANGE",
+    "IcyExplorationCost",
+    "IcyField",
+    "icy_road",
+    "ICY_GP",
+    "ICY_SAFE",
+    "ICY_AUTHORS_SAFE",
+    "ICY_GOAL",
+    "ICY_UNSAFE",
+    "ICY_INPUTS",
+    "ICY_X0",
+    "icy_pi_safe",
+    "icy_authors_pi_safe",
+    "icy_vehicle_problem",
+]
 
 #: Distance of the rear axle from the centre of mass (5.5 * 0.6).
 L_R = 3.3
@@ -150,7 +168,6 @@ def icy_vehicle(gamma_range: tuple[float, float] | None = GAMMA_RANGE, auto: boo
     return MixedMonotoneSystem(4, 2, 1, f, delta_fn, name="icy vehicle", embedding=embedding, **names)
 
 
-
 # =====================================================================================
 # The scenario (the authors' av_mpc_example_icystate.m, with the changes documented in
 # icy_vehicle_problem)
@@ -158,8 +175,10 @@ def icy_vehicle(gamma_range: tuple[float, float] | None = GAMMA_RANGE, auto: boo
 #: (lengthscale, signal variance, noise variance) of the AV hyperparameters (sf = 0.01, l = 1.5, sn = 0.001).
 ICY_GP = (1.5, 0.01, 0.001**2)
 #: The 2-D anchors (X, Y, gamma) of the authors' state_based_ice_dist.m.
-ICY_ANCHORS = np.array([(-2, 0, -0.01), (0, 0, -0.01), (1, 0, 0.1), (2, 1, 0.2), (5, 0, 0.0), (5, 5, 0.2),
-                        (5, -5, -0.01), (7, 0, 0.1)], dtype=float)
+ICY_ANCHORS = np.array(
+    [(-2, 0, -0.01), (0, 0, -0.01), (1, 0, 0.1), (2, 1, 0.2), (5, 0, 0.0), (5, 5, 0.2), (5, -5, -0.01), (7, 0, 0.1)],
+    dtype=float,
+)
 
 _INF = math.inf
 _TWO_PI = 2.0 * math.pi
@@ -220,8 +239,14 @@ class IcyExplorationCost:
 
     name = "explore-icy"
 
-    def __init__(self, goal_position: Any = (6.0, 0.0), weight: float = 5.0, component: int = 0,
-                 coords: tuple[int, int] = (0, 1), eps: float = 1e-4) -> None:
+    def __init__(
+        self,
+        goal_position: Any = (6.0, 0.0),
+        weight: float = 5.0,
+        component: int = 0,
+        coords: tuple[int, int] = (0, 1),
+        eps: float = 1e-4,
+    ) -> None:
         self.goal_position = np.asarray(goal_position, dtype=float).reshape(2)
         self.weight = float(weight)
         self.component = int(component)
@@ -412,10 +437,14 @@ def icy_vehicle_problem(
         goal_center=[6.0, 0.0, 0.0, 0.0],
         true_fields=[gamma],
         explore_cost="authors",
-        metadata={"initial_guesses": guesses, "field": gamma, "safety": safety,
-                  # the authors' AV exploration cost and a lighter GP surrogate (3 x 3 samples
-                  # per hull instead of 5 x 5: the 2-D surrogate dominates the NLP's size);
-                  # read by verimpc.algorithms.build_mpcs / Algorithm1Controller
-                  "explore_cost_object": IcyExplorationCost((6.0, 0.0)),
-                  "surrogate_options": {"n_samples": 3}},
+        metadata={
+            "initial_guesses": guesses,
+            "field": gamma,
+            "safety": safety,
+            # the authors' AV exploration cost and a lighter GP surrogate (3 x 3 samples
+            # per hull instead of 5 x 5: the 2-D surrogate dominates the NLP's size);
+            # read by verimpc.algorithms.build_mpcs / Algorithm1Controller
+            "explore_cost_object": IcyExplorationCost((6.0, 0.0)),
+            "surrogate_options": {"n_samples": 3},
+        },
     )

@@ -73,8 +73,11 @@ def planar_multirotor(gravity: float = GRAVITY, auto: bool = False) -> MixedMono
         high = B.stack([vyh, -(u1 * s_hi) + w1h, vzh, u1 * c_hi - ag + w2h, omh, u2])
         return low, high
 
-    names = dict(state_names=("y", "v_y", "z", "v_z", "theta", "omega"), input_names=("u1", "u2"),
-                 disturbance_names=("g_1", "g_2"))
+    names = dict(
+        state_names=("y", "v_y", "z", "v_z", "theta", "omega"),
+        input_names=("u1", "u2"),
+        disturbance_names=("g_1", "g_2"),
+    )
     if auto:
         from ..auto import mixed_monotone  # noqa: PLC0415  (optional construction, issue 7)
 

@@ -32,8 +32,9 @@ MULTIROTOR_INPUTS = Box([-100.0, -6 * math.pi], [100.0, 6 * math.pi])
 MULTIROTOR_X0 = np.array([-4.5, 0.0, 3.0, 0.0, 0.0, 0.0])
 
 
-def multirotor_problem(seed: int = 501, *, goal_relaxation: str = "authors", L: float = 0.5,
-                       max_steps: int = 100) -> CostAwareProblem:
+def multirotor_problem(
+    seed: int = 501, *, goal_relaxation: str = "authors", L: float = 0.5, max_steps: int = 100
+) -> CostAwareProblem:
     """The Monte Carlo scenario of run ``seed`` (the authors' seeds are 501-600).
 
     Parameters
@@ -54,7 +55,10 @@ def multirotor_problem(seed: int = 501, *, goal_relaxation: str = "authors", L: 
         return np.array([float(g1(z)), float(g2(z))])
 
     z_obs = np.array([0.0, 1.0, 2.0, 3.0])
-    initial = [(z_obs[:, None], np.asarray(g1(z_obs), dtype=float)), (z_obs[:, None], np.asarray(g2(z_obs), dtype=float))]
+    initial = [
+        (z_obs[:, None], np.asarray(g1(z_obs), dtype=float)),
+        (z_obs[:, None], np.asarray(g2(z_obs), dtype=float)),
+    ]
     force = InputForceCost(L)
     return CostAwareProblem(
         name=f"planar multirotor (seed {seed})",

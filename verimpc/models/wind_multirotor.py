@@ -21,8 +21,18 @@ from ..problem import SafeExplorationProblem
 from .fields import MULTIROTOR_GP, AnchorField
 from .multirotor import GRAVITY, planar_multirotor
 
-__all__ = ["wind_field", "HoverController", "wind_authors_pi_safe", "wind_multirotor_problem", "WIND_SAFE",
-           "WIND_AUTHORS_SAFE", "WIND_GOAL", "WIND_UNSAFE", "WIND_INPUTS", "WIND_X0"]
+__all__ = [
+    "wind_field",
+    "HoverController",
+    "wind_authors_pi_safe",
+    "wind_multirotor_problem",
+    "WIND_SAFE",
+    "WIND_AUTHORS_SAFE",
+    "WIND_GOAL",
+    "WIND_UNSAFE",
+    "WIND_INPUTS",
+    "WIND_X0",
+]
 
 _INF = math.inf
 _TWO_PI = 2.0 * math.pi
@@ -35,8 +45,10 @@ WIND_G2_ANCHORS = ((10.0, 3.0), (5.0, 1.0), (2.0, 4.0), (0.0, 5.0), (-2.0, 5.0),
 def wind_field() -> tuple[AnchorField, AnchorField]:
     """``(g_1(z), g_2(z))``: GP means through the authors' anchors (sf = 5, l = 2, sn = 0.1)."""
     a1, a2 = np.array(WIND_G1_ANCHORS), np.array(WIND_G2_ANCHORS)
-    return (AnchorField(a1[:, 0], a1[:, 1], *MULTIROTOR_GP, name="g_1"),
-            AnchorField(a2[:, 0], a2[:, 1], *MULTIROTOR_GP, name="g_2"))
+    return (
+        AnchorField(a1[:, 0], a1[:, 1], *MULTIROTOR_GP, name="g_1"),
+        AnchorField(a2[:, 0], a2[:, 1], *MULTIROTOR_GP, name="g_2"),
+    )
 
 
 def _yz_box(y0: float, y1: float, z0: float, z1: float) -> Box:
@@ -122,7 +134,7 @@ class HoverController:
         return _out(B, u1, u2)
 
     @classmethod
-    def from_data(cls, g1_ref: float, g2_ref: float, gravity: float = GRAVITY, **gains: Any) -> "HoverController":
+    def from_data(cls, g1_ref: float, g2_ref: float, gravity: float = GRAVITY, **gains: Any) -> HoverController:
         """The controller for learned winds ``g1_ref``, ``g2_ref`` at the hover altitude."""
         T0 = float(gravity) - float(g2_ref)
         if not T0 > 0:
@@ -209,15 +221,19 @@ def wind_multirotor_problem(
     z_obs = np.array([-2.0, -1.0, 0.0])
     if extra_observations is not None:
         z_obs = np.concatenate([z_obs, np.asarray(extra_observations, dtype=float).reshape(-1)])
-    initial = [(z_obs[:, None], np.asarray(g1(z_obs), dtype=float).reshape(-1)),
-               (z_obs[:, None], np.asarray(g2(z_obs), dtype=float).reshape(-1))]
+    initial = [
+        (z_obs[:, None], np.asarray(g1(z_obs), dtype=float).reshape(-1)),
+        (z_obs[:, None], np.asarray(g2(z_obs), dtype=float).reshape(-1)),
+    ]
     if safety == "hover":
         from ..gp import GaussianProcess  # noqa: PLC0415
 
         gains = dict(hover_gains or {})
         z_ref = float(gains.get("z_ref", -1.0))
-        refs = [float(np.reshape(GaussianProcess(*MULTIROTOR_GP).fit(X, y).mean(np.array([z_ref])), -1)[0])
-                for X, y in initial]
+        refs = [
+            float(np.reshape(GaussianProcess(*MULTIROTOR_GP).fit(X, y).mean(np.array([z_ref])), -1)[0])
+            for X, y in initial
+        ]
         pi_safe: Any = HoverController.from_data(refs[0], refs[1], **gains)
         safe = WIND_SAFE
     else:
@@ -246,7 +262,9 @@ def wind_multirotor_problem(
         true_fields=[g1, g2],
         explore_cost=explore_cost,
         explore_weights=(1.0, 1.0),
-        metadata={"exploration_terms": [(0, 2, 1.0), (1, 2, 1.0)],
-                  "initial_guesses": [np.tile([GRAVITY - 5.0, 0.0], (D, 1)), np.tile([15.0, 0.0], (D, 1))],
-                  "safety": safety},
+        metadata={
+            "exploration_terms": [(0, 2, 1.0), (1, 2, 1.0)],
+            "initial_guesses": [np.tile([GRAVITY - 5.0, 0.0], (D, 1)), np.tile([15.0, 0.0], (D, 1))],
+            "safety": safety,
+        },
     )

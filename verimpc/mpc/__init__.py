@@ -1,14 +1,28 @@
 """Reachable-set MPC on CasADi + Ipopt (eqs. 24 and 27) and independent plan certificates."""
 
 from .certificate import PlanCertificate, hull_separation, terminal_slack, verify_plan
-from .costs import (AuthorsExplorationCost, CostContext, CostTerms, ExplorationCost, GoalDistanceCost,
-                    InputForceCost)
+from .costs import AuthorsExplorationCost, CostContext, CostTerms, ExplorationCost, GoalDistanceCost, InputForceCost
 from .providers import AnchorFieldDisturbance, ConstantDisturbance, ExactDisturbance, MeanDisturbance
 from .reach_mpc import CONVERGED_STATUSES, MPCResult, ReachMPC
 from .surrogate import GPSurrogate
 
 __all__ = [
-    "ReachMPC", "MPCResult", "GPSurrogate", "CONVERGED_STATUSES", "verify_plan", "PlanCertificate", "hull_separation",
-    "terminal_slack", "AnchorFieldDisturbance", "ConstantDisturbance", "MeanDisturbance", "ExactDisturbance", "GoalDistanceCost", "ExplorationCost",
-    "AuthorsExplorationCost", "InputForceCost", "CostContext", "CostTerms",
+    "ReachMPC",
+    "MPCResult",
+    "GPSurrogate",
+    "CONVERGED_STATUSES",
+    "verify_plan",
+    "PlanCertificate",
+    "hull_separation",
+    "terminal_slack",
+    "AnchorFieldDisturbance",
+    "ConstantDisturbance",
+    "MeanDisturbance",
+    "ExactDisturbance",
+    "GoalDistanceCost",
+    "ExplorationCost",
+    "AuthorsExplorationCost",
+    "InputForceCost",
+    "CostContext",
+    "CostTerms",
 ]

@@ -18,8 +18,9 @@ Nothing from the NLP (its tube, its multipliers, Ipopt's status) is trusted.
 from __future__ import annotations
 
 import time
+from collections.abc import Sequence
 from dataclasses import dataclass, field
-from typing import Any, Sequence
+from typing import Any
 
 import numpy as np
 
@@ -161,9 +162,14 @@ def verify_plan(
         min_sep = min(min_sep, worst)
         if worst < margin:
             i = int(np.argmin(sep))
-            return done(False, "unsafe",
-                        f"tube segment {i} (t = {tube.times[i]:.4f} s) is within {worst:.4g} of unsafe set {j} "
-                        f"(margin {margin})", tube=tube, min_separation=min_sep)
+            return done(
+                False,
+                "unsafe",
+                f"tube segment {i} (t = {tube.times[i]:.4f} s) is within {worst:.4g} of unsafe set {j} "
+                f"(margin {margin})",
+                tube=tube,
+                min_separation=min_sep,
+            )
     slack = float("inf")
     if target_set is not None:
         if target_rule == "final":
@@ -172,8 +178,19 @@ def verify_plan(
             per_move = substeps * int(refine)
             slack = max(terminal_slack(tube.box(r), target_set) for r in range(per_move, len(tube), per_move))
         if slack < terminal_margin:
-            return done(False, "target-missed",
-                        f"final box leaves the target set by {-slack:.4g} (required inset {terminal_margin})",
-                        tube=tube, min_separation=min_sep, terminal_slack=slack)
-    return done(True, "verified", "every constraint holds on the refined tube", tube=tube,
-                min_separation=min_sep, terminal_slack=slack)
+            return done(
+                False,
+                "target-missed",
+                f"final box leaves the target set by {-slack:.4g} (required inset {terminal_margin})",
+                tube=tube,
+                min_separation=min_sep,
+                terminal_slack=slack,
+            )
+    return done(
+        True,
+        "verified",
+        "every constraint holds on the refined tube",
+        tube=tube,
+        min_separation=min_sep,
+        terminal_slack=slack,
+    )

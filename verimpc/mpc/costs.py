@@ -9,14 +9,21 @@ starting value of the auxiliary variables from an input guess.
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass, field
-from typing import Any, Sequence
+from typing import Any
 
 import casadi as ca
 import numpy as np
 
-__all__ = ["CostContext", "CostTerms", "GoalDistanceCost", "ExplorationCost", "AuthorsExplorationCost",
-           "InputForceCost"]
+__all__ = [
+    "CostContext",
+    "CostTerms",
+    "GoalDistanceCost",
+    "ExplorationCost",
+    "AuthorsExplorationCost",
+    "InputForceCost",
+]
 
 
 @dataclass
@@ -178,8 +185,15 @@ class InputForceCost:
             u1, u2 = ctx.inputs[d, 0], ctx.inputs[d, 1]
             g += [s[d] - u1, s[d] + u1, s[d] - k * u2, s[d] + k * u2]
         n_g = len(g)
-        return CostTerms(ca.sum1(s), aux=s, aux_lb=np.zeros(D), aux_ub=np.full(D, np.inf), g=ca.vertcat(*g),
-                         lbg=np.zeros(n_g), ubg=np.full(n_g, np.inf))
+        return CostTerms(
+            ca.sum1(s),
+            aux=s,
+            aux_lb=np.zeros(D),
+            aux_ub=np.full(D, np.inf),
+            g=ca.vertcat(*g),
+            lbg=np.zeros(n_g),
+            ubg=np.full(n_g, np.inf),
+        )
 
     def initial_aux(self, inputs: np.ndarray) -> np.ndarray:
         return self.per_move(inputs)

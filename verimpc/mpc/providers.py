@@ -20,7 +20,8 @@ exact (true) disturbance field for the certainty-equivalent "Best" baseline.
 
 from __future__ import annotations
 
-from typing import Any, Callable, Sequence
+from collections.abc import Callable, Sequence
+from typing import Any
 
 import numpy as np
 
@@ -37,8 +38,11 @@ def _at_centre(inputs: Sequence[tuple], lower: Any, upper: Any, value: Callable[
     c = 0.5 * (lower + upper)
     vals = []
     for i, idx in enumerate(inputs):
-        s = c[idx[0]] if len(idx) == 1 else (B.stack([c[k] for k in idx]) if B.name == "casadi"
-                                              else np.asarray([c[k] for k in idx]))
+        s = (
+            c[idx[0]]
+            if len(idx) == 1
+            else (B.stack([c[k] for k in idx]) if B.name == "casadi" else np.asarray([c[k] for k in idx]))
+        )
         vals.append(value(i, s))
     w = B.stack(vals) if B.name != "numpy" else np.array([float(np.asarray(v)) for v in vals])
     return w, w
@@ -125,8 +129,9 @@ class AnchorFieldDisturbance:
             raise ValueError("fields and inputs must have the same length")
         self.inputs = [tuple(int(i) for i in idx) for idx in inputs]
         self.p = len(self.inputs)
-        self._templates = [(np.asarray(f.gp.X, dtype=float), f.gp.lengthscale.copy(), float(f.gp.signal_variance))
-                           for f in fields]
+        self._templates = [
+            (np.asarray(f.gp.X, dtype=float), f.gp.lengthscale.copy(), float(f.gp.signal_variance)) for f in fields
+        ]
         self._sizes = [t[0].shape[0] for t in self._templates]
         self.n_params = int(sum(self._sizes))
         self.fields = list(fields)
@@ -135,9 +140,13 @@ class AnchorFieldDisturbance:
         """Use the weights of ``fields`` (same anchors and hyperparameters required)."""
         if len(fields) != self.p:
             raise ValueError(f"need {self.p} fields")
-        for f, (X, ls, sf) in zip(fields, self._templates):
-            if f.gp.X.shape != X.shape or not np.allclose(f.gp.X, X) or not np.allclose(f.gp.lengthscale, ls) \
-                    or not np.isclose(f.gp.signal_variance, sf):
+        for f, (X, ls, sf) in zip(fields, self._templates, strict=True):
+            if (
+                f.gp.X.shape != X.shape
+                or not np.allclose(f.gp.X, X)
+                or not np.allclose(f.gp.lengthscale, ls)
+                or not np.isclose(f.gp.signal_variance, sf)
+            ):
                 raise ValueError("fields must share the template's anchor points and hyperparameters")
         self.fields = list(fields)
 

@@ -50,9 +50,10 @@ from __future__ import annotations
 
 import logging
 import time
+from collections.abc import Sequence
 from contextlib import nullcontext
 from dataclasses import dataclass, field
-from typing import Any, Sequence
+from typing import Any
 
 import casadi as ca
 import numpy as np
@@ -181,8 +182,13 @@ class _Monitor(ca.Callback):
         f = float(arg[1])
         g = np.array(arg[2]).reshape(-1)
         lbx, ubx, lbg, ubg = self.bounds
-        viol = max(0.0, float(np.max(lbx - x, initial=0.0)), float(np.max(x - ubx, initial=0.0)),
-                   float(np.max(lbg - g, initial=0.0)), float(np.max(g - ubg, initial=0.0)))
+        viol = max(
+            0.0,
+            float(np.max(lbx - x, initial=0.0)),
+            float(np.max(x - ubx, initial=0.0)),
+            float(np.max(lbg - g, initial=0.0)),
+            float(np.max(g - ubg, initial=0.0)),
+        )
         if viol <= self.feas_tol and np.isfinite(f):  # only feasible iterates count
             if f < self.best_f - self.rel_tol * (abs(self.best_f) + 1.0) or self.best_x is None:
                 self.since = 0
@@ -325,14 +331,22 @@ class ReachMPC:
         self.unsafe_sets = list(unsafe_sets)
         if not isinstance(tail_moves, (int, np.integer)) or tail_moves < 0:
             raise ValueError(f"tail_moves must be a non-negative integer, got {tail_moves!r}")
-        if tail_moves and (not isinstance(tail_system, MixedMonotoneSystem) or tail_system.n != system.n
-                           or tail_system.m != 0 or tail_system.p != system.p):
+        if tail_moves and (
+            not isinstance(tail_system, MixedMonotoneSystem)
+            or tail_system.n != system.n
+            or tail_system.m != 0
+            or tail_system.p != system.p
+        ):
             raise ValueError("tail_system must be a MixedMonotoneSystem with the same n, p and m = 0")
         self.tail_moves = int(tail_moves)
         self.cost = cost
         self.name = name
         self.terminal = terminal
-        self.avoid_margin, self.terminal_margin, self.smoothing = float(avoid_margin), float(terminal_margin), float(smoothing)
+        self.avoid_margin, self.terminal_margin, self.smoothing = (
+            float(avoid_margin),
+            float(terminal_margin),
+            float(smoothing),
+        )
         if np.ndim(beta) == 0:
             self.beta_fixed: float | None = float(beta)
             self.beta_range = (float(beta), float(beta))
@@ -381,10 +395,12 @@ class ReachMPC:
             # of move d uses them as constant bounds (eq. 7) and constraints below force
             # them to contain the GP bounds over the hull of all boxes of that move.
             with smoothing_context:
-                move_fn = embedding_tube_function(system, 1, self.h, None, substeps=self.substeps,
-                                                  name=f"{name}_move")
-                tail_fn = embedding_tube_function(tail_system, 1, self.h, None, substeps=self.substeps,
-                                                  name=f"{name}_tail") if T else None
+                move_fn = embedding_tube_function(system, 1, self.h, None, substeps=self.substeps, name=f"{name}_move")
+                tail_fn = (
+                    embedding_tube_function(tail_system, 1, self.h, None, substeps=self.substeps, name=f"{name}_tail")
+                    if T
+                    else None
+                )
             lo_k, hi_k = x0_lo, x0_hi
             rows_lo, rows_hi = [x0_lo.T], [x0_hi.T]
             for d in range(self.D + T):
@@ -397,14 +413,21 @@ class ReachMPC:
                 lo_k, hi_k = lo_rows[-1, :].T, hi_rows[-1, :].T
             lower, upper = ca.vertcat(*rows_lo), ca.vertcat(*rows_hi)
         else:
+
             def w_bounds(lower_, upper_, prm):
                 return disturbance.bounds(lower_, upper_, prm[:ngp], prm[ngp], prm[ngp + 1])
 
             with smoothing_context:
-                self._tube_fn = embedding_tube_function(system, self.D, self.h, w_bounds, substeps=self.substeps,
-                                                        n_params=ngp + 2, name=f"{name}_tube")
-                tail_fn = embedding_tube_function(tail_system, T, self.h, w_bounds, substeps=self.substeps,
-                                                  n_params=ngp + 2, name=f"{name}_tail") if T else None
+                self._tube_fn = embedding_tube_function(
+                    system, self.D, self.h, w_bounds, substeps=self.substeps, n_params=ngp + 2, name=f"{name}_tube"
+                )
+                tail_fn = (
+                    embedding_tube_function(
+                        tail_system, T, self.h, w_bounds, substeps=self.substeps, n_params=ngp + 2, name=f"{name}_tail"
+                    )
+                    if T
+                    else None
+                )
             prm = ca.vertcat(gp, beta_lo, beta_hi)
             lower, upper = self._tube_fn(x0_lo, x0_hi, U, prm)
             if T:
@@ -453,7 +476,9 @@ class ReachMPC:
                         add(val - W[d, i], 0.0, np.inf, f"wlo[{d}][{i}][{k}]")
                     for k, val in enumerate(highs):
                         add(W[d, p + i] - val, 0.0, np.inf, f"whi[{d}][{i}][{k}]")
-                    w_slack = w_slack + (softmin(lows, tau_w) - W[d, i]) ** 2 + (W[d, p + i] - softmax(highs, tau_w)) ** 2
+                    w_slack = (
+                        w_slack + (softmin(lows, tau_w) - W[d, i]) ** 2 + (W[d, p + i] - softmax(highs, tau_w)) ** 2
+                    )
                     w_exprs.append((d, i, lows, highs))
             # W' = the tightest per-move boxes for given (U, W): a fixed-point map used to
             # build consistent initial guesses
@@ -461,9 +486,11 @@ class ReachMPC:
             for d, i, lows, highs in w_exprs:
                 w_next[d, i] = softmin(lows, tau_w)
                 w_next[d, p + i] = softmax(highs, tau_w)
-            self._w_update = ca.Function(f"{name}_w_update", [x0_lo, x0_hi, Z, W, gp, beta_vars]
-                                         if self.beta_fixed is None else [x0_lo, x0_hi, Z, W, gp, beta_p],
-                                         [w_next])
+            self._w_update = ca.Function(
+                f"{name}_w_update",
+                [x0_lo, x0_hi, Z, W, gp, beta_vars] if self.beta_fixed is None else [x0_lo, x0_hi, Z, W, gp, beta_p],
+                [w_next],
+            )
         if target_set is not None:
             rows = [N] if terminal == "final" else [d * self.substeps for d in range(1, self.D + 1)]
             per_row = []
@@ -519,16 +546,29 @@ class ReachMPC:
         self._ubg = np.array(ubg, dtype=float)
         self.constraint_labels = labels
         z_lo = np.where(input_box.width > 0, -1.0, 0.0)
-        self._lbx = np.concatenate([np.tile(z_lo, self.D), np.full(self._n_w, -np.inf),
-                                    [self.beta_range[0]] * beta_vars.shape[0], terms.aux_lb,
-                                    np.zeros(self._n_tslack)])
-        self._ubx = np.concatenate([np.tile(-z_lo, self.D), np.full(self._n_w, np.inf),
-                                    [self.beta_range[1]] * beta_vars.shape[0], terms.aux_ub,
-                                    np.full(self._n_tslack, np.inf)])
+        self._lbx = np.concatenate(
+            [
+                np.tile(z_lo, self.D),
+                np.full(self._n_w, -np.inf),
+                [self.beta_range[0]] * beta_vars.shape[0],
+                terms.aux_lb,
+                np.zeros(self._n_tslack),
+            ]
+        )
+        self._ubx = np.concatenate(
+            [
+                np.tile(-z_lo, self.D),
+                np.full(self._n_w, np.inf),
+                [self.beta_range[1]] * beta_vars.shape[0],
+                terms.aux_ub,
+                np.full(self._n_tslack, np.inf),
+            ]
+        )
         self._g_fn = ca.Function(f"{name}_g", [x, P], [G])
         self._cost_fn = ca.Function(f"{name}_cost", [x, P], [terms.value])
-        self._all_tube = ca.Function(f"{name}_rows", [ca.vertcat(ca.vec(Z.T), ca.vec(W.T), beta_vars), P],
-                                     [lower, upper])
+        self._all_tube = ca.Function(
+            f"{name}_rows", [ca.vertcat(ca.vec(Z.T), ca.vec(W.T), beta_vars), P], [lower, upper]
+        )
         opts = {
             "print_time": False,
             "error_on_fail": False,
@@ -565,8 +605,9 @@ class ReachMPC:
             self._guesses = [np.tile(input_box.center, (self.D, 1))]
         self._last: np.ndarray | None = None
         self.build_time = time.perf_counter() - start
-        log.info("%s: NLP with %d variables and %d constraints built in %.2f s", name, self._n_x, G.shape[0],
-                 self.build_time)
+        log.info(
+            "%s: NLP with %d variables and %d constraints built in %.2f s", name, self._n_x, G.shape[0], self.build_time
+        )
 
     # ------------------------------------------------------------------ helpers
     @property
@@ -585,9 +626,9 @@ class ReachMPC:
         n_u = self.D * self.system.m
         n_b = 0 if self.beta_fixed is not None else 2
         u = self._u_center + self._u_half * xs[:n_u].reshape(self.D, self.system.m)
-        w = xs[n_u:n_u + self._n_w]
-        b = xs[n_u + self._n_w:n_u + self._n_w + n_b]
-        aux = xs[n_u + self._n_w + n_b:]
+        w = xs[n_u : n_u + self._n_w]
+        b = xs[n_u + self._n_w : n_u + self._n_w + n_b]
+        aux = xs[n_u + self._n_w + n_b :]
         return u, w, b, aux
 
     def _initial_w(self, u: np.ndarray, pvec: np.ndarray, betas: np.ndarray, iterations: int = 4) -> np.ndarray:
@@ -597,8 +638,8 @@ class ReachMPC:
         if not self.implicit:
             return np.zeros(0)
         n, p = self.system.n, self.system.p
-        box_lo, box_hi = pvec[:n], pvec[n:2 * n]
-        gp = pvec[2 * n:2 * n + self._ngp]
+        box_lo, box_hi = pvec[:n], pvec[n : 2 * n]
+        gp = pvec[2 * n : 2 * n + self._ngp]
         extra = [np.asarray(betas, dtype=float)] if self.beta_fixed is None else [pvec[-1]]
         z = (np.asarray(u, dtype=float) - self._u_center) / self._u_half
         # W -> bounds(tube(W)) is monotone, so iterating from W = 0 increases towards the
@@ -611,10 +652,12 @@ class ReachMPC:
             W = W_new
         return W.reshape(-1)
 
-    def _x_from_inputs(self, inputs: np.ndarray, pvec: np.ndarray, beta: Any = None,
-                       b_range: tuple[float, float] | None = None) -> np.ndarray:
-        u = np.clip(np.asarray(inputs, dtype=float).reshape(self.D, self.system.m), self.input_box.lower,
-                    self.input_box.upper)
+    def _x_from_inputs(
+        self, inputs: np.ndarray, pvec: np.ndarray, beta: Any = None, b_range: tuple[float, float] | None = None
+    ) -> np.ndarray:
+        u = np.clip(
+            np.asarray(inputs, dtype=float).reshape(self.D, self.system.m), self.input_box.lower, self.input_box.upper
+        )
         b_range = self.beta_range if b_range is None else b_range
         if self.beta_fixed is None:
             b = np.clip(np.asarray(beta if beta is not None else (b_range[1],) * 2, dtype=float), *b_range)
@@ -655,8 +698,9 @@ class ReachMPC:
         times = np.arange(len(lo)) * (self.h / self.substeps)
         tube = Tube(lo[:rows], hi[:rows], times[:rows], self.h, self.substeps, u)
         if self.tail_moves:
-            tube.extra["tail"] = Tube(lo[rows - 1:], hi[rows - 1:], times[rows - 1:], self.h, self.substeps,
-                                      np.zeros((self.tail_moves, 0)))
+            tube.extra["tail"] = Tube(
+                lo[rows - 1 :], hi[rows - 1 :], times[rows - 1 :], self.h, self.substeps, np.zeros((self.tail_moves, 0))
+            )
         return tube
 
     def tube(self, box0: Box, inputs: Any, params: Any = None, beta: Any = None) -> Tube:
@@ -668,9 +712,17 @@ class ReachMPC:
         return self._tube_at(xs, pvec, u)
 
     # ------------------------------------------------------------------ solve
-    def solve(self, box0: Box, params: Any = None, beta: float | None = None,
-              warm_start: Any = None, max_attempts: int | None = None, extra_guesses: Sequence[Any] = (),
-              beta_bounds: tuple[float, float] | None = None, min_probability: float | None = None) -> MPCResult:
+    def solve(
+        self,
+        box0: Box,
+        params: Any = None,
+        beta: float | None = None,
+        warm_start: Any = None,
+        max_attempts: int | None = None,
+        extra_guesses: Sequence[Any] = (),
+        beta_bounds: tuple[float, float] | None = None,
+        min_probability: float | None = None,
+    ) -> MPCResult:
         """Solve the MPC from the initial box ``box0``.
 
         Parameters
@@ -710,8 +762,8 @@ class ReachMPC:
                 raise ValueError(f"beta_bounds must satisfy 0 <= lo <= hi, got {beta_bounds!r}")
             n_u = self.D * self.system.m
             lbx, ubx = lbx.copy(), ubx.copy()
-            lbx[n_u + self._n_w:n_u + self._n_w + 2] = b_range[0]
-            ubx[n_u + self._n_w:n_u + self._n_w + 2] = b_range[1]
+            lbx[n_u + self._n_w : n_u + self._n_w + 2] = b_range[0]
+            ubx[n_u + self._n_w : n_u + self._n_w + 2] = b_range[1]
         if min_probability is not None:
             if "chance" not in self.constraint_labels:
                 raise ValueError("min_probability needs an NLP built with a min_probability")
@@ -769,6 +821,21 @@ class ReachMPC:
             self._last = xs.copy()
         tube = self._tube_at(xs, pvec, inputs) if np.all(np.isfinite(xs)) else None
         message = f"{self.name}: {status} after {iterations} iterations, max violation {viol:.3g}"
-        t_viol = float(np.sum(aux[len(aux) - self._n_tslack:])) if self._n_tslack else 0.0
-        return MPCResult(bool(converged), status, message, inputs, tube, fval, time.perf_counter() - start,
-                         iterations, b_lo, b_hi, viol, attempts, getattr(self.cost, "name", ""), aux, t_viol)
+        t_viol = float(np.sum(aux[len(aux) - self._n_tslack :])) if self._n_tslack else 0.0
+        return MPCResult(
+            bool(converged),
+            status,
+            message,
+            inputs,
+            tube,
+            fval,
+            time.perf_counter() - start,
+            iterations,
+            b_lo,
+            b_hi,
+            viol,
+            attempts,
+            getattr(self.cost, "name", ""),
+            aux,
+            t_viol,
+        )

@@ -12,7 +12,8 @@ the expression is smooth.
 from __future__ import annotations
 
 import math
-from typing import Any, Sequence
+from collections.abc import Sequence
+from typing import Any
 
 from ..backend import backend_of
 

@@ -26,7 +26,8 @@ sound bounds of :mod:`verimpc.gp` (:func:`verimpc.mpc.verify_plan`).
 from __future__ import annotations
 
 import math
-from typing import Any, Sequence
+from collections.abc import Sequence
+from typing import Any
 
 import numpy as np
 
@@ -75,12 +76,13 @@ class _Basis1D:
             up.append(up[-1] * r)
             down.append(down[-1] * rinv)
         vals = down[:0:-1] + up  # q = -n_half .. n_half
-        return [v * gq for v, gq in zip(vals, self.g)]
+        return [v * gq for v, gq in zip(vals, self.g, strict=True)]
 
 
 class _Component:
-    def __init__(self, model: DisturbanceModel, i: int, domain: Box, spacing: float, pad: float,
-                 fit_step: float, safety: float) -> None:
+    def __init__(
+        self, model: DisturbanceModel, i: int, domain: Box, spacing: float, pad: float, fit_step: float, safety: float
+    ) -> None:
         gp = model.gps[i]
         self.gp = gp
         self.idx = model.inputs[i]
@@ -93,12 +95,17 @@ class _Component:
         hi = domain.upper[list(self.idx)]
         if not (np.all(np.isfinite(lo)) and np.all(np.isfinite(hi))):
             raise ValueError(f"the domain must be bounded along the GP inputs {self.idx}")
-        self.mean_basis = [_Basis1D(lo[k], hi[k], self.ls[k], spacing * self.ls[k], pad * self.ls[k])
-                           for k in range(self.d)]
-        self.var_basis = [_Basis1D(lo[k], hi[k], self.ls[k] / math.sqrt(2.0), spacing * self.ls[k] / math.sqrt(2.0),
-                                   pad * self.ls[k]) for k in range(self.d)]
-        axes = [np.linspace(lo[k], hi[k], max(8, int(math.ceil((hi[k] - lo[k]) / (fit_step * self.ls[k]))) + 1))
-                for k in range(self.d)]
+        self.mean_basis = [
+            _Basis1D(lo[k], hi[k], self.ls[k], spacing * self.ls[k], pad * self.ls[k]) for k in range(self.d)
+        ]
+        self.var_basis = [
+            _Basis1D(lo[k], hi[k], self.ls[k] / math.sqrt(2.0), spacing * self.ls[k] / math.sqrt(2.0), pad * self.ls[k])
+            for k in range(self.d)
+        ]
+        axes = [
+            np.linspace(lo[k], hi[k], max(8, int(math.ceil((hi[k] - lo[k]) / (fit_step * self.ls[k]))) + 1))
+            for k in range(self.d)
+        ]
         check_axes = [np.linspace(a[0], a[-1], 2 * a.size - 1) for a in axes]
         self.fit_points = self._grid(axes)
         self.check_points = self._grid(check_axes)
@@ -154,7 +161,7 @@ class _Component:
 
     def split(self, params: Any) -> tuple:
         a = params[: self.n_mean]
-        b = params[self.n_mean: self.n_mean + self.n_var]
+        b = params[self.n_mean : self.n_mean + self.n_var]
         rest = self.n_mean + self.n_var
         return a, b, params[rest], params[rest + 1], [params[rest + 2 + k] for k in range(self.d)]
 
@@ -208,9 +215,18 @@ class GPSurrogate:
 
     kind = "implicit"
 
-    def __init__(self, model: DisturbanceModel, domain: Box, *, spacing: float = 0.6, pad: float = 1.0,
-                 fit_step: float = 0.125, safety: float = 1.5, n_samples: int = 5,
-                 gap_margin: float = 1.0) -> None:
+    def __init__(
+        self,
+        model: DisturbanceModel,
+        domain: Box,
+        *,
+        spacing: float = 0.6,
+        pad: float = 1.0,
+        fit_step: float = 0.125,
+        safety: float = 1.5,
+        n_samples: int = 5,
+        gap_margin: float = 1.0,
+    ) -> None:
         if not isinstance(model, DisturbanceModel):
             raise TypeError("model must be a DisturbanceModel")
         if not isinstance(domain, Box):
@@ -233,8 +249,8 @@ class GPSurrogate:
         inputs and GP hyperparameters), so an NLP built on this surrogate is reused."""
         if not isinstance(model, DisturbanceModel) or model.p != self.p or list(model.inputs) != self.inputs:
             raise ValueError("the new model must have the same components and inputs")
-        for comp, gp in zip(self.components, model.gps):
-            same = (np.allclose(gp._ls(comp.d), comp.ls) and np.isclose(gp.signal_variance, comp.sf))
+        for comp, gp in zip(self.components, model.gps, strict=True):
+            same = np.allclose(gp._ls(comp.d), comp.ls) and np.isclose(gp.signal_variance, comp.sf)
             if not same:
                 raise ValueError("the new model's GP hyperparameters differ from the surrogate's")
             comp.gp = gp
@@ -245,7 +261,7 @@ class GPSurrogate:
         return np.concatenate([c.values() for c in self.components])
 
     def _params(self, i: int, params: Any) -> Any:
-        return params[int(self.offsets[i]): int(self.offsets[i + 1])]
+        return params[int(self.offsets[i]) : int(self.offsets[i + 1])]
 
     def mean_std(self, i: int, s: Any, params: Any) -> tuple[Any, Any]:
         """Surrogate mean and std of component ``i`` at the GP input ``s`` (scalar, or a
@@ -256,8 +272,9 @@ class GPSurrogate:
         B = backend_of(mu, var)
         return mu, B.sqrt(B.maximum(var, _FLOOR))
 
-    def sample_bounds(self, i: int, lo_s: Sequence[Any], hi_s: Sequence[Any], params: Any, beta_lo: Any,
-                      beta_hi: Any) -> tuple[list, list]:
+    def sample_bounds(
+        self, i: int, lo_s: Sequence[Any], hi_s: Sequence[Any], params: Any, beta_lo: Any, beta_hi: Any
+    ) -> tuple[list, list]:
         """Conservative values of ``mu - beta_lo sigma`` (lower) and ``mu + beta_hi sigma``
         (upper) at a grid of ``n_samples`` points per axis of the box ``[lo_s, hi_s]`` in
         component ``i``'s input space.  Each value includes the fit margins and the

@@ -69,8 +69,10 @@ def __getattr__(name: str) -> Any:
         mod = importlib.import_module(f"{__name__}.{module}")
     except Exception as exc:  # noqa: BLE001
         _logger.warning("verimpc.plotting.%s could not be imported: %s", module, exc)
-        raise AttributeError(f"verimpc.plotting.{name} is unavailable: importing "
-                             f"verimpc.plotting.{module} failed ({type(exc).__name__}: {exc})") from exc
+        raise AttributeError(
+            f"verimpc.plotting.{name} is unavailable: importing "
+            f"verimpc.plotting.{module} failed ({type(exc).__name__}: {exc})"
+        ) from exc
     value = getattr(mod, name)
     globals()[name] = value
     return value

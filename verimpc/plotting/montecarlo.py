@@ -7,7 +7,8 @@ calls ``show()``.
 
 from __future__ import annotations
 
-from typing import Any, Callable, Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
+from typing import Any
 
 import numpy as np
 
@@ -28,8 +29,14 @@ def strategy_style(name: str) -> dict:
     return {"color": "0.55", "linewidth": 1.0, "alpha": 0.9, "zorder": 2}
 
 
-def plot_cost_cdf(costs: Mapping[str, Sequence[float]], *, ax: Any = None, title: str | None = None,
-                  styles: Mapping[str, dict] | None = None, xlabel: str = "incurred cost") -> Any:
+def plot_cost_cdf(
+    costs: Mapping[str, Sequence[float]],
+    *,
+    ax: Any = None,
+    title: str | None = None,
+    styles: Mapping[str, dict] | None = None,
+    xlabel: str = "incurred cost",
+) -> Any:
     """Empirical CDFs of the incurred cost, one step curve per strategy (Fig. 4).
 
     Parameters
@@ -48,8 +55,9 @@ def plot_cost_cdf(costs: Mapping[str, Sequence[float]], *, ax: Any = None, title
             continue
         y = np.arange(1, x.size + 1) / x.size
         style = {**strategy_style(name), **((styles or {}).get(name, {}))}
-        ax.step(np.concatenate([[x[0]], x]), np.concatenate([[0.0], y]), where="post",
-                label=f"{name} (n={x.size})", **style)
+        ax.step(
+            np.concatenate([[x[0]], x]), np.concatenate([[0.0], y]), where="post", label=f"{name} (n={x.size})", **style
+        )
     ax.set_xlabel(xlabel)
     ax.set_ylabel("fraction of runs with cost <= x")
     ax.set_ylim(0.0, 1.02)
@@ -63,8 +71,16 @@ def plot_cost_cdf(costs: Mapping[str, Sequence[float]], *, ax: Any = None, title
     return ax
 
 
-def plot_cost_scatter(x: Sequence[float], y: Sequence[float], *, failed: Sequence[bool] | None = None, ax: Any = None,
-                      title: str | None = None, xlabel: str = "ours", ylabel: str = "MATLAB") -> Any:
+def plot_cost_scatter(
+    x: Sequence[float],
+    y: Sequence[float],
+    *,
+    failed: Sequence[bool] | None = None,
+    ax: Any = None,
+    title: str | None = None,
+    xlabel: str = "ours",
+    ylabel: str = "MATLAB",
+) -> Any:
     """Per-seed scatter of two cost vectors (k,) with the line y = x; ``failed`` (k,) marks
     runs drawn as open markers."""
     ax = axes_or_new(ax)
@@ -91,8 +107,15 @@ def plot_cost_scatter(x: Sequence[float], y: Sequence[float], *, failed: Sequenc
     return ax
 
 
-def plot_multirotor_paths(runs: Mapping[str, Any], goal: Any = None, *, ax: Any = None, coords: Sequence[int] = (0, 2),
-                          plans: bool = True, x0: Any = None) -> Any:
+def plot_multirotor_paths(
+    runs: Mapping[str, Any],
+    goal: Any = None,
+    *,
+    ax: Any = None,
+    coords: Sequence[int] = (0, 2),
+    plans: bool = True,
+    x0: Any = None,
+) -> Any:
     """The y-z paths of strategy runs (Fig. 2).
 
     Parameters
@@ -110,22 +133,47 @@ def plot_multirotor_paths(runs: Mapping[str, Any], goal: Any = None, *, ax: Any 
     ax = axes_or_new(ax)
     cx, cy = coords
     if goal is not None:
-        ax.add_patch(Rectangle((goal.lower[cx], goal.lower[cy]), goal.width[cx], goal.width[cy], fill=True,
-                               facecolor=(0, 0.6, 0, 0.08), edgecolor="tab:green", linewidth=1.4, label="goal"))
+        ax.add_patch(
+            Rectangle(
+                (goal.lower[cx], goal.lower[cy]),
+                goal.width[cx],
+                goal.width[cy],
+                fill=True,
+                facecolor=(0, 0.6, 0, 0.08),
+                edgecolor="tab:green",
+                linewidth=1.4,
+                label="goal",
+            )
+        )
     for name, run in runs.items():
         style = strategy_style(name)
         color = style["color"] if name != "Opt2" else "tab:blue"
         traj = np.asarray(run.trajectory, dtype=float)
-        ax.plot(traj[:, cx], traj[:, cy], color=color, linewidth=1.8,
-                linestyle=style.get("linestyle", "-"), label=f"{name}: cost {run.cost:.1f}, {run.steps} steps")
+        ax.plot(
+            traj[:, cx],
+            traj[:, cy],
+            color=color,
+            linewidth=1.8,
+            linestyle=style.get("linestyle", "-"),
+            label=f"{name}: cost {run.cost:.1f}, {run.steps} steps",
+        )
         st = np.asarray(run.states, dtype=float)
         ax.plot(st[:, cx], st[:, cy], "o", color=color, markersize=2.5)
         if plans and getattr(run, "plans", None):
             tube = run.plans[0]["tube"]
             if tube is not None:
-                for lo, hi in zip(tube.lower, tube.upper):
-                    ax.add_patch(Rectangle((lo[cx], lo[cy]), hi[cx] - lo[cx], hi[cy] - lo[cy], fill=False,
-                                           edgecolor=color, linewidth=0.5, alpha=0.45))
+                for lo, hi in zip(tube.lower, tube.upper, strict=True):
+                    ax.add_patch(
+                        Rectangle(
+                            (lo[cx], lo[cy]),
+                            hi[cx] - lo[cx],
+                            hi[cy] - lo[cy],
+                            fill=False,
+                            edgecolor=color,
+                            linewidth=0.5,
+                            alpha=0.45,
+                        )
+                    )
     if x0 is not None:
         x0 = np.asarray(x0, dtype=float)
         ax.plot([x0[cx]], [x0[cy]], "k*", markersize=9, label="start")
@@ -136,9 +184,17 @@ def plot_multirotor_paths(runs: Mapping[str, Any], goal: Any = None, *, ax: Any 
     return ax
 
 
-def plot_wind_profile(fields: Sequence[Callable[[Any], Any]], z_range: tuple[float, float] = (-2.0, 12.0), *,
-                      ax: Any = None, gps: Sequence[Any] | None = None, beta: float = 3.0,
-                      observations: Any = None, names: Sequence[str] = ("g_1(z)", "g_2(z)"), n: int = 200) -> Any:
+def plot_wind_profile(
+    fields: Sequence[Callable[[Any], Any]],
+    z_range: tuple[float, float] = (-2.0, 12.0),
+    *,
+    ax: Any = None,
+    gps: Sequence[Any] | None = None,
+    beta: float = 3.0,
+    observations: Any = None,
+    names: Sequence[str] = ("g_1(z)", "g_2(z)"),
+    n: int = 200,
+) -> Any:
     """The wind profile ``g_i(z)`` drawn with z on the vertical axis (beside a y-z plot).
 
     Parameters
@@ -156,8 +212,13 @@ def plot_wind_profile(fields: Sequence[Callable[[Any], Any]], z_range: tuple[flo
     colors = ("tab:purple", "tab:orange", "tab:cyan")
     for i, g in enumerate(fields):
         c = colors[i % len(colors)]
-        ax.plot(np.asarray(g(z), dtype=float).reshape(-1), z, color=c, linewidth=1.6, label=names[i] if i < len(names)
-                else f"g_{i + 1}")
+        ax.plot(
+            np.asarray(g(z), dtype=float).reshape(-1),
+            z,
+            color=c,
+            linewidth=1.6,
+            label=names[i] if i < len(names) else f"g_{i + 1}",
+        )
         if gps is not None and i < len(gps):
             mean, std = gps[i].predict(z[:, None])
             mean, std = np.asarray(mean).reshape(-1), np.asarray(std).reshape(-1)

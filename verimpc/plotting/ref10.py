@@ -8,19 +8,35 @@ calls ``show()``.
 
 from __future__ import annotations
 
-from typing import Any, Callable, Sequence
+from collections.abc import Callable, Sequence
+from typing import Any
 
 import numpy as np
 
 from ._axes import axes_or_new
 
-__all__ = ["plot_scalar_field", "plot_gp_field", "plot_field_along_path", "plot_wind_quiver", "plot_mode_history",
-           "plot_executed_path"]
+__all__ = [
+    "plot_scalar_field",
+    "plot_gp_field",
+    "plot_field_along_path",
+    "plot_wind_quiver",
+    "plot_mode_history",
+    "plot_executed_path",
+]
 
 
-def plot_scalar_field(field: Callable[[np.ndarray], np.ndarray], xs: np.ndarray, ys: np.ndarray, *, ax: Any = None,
-                      levels: Any = 12, cmap: str = "Blues", colorbar: bool = False, label: str | None = None,
-                      **style: Any) -> Any:
+def plot_scalar_field(
+    field: Callable[[np.ndarray], np.ndarray],
+    xs: np.ndarray,
+    ys: np.ndarray,
+    *,
+    ax: Any = None,
+    levels: Any = 12,
+    cmap: str = "Blues",
+    colorbar: bool = False,
+    label: str | None = None,
+    **style: Any,
+) -> Any:
     """Filled contours of a scalar field of the plane, ``field(points (k, 2)) -> (k,)``, on
     the grid ``xs × ys`` (e.g. the true ice coefficient gamma(X, Y))."""
     ax = axes_or_new(ax)
@@ -32,8 +48,19 @@ def plot_scalar_field(field: Callable[[np.ndarray], np.ndarray], xs: np.ndarray,
     return ax
 
 
-def plot_gp_field(gp: Any, xs: np.ndarray, ys: np.ndarray, *, what: str = "mean", beta: float = 3.0, ax: Any = None,
-                  levels: Any = 12, cmap: str | None = None, colorbar: bool = True, observations: bool = True) -> Any:
+def plot_gp_field(
+    gp: Any,
+    xs: np.ndarray,
+    ys: np.ndarray,
+    *,
+    what: str = "mean",
+    beta: float = 3.0,
+    ax: Any = None,
+    levels: Any = 12,
+    cmap: str | None = None,
+    colorbar: bool = True,
+    observations: bool = True,
+) -> Any:
     """A 2-D GP posterior on the grid ``xs × ys``: its mean (``what="mean"``) or the width
     ``2 beta std`` of its confidence band (``what="band"``), with the observation points.
 
@@ -59,8 +86,16 @@ def plot_gp_field(gp: Any, xs: np.ndarray, ys: np.ndarray, *, what: str = "mean"
     return ax
 
 
-def plot_field_along_path(gp: Any, path: np.ndarray, *, truth: Callable | None = None, beta: float = 3.0,
-                          clip: Sequence[float] | None = None, ax: Any = None, xlabel: str = "X") -> Any:
+def plot_field_along_path(
+    gp: Any,
+    path: np.ndarray,
+    *,
+    truth: Callable | None = None,
+    beta: float = 3.0,
+    clip: Sequence[float] | None = None,
+    ax: Any = None,
+    xlabel: str = "X",
+) -> Any:
     """A 2-D GP along a path (points (k, 2)), against the path's first coordinate: the mean,
     the ``mean ± beta std`` band (optionally intersected with a known range ``clip``) and the
     truth."""
@@ -80,7 +115,9 @@ def plot_field_along_path(gp: Any, path: np.ndarray, *, truth: Callable | None =
     return ax
 
 
-def plot_wind_quiver(g1: Callable, g2: Callable, ys: np.ndarray, zs: np.ndarray, *, ax: Any = None, **style: Any) -> Any:
+def plot_wind_quiver(
+    g1: Callable, g2: Callable, ys: np.ndarray, zs: np.ndarray, *, ax: Any = None, **style: Any
+) -> Any:
     """Quiver of a wind ``(g_1(z), g_2(z))`` that depends on the altitude only, on ``ys × zs``."""
     ax = axes_or_new(ax)
     Y, Z = np.meshgrid(np.asarray(ys, dtype=float), np.asarray(zs, dtype=float))
@@ -98,8 +135,14 @@ def plot_mode_history(result: Any, coord: int, *, ax: Any = None, label: str | N
     ax.plot(result.trajectory_times, result.trajectory[:, coord], color="k", linewidth=1.0)
     seen = set()
     for rec in result.records:
-        ax.plot([rec.time], [rec.state[coord]], "o", color=colors[rec.mode], markersize=3,
-                label=rec.mode if rec.mode not in seen else None)
+        ax.plot(
+            [rec.time],
+            [rec.state[coord]],
+            "o",
+            color=colors[rec.mode],
+            markersize=3,
+            label=rec.mode if rec.mode not in seen else None,
+        )
         seen.add(rec.mode)
     names = getattr(result.problem.system, "state_names", ()) if result.problem is not None else ()
     ax.set_xlabel("t [s]")

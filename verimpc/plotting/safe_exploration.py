@@ -6,22 +6,37 @@ calls ``show()``.  ``coords`` selects the two state coordinates drawn (the posit
 
 from __future__ import annotations
 
-from typing import Any, Callable, Sequence
+from collections.abc import Callable, Sequence
+from typing import Any
 
 import numpy as np
 
 from ._axes import axes_or_new
 
-__all__ = ["plot_boxes", "plot_sets", "plot_field", "plot_algorithm1_step", "plot_learned_disturbance",
-           "plot_solve_times", "pick_snapshots"]
+__all__ = [
+    "plot_boxes",
+    "plot_sets",
+    "plot_field",
+    "plot_algorithm1_step",
+    "plot_learned_disturbance",
+    "plot_solve_times",
+    "pick_snapshots",
+]
 
 
 def _clip(lo: float, hi: float, view: tuple[float, float]) -> tuple[float, float]:
     return max(lo, view[0] - 1.0), min(hi, view[1] + 1.0)
 
 
-def plot_boxes(lower: np.ndarray, upper: np.ndarray, coords: Sequence[int] = (0, 1), *, ax: Any = None,
-               view: tuple | None = None, **style: Any) -> Any:
+def plot_boxes(
+    lower: np.ndarray,
+    upper: np.ndarray,
+    coords: Sequence[int] = (0, 1),
+    *,
+    ax: Any = None,
+    view: tuple | None = None,
+    **style: Any,
+) -> Any:
     """Draw boxes ``[lower[i], upper[i]]`` (arrays (k, n)) projected on ``coords``."""
     from matplotlib.patches import Rectangle  # noqa: PLC0415
 
@@ -31,7 +46,7 @@ def plot_boxes(lower: np.ndarray, upper: np.ndarray, coords: Sequence[int] = (0,
     cx, cy = coords
     style = {"fill": False, "linewidth": 0.6, **style}
     label = style.pop("label", None)
-    for k, (a, b) in enumerate(zip(lo, hi)):
+    for k, (a, b) in enumerate(zip(lo, hi, strict=True)):
         x0, x1, y0, y1 = a[cx], b[cx], a[cy], b[cy]
         if view is not None:
             x0, x1 = _clip(x0, x1, view[0])
@@ -44,20 +59,53 @@ def plot_sets(problem: Any, coords: Sequence[int] = (2, 3), *, ax: Any = None, v
     """The unsafe boxes (red, dashed), the safe set (blue) and the goal set (green)."""
     ax = axes_or_new(ax)
     for k, box in enumerate(problem.unsafe_sets):
-        plot_boxes(box.lower, box.upper, coords, ax=ax, view=view, edgecolor="tab:red", linestyle="--",
-                   linewidth=1.2, facecolor=(1, 0, 0, 0.08), fill=True, label="unsafe" if k == 0 else None)
-    plot_boxes(problem.safe_set.lower, problem.safe_set.upper, coords, ax=ax, view=view, edgecolor="tab:blue",
-               linewidth=1.4, label="safe")
-    plot_boxes(problem.goal_set.lower, problem.goal_set.upper, coords, ax=ax, view=view, edgecolor="tab:green",
-               linewidth=1.4, label="goal")
+        plot_boxes(
+            box.lower,
+            box.upper,
+            coords,
+            ax=ax,
+            view=view,
+            edgecolor="tab:red",
+            linestyle="--",
+            linewidth=1.2,
+            facecolor=(1, 0, 0, 0.08),
+            fill=True,
+            label="unsafe" if k == 0 else None,
+        )
+    plot_boxes(
+        problem.safe_set.lower,
+        problem.safe_set.upper,
+        coords,
+        ax=ax,
+        view=view,
+        edgecolor="tab:blue",
+        linewidth=1.4,
+        label="safe",
+    )
+    plot_boxes(
+        problem.goal_set.lower,
+        problem.goal_set.upper,
+        coords,
+        ax=ax,
+        view=view,
+        edgecolor="tab:green",
+        linewidth=1.4,
+        label="goal",
+    )
     if view is not None:
         ax.set_xlim(*view[0])
         ax.set_ylim(*view[1])
     return ax
 
 
-def plot_field(field: Callable[[np.ndarray, np.ndarray], tuple[np.ndarray, np.ndarray]], xs: np.ndarray,
-               ys: np.ndarray, *, ax: Any = None, **style: Any) -> Any:
+def plot_field(
+    field: Callable[[np.ndarray, np.ndarray], tuple[np.ndarray, np.ndarray]],
+    xs: np.ndarray,
+    ys: np.ndarray,
+    *,
+    ax: Any = None,
+    **style: Any,
+) -> Any:
     """Quiver plot of a planar vector field ``field(X, Y) -> (U, V)`` on the grid ``xs × ys``."""
     ax = axes_or_new(ax)
     X, Y = np.meshgrid(xs, ys)
@@ -66,9 +114,18 @@ def plot_field(field: Callable[[np.ndarray, np.ndarray], tuple[np.ndarray, np.nd
     return ax
 
 
-def plot_algorithm1_step(result: Any, step: int, coords: Sequence[int] = (2, 3), *, ax: Any = None,
-                         view: tuple | None = None, field: Callable | None = None, field_grid: tuple | None = None,
-                         title: str | None = None, full_path: bool = False) -> Any:
+def plot_algorithm1_step(
+    result: Any,
+    step: int,
+    coords: Sequence[int] = (2, 3),
+    *,
+    ax: Any = None,
+    view: tuple | None = None,
+    field: Callable | None = None,
+    field_grid: tuple | None = None,
+    title: str | None = None,
+    full_path: bool = False,
+) -> Any:
     """One snapshot of an Algorithm 1 run: sets, optional flow field, the stored plan's
     certified tube at ``step`` (boxes at the integration points, control instants darker),
     the executed path up to that step (the whole run with ``full_path``) and the position."""
@@ -84,11 +141,27 @@ def plot_algorithm1_step(result: Any, step: int, coords: Sequence[int] = (2, 3),
         per_move = max(1, (len(tube) - 1) // problem.D)
         start = min(len(tube) - 1, rec.plan_offset * per_move)
         rows = np.arange(start, len(tube))
-        plot_boxes(tube.lower[rows], tube.upper[rows], coords, ax=ax, view=view, edgecolor=colors[rec.mode],
-                   linewidth=0.3, alpha=0.5)
+        plot_boxes(
+            tube.lower[rows],
+            tube.upper[rows],
+            coords,
+            ax=ax,
+            view=view,
+            edgecolor=colors[rec.mode],
+            linewidth=0.3,
+            alpha=0.5,
+        )
         ctrl = rows[(rows - start) % per_move == 0]
-        plot_boxes(tube.lower[ctrl], tube.upper[ctrl], coords, ax=ax, view=view, edgecolor=colors[rec.mode],
-                   linewidth=1.0, label=f"{rec.plan_kind} plan tube")
+        plot_boxes(
+            tube.lower[ctrl],
+            tube.upper[ctrl],
+            coords,
+            ax=ax,
+            view=view,
+            edgecolor=colors[rec.mode],
+            linewidth=1.0,
+            label=f"{rec.plan_kind} plan tube",
+        )
     t_end = np.inf if full_path else rec.time
     mask = result.trajectory_times <= t_end + 1e-12
     path = result.trajectory[mask]
@@ -105,8 +178,16 @@ def plot_algorithm1_step(result: Any, step: int, coords: Sequence[int] = (2, 3),
     return ax
 
 
-def plot_learned_disturbance(model: Any, component: int, grid: np.ndarray, *, truth: Callable | None = None,
-                             beta: float = 3.0, ax: Any = None, label: str | None = None) -> Any:
+def plot_learned_disturbance(
+    model: Any,
+    component: int,
+    grid: np.ndarray,
+    *,
+    truth: Callable | None = None,
+    beta: float = 3.0,
+    ax: Any = None,
+    label: str | None = None,
+) -> Any:
     """The learned GP of one disturbance component along a 1-D input grid: mean, the
     ``mean ± beta std`` band, the observations and (optionally) the truth."""
     ax = axes_or_new(ax)

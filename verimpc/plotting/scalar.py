@@ -2,7 +2,8 @@
 
 from __future__ import annotations
 
-from typing import Any, Callable, Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
+from typing import Any
 
 import numpy as np
 
@@ -14,9 +15,16 @@ __all__ = ["plot_scalar_instance", "plot_cost_cdf"]
 _COLORS = {"pessimistic": "tab:red", "optimistic": "tab:blue", "pessimism": "tab:red", "optimism": "tab:blue"}
 
 
-def plot_scalar_instance(problem: ScalarProblem, plans: Mapping[str, ScalarPlan] | Sequence[ScalarPlan] = (), *,
-                         ax: Any = None, beta: float | None = None, g_true: Callable[[Any], Any] | None = None,
-                         x_range: tuple[float, float] | None = None, points: int = 400) -> Any:
+def plot_scalar_instance(
+    problem: ScalarProblem,
+    plans: Mapping[str, ScalarPlan] | Sequence[ScalarPlan] = (),
+    *,
+    ax: Any = None,
+    beta: float | None = None,
+    g_true: Callable[[Any], Any] | None = None,
+    x_range: tuple[float, float] | None = None,
+    points: int = 400,
+) -> Any:
     """One instance of (31): the GP band ``mu +/- beta sigma`` of ``g``, the observations,
     the goal ``X_G`` (shaded), ``x0`` and, per plan, the planned ``x[1]`` (vertical line),
     the predicted ``x[1] + mu(x[1])`` and the planned interval ``[x[2], x[2]^]`` (bar).
@@ -98,8 +106,13 @@ def plot_cost_cdf(costs: Mapping[str, Any], *, ax: Any = None, xlabel: str = "in
         if v.size == 0:
             continue
         color = _COLORS.get(str(label).lower(), f"C{j}")
-        ax.step(v, np.arange(1, v.size + 1) / v.size, where="post", color=color,
-                label=f"{label} (mean {v.mean():.3f}, n={v.size})")
+        ax.step(
+            v,
+            np.arange(1, v.size + 1) / v.size,
+            where="post",
+            color=color,
+            label=f"{label} (mean {v.mean():.3f}, n={v.size})",
+        )
     ax.set_xlabel(xlabel)
     ax.set_ylabel("empirical CDF")
     ax.set_ylim(0, 1.02)
