@@ -1,255 +1,264 @@
-"""Sub-commands of the ``verimpc`` CLI.  Each command is a factory returning
-``(configure(parser), run(args) -> int)``, registered with :func:`verimpc.cli.register`.
-Heavy imports happen inside ``run`` so ``verimpc --help`` stays fast."""
+"""Sub-commands of the ``verimpc`` CLI: one ``add_<name>_arguments(parser)`` and one
+``run_<name>(args) -> exit code`` per command, listed in :data:`verimpc.cli.COMMANDS`.
+
+This module imports nothing from :mod:`verimpc.cli` (the table points here, not back).
+Heavy imports happen inside the ``run_*`` functions so ``verimpc --help`` stays fast.
+"""
 
 from __future__ import annotations
 
-from .cli import register
+import argparse
+import sys
+import time
+from pathlib import Path
+
+__all__ = [
+    "CHECK_HELP",
+    "MONTECARLO_HELP",
+    "REPORT_HELP",
+    "add_check_arguments",
+    "run_check",
+    "add_montecarlo_arguments",
+    "run_montecarlo",
+    "add_report_arguments",
+    "run_report",
+]
+
+CHECK_HELP = "run the executable checks of the paper's claims (proofs_checks) and write results/checks.{json,md}"
+MONTECARLO_HELP = "run (or resume) the Monte Carlo campaign of Sec. 8.2: one JSON line per (seed, strategy)"
+REPORT_HELP = "write Table 1, the cost CDFs (Fig. 4) and the comparison with the authors' MATLAB costs"
 
 
 # ---------------------------------------------------------------------------- verimpc check
-@register("check", "run the executable checks of the paper's claims (proofs_checks) and write results/checks.{json,md}")
-def _check_command():
-    def configure(p):
-        p.add_argument("--quick", action="store_true", help="small sample sizes (the whole run takes a few minutes)")
-        p.add_argument(
-            "--only",
-            action="append",
-            metavar="NAME",
-            default=None,
-            help="run only this check (repeatable, or comma-separated); see --list",
-        )
-        p.add_argument("--seed", type=int, default=0, help="seed passed to every check (default 0)")
-        p.add_argument(
-            "--n",
-            type=int,
-            default=None,
-            metavar="N",
-            help="sample count for the checks that take one (overrides their quick/full default)",
-        )
-        p.add_argument("--out", default="results", metavar="DIR", help="output directory (default: results)")
-        p.add_argument("--list", action="store_true", help="list the registered checks and exit")
+def add_check_arguments(p: argparse.ArgumentParser) -> None:
+    """Options of ``verimpc check``."""
+    p.add_argument("--quick", action="store_true", help="small sample sizes (the whole run takes a few minutes)")
+    p.add_argument(
+        "--only",
+        action="append",
+        metavar="NAME",
+        default=None,
+        help="run only this check (repeatable, or comma-separated); see --list",
+    )
+    p.add_argument("--seed", type=int, default=0, help="seed passed to every check (default 0)")
+    p.add_argument(
+        "--n",
+        type=int,
+        default=None,
+        metavar="N",
+        help="sample count for the checks that take one (overrides their quick/full default)",
+    )
+    p.add_argument("--out", default="results", metavar="DIR", help="output directory (default: results)")
+    p.add_argument("--list", action="store_true", help="list the registered checks and exit")
 
-    def run(args) -> int:
-        import sys  # noqa: PLC0415
-        import time  # noqa: PLC0415
 
-        from proofs_checks import exit_code, format_table, registry, run_checks, write_results  # noqa: PLC0415
-        from proofs_checks.runner import status_label  # noqa: PLC0415
+def run_check(args: argparse.Namespace) -> int:
+    """Run ``verimpc check``; returns the exit code."""
 
-        REGISTRY = registry.REGISTRY
+    from proofs_checks import exit_code, format_table, registry, run_checks, write_results
+    from proofs_checks.runner import status_label
 
-        if args.list:
-            for spec in REGISTRY:
-                print(f"{spec.name:28s} {spec.equation:18s} {spec.claim}" + ("" if spec.gating else "  [non-gating]"))
-            return 0
-        names = None
-        if args.only:
-            names = [x.strip() for item in args.only for x in item.split(",") if x.strip()]
-            known = {s.name for s in REGISTRY}
-            unknown = [x for x in names if x not in known]
-            if unknown:
-                print(f"unknown check(s): {', '.join(unknown)}; known: {', '.join(sorted(known))}", file=sys.stderr)
-                return 2
-        if args.n is not None and args.n < 1:
-            print("--n must be a positive integer", file=sys.stderr)
+    REGISTRY = registry.REGISTRY
+
+    if args.list:
+        for spec in REGISTRY:
+            print(f"{spec.name:28s} {spec.equation:18s} {spec.claim}" + ("" if spec.gating else "  [non-gating]"))
+        return 0
+    names = None
+    if args.only:
+        names = [x.strip() for item in args.only for x in item.split(",") if x.strip()]
+        known = {s.name for s in REGISTRY}
+        unknown = [x for x in names if x not in known]
+        if unknown:
+            print(f"unknown check(s): {', '.join(unknown)}; known: {', '.join(sorted(known))}", file=sys.stderr)
             return 2
-        total = len(names) if names is not None else len(REGISTRY)
-        done = [0]
-        start = time.perf_counter()
+    if args.n is not None and args.n < 1:
+        print("--n must be a positive integer", file=sys.stderr)
+        return 2
+    total = len(names) if names is not None else len(REGISTRY)
+    done = [0]
+    start = time.perf_counter()
 
-        def report(res) -> None:
-            done[0] += 1
-            print(f"[{done[0]}/{total}] {res.name}: {status_label(res)} ({res.wall_time:.1f} s)", flush=True)
+    def report(res) -> None:
+        done[0] += 1
+        print(f"[{done[0]}/{total}] {res.name}: {status_label(res)} ({res.wall_time:.1f} s)", flush=True)
 
-        results = run_checks(
-            names, quick=args.quick, seed=args.seed, n=args.n, progress=sys.stderr.isatty(), on_result=report
-        )
-        print()
-        print(format_table(results))
-        meta = {
-            "quick": args.quick,
-            "seed": args.seed,
-            "n": args.n,
-            "total_time_s": round(time.perf_counter() - start, 1),
-        }
-        jpath, mpath = write_results(results, args.out, meta)
-        print(f"wrote {jpath} and {mpath}")
-        return exit_code(results)
-
-    return configure, run
+    results = run_checks(
+        names, quick=args.quick, seed=args.seed, n=args.n, progress=sys.stderr.isatty(), on_result=report
+    )
+    print()
+    print(format_table(results))
+    meta = {
+        "quick": args.quick,
+        "seed": args.seed,
+        "n": args.n,
+        "total_time_s": round(time.perf_counter() - start, 1),
+    }
+    jpath, mpath = write_results(results, args.out, meta)
+    print(f"wrote {jpath} and {mpath}")
+    return exit_code(results)
 
 
 # ---------------------------------------------------------------------------- verimpc montecarlo
-@register("montecarlo", "run (or resume) the Monte Carlo campaign of Sec. 8.2: one JSON line per (seed, strategy)")
-def _montecarlo_command():
-    def configure(p):
-        p.add_argument("family", choices=["multirotor"], help="the case study (the planar multirotor of Sec. 8.2)")
-        p.add_argument(
-            "--seeds",
-            default="501-600",
-            help="seeds: ranges and comma lists, e.g. 501-600 or 501,505-507 (default 501-600, the authors' seeds)",
-        )
-        p.add_argument(
-            "--strategies",
-            default="all",
-            help="'all' or comma-separated names among Pessimism, Opt5, "
-            "Opt4, Opt3, Opt2, Opt1, Opt05, Opt01, Best (default all)",
-        )
-        p.add_argument("--workers", type=int, default=1, help="parallel worker processes (default 1)")
-        p.add_argument(
-            "--backend",
-            choices=["loky", "dask"],
-            default="loky",
-            help="local joblib/loky processes (default) or a dask.distributed cluster",
-        )
-        p.add_argument(
-            "--dask",
-            metavar="ADDRESS",
-            default=None,
-            help="scheduler address of a running dask cluster "
-            "(implies --backend dask; without it --backend dask starts a LocalCluster of --workers)",
-        )
-        p.add_argument(
-            "--out",
-            default="results/multirotor/",
-            metavar="DIR",
-            help="output directory (runs.jsonl, config.json; default results/multirotor/)",
-        )
-        p.add_argument(
-            "--max-steps",
-            type=int,
-            default=None,
-            metavar="N",
-            help="cap on closed-loop steps per run (default: the problem's 100)",
-        )
-        p.add_argument(
-            "--goal-relaxation",
-            choices=["authors", "paper"],
-            default="authors",
-            help="goal constraint after the first step: the authors' hit_goal (default) or eq. (27)",
-        )
-        p.add_argument("--no-progress", action="store_true", help="no progress bar")
+def add_montecarlo_arguments(p: argparse.ArgumentParser) -> None:
+    """Options of ``verimpc montecarlo``."""
+    p.add_argument("family", choices=["multirotor"], help="the case study (the planar multirotor of Sec. 8.2)")
+    p.add_argument(
+        "--seeds",
+        default="501-600",
+        help="seeds: ranges and comma lists, e.g. 501-600 or 501,505-507 (default 501-600, the authors' seeds)",
+    )
+    p.add_argument(
+        "--strategies",
+        default="all",
+        help="'all' or comma-separated names among Pessimism, Opt5, "
+        "Opt4, Opt3, Opt2, Opt1, Opt05, Opt01, Best (default all)",
+    )
+    p.add_argument("--workers", type=int, default=1, help="parallel worker processes (default 1)")
+    p.add_argument(
+        "--backend",
+        choices=["loky", "dask"],
+        default="loky",
+        help="local joblib/loky processes (default) or a dask.distributed cluster",
+    )
+    p.add_argument(
+        "--dask",
+        metavar="ADDRESS",
+        default=None,
+        help="scheduler address of a running dask cluster "
+        "(implies --backend dask; without it --backend dask starts a LocalCluster of --workers)",
+    )
+    p.add_argument(
+        "--out",
+        default="results/multirotor/",
+        metavar="DIR",
+        help="output directory (runs.jsonl, config.json; default results/multirotor/)",
+    )
+    p.add_argument(
+        "--max-steps",
+        type=int,
+        default=None,
+        metavar="N",
+        help="cap on closed-loop steps per run (default: the problem's 100)",
+    )
+    p.add_argument(
+        "--goal-relaxation",
+        choices=["authors", "paper"],
+        default="authors",
+        help="goal constraint after the first step: the authors' hit_goal (default) or eq. (27)",
+    )
+    p.add_argument("--no-progress", action="store_true", help="no progress bar")
 
-    def run(args) -> int:
-        import sys  # noqa: PLC0415
-        import time  # noqa: PLC0415
 
-        from verimpc.experiments import (
-            CampaignError,
-            ConfigMismatchError,
-            load_runs,  # noqa: PLC0415
-            multirotor_campaign,
-            parse_seeds,
-            parse_strategies,
+def run_montecarlo(args: argparse.Namespace) -> int:
+    """Run ``verimpc montecarlo``; returns the exit code."""
+
+    from verimpc.experiments import (
+        CampaignError,
+        ConfigMismatchError,
+        load_runs,
+        multirotor_campaign,
+        parse_seeds,
+        parse_strategies,
+    )
+    from verimpc.experiments.report import outcomes_from_records, summarize
+
+    try:
+        seeds = parse_seeds(args.seeds)
+        strategies = parse_strategies(args.strategies)
+    except (TypeError, ValueError) as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+    if args.workers < 1:
+        print("error: --workers must be a positive integer", file=sys.stderr)
+        return 2
+    backend = "dask" if args.dask else args.backend
+    options = {} if args.goal_relaxation == "authors" else {"goal_relaxation": args.goal_relaxation}
+    print(
+        f"multirotor campaign: {len(seeds)} seeds x {len(strategies)} strategies into {args.out} "
+        f"({backend}, {args.workers} worker(s))",
+        flush=True,
+    )
+    start = time.perf_counter()
+    status = 0
+    try:
+        path = multirotor_campaign(
+            seeds,
+            strategies,
+            workers=args.workers,
+            backend=backend,
+            address=args.dask,
+            out=args.out,
+            progress=not args.no_progress,
+            max_steps=args.max_steps,
+            problem_options=options or None,
         )
-        from verimpc.experiments.report import outcomes_from_records, summarize  # noqa: PLC0415
-
-        try:
-            seeds = parse_seeds(args.seeds)
-            strategies = parse_strategies(args.strategies)
-        except (TypeError, ValueError) as exc:
-            print(f"error: {exc}", file=sys.stderr)
-            return 2
-        if args.workers < 1:
-            print("error: --workers must be a positive integer", file=sys.stderr)
-            return 2
-        backend = "dask" if args.dask else args.backend
-        options = {} if args.goal_relaxation == "authors" else {"goal_relaxation": args.goal_relaxation}
+    except ConfigMismatchError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+    except CampaignError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        status = 1
+        path = Path(args.out) / "runs.jsonl"
+    records = [r for r in load_runs(path) if int(r["seed"]) in set(seeds) and r["strategy"] in strategies]
+    print(
+        f"{len(records)}/{len(seeds) * len(strategies)} runs recorded in {path} ({time.perf_counter() - start:.1f} s)"
+    )
+    for row in summarize(outcomes_from_records(records)):
+        st = row["stats"]
+        mean = f"{st['mean']:.2f}" if st["n"] else "-"
         print(
-            f"multirotor campaign: {len(seeds)} seeds x {len(strategies)} strategies into {args.out} "
-            f"({backend}, {args.workers} worker(s))",
-            flush=True,
+            f"  {row['strategy']:10s} reached {row['reached']:3d}/{row['runs']:3d}  mean cost {mean:>8s}  "
+            f"(infeasible {row['infeasible']}, max-steps {row['max_steps']})"
         )
-        start = time.perf_counter()
-        status = 0
-        try:
-            path = multirotor_campaign(
-                seeds,
-                strategies,
-                workers=args.workers,
-                backend=backend,
-                address=args.dask,
-                out=args.out,
-                progress=not args.no_progress,
-                max_steps=args.max_steps,
-                problem_options=options or None,
-            )
-        except ConfigMismatchError as exc:
-            print(f"error: {exc}", file=sys.stderr)
-            return 2
-        except CampaignError as exc:
-            print(f"error: {exc}", file=sys.stderr)
-            status = 1
-            from pathlib import Path  # noqa: PLC0415
-
-            path = Path(args.out) / "runs.jsonl"
-        records = [r for r in load_runs(path) if int(r["seed"]) in set(seeds) and r["strategy"] in strategies]
-        print(
-            f"{len(records)}/{len(seeds) * len(strategies)} runs recorded in {path} "
-            f"({time.perf_counter() - start:.1f} s)"
-        )
-        for row in summarize(outcomes_from_records(records)):
-            st = row["stats"]
-            mean = f"{st['mean']:.2f}" if st["n"] else "-"
-            print(
-                f"  {row['strategy']:10s} reached {row['reached']:3d}/{row['runs']:3d}  mean cost {mean:>8s}  "
-                f"(infeasible {row['infeasible']}, max-steps {row['max_steps']})"
-            )
-        return status
-
-    return configure, run
+    return status
 
 
 # ---------------------------------------------------------------------------- verimpc report
-@register("report", "write Table 1, the cost CDFs (Fig. 4) and the comparison with the authors' MATLAB costs")
-def _report_command():
-    def configure(p):
-        p.add_argument("family", choices=["multirotor"], help="the case study (the planar multirotor of Sec. 8.2)")
-        p.add_argument(
-            "--out",
-            default="results/multirotor/",
-            metavar="DIR",
-            help="campaign directory (default results/multirotor/)",
-        )
-        p.add_argument(
-            "--matlab",
-            default="auto",
-            metavar="PATH",
-            help="the authors' per-seed costs (default: ../shared/reference/"
-            "matlab_costs_seeds501-600.csv relative to the working directory); 'none' skips",
-        )
-        p.add_argument("--no-figures", action="store_true", help="write the tables only")
+def add_report_arguments(p: argparse.ArgumentParser) -> None:
+    """Options of ``verimpc report``."""
+    p.add_argument("family", choices=["multirotor"], help="the case study (the planar multirotor of Sec. 8.2)")
+    p.add_argument(
+        "--out",
+        default="results/multirotor/",
+        metavar="DIR",
+        help="campaign directory (default results/multirotor/)",
+    )
+    p.add_argument(
+        "--matlab",
+        default="auto",
+        metavar="PATH",
+        help="the authors' per-seed costs (default: ../shared/reference/"
+        "matlab_costs_seeds501-600.csv relative to the working directory); 'none' skips",
+    )
+    p.add_argument("--no-figures", action="store_true", help="write the tables only")
 
-    def run(args) -> int:
-        import sys  # noqa: PLC0415
 
-        from verimpc.experiments import multirotor_report  # noqa: PLC0415
+def run_report(args: argparse.Namespace) -> int:
+    """Run ``verimpc report``; returns the exit code."""
 
-        matlab = None if str(args.matlab).lower() == "none" else args.matlab
-        try:
-            res = multirotor_report(args.out, matlab_csv=matlab, figures=not args.no_figures)
-        except ValueError as exc:
-            print(f"error: {exc}", file=sys.stderr)
-            return 2
-        written = [str(res[k]) for k in ("table1", "cdf", "matlab_comparison", "matlab_scatter", "summary") if res[k]]
-        print("wrote " + ", ".join(written))
-        if res["note"]:
-            print(res["note"])
-        for label in ("all runs", "authors' filter"):
-            rows = res["rows"][label]
-            if not rows:
-                continue
-            print(f"{label}:")
-            for row in rows:
-                st, pr = row["stats"], row["paired"]
-                mean = f"{st['mean']:.2f}" if st["n"] else "-"
-                diff = (
-                    f"  diff vs Pessimism {pr['mean']:+.2f} (SE {pr['se']:.2f}, n {pr['n']})"
-                    if pr and pr["n"] > 1
-                    else ""
-                )
-                print(f"  {row['strategy']:10s} n {st['n']:3d}  mean {mean:>8s}{diff}")
-        return 0
+    from verimpc.experiments import multirotor_report
 
-    return configure, run
+    matlab = None if str(args.matlab).lower() == "none" else args.matlab
+    try:
+        res = multirotor_report(args.out, matlab_csv=matlab, figures=not args.no_figures)
+    except ValueError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+    written = [str(res[k]) for k in ("table1", "cdf", "matlab_comparison", "matlab_scatter", "summary") if res[k]]
+    print("wrote " + ", ".join(written))
+    if res["note"]:
+        print(res["note"])
+    for label in ("all runs", "authors' filter"):
+        rows = res["rows"][label]
+        if not rows:
+            continue
+        print(f"{label}:")
+        for row in rows:
+            st, pr = row["stats"], row["paired"]
+            mean = f"{st['mean']:.2f}" if st["n"] else "-"
+            diff = (
+                f"  diff vs Pessimism {pr['mean']:+.2f} (SE {pr['se']:.2f}, n {pr['n']})" if pr and pr["n"] > 1 else ""
+            )
+            print(f"  {row['strategy']:10s} n {st['n']:3d}  mean {mean:>8s}{diff}")
+    return 0
