@@ -23,7 +23,7 @@ from __future__ import annotations
 import math
 import tempfile
 import time
-from collections.abc import Sequence
+from collections.abc import Collection, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -43,7 +43,7 @@ VARIANTS = ("Opt5", "Opt4", "Opt3", "Opt2", "Opt1", "Opt05", "Opt01")
 PAPER = {"Opt2": {"mean": -16.5, "se": 7.4}, "others": "|t| < 0.8"}
 
 
-def _paired(table: dict, name: str, seeds: Sequence[int] | None, level: float) -> dict | None:
+def _paired(table: dict, name: str, seeds: Collection[int] | None, level: float) -> dict | None:
     ref, runs = table.get("Pessimism", {}), table.get(name, {})
     pairs = [s for s, o in runs.items() if o.reached and s in ref and ref[s].reached and (seeds is None or s in seeds)]
     if not pairs:

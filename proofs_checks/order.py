@@ -17,7 +17,9 @@ __all__ = ["check_order", "sample_box_pairs"]
 CLAIM = "for ordered corners, (x, x') <=_SE (y, y') iff the box [y, y'] is contained in [x, x'] (eq. 1)"
 
 
-def sample_box_pairs(rng: np.random.Generator, count: int, max_dim: int = 4) -> list[tuple[np.ndarray, ...]]:
+def sample_box_pairs(
+    rng: np.random.Generator, count: int, max_dim: int = 4
+) -> list[tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]]:
     """Pairs ``(x, x', y, y')`` of ordered corners: nested boxes (some with shared faces),
     nested boxes with one face pushed out by a small amount, and unrelated boxes; random
     lower corners and widths (some widths exactly 0), dimensions 1..``max_dim``."""
@@ -83,14 +85,17 @@ def check_order(
     contains : callable ``(x, x', y, y') -> bool``
         Box inclusion ``[y, y'] ⊆ [x, x']`` (under test; default :meth:`Box.contains_box`).
 
-    Both are compared with a brute-force corner test; pass iff no pair disagrees.
+    Returns
+    -------
+    CheckResult
+        Both functions are compared with a brute-force corner test; pass iff no pair disagrees.
     """
     start = time.perf_counter()
     count = int(n) if n is not None else (2_000 if quick else 20_000)
     rng = np.random.default_rng(seed)
     pairs = sample_box_pairs(rng, count)
     bad_order = bad_box = bad_pairs = nested = 0
-    examples = []
+    examples: list[dict[str, Any]] = []
     for lo, hi, ilo, ihi in pairs:
         ref = _vertices_inside(lo, hi, ilo, ihi)
         nested += ref

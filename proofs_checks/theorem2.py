@@ -68,7 +68,7 @@ def expected_u1(goal_lo: Any, goal_hi: Any, x1: Any, mu: Any, sd: Any) -> tuple[
     return np.where(reached, 0.0, below - above), np.where(reached, 0.0, below + above)
 
 
-def _arrays(problems: Sequence[ScalarProblem], plans: Sequence[ScalarPlan]) -> dict[str, np.ndarray]:
+def _arrays(problems: Sequence[ScalarProblem], plans: Sequence[ScalarPlan]) -> dict[str, Any]:
     f = lambda attr: np.array([getattr(p, attr) for p in plans], dtype=float)  # noqa: E731
     return {
         "u0": f("u0"),

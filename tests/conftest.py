@@ -1,4 +1,4 @@
-"""Shared pytest configuration: hypothesis profiles (derandomized under CI)."""
+"""Shared pytest configuration: hypothesis profiles (``HYPOTHESIS_PROFILE=ci``: derandomized)."""
 
 import os
 
@@ -18,4 +18,5 @@ settings.register_profile(
     print_blob=True,
     suppress_health_check=[HealthCheck.too_slow, HealthCheck.data_too_large],
 )
-settings.load_profile("ci" if os.environ.get("CI") else "dev")
+# `.ci/run` selects the derandomized profile explicitly (HYPOTHESIS_PROFILE=ci); CI=1 alone does too
+settings.load_profile(os.environ.get("HYPOTHESIS_PROFILE") or ("ci" if os.environ.get("CI") else "dev"))

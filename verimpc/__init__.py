@@ -5,12 +5,16 @@ An implementation of "An Optimistic Approach to Cost-Aware Predictive Control"
 """
 
 import logging
+from importlib.metadata import PackageNotFoundError, version
 
 from .boxes import Box, se_leq
 from .reach import Tube, embedding_tube, embedding_tube_function
 from .system import MixedMonotoneSystem, embedding_rhs
 
-__version__ = "0.1.0"
+try:  # the version lives in pyproject.toml only
+    __version__ = version("verimpc")
+except PackageNotFoundError:  # pragma: no cover - running from a source tree that was never installed
+    __version__ = "0+unknown"
 
 logging.getLogger("verimpc").addHandler(logging.NullHandler())
 

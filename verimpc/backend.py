@@ -263,7 +263,7 @@ CASADI = SimpleNamespace(
 )
 
 
-_ACTIVE = {"casadi": None}
+_ACTIVE: dict[str, SimpleNamespace | None] = {"casadi": None}
 
 
 def _soft_min2(tau: float):

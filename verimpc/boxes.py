@@ -56,6 +56,8 @@ class Box:
     """
 
     __slots__ = ("_lower", "_upper")
+    _lower: np.ndarray
+    _upper: np.ndarray
 
     def __init__(self, lower: Any, upper: Any, *, allow_inf: bool = False) -> None:
         lo = as_vector(lower, "lower", allow_inf=allow_inf)

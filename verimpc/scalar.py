@@ -75,7 +75,7 @@ import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from functools import lru_cache
-from typing import Any, NamedTuple
+from typing import Any, NamedTuple, cast
 
 import cvxpy as cp
 import numpy as np
@@ -189,7 +189,7 @@ class ScalarProblem:
     @property
     def drift_point(self) -> float:
         """``x0 + g0``: the state ``x[1]`` reached with ``u[0] = 0``."""
-        return self.x0 + self.g0
+        return self.x0 + cast(float, self.g0)  # a float after __post_init__
 
     def one_step_cost(self) -> float:
         """``min |u[0]|`` with ``x0 + u[0] + g0 in X_G`` (the one-step case), ignoring ``u_max``."""
@@ -351,8 +351,8 @@ class _BlockLP:
 
     def slack(self) -> np.ndarray:
         """Total constraint violation per block, shape (n,)."""
-        out = self.s.value.sum(axis=0)
-        return out + self.su.value if self.bounded else out
+        out = np.asarray(self.s.value).sum(axis=0)
+        return out + np.asarray(self.su.value) if self.bounded else out
 
 
 @lru_cache(maxsize=16)
@@ -606,7 +606,7 @@ class _Search:
     def result(self) -> ScalarPlan:
         p = self.problem
         gap = self.gap()
-        common = dict(
+        common: dict[str, Any] = dict(
             n_solves=self.n_solves, n_candidates=self.n_candidates, solve_time=time.perf_counter() - self.t_start
         )
         one = self.J1 if (self.one_step_ok and self.one_step_feasible) else math.inf
@@ -620,7 +620,7 @@ class _Search:
             return ScalarPlan(self.strategy, "infeasible", gap_bound=gap, message=msg, **common)
         status = "optimal" if gap <= self.tol else "suboptimal"
         msg = "" if status == "optimal" else f"gap {gap:.3g} > tol after {self.n_solves} solves"
-        if one <= two:
+        if self.best_two is None or one <= two:
             x1 = self.a + self.one_step_u0
             mu1, sd1 = (float(v[0]) for v in p.gp.predict([x1]))
             return ScalarPlan(
@@ -693,14 +693,14 @@ def _run_queue(
                 batch.append((i, s, used, m))
                 used += m
         while not exhausted and used + grid + 1 <= pool:
-            i = next(queue, None)
-            if i is None:
+            nxt = next(queue, None)
+            if nxt is None:
                 exhausted = True
                 break
-            s = _Search(problems[i], strategy, grid, tol)
-            running.append((i, s))
+            s = _Search(problems[nxt], strategy, grid, tol)
+            running.append((nxt, s))
             m = s.n_blocks()
-            batch.append((i, s, used, m))
+            batch.append((nxt, s, used, m))
             used += m
         if not batch:
             break
@@ -710,7 +710,7 @@ def _run_queue(
                 vals[name][off : off + m] = arr
         if not lp.solve(vals):
             raise _SolverFailure(str(lp.problem.status))
-        u1, slack = lp.u1.value, lp.slack()
+        u1, slack = np.asarray(lp.u1.value), lp.slack()
         finished = set()
         for i, s, off, m in batch:
             s.ingest(u1[off : off + m], slack[off : off + m])
@@ -837,7 +837,7 @@ def realized_cost(
     pl = strategy if isinstance(strategy, ScalarPlan) else plan(problem, strategy, **plan_kwargs)
     if not pl.feasible:
         return math.inf
-    x1 = problem.x0 + pl.u0 + problem.g0
+    x1 = problem.x0 + pl.u0 + cast(float, problem.g0)
     lo, hi = problem.goal
     tol = 1e-7 * (1.0 + abs(lo) + abs(hi))
     if lo - tol <= x1 <= hi + tol:

@@ -270,7 +270,9 @@ class _Emitter:
             return self.iv(j, 1 - e, face)
 
         x = lambda j: self.exact(j, face)  # noqa: E731
-        a = args[0] if args else None
+        if not args:  # leaves and constants are exact and never reach here
+            raise ValueError(f"node {i} ({op!r}) has no arguments")
+        a = args[0]
         if op == "add":
             return f"{E(args[0])} + {E(args[1])}"
         if op == "sub":
@@ -454,7 +456,7 @@ def _component(em: _Emitter, i: int, side: int, method: str, jac_row: dict[int, 
     bits = [b for b in g.leaf_bits(g.deps[o]) if b != i]
     flags = em.cum_flags(o, face)
     dom = {name for kind, name in flags if kind == "dom"}
-    nat = None
+    nat = ""  # the natural-inclusion end, emitted only when used (no jacobian, or method "best")
     if jac_row is None or method == "best":
         nat = em.iv(o, side, face)
         unb = sorted(name for kind, name in flags if kind == "unb")

@@ -390,8 +390,10 @@ class Graph:
             raise UnsupportedOperationError(
                 f"operation '{op}' is discontinuous: the Jacobian construction needs a Lipschitz f"
             )
+        if not args:  # an input or a constant: independent of every leaf
+            return self.zero
         d = [self.derivative(a, bit) for a in args]
-        a0 = args[0] if args else None
+        a0 = args[0]
         if op == "add":
             r = A("add", d[0], d[1])
         elif op == "sub":

@@ -42,7 +42,7 @@ import csv
 import json
 import logging
 import math
-from collections.abc import Mapping, Sequence
+from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -188,11 +188,11 @@ def authors_filter(table: Table) -> tuple[list[int], dict[int, str]]:
     seeds = sorted(set().union(*[set(v) for v in table.values()])) if table else []
     kept, dropped = [], {}
     for seed in seeds:
-        outs = [table.get(s, {}).get(seed) for s in FILTER_STRATEGIES]
-        if any(o is None for o in outs):
+        outs = {s: table.get(s, {}).get(seed) for s in FILTER_STRATEGIES}
+        costs = {s: o.cost for s, o in outs.items() if o is not None}
+        if len(costs) < len(FILTER_STRATEGIES):
             dropped[seed] = "incomplete (needs Opt4, Pessimism and Best)"
             continue
-        costs = dict(zip(FILTER_STRATEGIES, (o.cost for o in outs), strict=True))
         zero = [s for s, c in costs.items() if c < _ZERO]
         if zero:
             dropped[seed] = f"cost < 0.001: {', '.join(zero)}"
@@ -299,7 +299,7 @@ def _table_md(rows: Sequence[dict]) -> list[str]:
     return lines
 
 
-def _seed_ranges(seeds: Sequence[int]) -> str:
+def _seed_ranges(seeds: Iterable[int]) -> str:
     seeds = sorted(set(int(s) for s in seeds))
     if not seeds:
         return "none"
@@ -339,7 +339,7 @@ def _figure(width: float, height: float, rows: int, cols: int) -> tuple[Any, Any
 def _cdf_figure(table: Table, kept: Sequence[int], path: Path, title: str) -> None:
     from ..plotting.montecarlo import plot_cost_cdf  # noqa: PLC0415
 
-    panels = [("all runs", None)]
+    panels: list[tuple[str, set[int] | None]] = [("all runs", None)]
     if kept:
         panels.append((f"authors' filter ({len(kept)} seeds)", set(kept)))
     fig, axes = _figure(6.4 * len(panels), 4.6, 1, len(panels))

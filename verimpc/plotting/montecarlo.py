@@ -84,18 +84,18 @@ def plot_cost_scatter(
     """Per-seed scatter of two cost vectors (k,) with the line y = x; ``failed`` (k,) marks
     runs drawn as open markers."""
     ax = axes_or_new(ax)
-    x = np.asarray(x, dtype=float).reshape(-1)
-    y = np.asarray(y, dtype=float).reshape(-1)
-    if x.shape != y.shape:
-        raise ValueError(f"x and y must have the same length, got {x.size} and {y.size}")
-    bad = np.zeros(x.size, dtype=bool) if failed is None else np.asarray(failed, dtype=bool).reshape(-1)
-    if bad.shape != x.shape:
+    xs = np.asarray(x, dtype=float).reshape(-1)
+    ys = np.asarray(y, dtype=float).reshape(-1)
+    if xs.shape != ys.shape:
+        raise ValueError(f"x and y must have the same length, got {xs.size} and {ys.size}")
+    bad = np.zeros(xs.size, dtype=np.bool_) if failed is None else np.asarray(failed, dtype=np.bool_).reshape(-1)
+    if bad.shape != xs.shape:
         raise ValueError("failed must have the length of x")
-    ax.scatter(x[~bad], y[~bad], s=12, color="tab:blue", alpha=0.75, label="both reached")
+    ax.scatter(xs[~bad], ys[~bad], s=12, color="tab:blue", alpha=0.75, label="both reached")
     if bad.any():
-        ax.scatter(x[bad], y[bad], s=18, facecolors="none", edgecolors="tab:orange", label="failed on a side")
-    if x.size:
-        hi = float(np.nanmax(np.concatenate([x, y]))) * 1.05 + 1e-9
+        ax.scatter(xs[bad], ys[bad], s=18, facecolors="none", edgecolors="tab:orange", label="failed on a side")
+    if xs.size:
+        hi = float(np.nanmax(np.concatenate([xs, ys]))) * 1.05 + 1e-9
         ax.plot([0, hi], [0, hi], color="0.4", linewidth=0.8, linestyle=":")
         ax.set_xlim(0, hi)
         ax.set_ylim(0, hi)

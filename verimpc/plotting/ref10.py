@@ -104,7 +104,7 @@ def plot_field_along_path(
     mu, sd = gp.predict(pts)
     lo, hi = mu - beta * sd, mu + beta * sd
     if clip is not None:
-        lo, hi = np.clip(lo, *clip), np.clip(hi, *clip)
+        lo, hi = np.clip(lo, clip[0], clip[1]), np.clip(hi, clip[0], clip[1])
     s = pts[:, 0]
     order = np.argsort(s, kind="stable")
     ax.fill_between(s[order], lo[order], hi[order], color="tab:blue", alpha=0.2, label=f"mean ± {beta:g} std")
