@@ -32,13 +32,13 @@ from verimpc.experiments import (
     run_task,
 )
 from verimpc.experiments.campaign import campaign_settings
+from verimpc.experiments.report import MATLAB_CSV
 from verimpc.models.multirotor_scenario import MULTIROTOR_GOAL, multirotor_problem
 
 SEEDS = [501, 502]
 STRATS = ["Pessimism", "Opt2"]
 STEPS = 2
-REPO = Path(__file__).resolve().parents[1]
-MATLAB = REPO.parent / "shared" / "reference" / "matlab_costs_seeds501-600.csv"
+MATLAB = MATLAB_CSV  # the authors' costs, shipped as package data
 
 
 def _contents(path) -> list[str]:
@@ -287,7 +287,6 @@ def test_report_statistics_against_scipy(tmp_path):
     assert "18 of 20 seeds kept" in table and "| Opt2 |" in table
 
 
-@pytest.mark.skipif(not MATLAB.is_file(), reason="the authors' MATLAB cost file is not available")
 def test_matlab_costs_failures_and_filter(tmp_path):
     m = load_matlab_costs(MATLAB)
     assert len(m["Pessimism"]) == 100

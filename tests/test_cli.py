@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import argparse
 import ast
 import logging
 import subprocess
@@ -75,3 +76,16 @@ def test_dask_info_logs_are_quiet_unless_verbose(verbose, capsys):
     assert "Register worker" in err and "Remove worker" in err and "worker lost" in err
     for chatty in ("State start", "Starting established connection", "campaign progress"):
         assert (chatty in err) == verbose
+
+
+def test_the_cli_reference_page_lists_every_option():
+    """docs/reference/cli.md shows the --help of every command; an option added to a parser
+    without the page being regenerated fails here."""
+    page = (Path(__file__).resolve().parents[1] / "docs" / "reference" / "cli.md").read_text()
+    parser = cli.build_parser()
+    sub = next(a for a in parser._actions if isinstance(a, argparse._SubParsersAction))
+    for name, sp in sub.choices.items():
+        assert f"## verimpc {name}" in page
+        for action in sp._actions:
+            for opt in action.option_strings:
+                assert opt in page, f"{opt} of 'verimpc {name}' is missing from docs/reference/cli.md"

@@ -228,8 +228,8 @@ def add_report_arguments(p: argparse.ArgumentParser) -> None:
         "--matlab",
         default="auto",
         metavar="PATH",
-        help="the authors' per-seed costs (default: ../shared/reference/"
-        "matlab_costs_seeds501-600.csv relative to the working directory); 'none' skips",
+        help="CSV of the authors' per-seed costs (default 'auto': the copy of their seeds 501-600 "
+        "shipped with verimpc); 'none' skips the comparison",
     )
     p.add_argument("--no-figures", action="store_true", help="write the tables only")
 

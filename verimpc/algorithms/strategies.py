@@ -192,8 +192,10 @@ class CostAwareController:
         Extra :class:`ReachMPC` options (defaults: :data:`DEFAULT_MPC`).
     surrogate_options : dict, optional
         :class:`GPSurrogate` options (defaults: :data:`DEFAULT_SURROGATE`).
-    kinds : sequence of {"gp", "true"}
-        NLP families to build (lazily on first use when omitted).
+
+    Notes
+    -----
+    The NLPs of each kind are built lazily, on first use.
     """
 
     DEFAULT_MPC = {"smooth": 0.01, "max_iter": 100, "hessian": "limited-memory"}

@@ -65,12 +65,16 @@ __all__ = [
     "find_matlab_csv",
     "PAPER_TABLE1",
     "MATLAB_CSV_NAME",
+    "MATLAB_CSV",
     "FILTER_STRATEGIES",
 ]
 
 log = logging.getLogger("verimpc.experiments")
 
 MATLAB_CSV_NAME = "matlab_costs_seeds501-600.csv"
+#: The authors' per-seed costs of their Monte Carlo (seeds 501-600, columns ``seed, Pes, Opt5, ..., Best``),
+#: shipped with verimpc as package data (``verimpc/data/``).
+MATLAB_CSV = Path(__file__).resolve().parents[1] / "data" / MATLAB_CSV_NAME
 #: Table 1 of the paper: strategy -> (1 - eta_o label, mean, std) over 113 filtered runs.
 PAPER_TABLE1 = {
     "Pessimism": (">= 0.99", 140.97, 77.88),
@@ -137,23 +141,12 @@ def outcomes_from_records(records: Sequence[dict]) -> dict[str, dict[int, Outcom
 
 
 def find_matlab_csv(path: Any = "auto") -> Path | None:
-    """The MATLAB cost file: ``path`` itself, or for ``"auto"`` the first existing of
-    ``../shared/reference/<name>`` and ``shared/reference/<name>`` relative to the working
-    directory and ``<repo>/../shared/reference/<name>``; None if there is none."""
+    """The MATLAB cost file: for ``"auto"`` the copy shipped with verimpc (:data:`MATLAB_CSV`),
+    else ``path`` itself; None when ``path`` is None or the file does not exist."""
     if path is None:
         return None
-    if path != "auto":
-        p = Path(path)
-        return p if p.is_file() else None
-    repo = Path(__file__).resolve().parents[2]
-    for cand in (
-        Path.cwd() / ".." / "shared" / "reference" / MATLAB_CSV_NAME,
-        Path.cwd() / "shared" / "reference" / MATLAB_CSV_NAME,
-        repo / ".." / "shared" / "reference" / MATLAB_CSV_NAME,
-    ):
-        if cand.is_file():
-            return cand.resolve()
-    return None
+    p = MATLAB_CSV if path == "auto" else Path(path)
+    return p if p.is_file() else None
 
 
 def load_matlab_costs(path: Any) -> dict[str, dict[int, Outcome]]:

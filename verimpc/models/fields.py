@@ -30,9 +30,14 @@ class AnchorField:
         Anchor inputs.
     values : array_like, shape (a,)
         Anchor values.
-    lengthscale, signal_variance, noise_variance : GP hyperparameters.
+    lengthscale : float or array_like of shape (d,)
+        GP lengthscale(s).
+    signal_variance, noise_variance : float
+        GP prior variance and observation-noise variance.
     name : str
 
+    Notes
+    -----
     Calling the field works on numpy arrays (shape (...,) for d = 1, (..., d)
     otherwise) and on CasADi expressions (a scalar or a (d, 1) column).
     """
