@@ -5,7 +5,6 @@ Run: ``.venv/bin/python benchmarks/bench_gp.py [--blas-threads N]``.
 * predict at 1000 points with 100 observations;
 * add_observation (O(t^2) Cholesky update) vs a full refit (O(t^3)) at t = 50, 200, 800;
 * interval_bounds per box: "sound" (default grid and 11 nodes) vs "sampled" (11 samples);
-* ParametricBounds: values() (tables from the current data) and the CasADi bound evaluation.
 
 BLAS is limited to one thread by default (``--blas-threads 0`` keeps the library default):
 on a small shared machine multi-threaded OpenBLAS makes these small linear-algebra
@@ -16,13 +15,10 @@ from __future__ import annotations
 
 import argparse
 import math
-import time
 
-import casadi as ca
 import numpy as np
 from _timing import best_of  # noqa: E402  (benchmarks/_timing.py)
 
-from verimpc.boxes import Box
 from verimpc.gp import DisturbanceModel, GaussianProcess, interval_bounds
 from verimpc.models.fields import BOAT_GP, boat_river
 
@@ -107,38 +103,6 @@ def bench_interval(rng):
     )
 
 
-def bench_parametric(rng):
-    print("ParametricBounds (boat: 2 components, 1001-node tables, 11 samples):")
-    dom = Box([-10, -20, -4, -7], [10, 20, 14, 17])
-    for n_obs in (10, 100):
-        m = boat_model(n_obs, rng)
-        t0 = time.perf_counter()
-        pb = m.parametric(dom)
-        fn = pb.function()
-        t_build = time.perf_counter() - t0
-        t_val = best_of(pb.values, repeat=5, number=5)
-        v = pb.values()
-        lo, hi = np.array([0, 0, 1.0, 2.0]), np.array([0, 0, 2.0, 3.5])
-        t_eval = best_of(lambda: fn(lo, hi, v, 3.0, 3.0), repeat=5, number=20)
-        t_np = best_of(lambda: pb.bounds(lo, hi, v, 3.0), repeat=5, number=5)
-        print(
-            f"  t = {n_obs + 0:4d}: values() {t_val * 1e3:.3f} ms (n_params = {pb.n_params}); "
-            f"casadi bounds eval {t_eval * 1e3:.3f} ms; numpy bounds {t_np * 1e3:.3f} ms; "
-            f"build {t_build:.2f} s"
-        )
-    # graph size: 20 symbolic calls (e.g. stages of a tube)
-    L, U, P = ca.SX.sym("L", 4), ca.SX.sym("U", 4), ca.SX.sym("P", pb.n_params)
-    t0 = time.perf_counter()
-    outs = [ca.vertcat(*pb.bounds(L + 0.1 * k, U + 0.1 * k, P, 3.0)) for k in range(20)]
-    f20 = ca.Function("f20", [L, U, P], [ca.vertcat(*outs)])
-    t_graph = time.perf_counter() - t0
-    t_e20 = best_of(lambda: f20(lo, hi, v), repeat=5, number=5)
-    print(
-        f"  20 symbolic calls: graph {t_graph * 1e3:.1f} ms to build, {f20.n_instructions()} instructions, "
-        f"eval {t_e20 * 1e3:.3f} ms"
-    )
-
-
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--blas-threads", type=int, default=1, help="BLAS threads (0 = library default)")
@@ -152,7 +116,6 @@ def main() -> int:
     bench_predict(rng)
     bench_updates(rng)
     bench_interval(rng)
-    bench_parametric(rng)
     return 0
 
 

@@ -7,7 +7,7 @@ Boat model (``verimpc.models.boat_problem().disturbance_model()``, domain
 
 * table rebuild time at t = 10, 50, 200 observations per GP (both components);
 * time per query for boxes of width 0.1, 1 and 5 m: tabulated (sparse table and numpy
-  slicing) vs ``DisturbanceModel.w_bounds(method="sound")`` without a domain (the
+  slicing) vs ``verimpc.gp.sound_bounds`` without a domain (the
   interval_bounds grid), with the looseness against a dense evaluation (4001 points);
 * one ``verify_plan``-sized tube (5 moves x 24 RK4 steps = 480 bound calls).
 
@@ -25,7 +25,7 @@ from _timing import best_of  # noqa: E402  (benchmarks/_timing.py)
 
 from verimpc._threads import limit_threads
 from verimpc.boxes import Box
-from verimpc.gp import TabulatedBounds
+from verimpc.gp import TabulatedBounds, sound_bounds
 from verimpc.models import boat_problem
 from verimpc.reach import embedding_tube
 
@@ -70,7 +70,7 @@ def bench_queries(problem, rng):
     dom = problem.gp_domain
     tab = {q: TabulatedBounds(m, dom, range_query=q) for q in ("sparse", "slice")}
     fast = {q: t.w_bounds(3.0) for q, t in tab.items()}
-    old = m.w_bounds(3.0, method="sound")
+    old = sound_bounds(m, beta=3.0)
     print("per query (boat, t = 50, beta = 3, 20 random boxes per width, numpy corners):")
     for width in (0.1, 1.0, 5.0):
         boxes = []
@@ -109,10 +109,10 @@ def bench_tube(problem, rng):
     box0 = Box.from_point(problem.x0, [0.1, 0.1, 0.05, 0.05])
     for t in (10, 200):
         m = boat_model(problem, t, rng)
-        fast = m.w_bounds(3.0, domain=problem.gp_domain)
+        fast = sound_bounds(m, domain=problem.gp_domain, beta=3.0)
         fast(box0.lower, box0.upper)  # build the table outside the timing
         t_fast = best_of(lambda: embedding_tube(system, box0, u, problem.h, fast, substeps=24), repeat=3)
-        old = m.w_bounds(3.0, method="sound")
+        old = sound_bounds(m, beta=3.0)
         t_old = best_of(lambda: embedding_tube(system, box0, u, problem.h, old, substeps=24), repeat=1)
         tf = embedding_tube(system, box0, u, problem.h, fast, substeps=24)
         to = embedding_tube(system, box0, u, problem.h, old, substeps=24)

@@ -135,13 +135,14 @@ def test_random_rivers_stay_safe(controller, gx_vals, gy_vals, x_start, y_start)
     except ValueError as exc:  # pi_safe drifts into a bank from x0: refusing to start is correct
         assert "cannot start safely" in str(exc)
         from verimpc.algorithms import safety_tail  # noqa: PLC0415
+        from verimpc.gp import sound_bounds  # noqa: PLC0415
 
         model = problem.disturbance_model()
         tail = safety_tail(
             problem,
             problem.state_box(problem.x0),
             problem.D,
-            model.w_bounds(beta=3.0, domain=problem.gp_domain),
+            sound_bounds(model, domain=problem.gp_domain, beta=3.0),
             margin=1e-3,
         )
         assert not tail.success

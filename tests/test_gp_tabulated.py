@@ -1,5 +1,5 @@
 """TabulatedBounds: guaranteed table-based gamma bounds (eqs. 18-19, 25), the
-DisturbanceModel.w_bounds(domain=...) hook, GP data versions and the BLAS thread helper."""
+sound_bounds(domain=...) façade, GP data versions and the BLAS thread helper."""
 
 import math
 
@@ -10,7 +10,15 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from verimpc.boxes import Box
-from verimpc.gp import DisturbanceModel, GaussianProcess, TabulatedBounds, interval_bounds
+from verimpc.gp import (
+    DisturbanceModel,
+    GaussianProcess,
+    IntervalBounds,
+    TabulatedBounds,
+    disturbance_bounds,
+    interval_bounds,
+    sound_bounds,
+)
 from verimpc.models.fields import BOAT_GP, boat_river
 from verimpc.reach import embedding_tube
 
@@ -171,7 +179,7 @@ def test_agrees_with_interval_bounds_within_documented_slack():
         lo = np.array([0.0, 0.0, *rng.uniform([-6, -8], [16 - width, 18 - width])])
         hi = lo + np.array([0.3, 0.1, width, width * rng.uniform(0.2, 1.0)])
         w_lo, w_hi = tb.bounds(lo, hi, 3.0)
-        ref_lo, ref_hi = model.bounds(lo, hi, 3.0, method="sound", n_points=201)
+        ref_lo, ref_hi = disturbance_bounds(model, lo, hi, 3.0, method="sound", n_points=201)
         assert np.all(ref_lo - s_lo <= w_lo) and np.all(w_hi <= ref_hi + s_hi)
         g_lo, g_hi = _dense(model, lo, hi, 3.0, 3.0, rng, k=2000)
         assert np.all(w_lo <= g_lo) and np.all(w_hi >= g_hi)
@@ -195,8 +203,8 @@ def test_sparse_and_slice_queries_agree():
 # --------------------------------------------------------------------------- rebuilds
 def test_rebuild_after_observe_no_stale_table():
     model = _boat_model(n_extra=5, seed=4)
-    tb = model.tabulated(BOAT_DOMAIN)
-    wb = model.w_bounds(3.0, domain=BOAT_DOMAIN)
+    tb = TabulatedBounds(model, BOAT_DOMAIN)
+    wb = tb.w_bounds(3.0)
     lo, hi = np.array([0.0, 0.0, 6.0, 6.0]), np.array([0.0, 0.0, 6.5, 6.4])
     before = wb(lo, hi)
     v0 = [gp.data_version for gp in model.gps]
@@ -209,7 +217,7 @@ def test_rebuild_after_observe_no_stale_table():
     fresh = TabulatedBounds(model.copy(), BOAT_DOMAIN).bounds(lo, hi, 3.0)
     np.testing.assert_allclose(after[0], fresh[0], rtol=0, atol=1e-12)
     np.testing.assert_allclose(after[1], fresh[1], rtol=0, atol=1e-12)
-    assert model.tabulated(BOAT_DOMAIN) is tb  # one cached object per model and domain
+    assert wb.table is tb  # the WBounds reads its engine's tables (no copy)
     # a refit (fit) and a replaced GP are detected too
     X, y = model.gps[0].X, model.gps[0].y
     model.gps[0].fit(X[:3], y[:3])
@@ -236,41 +244,47 @@ def test_data_version_counter():
 
 
 # --------------------------------------------------------------------------- hook
-def test_w_bounds_hook_domain_and_fallbacks():
+def test_sound_bounds_facade_domain_and_engines():
     model = _boat_model(n_extra=8, seed=1)
     lo, hi = np.array([0.0, 0.0, 1.0, 2.0]), np.array([0.0, 0.0, 2.0, 3.5])
-    fast = model.w_bounds(2.0, domain=BOAT_DOMAIN, beta_hi=3.0)
-    exp = model.tabulated(BOAT_DOMAIN).bounds(lo, hi, 2.0, 3.0)
+    fast = sound_bounds(model, domain=BOAT_DOMAIN, beta=2.0, beta_hi=3.0)
+    exp = TabulatedBounds(model, BOAT_DOMAIN).bounds(lo, hi, 2.0, 3.0)
     got = fast(lo, hi)
     np.testing.assert_array_equal(got[0], exp[0])
     np.testing.assert_array_equal(got[1], exp[1])
-    # without a domain: unchanged (interval_bounds per component)
-    old = model.w_bounds(2.0, beta_hi=3.0)(lo, hi)
-    ref = model.bounds(lo, hi, 2.0, 3.0, "sound")
+    # per-component domains (GP input coordinates) give the same tables as the full-state box
+    per = sound_bounds(model, domain=[Box([-6.0], [16.0]), Box([-8.0], [18.0])], beta=2.0, beta_hi=3.0)
+    np.testing.assert_array_equal(per(lo, hi)[0], got[0])
+    np.testing.assert_array_equal(per(lo, hi)[1], got[1])
+    # without a domain: interval_bounds per component
+    old = sound_bounds(model, beta=2.0, beta_hi=3.0)(lo, hi)
+    ref = disturbance_bounds(model, lo, hi, 2.0, 3.0, "sound")
     np.testing.assert_array_equal(old[0], ref[0])
     ref0 = interval_bounds(model.gps[0], [1.0], [2.0], (2.0, 3.0))
     assert old[0][0] == ref0[0] and old[1][0] == ref0[1]
     # the two sound bounds agree within the documented slack
-    s_lo, s_hi = model.tabulated(BOAT_DOMAIN).slack(2.0, 3.0)
+    s_lo, s_hi = TabulatedBounds(model, BOAT_DOMAIN).slack(2.0, 3.0)
     assert np.all(old[0] - s_lo <= got[0]) and np.all(got[1] <= old[1] + s_hi)
-    # CasADi corners fall back to the symbolic interval_bounds path
+    # CasADi corners: the tables refuse them by name; the domain-free façade is symbolic
     L, U = ca.SX.sym("L", 4), ca.SX.sym("U", 4)
-    sym_lo, sym_hi = fast(L, U)
+    with pytest.raises(TypeError, match="numpy corners"):
+        fast(L, U)
+    sym_lo, sym_hi = sound_bounds(model, beta=2.0, beta_hi=3.0)(L, U)
     f = ca.Function("f", [L, U], [sym_lo, sym_hi])
     out = f(lo, hi)
-    sym_ref = model.bounds(lo, hi, 2.0, 3.0, "sound", n_points=11)  # the symbolic default grid
+    sym_ref = disturbance_bounds(model, lo, hi, 2.0, 3.0, "sound", n_points=11)  # the symbolic default grid
     np.testing.assert_allclose(np.array(out[0]).ravel(), sym_ref[0], rtol=1e-9)
     np.testing.assert_allclose(np.array(out[1]).ravel(), sym_ref[1], rtol=1e-9)
     # options of the tabulated engine pass through, others are rejected
-    coarse = model.w_bounds(2.0, domain=BOAT_DOMAIN, beta_hi=3.0, spacing=0.05)
-    assert model.tabulated(BOAT_DOMAIN, spacing=0.05).n_nodes[0] < model.tabulated(BOAT_DOMAIN).n_nodes[0]
+    coarse = sound_bounds(model, domain=BOAT_DOMAIN, beta=2.0, beta_hi=3.0, spacing=0.05)
+    assert coarse.table.n_nodes[0] < fast.table.n_nodes[0]
     c_lo, c_hi = coarse(lo, hi)
     g_lo, g_hi = _dense(model, lo, hi, 2.0, 3.0, np.random.default_rng(1))
     assert np.all(c_lo <= g_lo) and np.all(c_hi >= g_hi)
     with pytest.raises(TypeError, match="n_points"):
-        model.w_bounds(2.0, domain=BOAT_DOMAIN, n_points=5)
-    # method="paper" still receives the domain
-    paper = model.w_bounds(3.0, method="paper", domain=BOAT_DOMAIN, t=10.0, tau=400.0)(lo, hi)
+        sound_bounds(model, domain=BOAT_DOMAIN, beta=2.0, n_points=5)
+    # method="paper" still receives the (full-state) domain, projected per component
+    paper = IntervalBounds(model, beta_lo=3.0, method="paper", domain=BOAT_DOMAIN, t=10.0, tau=400.0)(lo, hi)
     assert np.all(paper[0] < paper[1])
 
 
@@ -283,8 +297,8 @@ def test_tube_with_tabulated_bounds_is_close_to_interval_tube():
     system = boat()
     box0 = Box([0.0, 0.0, -1.1, 13.9], [0.2, 0.1, -0.9, 14.1])
     u = np.tile([30.0, 0.05], (3, 1))
-    t_fast = embedding_tube(system, box0, u, 0.2, model.w_bounds(3.0, domain=BOAT_DOMAIN), substeps=4)
-    t_ref = embedding_tube(system, box0, u, 0.2, model.w_bounds(3.0), substeps=4)
+    t_fast = embedding_tube(system, box0, u, 0.2, sound_bounds(model, domain=BOAT_DOMAIN, beta=3.0), substeps=4)
+    t_ref = embedding_tube(system, box0, u, 0.2, sound_bounds(model, beta=3.0), substeps=4)
     assert t_fast.success and t_ref.success
     width_fast = t_fast.upper - t_fast.lower
     width_ref = t_ref.upper - t_ref.lower
@@ -299,6 +313,10 @@ def test_validation_errors():
         TabulatedBounds("model", DOMAIN)
     with pytest.raises(TypeError, match="domain"):
         TabulatedBounds(model, (DOMAIN.lower, DOMAIN.upper))
+    with pytest.raises(ValueError, match="one Box per"):
+        TabulatedBounds(model, [Box([-1.0], [1.0])])
+    with pytest.raises(ValueError, match="component 1 has dimension 1"):
+        TabulatedBounds(model, [Box([-1.0], [1.0]), Box([-1.0], [1.0])])
     with pytest.raises(ValueError, match="dimension"):
         TabulatedBounds(model, Box([0.0, 0.0], [1.0, 1.0]))
     with pytest.raises(ValueError, match="positive width"):

@@ -36,6 +36,7 @@ from verimpc import Box, MixedMonotoneSystem, Tube, embedding_tube, embedding_tu
 from verimpc.backend import backend_of
 from verimpc.models import boat, boat_river, planar_multirotor
 from verimpc.reach import check_inputs, rk4_embedding_step
+from verimpc.wbounds import ParamBounds
 
 BOAT = boat()
 QUAD = planar_multirotor()
@@ -396,7 +397,7 @@ def test_numpy_tube_equals_casadi_function_callable_with_params():
     rng = np.random.default_rng(21)
     box0 = Box([0.2, -0.3, 1.0, 3.0], [0.6, 0.4, 1.5, 3.2])
     inputs = rng.uniform([-10, -1.5], [10, 1.5], (K, 2))
-    F = embedding_tube_function(system, K, h, _param_bounds, substeps=S, n_params=3)
+    F = embedding_tube_function(system, K, h, ParamBounds(_param_bounds), substeps=S, n_params=3)
     for prm in (np.array([0.1, -0.2, 0.3]), np.array([-1.0, 0.5, 0.05])):
 
         def bounds(lo, hi, prm=prm):  # noqa: B023  (numpy: parameters fixed)
@@ -413,6 +414,9 @@ def test_numpy_tube_equals_casadi_function_callable_with_params():
         system, box0, inputs, h, lambda lo, hi: _param_bounds(lo, hi, np.array([0.0, 0.0, 0.2])), substeps=S
     )
     np.testing.assert_allclose(_casadi_tube(G, box0, inputs)[0], ref.lower, rtol=0, atol=1e-12)
+    # the parameter-reading variant is a type, not an arity: the numpy tube refuses it by name
+    with pytest.raises(TypeError, match="ParamBounds"):
+        embedding_tube(system, box0, inputs, h, ParamBounds(_param_bounds), substeps=S)
 
 
 def test_batched_numpy_step_equals_single_tubes():

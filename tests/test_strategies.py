@@ -97,3 +97,15 @@ def test_a_broken_chance_constraint_is_caught(setup, monkeypatch):
     res = broken.solve(box0, beta_bounds=(0.0, 3.0), min_probability=q)
     assert res.feasible  # the broken NLP is satisfied with its own constraint ...
     assert not chance_ok(res.beta_lo, res.beta_hi, q)  # ... but the independent check catches it
+
+
+def test_sound_table_is_kept_for_the_run_model(setup):
+    """The certificate's tabulated sound bounds live on the controller, one per run model
+    (they follow that model's data; a new run's model gets new tables)."""
+    problem, controller, *_ = setup
+    model = problem.disturbance_model()
+    table = controller.sound_table(model)
+    assert controller.sound_table(model) is table
+    assert controller.sound_table(problem.disturbance_model()) is not table
+    lo = hi = problem.x0
+    np.testing.assert_array_equal(table.w_bounds(3.0)(lo, hi)[0], table.bounds(lo, hi, 3.0)[0])

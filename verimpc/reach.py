@@ -27,7 +27,6 @@ therefore re-integrates with a finer step and demands a margin.
 
 from __future__ import annotations
 
-import inspect
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -39,10 +38,9 @@ import numpy as np
 from .backend import CASADI, NUMPY, SCALAR, backend_of
 from .boxes import Box
 from .system import MixedMonotoneSystem, embedding_rhs
+from .wbounds import ConstantBounds, ParamBounds, WBounds
 
 __all__ = ["Tube", "embedding_tube", "embedding_tube_function", "rk4_embedding_step", "check_inputs"]
-
-WBounds = Any  # Box | Callable[[lower, upper], (w_lo, w_hi)] | Callable[[lower, upper, params], ...]
 
 
 @dataclass
@@ -141,44 +139,23 @@ class Tube:
 
 
 # --------------------------------------------------------------------- helpers
-def _n_positional(fn: Callable) -> int:
-    try:
-        sig = inspect.signature(fn)
-    except (TypeError, ValueError):  # builtins, casadi Functions
-        return 2
-    params = [p for p in sig.parameters.values() if p.kind in (p.POSITIONAL_ONLY, p.POSITIONAL_OR_KEYWORD)]
-    if any(p.kind == p.VAR_POSITIONAL for p in sig.parameters.values()):
-        return 3
-    return len(params)
-
-
-class _ConstantBounds:
-    """Disturbance bounds that do not depend on the box: ``(lower, upper) -> (w_lo, w_hi)``.
-
-    :func:`rk4_embedding_step` recognises it (attribute ``constant``) and then skips
-    forming the stage boxes."""
-
-    __slots__ = ("constant",)
-
-    def __init__(self, w_lo: Any, w_hi: Any) -> None:
-        self.constant = (w_lo, w_hi)
-
-    def __call__(self, lower: Any, upper: Any) -> tuple[Any, Any]:
-        return self.constant
-
-
-def _make_bounds(w_bounds: WBounds, p: int, B, params: Any = None) -> Callable[[Any, Any], tuple[Any, Any]]:
-    """Normalise ``w_bounds`` into ``fn(lower, upper) -> (w_lo, w_hi)``."""
+def _make_bounds(
+    w_bounds: Box | WBounds | ParamBounds, p: int, B, params: Any = None
+) -> Callable[[Any, Any], tuple[Any, Any]]:
+    """Normalise ``w_bounds`` into ``fn(lower, upper) -> (w_lo, w_hi)`` on backend ``B``."""
     if isinstance(w_bounds, Box):
         if w_bounds.n != p:
             raise ValueError(f"w_bounds has dimension {w_bounds.n}, the system has p = {p}")
-        return _ConstantBounds(B.vector(w_bounds.lower), B.vector(w_bounds.upper))
+        return ConstantBounds(B.vector(w_bounds.lower), B.vector(w_bounds.upper))
+    if isinstance(w_bounds, ParamBounds):
+        if params is None:
+            raise TypeError("ParamBounds read the parameter vector of embedding_tube_function; use a WBounds here")
+        return lambda lower, upper: w_bounds(lower, upper, params)
     if callable(w_bounds):
-        takes_params = _n_positional(w_bounds) >= 3
-        if takes_params:
-            return lambda lower, upper: w_bounds(lower, upper, params)
-        return lambda lower, upper: w_bounds(lower, upper)
-    raise TypeError("w_bounds must be a Box or a callable (lower, upper) -> (w_lo, w_hi)")
+        return w_bounds
+    raise TypeError(
+        "w_bounds must be a Box or a callable WBounds (lower, upper) -> (w_lo, w_hi) (tube functions: or ParamBounds)"
+    )
 
 
 def rk4_embedding_step(
@@ -189,9 +166,8 @@ def rk4_embedding_step(
     ``bounds(lower, upper)`` returns the disturbance box valid over the stage box
     ``[min(lo, hi), max(lo, hi)]`` (eq. 11: the bounds follow the state)."""
     B = backend_of(lo, hi, u)
-    constant = getattr(bounds, "constant", None)
-    if constant is not None:  # bounds independent of the box (eq. 7)
-        w_lo, w_hi = constant
+    if isinstance(bounds, ConstantBounds):  # bounds independent of the box (eq. 7)
+        w_lo, w_hi = bounds.w_lo, bounds.w_hi
 
         def rhs(a, b):
             return embedding_rhs(system, a, b, u, w_lo, w_hi)
@@ -208,10 +184,12 @@ def rk4_embedding_step(
     return B.rk4_sum(lo, dt, k1l, k2l, k3l, k4l), B.rk4_sum(hi, dt, k1h, k2h, k3h, k4h)
 
 
-def _scalar_bounds(w_bounds: WBounds, p: int) -> Callable[[list, list], tuple[list, list]]:
+def _scalar_bounds(w_bounds: Box | WBounds, p: int) -> Callable[[list, list], tuple[list, list]]:
     """``w_bounds`` for the float-list fast path: user callables receive numpy arrays."""
     if isinstance(w_bounds, Box):
         return _make_bounds(w_bounds, p, SCALAR)
+    if isinstance(w_bounds, ConstantBounds):
+        return ConstantBounds(*(np.asarray(v, dtype=float).reshape(p).tolist() for v in (w_bounds.w_lo, w_bounds.w_hi)))
     fn = _make_bounds(w_bounds, p, NUMPY)
 
     def wrapped(lower: list, upper: list) -> tuple[list, list]:
@@ -249,7 +227,7 @@ def embedding_tube(
     box0: Box,
     inputs: Any,
     h: float,
-    w_bounds: WBounds,
+    w_bounds: Box | WBounds,
     substeps: int = 5,
     steps_per_substep: int = 1,
 ) -> Tube:
@@ -267,8 +245,9 @@ def embedding_tube(
         One input per control period (zero-order hold).
     h : float
         Control period.
-    w_bounds : Box in ``R^p`` or callable ``(lower, upper) -> (w_lo, w_hi)``
-        Disturbance bounds, constant or valid over the box ``[lower, upper]``.
+    w_bounds : Box in ``R^p`` or :class:`~verimpc.wbounds.WBounds`
+        Disturbance bounds, constant or ``(lower, upper) -> (w_lo, w_hi)`` valid over the
+        box ``[lower, upper]``.
     substeps : int, default 5
         Integration points recorded inside each control period.
     steps_per_substep : int, default 1
@@ -324,7 +303,7 @@ def embedding_tube_function(
     system: MixedMonotoneSystem,
     K: int,
     h: float,
-    w_bounds: WBounds | None = None,
+    w_bounds: Box | WBounds | ParamBounds | None = None,
     substeps: int = 5,
     steps_per_substep: int = 1,
     n_params: int = 0,
@@ -337,11 +316,12 @@ def embedding_tube_function(
     ----------
     system, K, h, substeps, steps_per_substep : as in :func:`embedding_tube`
         (``K`` is the number of moves).
-    w_bounds : Box, callable or None
+    w_bounds : Box, WBounds, ParamBounds or None
         * a :class:`Box`: constant bounds baked into the function;
         * ``None``: the constant bounds are the parameter vector ``(w_lo, w_hi)``
           (``n_params`` is then ``2p``);
-        * a callable ``(lower, upper) -> (w_lo, w_hi)`` of CasADi expressions, or
+        * a :class:`~verimpc.wbounds.WBounds` ``(lower, upper) -> (w_lo, w_hi)`` of CasADi
+          expressions, or a :class:`~verimpc.wbounds.ParamBounds`
           ``(lower, upper, params) -> (w_lo, w_hi)`` when the bounds depend on the
           parameter vector (e.g. GP data, a confidence multiplier beta).
     n_params : int

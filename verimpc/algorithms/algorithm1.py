@@ -33,6 +33,7 @@ from tqdm.auto import tqdm
 
 from .._threads import single_threaded_blas
 from ..boxes import Box
+from ..gp import sound_bounds as gp_sound_bounds
 from ..mpc import (
     AuthorsExplorationCost,
     ExplorationCost,
@@ -431,7 +432,7 @@ def _run_algorithm1(
     goal_mpc, explore_mpc = controller.goal, controller.explore
 
     # sound GP bounds on tables over the problem's domain (rebuilt when data change)
-    sound_bounds = model.w_bounds(beta=problem.beta, method="sound", domain=problem.gp_domain)
+    sound_bounds = gp_sound_bounds(model, domain=problem.gp_domain, beta=problem.beta)
 
     n_tail = 1 if tail_steps is None else int(tail_steps)
 

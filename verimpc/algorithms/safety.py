@@ -28,6 +28,7 @@ import numpy as np
 
 from ..backend import backend_of
 from ..boxes import Box
+from ..gp import sound_bounds
 from ..mpc.certificate import hull_separation
 from ..reach import Tube, embedding_tube
 from ..system import MixedMonotoneSystem
@@ -211,7 +212,7 @@ def verify_safety_controller(
         raise ValueError("the start region must be bounded")
     if w_bounds is None:
         model = problem.disturbance_model()
-        w_bounds = model.w_bounds(beta=problem.beta, method="sound", domain=problem.gp_domain)
+        w_bounds = sound_bounds(model, domain=problem.gp_domain, beta=problem.beta)
     splits = [1] * region.n if partition is None else list(partition)
     if len(splits) != region.n:
         raise ValueError(f"partition needs {region.n} entries")

@@ -32,8 +32,10 @@ from typing import Any
 import numpy as np
 
 from .._threads import single_threaded_blas
+from ..gp import DisturbanceModel, TabulatedBounds
 from ..mpc import AnchorFieldDisturbance, GPSurrogate, InputForceCost, ReachMPC, verify_plan
 from ..problem import CostAwareProblem
+from ..wbounds import WBounds
 from .plant import simulate_step
 
 __all__ = [
@@ -214,6 +216,7 @@ class CostAwareController:
         self._surrogate: GPSurrogate | None = None
         self._anchor: AnchorFieldDisturbance | None = None
         self._mpcs: dict[tuple[str, str], ReachMPC] = {}
+        self._table: TabulatedBounds | None = None
         self.build_time = 0.0
 
     def _provider(self, kind: str) -> Any:
@@ -259,6 +262,17 @@ class CostAwareController:
             self.build_time += time.perf_counter() - t0
         return self._mpcs[key]
 
+    def sound_table(self, model: DisturbanceModel) -> TabulatedBounds:
+        """The tabulated sound bounds of ``model`` over the problem's ``gp_domain``, kept
+        for the run (its tables follow the model's data; a new model gets new tables)."""
+        if self._table is None or self._table.model is not model:
+            self._table = TabulatedBounds(model, self.template.gp_domain)
+        return self._table
+
+    def true_field_bounds(self) -> WBounds:
+        """The current run's true field at the box centre (the certificate of "Best")."""
+        return self._provider("true").w_bounds()
+
     def refresh(self, problem: CostAwareProblem, model: Any) -> None:
         """Point the NLPs at this run's data (its GP model and its true wind) — call once
         per run before solving."""
@@ -281,12 +295,11 @@ def _certify(
     res: Any,
     rule: str,
 ) -> bool:
+    w_bounds: WBounds
     if strategy.kind == "gp":
-        w_bounds = model.w_bounds(
-            beta_lo=max(res.beta_lo, 0.0), beta_hi=max(res.beta_hi, 0.0), method="sound", domain=problem.gp_domain
-        )
+        w_bounds = controller.sound_table(model).w_bounds(beta_lo=max(res.beta_lo, 0.0), beta_hi=max(res.beta_hi, 0.0))
     else:
-        w_bounds = controller._provider("true").w_bounds()
+        w_bounds = controller.true_field_bounds()
     cert = verify_plan(
         problem.system,
         box0,

@@ -3,18 +3,23 @@
 * :class:`GaussianProcess` -- SE-kernel posterior (eqs. 13-15), O(t^2) updates;
 * :func:`fit_hyperparameters` -- maximum marginal likelihood via scikit-learn;
 * :func:`beta_t`, :func:`tau_t` -- eq. (17) and the discretisation of Sec. 5.2;
-* :func:`interval_bounds` -- gamma bounds over a box (``"sound"``, ``"paper"``, ``"sampled"``);
+* :func:`interval_bounds` -- the reference gamma bounds over a box (``"sound"``,
+  ``"paper"``, ``"sampled"``);
 * :func:`coverage_probability`, :func:`symmetric_beta` -- the chance constraint of (27);
-* :class:`DisturbanceModel` -- one GP per disturbance component (eqs. 11, 25);
-* :class:`ParametricBounds` -- the same bounds for CasADi NLPs built once;
-* :class:`TabulatedBounds` -- guaranteed numpy bounds from posterior tables, O(1) per box.
+* :class:`DisturbanceModel` -- one GP per disturbance component (data, observe, predict);
+* :func:`disturbance_bounds`, :class:`IntervalBounds` -- eq. (25) for a whole model;
+* :class:`TabulatedBounds` -- guaranteed numpy bounds from posterior tables, O(1) per box;
+* :func:`sound_bounds` -- the façade: the sound :class:`~verimpc.wbounds.WBounds` of a model.
+
+Layering (imports point one way): ``posterior -> smoothness, cells -> intervals ->
+disturbance -> tabulated -> bounds``.
 """
 
+from .bounds import IntervalBounds, disturbance_bounds, sound_bounds
 from .confidence import beta_t, coverage_probability, symmetric_beta, tau_t
-from .disturbance import DisturbanceModel
+from .disturbance import DisturbanceModel, component_domains
 from .hyperparameters import fit_hyperparameters
 from .intervals import interval_bounds
-from .parametric import ParametricBounds
 from .posterior import GaussianProcess, se_kernel
 from .smoothness import SmoothnessConstants, smoothness_constants
 from .tabulated import TabulatedBounds
@@ -29,8 +34,11 @@ __all__ = [
     "symmetric_beta",
     "interval_bounds",
     "DisturbanceModel",
-    "ParametricBounds",
+    "component_domains",
+    "disturbance_bounds",
+    "IntervalBounds",
     "TabulatedBounds",
+    "sound_bounds",
     "SmoothnessConstants",
     "smoothness_constants",
 ]

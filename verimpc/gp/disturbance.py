@@ -1,54 +1,23 @@
-"""One GP per disturbance component: the bounding functions of eqs. (10)-(12) and (25).
+"""One GP per disturbance component: the data behind eqs. (10)-(12) and (25).
 
 :class:`DisturbanceModel` couples ``p`` :class:`GaussianProcess` objects with the state
 coordinates each component depends on (boat: ``g_x(x)`` -> state index 2, ``g_y(y)`` ->
 index 3; multirotor: ``g_1(z), g_2(z)`` -> index 2; a 2-D field ``g(X, Y)`` -> a pair of
-indices).  It provides
-
-* ``observe`` / ``predict`` on full states;
-* ``bounds(lower, upper, beta_lo, beta_hi)`` -- eq. (25): for the state box
-  ``[lower, upper]`` the pair ``(gamma_lo, gamma_hi)`` of every component, with
-  ``gamma_lo`` built from ``mu - beta_lo sigma`` and ``gamma_hi`` from
-  ``mu + beta_hi sigma`` (numpy or CasADi, data baked in);
-* ``w_bounds(...)`` -- the callable ``(lower, upper) -> (w_lo, w_hi)`` that
-  :func:`verimpc.reach.embedding_tube` expects (the embedding system (11)); with
-  ``method="sound"`` and ``domain=`` it runs on the cached tables of ``tabulated(domain)``
-  (:class:`~verimpc.gp.tabulated.TabulatedBounds`, O(1) per box);
-* ``parametric(domain, ...)`` -- a :class:`~verimpc.gp.parametric.ParametricBounds` whose
-  CasADi graph is built once while the data change every step (tables as parameters).
+indices).  It is data plus ``observe`` / ``predict`` on full states; the box bounds of
+eq. (25) built on it live in :mod:`verimpc.gp.bounds` (:func:`verimpc.gp.sound_bounds`).
 """
 
 from __future__ import annotations
 
-from collections.abc import Callable, Sequence
+from collections.abc import Sequence
 from typing import Any
 
-import casadi as ca
 import numpy as np
 
-from ..backend import is_symbolic
 from ..boxes import Box
-from .intervals import interval_bounds
 from .posterior import GaussianProcess
 
-__all__ = ["DisturbanceModel", "beta_component"]
-
-
-def beta_component(beta: Any, i: int, p: int, name: str) -> Any:
-    """Entry ``i`` of a multiplier given as a scalar or a length-``p`` vector (numpy or CasADi)."""
-    if isinstance(beta, (ca.SX, ca.MX, ca.DM)):
-        if beta.numel() == 1:
-            return beta if not isinstance(beta, ca.DM) else float(beta)
-        if beta.numel() != p:
-            raise ValueError(f"{name} must be a scalar or have {p} entries, got shape {beta.shape}")
-        v = ca.vec(beta)[i]
-        return float(v) if isinstance(v, ca.DM) else v
-    arr = np.asarray(beta, dtype=float)
-    if arr.ndim == 0 or arr.size == 1:
-        return float(arr.reshape(-1)[0])
-    if arr.size != p:
-        raise ValueError(f"{name} must be a scalar or have {p} entries, got shape {arr.shape}")
-    return float(arr.reshape(-1)[i])
+__all__ = ["DisturbanceModel", "component_domains"]
 
 
 class DisturbanceModel:
@@ -102,7 +71,6 @@ class DisturbanceModel:
         self.gps = gps
         self.inputs = norm
         self.names = [str(n) for n in names]
-        self._tabulated: dict = {}  # TabulatedBounds per (domain, options), see tabulated()
 
     # ------------------------------------------------------------------ basics
     @property
@@ -115,7 +83,8 @@ class DisturbanceModel:
         """Smallest state dimension compatible with ``inputs``."""
         return 1 + max(max(t) for t in self.inputs)
 
-    def _state(self, x: Any, name: str) -> np.ndarray:
+    def check_state(self, x: Any, name: str) -> np.ndarray:
+        """A full state (at least :attr:`min_state_dim` finite entries) as a float vector."""
         arr = np.asarray(x, dtype=float).reshape(-1)
         if arr.size < self.min_state_dim:
             raise ValueError(f"{name} must have at least {self.min_state_dim} entries, got {arr.size}")
@@ -131,7 +100,7 @@ class DisturbanceModel:
         x_state : array_like, shape (n,)
         w : array_like, shape (p,)
         """
-        x = self._state(x_state, "x_state")
+        x = self.check_state(x_state, "x_state")
         wv = np.asarray(w, dtype=float).reshape(-1)
         if wv.size != self.p:
             raise ValueError(f"w must have p = {self.p} entries, got {wv.size}")
@@ -159,140 +128,6 @@ class DisturbanceModel:
             mean[:, i], std[:, i] = gp.predict(S[:, list(idx)])
         return mean, std
 
-    # ------------------------------------------------------------------ bounds
-    def bounds(
-        self, lower: Any, upper: Any, beta_lo: Any = 3.0, beta_hi: Any = None, method: str = "sound", **options: Any
-    ) -> tuple[Any, Any]:
-        """Eq. (25): ``(w_lo, w_hi)`` over the state box ``[lower, upper]``.
-
-        Parameters
-        ----------
-        lower, upper : array_like (n,) or CasADi (n, 1)
-            Full-state corners (ordered per coordinate by min / max).
-        beta_lo, beta_hi : scalar or length-p vector (numpy or CasADi)
-            Multipliers of the lower and the upper bound (``beta_hi`` defaults to
-            ``beta_lo``).
-        method : {"sound", "sampled", "paper"}
-            See :func:`verimpc.gp.interval_bounds`.
-        **options
-            Passed to :func:`interval_bounds` (``n_points``, ``smooth``, ``t``, ``tau``, ...).
-            For ``method="paper"`` a ``domain`` Box over the FULL state is projected onto
-            each component's input coordinates.
-
-        Returns
-        -------
-        w_lo, w_hi : ndarray (p,) or CasADi (p, 1)
-        """
-        if beta_hi is None:
-            beta_hi = beta_lo
-        symbolic = is_symbolic(lower, upper, beta_lo, beta_hi)
-        los, his = [], []
-        for i, (gp, idx) in enumerate(zip(self.gps, self.inputs, strict=True)):
-            if symbolic:
-                lo_c = _pick(lower, idx, "lower")
-                hi_c = _pick(upper, idx, "upper")
-            else:
-                lo_c = self._state(lower, "lower")[list(idx)]
-                hi_c = self._state(upper, "upper")[list(idx)]
-            b_lo = beta_component(beta_lo, i, self.p, "beta_lo")
-            b_hi = beta_component(beta_hi, i, self.p, "beta_hi")
-            opts = options
-            dom = options.get("domain")
-            if isinstance(dom, Box) and dom.n >= self.min_state_dim and dom.n != len(idx):
-                opts = dict(options, domain=Box(dom.lower[list(idx)], dom.upper[list(idx)]))
-            wl, wh = interval_bounds(gp, lo_c, hi_c, (b_lo, b_hi), method, **opts)
-            los.append(wl)
-            his.append(wh)
-        if symbolic:
-            return ca.vertcat(*los), ca.vertcat(*his)
-        return np.array(los, dtype=float), np.array(his, dtype=float)
-
-    def w_bounds(
-        self,
-        beta: Any = 3.0,
-        method: str = "sound",
-        beta_lo: Any = None,
-        beta_hi: Any = None,
-        domain: Box | None = None,
-        **options: Any,
-    ) -> Callable[[Any, Any], tuple[Any, Any]]:
-        """The callable ``(lower, upper) -> (w_lo, w_hi)`` for ``embedding_tube`` (eq. 11).
-
-        ``beta_lo``/``beta_hi`` default to ``beta``.  The callable works on numpy and on
-        CasADi corners; it reads the model's data at call time (numpy) or at graph
-        construction time (CasADi, data baked in).
-
-        With ``method="sound"`` and a ``domain`` (Box over the FULL state), numpy corners
-        are answered by the cached :class:`~verimpc.gp.tabulated.TabulatedBounds` of
-        :meth:`tabulated` (same guarantee, ``O(1)`` per box; rebuilt automatically when the
-        data change); ``options`` may then hold its ``spacing``, ``max_nodes``,
-        ``outside`` and ``range_query``.  CasADi corners still take the
-        :func:`interval_bounds` path.  Without a domain the behaviour is unchanged.
-        """
-        b_lo = beta if beta_lo is None else beta_lo
-        b_hi = beta if beta_hi is None else beta_hi
-        if method == "sound" and domain is not None:
-            tab_keys = {"spacing", "max_nodes", "outside", "range_query"}
-            unknown = set(options) - tab_keys
-            if unknown:
-                raise TypeError(
-                    f"w_bounds(method='sound', domain=...) does not accept {sorted(unknown)}; "
-                    f"expected any of {sorted(tab_keys)}"
-                )
-            table = self.tabulated(domain, **options)
-            fast = table.w_bounds(beta_lo=b_lo, beta_hi=b_hi)
-
-            def w_bounds_tab(lower: Any, upper: Any) -> tuple[Any, Any]:
-                if is_symbolic(lower, upper) or isinstance(lower, ca.DM) or isinstance(upper, ca.DM):
-                    return self.bounds(lower, upper, b_lo, b_hi, "sound")
-                return fast(lower, upper)
-
-            return w_bounds_tab
-        if domain is not None:
-            options = dict(options, domain=domain)
-
-        def w_bounds(lower: Any, upper: Any) -> tuple[Any, Any]:
-            return self.bounds(lower, upper, b_lo, b_hi, method, **options)
-
-        return w_bounds
-
-    def tabulated(self, domain: Box, spacing: float | None = None, **options: Any) -> TabulatedBounds:  # noqa: F821
-        """The cached :class:`~verimpc.gp.tabulated.TabulatedBounds` of this model on ``domain``.
-
-        One object per (domain, spacing, options); its tables follow the GPs' data
-        versions, so the cache never serves stale bounds."""
-        from .tabulated import TabulatedBounds
-
-        if not isinstance(domain, Box):
-            raise TypeError(f"domain must be a Box over the full state, got {type(domain).__name__}")
-        cache = self.__dict__.setdefault("_tabulated", {})
-        key = (domain.lower.tobytes(), domain.upper.tobytes(), spacing, tuple(sorted(options.items())))
-        table = cache.get(key)
-        if table is None:
-            if len(cache) >= 8:
-                cache.clear()
-            table = cache[key] = TabulatedBounds(self, domain, spacing, **options)
-        return table
-
-    def parametric(
-        self,
-        domain: Any,
-        resolution: Any = None,
-        method: str = "sound",
-        n_samples: Any = 11,
-        smooth: float | None = None,
-    ) -> ParametricBounds:  # noqa: F821
-        """Tabulated bounds for NLPs built once (see :class:`~verimpc.gp.parametric.ParametricBounds`)."""
-        from .parametric import ParametricBounds
-
-        return ParametricBounds(self, domain, resolution=resolution, method=method, n_samples=n_samples, smooth=smooth)
-
-    def __getstate__(self) -> dict:
-        # pickles (joblib workers) do not carry the cached tables; they are rebuilt lazily
-        state = self.__dict__.copy()
-        state["_tabulated"] = {}
-        return state
-
     def copy(self) -> DisturbanceModel:
         """An independent copy (the GPs are copied)."""
         return DisturbanceModel([g.copy() for g in self.gps], list(self.inputs), list(self.names))
@@ -303,14 +138,43 @@ class DisturbanceModel:
         return f"DisturbanceModel({parts})"
 
 
-def _pick(x: Any, idx: tuple[int, ...], name: str) -> Any:
-    """Entries ``idx`` of a CasADi column (or numpy vector) as a CasADi column."""
-    if isinstance(x, (ca.SX, ca.MX, ca.DM)):
-        v = x if x.shape[1] == 1 else x.T
-        if v.shape[0] <= max(idx):
-            raise ValueError(f"{name} has {v.shape[0]} entries, need index {max(idx)}")
-        return v[list(idx)]
-    arr = np.asarray(x, dtype=float).reshape(-1)
-    if arr.size <= max(idx):
-        raise ValueError(f"{name} has {arr.size} entries, need index {max(idx)}")
-    return ca.DM(arr[list(idx)])
+def component_domains(inputs: Sequence[tuple[int, ...]], domain: Any) -> list[Box]:
+    """Per-component domains in each GP's own input coordinates.
+
+    Parameters
+    ----------
+    inputs : sequence of index tuples, length p
+        State coordinates of each component's GP input (``DisturbanceModel.inputs``).
+    domain : Box or sequence of Box
+        Either one Box per component in its GP input coordinates (``domain[i].n ==
+        len(inputs[i])``), or a Box over the full state, which is projected onto every
+        component's inputs.
+
+    Returns
+    -------
+    list of Box, length p
+        Finite boxes of positive width (``ValueError`` otherwise, naming the component).
+    """
+    p = len(inputs)
+    if isinstance(domain, Box):
+        need = 1 + max(max(t) for t in inputs)
+        if domain.n < need:
+            raise ValueError(f"domain has dimension {domain.n} but the model uses state index {need - 1}")
+        doms = [Box(domain.lower[list(idx)], domain.upper[list(idx)], allow_inf=True) for idx in inputs]
+    elif isinstance(domain, (list, tuple)) and all(isinstance(b, Box) for b in domain):
+        if len(domain) != p:
+            raise ValueError(f"domain needs one Box per disturbance component ({p}), got {len(domain)}")
+        doms = list(domain)
+    else:
+        raise TypeError(
+            f"domain must be a Box over the full state or a sequence of {p} Boxes (one per component), "
+            f"got {type(domain).__name__}"
+        )
+    for i, (idx, dom) in enumerate(zip(inputs, doms, strict=True)):
+        if dom.n != len(idx):
+            raise ValueError(f"domain of component {i} has dimension {dom.n}, its GP input has {len(idx)}")
+        if not (np.all(np.isfinite(dom.lower)) and np.all(np.isfinite(dom.upper))):
+            raise ValueError(f"domain must be finite on the coordinates {idx} used by component {i}")
+        if np.any(dom.upper <= dom.lower):
+            raise ValueError(f"domain must have positive width on the coordinates {idx} used by component {i}")
+    return doms

@@ -85,7 +85,7 @@ def fit_hyperparameters(
     # validates positivity of the initial values
     init = GaussianProcess(lengthscale, signal_variance, noise_variance)
     d = Xa.shape[1]
-    l0 = init._ls(d) if (init.lengthscale.size == d or init.lengthscale.size == 1) else None
+    l0 = init.lengthscales(d) if (init.lengthscale.size == d or init.lengthscale.size == 1) else None
     if l0 is None:
         raise ValueError(f"lengthscale must be a scalar or have {d} entries")
     l_init = l0 if per_dimension else float(np.mean(l0))

@@ -22,7 +22,8 @@
 
 ``"sound"`` and ``"sampled"`` also accept CasADi box corners and a CasADi ``beta``
 (observations are baked in as constants; the graph is ``O(n_points^d t^2)``, so NLPs
-whose data change every step should use :meth:`DisturbanceModel.parametric` instead).
+whose data change every step use the parameterised surrogate
+:class:`verimpc.mpc.GPSurrogate` instead).
 
 Box convention: the box is ``[min(lower, upper), max(lower, upper)]`` componentwise
 (as in the authors' code), so an unordered pair mid-optimisation is still a box.
@@ -36,9 +37,10 @@ from typing import Any
 import casadi as ca
 import numpy as np
 
+from .._validation import corner_vector, finite_float, split_beta
 from ..backend import is_symbolic
 from .cells import Ops, cell_bounds, grid_shape, sample_bounds, unit_grid
-from .posterior import GaussianProcess
+from .posterior import GaussianProcess, casadi_se_mean_var
 from .smoothness import smoothness_constants
 
 __all__ = ["interval_bounds", "auto_points", "casadi_mean_var", "SAMPLED_POINTS", "SOUND_POINTS_CASADI"]
@@ -49,24 +51,6 @@ SAMPLED_POINTS = 11
 SOUND_POINTS_CASADI = 11
 #: Target node spacing (in lengthscales) of the numpy ``"sound"`` default grid.
 AUTO_SPACING = 0.005
-
-
-def _split_beta(beta: Any) -> tuple[Any, Any]:
-    if isinstance(beta, (tuple, list)):
-        if len(beta) != 2:
-            raise ValueError(f"beta must be a scalar or a pair (beta_lo, beta_hi), got {beta!r}")
-        return beta[0], beta[1]
-    return beta, beta
-
-
-def _check_numeric_beta(b: Any, name: str) -> float:
-    try:
-        v = float(b)
-    except (TypeError, ValueError) as exc:
-        raise TypeError(f"{name} must be a real number or a CasADi scalar, got {b!r}") from exc
-    if not math.isfinite(v):
-        raise ValueError(f"{name} must be finite, got {b!r}")
-    return v
 
 
 def auto_points(width: np.ndarray, lengthscale: np.ndarray, max_points: int = 200_000) -> tuple[int, ...]:
@@ -85,43 +69,12 @@ def auto_points(width: np.ndarray, lengthscale: np.ndarray, max_points: int = 20
 
 def casadi_mean_var(gp: GaussianProcess, S: Any) -> tuple[Any, Any]:
     """Posterior mean and variance (clipped at 0) at the columns of ``S`` (d, K), as
-    CasADi row vectors (1, K); the data are constants."""
-    K = S.shape[1]
-    sf = gp.signal_variance
+    CasADi row vectors (1, K); the data are constants (:func:`casadi_se_mean_var`)."""
     if gp.n_observations == 0:
         zero = 0.0 * S[0, :]
-        return zero, zero + sf
+        return zero, zero + gp.signal_variance
     X = gp.X
-    t, d = X.shape
-    ls = gp._ls(d)
-    sq = 0.0
-    for i in range(d):
-        diff = (ca.repmat(S[i, :], t, 1) - ca.repmat(ca.DM(X[:, i]), 1, K)) / ls[i]
-        sq = sq + diff * diff
-    Kx = sf * ca.exp(-0.5 * sq)
-    mean = ca.mtimes(ca.DM(gp.alpha).T, Kx)
-    V = ca.mtimes(ca.DM(gp.cholesky_inverse()), Kx)
-    var = sf - ca.sum1(V * V)
-    return mean, ca.fmax(var, 0.0)
-
-
-def _as_corner(value: Any, d: int, name: str, symbolic: bool) -> Any:
-    if symbolic:
-        if isinstance(value, (ca.SX, ca.MX, ca.DM)):
-            v = value if value.shape[1] == 1 else value.T
-            if v.shape != (d, 1):
-                raise ValueError(f"{name} must be a ({d}, 1) CasADi vector, got shape {value.shape}")
-            return v
-        arr = np.asarray(value, dtype=float).reshape(-1)
-        if arr.size != d or not np.all(np.isfinite(arr)):
-            raise ValueError(f"{name} must be a finite vector of length {d}")
-        return ca.DM(arr)
-    arr = np.asarray(value, dtype=float).reshape(-1)
-    if arr.size != d:
-        raise ValueError(f"{name} must have {d} entries (the GP input dimension), got {arr.size}")
-    if not np.all(np.isfinite(arr)):
-        raise ValueError(f"{name} must be finite, got {value!r}")
-    return arr
+    return casadi_se_mean_var(S, X, gp.lengthscales(X.shape[1]), gp.signal_variance, gp.alpha, gp.cholesky_inverse())
 
 
 def interval_bounds(
@@ -177,21 +130,22 @@ def interval_bounds(
         raise TypeError(f"gp must be a GaussianProcess, got {type(gp).__name__}")
     if method not in ("sound", "paper", "sampled"):
         raise ValueError(f"method must be 'sound', 'paper' or 'sampled', got {method!r}")
-    b_lo, b_hi = _split_beta(beta)
+    b_lo, b_hi = split_beta(beta)
     symbolic = is_symbolic(lower, upper, b_lo, b_hi) or any(isinstance(v, ca.DM) for v in (lower, upper, b_lo, b_hi))
     if symbolic and any(isinstance(v, ca.DM) for v in (b_lo, b_hi)):
         b_lo, b_hi = (float(v) if isinstance(v, ca.DM) else v for v in (b_lo, b_hi))
     if not symbolic:
-        b_lo = _check_numeric_beta(b_lo, "beta_lo" if isinstance(beta, (tuple, list)) else "beta")
-        b_hi = _check_numeric_beta(b_hi, "beta_hi" if isinstance(beta, (tuple, list)) else "beta")
+        pair = isinstance(beta, (tuple, list))
+        b_lo = finite_float(b_lo, "beta_lo" if pair else "beta", "a real number or a CasADi scalar")
+        b_hi = finite_float(b_hi, "beta_hi" if pair else "beta", "a real number or a CasADi scalar")
     d = gp.input_dim
     if d is None:  # no data yet: the lengthscale or the corner fixes the dimension
         if gp.lengthscale.size > 1:
             d = gp.lengthscale.size
         else:
             d = int(lower.shape[0]) if isinstance(lower, (ca.SX, ca.MX, ca.DM)) else int(np.size(lower))
-    lo_in = _as_corner(lower, d, "lower", symbolic)
-    hi_in = _as_corner(upper, d, "upper", symbolic)
+    lo_in = corner_vector(lower, d, "lower", symbolic)
+    hi_in = corner_vector(upper, d, "upper", symbolic)
     if method == "paper":
         if symbolic:
             raise TypeError("method='paper' needs numeric box corners and beta (it rounds to the grid D_t)")
@@ -207,7 +161,7 @@ def interval_bounds(
         elif symbolic:
             shape = (SOUND_POINTS_CASADI,) * d
         else:
-            shape = auto_points(hi - lo, gp._ls(d), max_points)
+            shape = auto_points(hi - lo, gp.lengthscales(d), max_points)
     else:
         shape = grid_shape(n_points, d)
     U = unit_grid(shape)
@@ -239,9 +193,7 @@ def interval_bounds(
         b_lo,
         b_hi,
     )
-    # global caps |mu| <= sup_mu, sigma <= sqrt(sf)
-    cap_lo = -c.sup_mu - c.eps_mu - ops.fmax(b_lo, 0.0) * c.sup_sigma
-    cap_hi = c.sup_mu + c.eps_mu + ops.fmax(b_hi, 0.0) * c.sup_sigma
+    cap_lo, cap_hi = c.global_bounds(ops.fmax(b_lo, 0.0), ops.fmax(b_hi, 0.0))  # |mu| <= sup_mu, sigma <= sqrt(sf)
     w_lo, w_hi = ops.max2_down(w_lo, cap_lo), ops.min2_up(w_hi, cap_hi)
     if not symbolic:
         return float(w_lo), float(w_hi)

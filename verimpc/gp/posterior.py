@@ -18,7 +18,7 @@ from scipy.linalg import solve_triangular
 
 from ..backend import backend_of, is_symbolic
 
-__all__ = ["GaussianProcess", "se_kernel"]
+__all__ = ["GaussianProcess", "se_kernel", "casadi_se_mean_var", "numpy_se_mean"]
 
 #: Relative jitter added to the diagonal when a Cholesky factorisation fails.
 _JITTER_STEPS = (0.0, 1e-12, 1e-10, 1e-8, 1e-6)
@@ -37,6 +37,61 @@ def se_kernel(A: np.ndarray, Bm: np.ndarray, lengthscale: np.ndarray, signal_var
     Bs = Bm / lengthscale
     sq = np.sum(As**2, 1)[:, None] + np.sum(Bs**2, 1)[None, :] - 2.0 * As @ Bs.T
     return signal_variance * np.exp(-0.5 * np.maximum(sq, 0.0))
+
+
+def casadi_se_mean_var(
+    S: Any,
+    X: np.ndarray,
+    lengthscale: np.ndarray,
+    signal_variance: float,
+    weights: Any,
+    cholesky_inverse: np.ndarray | None = None,
+) -> tuple[Any, Any]:
+    """SE-kernel posterior mean (13) and variance (15) at the columns of ``S``, in CasADi.
+
+    ``mean_k = sum_j weights_j k(x_j, s_k)`` and, when ``cholesky_inverse`` (``L^{-1}``) is
+    given, ``var_k = sf - |L^{-1} k(X, s_k)|^2`` (clipped at 0).  The one CasADi copy of the
+    kernel: :class:`GaussianProcess` (data baked in) and the anchor-weight fields of
+    :mod:`verimpc.mpc.providers` (``weights`` an NLP parameter) both use it.
+
+    Parameters
+    ----------
+    S : CasADi, shape (d, K)
+        Query points as columns.
+    X : ndarray, shape (t, d)
+        Observation (anchor) inputs.
+    lengthscale : ndarray, shape (d,)
+    signal_variance : float
+    weights : array_like (t,) or CasADi column (t, 1)
+        ``alpha`` of eq. (13).
+    cholesky_inverse : ndarray (t, t), optional
+
+    Returns
+    -------
+    mean : CasADi (1, K)
+    var : CasADi (1, K), or None without ``cholesky_inverse``
+    """
+    t, d = X.shape
+    K = S.shape[1]
+    sq = 0.0
+    for i in range(d):
+        diff = (ca.repmat(S[i, :], t, 1) - ca.repmat(ca.DM(X[:, i]), 1, K)) / lengthscale[i]
+        sq = sq + diff * diff
+    Kx = signal_variance * ca.exp(-0.5 * sq)
+    w = weights if isinstance(weights, (ca.SX, ca.MX, ca.DM)) else ca.DM(np.asarray(weights, dtype=float))
+    mean = ca.mtimes(w.T, Kx)
+    if cholesky_inverse is None:
+        return mean, None
+    V = ca.mtimes(ca.DM(cholesky_inverse), Kx)
+    return mean, ca.fmax(signal_variance - ca.sum1(V * V), 0.0)
+
+
+def numpy_se_mean(pts: np.ndarray, X: np.ndarray, lengthscale: np.ndarray, signal_variance: float, weights: Any) -> Any:
+    """``sum_j weights_j k(x_j, s)`` (eq. 13) at the points ``pts`` (..., d), numpy: the numpy
+    twin of :func:`casadi_se_mean_var` (direct differences, no expanded squares)."""
+    diff = (pts[..., None, :] - X) / lengthscale
+    k = signal_variance * np.exp(-0.5 * np.sum(diff * diff, axis=-1))
+    return k @ weights
 
 
 class GaussianProcess:
@@ -112,7 +167,8 @@ class GaussianProcess:
         """Lower Cholesky factor of ``K_t + (sigma^2 + jitter) I``, shape (t, t)."""
         return np.empty((0, 0)) if self._L is None else self._L.copy()
 
-    def _ls(self, d: int) -> np.ndarray:
+    def lengthscales(self, d: int) -> np.ndarray:
+        """The lengthscale per input dimension, shape (d,) (a scalar lengthscale repeated)."""
         if self.lengthscale.size == 1:
             return np.full(d, self.lengthscale[0])
         if self.lengthscale.size != d:
@@ -163,7 +219,7 @@ class GaussianProcess:
         if Xa.shape[0] == 0:
             self._X = self._y = self._L = self._alpha = self._z = None
             return self
-        ls = self._ls(Xa.shape[1])
+        ls = self.lengthscales(Xa.shape[1])
         K = se_kernel(Xa, Xa, ls, self.signal_variance)
         self._L = self._factor(K)
         self._X, self._y = Xa, ya
@@ -184,7 +240,7 @@ class GaussianProcess:
         yv = float(y)
         if not np.isfinite(yv):
             raise ValueError("y must be finite")
-        ls = self._ls(xa.shape[1])
+        ls = self.lengthscales(xa.shape[1])
         kx = se_kernel(self._X, xa, ls, self.signal_variance)[:, 0]
         lrow = solve_triangular(self._L, kx, lower=True, check_finite=False)
         diag = self.signal_variance + self.noise_variance + self.jitter - float(lrow @ lrow)
@@ -213,15 +269,8 @@ class GaussianProcess:
         -------
         mean, std : ndarray, shape (k,)
         """
-        Q = self._as_inputs(Xq, "Xq")
-        if self._X is None:
-            return np.zeros(Q.shape[0]), np.full(Q.shape[0], np.sqrt(self.signal_variance))
-        ls = self._ls(Q.shape[1])
-        Ks = se_kernel(self._X, Q, ls, self.signal_variance)
-        mean = Ks.T @ self._alpha
-        V = solve_triangular(self._L, Ks, lower=True, check_finite=False)
-        var = self.signal_variance - np.sum(V * V, axis=0)
-        return mean, np.sqrt(np.clip(var, 0.0, None))
+        mean, var = self.predict_mean_var(Xq)
+        return mean, np.sqrt(var)
 
     def predict_mean_var(self, Xq: Any) -> tuple[np.ndarray, np.ndarray]:
         """Posterior mean (13) and variance (15) at ``Xq`` (k, d) or (k,).
@@ -235,7 +284,7 @@ class GaussianProcess:
         Q = self._as_inputs(Xq, "Xq")
         if self._X is None:
             return np.zeros(Q.shape[0]), np.full(Q.shape[0], self.signal_variance)
-        ls = self._ls(Q.shape[1])
+        ls = self.lengthscales(Q.shape[1])
         Ks = se_kernel(self._X, Q, ls, self.signal_variance)
         mean = Ks.T @ self._alpha
         V = solve_triangular(self._L, Ks, lower=True, check_finite=False)
@@ -254,7 +303,7 @@ class GaussianProcess:
         if self._X is None:
             return 0.0
         if "rkhs_norm" not in self._cache:
-            K = se_kernel(self._X, self._X, self._ls(self._X.shape[1]), self.signal_variance)
+            K = se_kernel(self._X, self._X, self.lengthscales(self._X.shape[1]), self.signal_variance)
             self._cache["rkhs_norm"] = float(np.sqrt(max(float(self._alpha @ (K @ self._alpha)), 0.0)))
         return self._cache["rkhs_norm"]
 
@@ -271,21 +320,13 @@ class GaussianProcess:
         column vector ``x`` (d, 1) — one formula for both backends."""
         if self._X is None:
             return 0.0 * x if is_symbolic(x) else np.zeros(np.shape(x)[:-1] if np.ndim(x) > 1 else np.shape(x))
-        B = backend_of(x)
         d = self._X.shape[1]
-        ls = self._ls(d)
-        if B.name == "casadi":
-            parts = B.split(x, d)
-            sq = 0.0
-            for i in range(d):
-                diff = (parts[i] - ca.DM(self._X[:, i])) / ls[i]
-                sq = sq + diff * diff
-            return ca.dot(ca.DM(self._alpha), self.signal_variance * ca.exp(-0.5 * sq))
+        ls = self.lengthscales(d)
+        if backend_of(x).name == "casadi":
+            return casadi_se_mean_var(_column(x, d), self._X, ls, self.signal_variance, self._alpha)[0]
         xa = np.asarray(x, dtype=float)
         pts = xa[..., None] if d == 1 and (xa.ndim == 0 or xa.shape[-1] != 1) else xa
-        diff = (pts[..., None, :] - self._X) / ls
-        k = self.signal_variance * np.exp(-0.5 * np.sum(diff * diff, axis=-1))
-        return k @ self._alpha
+        return numpy_se_mean(pts, self._X, ls, self.signal_variance, self._alpha)
 
     def casadi_mean_std(self, x: Any, variance_floor: float | None = None) -> tuple[Any, Any]:
         """Posterior mean and std as CasADi expressions of a symbolic ``x`` (d, 1).
@@ -301,16 +342,9 @@ class GaussianProcess:
         if self._X is None:
             return 0.0 * x[0], ca.sqrt(self.signal_variance) + 0.0 * x[0]
         d = self._X.shape[1]
-        ls = self._ls(d)
-        parts = backend_of(x).split(x, d)
-        sq = 0.0
-        for i in range(d):
-            diff = (parts[i] - ca.DM(self._X[:, i])) / ls[i]
-            sq = sq + diff * diff
-        kx = self.signal_variance * ca.exp(-0.5 * sq)
-        mean = ca.dot(ca.DM(self._alpha), kx)
-        v = ca.mtimes(ca.DM(self.cholesky_inverse()), kx)
-        var = self.signal_variance - ca.dot(v, v)
+        mean, var = casadi_se_mean_var(
+            _column(x, d), self._X, self.lengthscales(d), self.signal_variance, self._alpha, self.cholesky_inverse()
+        )
         return mean, ca.sqrt(ca.fmax(var, floor))
 
     def copy(self) -> GaussianProcess:
@@ -328,3 +362,12 @@ class GaussianProcess:
             f"GaussianProcess(lengthscale={self.lengthscale.tolist()}, signal_variance={self.signal_variance}, "
             f"noise_variance={self.noise_variance}, t={self.n_observations})"
         )
+
+
+def _column(x: Any, d: int) -> Any:
+    """A CasADi point as a (d, 1) column (a (1, d) row is transposed)."""
+    if x.shape == (d, 1):
+        return x
+    if x.shape == (1, d):
+        return x.T
+    raise ValueError(f"x must be a CasADi ({d}, 1) column, got shape {x.shape}")

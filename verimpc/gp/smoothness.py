@@ -42,6 +42,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
@@ -107,6 +108,15 @@ class SmoothnessConstants:
     eps_mu: float
     eps_var: float
 
+    def global_bounds(self, beta_lo: Any, beta_hi: Any) -> tuple[Any, Any]:
+        """The data-wide bounds ``-(sup_mu + eps_mu) - beta_lo sup_sigma <= mu - beta_lo sigma``
+        and ``mu + beta_hi sigma <= sup_mu + eps_mu + beta_hi sup_sigma`` on all of ``R^d``,
+        for multipliers ``beta_lo, beta_hi >= 0`` (floats or CasADi scalars)."""
+        return (
+            -self.sup_mu - self.eps_mu - beta_lo * self.sup_sigma,
+            self.sup_mu + self.eps_mu + beta_hi * self.sup_sigma,
+        )
+
 
 def data_constants(rkhs_norm: float, abs_alpha_sum: float, sf: float, ls: np.ndarray) -> tuple:
     """``(M (d,), lip_mu, sup_mu, eps_mu)`` from the two data summaries (vectorised helper)."""
@@ -144,7 +154,7 @@ def smoothness_constants(gp: GaussianProcess, d: int | None = None) -> Smoothnes
     """
     if d is None:
         d = gp.input_dim if gp.input_dim is not None else gp.lengthscale.size
-    ls = gp._ls(int(d)).astype(float)
+    ls = gp.lengthscales(int(d)).astype(float)
     sf = gp.signal_variance
     alpha = gp.alpha
     rk = gp.rkhs_norm

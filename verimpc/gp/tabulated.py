@@ -1,14 +1,15 @@
 """Fast, guaranteed bounds of ``mu -/+ beta sigma`` over boxes from a precomputed table.
 
-:class:`TabulatedBounds` is the numpy engine of ``method="sound"`` when a domain is
-known (:meth:`DisturbanceModel.w_bounds` with ``domain=``).  It gives the same kind of
+:class:`TabulatedBounds` is the numpy engine of the sound bounds when a domain is
+known (:func:`verimpc.gp.sound_bounds` with ``domain=``).  It gives the same kind of
 guarantee as :func:`verimpc.gp.interval_bounds` ``(method="sound")`` -- valid at EVERY
 point of the box -- at a cost per box that does not depend on the box width or on the
 number of observations ``t``.
 
 Construction (per component ``i``, GP inputs ``I = model.inputs[i]``, per data version)
 -------------------------------------------------------------------------------------
-1. The projection ``[a, b]`` of ``domain`` onto ``I`` carries the uniform grid
+1. The component's domain ``[a, b]`` (its own box in the GP input coordinates ``I``, or the
+   projection of a full-state ``domain`` onto ``I``) carries the uniform grid
    ``s_k = a + k h`` (``h_j <= spacing * l_j``, default 0.01 lengthscales in 1-D,
    0.05 in 2-D, 0.1 above, at most ``max_nodes`` nodes).  The exact posterior mean and
    variance are evaluated at the nodes (``O(G t^2)``, chunked).
@@ -84,14 +85,16 @@ from typing import Any
 
 import numpy as np
 
+from .._validation import beta_list, corner_list
+from ..backend import is_symbolic
 from ..boxes import Box
 from .cells import NORM_EPS, Ops, cell_bounds
-from .disturbance import DisturbanceModel
+from .disturbance import DisturbanceModel, component_domains
 from .intervals import interval_bounds
 from .posterior import GaussianProcess
 from .smoothness import smoothness_constants
 
-__all__ = ["TabulatedBounds", "default_spacing", "MAX_NODES", "SPARSE_MAX_CELLS"]
+__all__ = ["TabulatedBounds", "TabulatedWBounds", "default_spacing", "MAX_NODES", "SPARSE_MAX_CELLS"]
 
 log = logging.getLogger("verimpc.gp.tabulated")
 
@@ -201,15 +204,11 @@ class _Component:
         self.index = index
         self.inputs = inputs
         self.d = d
-        lo = np.asarray(domain.lower, dtype=float)[list(inputs)]
-        hi = np.asarray(domain.upper, dtype=float)[list(inputs)]
-        if not (np.all(np.isfinite(lo)) and np.all(np.isfinite(hi))):
-            raise ValueError(f"domain must be finite on the coordinates {inputs} used by component {index}")
-        if np.any(hi <= lo):
-            raise ValueError(f"domain must have positive width on the coordinates {inputs} used by component {index}")
+        lo = np.asarray(domain.lower, dtype=float)  # the component's own box (GP inputs)
+        hi = np.asarray(domain.upper, dtype=float)
         self.gp = gp
         self.hyper = _hyper_key(gp)
-        ls = gp._ls(d).astype(float)
+        ls = gp.lengthscales(d).astype(float)
         rel = default_spacing(d) if spacing is None else spacing
         G = np.maximum(np.ceil((hi - lo) / (rel * ls)), 1.0) + 1.0
         total = float(np.prod(G))
@@ -298,8 +297,7 @@ class _Component:
             b_hi,
         )
         bl, bh = max(b_lo, 0.0), max(b_hi, 0.0)
-        cap_lo = -c.sup_mu - c.eps_mu - bl * c.sup_sigma
-        cap_hi = c.sup_mu + c.eps_mu + bh * c.sup_sigma
+        cap_lo, cap_hi = c.global_bounds(bl, bh)
         lo = np.maximum(np.asarray(lo, dtype=float), cap_lo).reshape(self.cell_shape)
         hi = np.minimum(np.asarray(hi, dtype=float), cap_hi).reshape(self.cell_shape)
         if self.sparse:
@@ -418,17 +416,6 @@ def _hyper_key(gp: GaussianProcess) -> tuple:
     return (gp.signal_variance, gp.noise_variance, gp.lengthscale.tolist())
 
 
-def _check_beta(beta: Any, p: int, name: str) -> list[float]:
-    arr = np.asarray(beta, dtype=float).reshape(-1) if not isinstance(beta, (int, float)) else np.array([beta], float)
-    if arr.size == 1:
-        arr = np.full(p, float(arr[0]))
-    if arr.size != p:
-        raise ValueError(f"{name} must be a scalar or have {p} entries, got shape {np.shape(beta)}")
-    if not np.all(np.isfinite(arr)):
-        raise ValueError(f"{name} must be finite, got {beta!r}")
-    return [float(v) for v in arr]
-
-
 class TabulatedBounds:
     """Eq. (25) bounds of a :class:`DisturbanceModel` from per-component posterior tables.
 
@@ -439,9 +426,10 @@ class TabulatedBounds:
     ----------
     model : DisturbanceModel
         Read at every call; tables are rebuilt lazily when a GP's data change.
-    domain : Box
-        Box over the FULL state (``domain.n >= model.min_state_dim``); only the GP input
-        coordinates matter (finite, positive width there).
+    domain : Box or sequence of Box
+        One Box per component in its GP input coordinates (finite, positive width), or
+        a Box over the FULL state (``domain.n >= model.min_state_dim``), projected onto
+        every component's inputs (only those coordinates matter).
     spacing : float, optional
         Table spacing in lengthscales of each input (default :func:`default_spacing`:
         0.01 in 1-D, 0.05 in 2-D, 0.1 above).
@@ -457,6 +445,8 @@ class TabulatedBounds:
     Attributes
     ----------
     model, domain, spacing, outside
+    domains : list of Box
+        The per-component domains (GP input coordinates).
     n_nodes : list of int
         Table nodes per component.
     """
@@ -464,7 +454,7 @@ class TabulatedBounds:
     def __init__(
         self,
         model: DisturbanceModel,
-        domain: Box,
+        domain: Box | list[Box] | tuple[Box, ...],
         spacing: float | None = None,
         *,
         max_nodes: int = MAX_NODES,
@@ -473,12 +463,7 @@ class TabulatedBounds:
     ) -> None:
         if not isinstance(model, DisturbanceModel):
             raise TypeError(f"model must be a DisturbanceModel, got {type(model).__name__}")
-        if not isinstance(domain, Box):
-            raise TypeError(f"domain must be a Box over the full state, got {type(domain).__name__}")
-        if domain.n < model.min_state_dim:
-            raise ValueError(
-                f"domain has dimension {domain.n} but the model uses state index {model.min_state_dim - 1}"
-            )
+        domains = component_domains(model.inputs, domain)
         if spacing is not None:
             if isinstance(spacing, bool) or not isinstance(spacing, (int, float, np.floating, np.integer)):
                 raise TypeError(f"spacing must be a positive float (in lengthscales) or None, got {spacing!r}")
@@ -493,6 +478,7 @@ class TabulatedBounds:
             raise ValueError(f"range_query must be 'auto', 'sparse' or 'slice', got {range_query!r}")
         self.model = model
         self.domain = domain
+        self.domains = domains
         self.spacing = spacing
         self.max_nodes = int(max_nodes)
         self.outside = outside
@@ -501,7 +487,7 @@ class TabulatedBounds:
         self._components = [self._make(i, gp) for i, gp in enumerate(model.gps)]
 
     def _make(self, i: int, gp: GaussianProcess) -> _Component:
-        return _Component(i, self.model.inputs[i], gp, self.domain, self.spacing, self.max_nodes, self.range_query)
+        return _Component(i, self.model.inputs[i], gp, self.domains[i], self.spacing, self.max_nodes, self.range_query)
 
     # ------------------------------------------------------------------ info
     @property
@@ -558,13 +544,18 @@ class TabulatedBounds:
         -------
         w_lo, w_hi : ndarray, shape (p,)
         """
-        b_lo = _check_beta(beta_lo, self.p, "beta_lo")
-        b_hi = b_lo if beta_hi is None else _check_beta(beta_hi, self.p, "beta_hi")
+        b_lo = beta_list(beta_lo, self.p, "beta_lo")
+        b_hi = b_lo if beta_hi is None else beta_list(beta_hi, self.p, "beta_hi")
         return self._bounds(lower, upper, b_lo, b_hi)
 
     def _bounds(self, lower: Any, upper: Any, b_lo: list[float], b_hi: list[float]) -> tuple[np.ndarray, np.ndarray]:
-        L = _corner(lower, self._n_min, "lower")
-        U = _corner(upper, self._n_min, "upper")
+        if is_symbolic(lower, upper):
+            raise TypeError(
+                "TabulatedBounds answers numpy corners only; for CasADi corners use "
+                "verimpc.gp.sound_bounds(model) without a domain (interval_bounds per component)"
+            )
+        L = corner_list(lower, self._n_min, "lower")
+        U = corner_list(upper, self._n_min, "upper")
         p = self.p
         w_lo = [0.0] * p
         w_hi = [0.0] * p
@@ -612,18 +603,15 @@ class TabulatedBounds:
         hi = min(hi + tab.widen_hi * excess, tab.cap_hi)
         return lo, hi
 
-    def w_bounds(self, beta: Any = 3.0, beta_lo: Any = None, beta_hi: Any = None) -> Callable[[Any, Any], tuple]:
-        """The callable ``(lower, upper) -> (w_lo (p,), w_hi (p,))`` for
-        :func:`verimpc.reach.embedding_tube` (eq. 11); reads the model's data at call time.
+    def w_bounds(self, beta: Any = 3.0, beta_lo: Any = None, beta_hi: Any = None) -> TabulatedWBounds:
+        """These tables at fixed multipliers: a :class:`~verimpc.wbounds.WBounds`
+        ``(lower, upper) -> (w_lo (p,), w_hi (p,))`` for :func:`verimpc.reach.embedding_tube`
+        (eq. 11); reads the model's data at call time.
 
         ``beta_lo`` / ``beta_hi`` default to ``beta``."""
-        b_lo = _check_beta(beta if beta_lo is None else beta_lo, self.p, "beta_lo")
-        b_hi = _check_beta(beta if beta_hi is None else beta_hi, self.p, "beta_hi")
-
-        def w_bounds(lower: Any, upper: Any) -> tuple[np.ndarray, np.ndarray]:
-            return self._bounds(lower, upper, b_lo, b_hi)
-
-        return w_bounds
+        b_lo = beta_list(beta if beta_lo is None else beta_lo, self.p, "beta_lo")
+        b_hi = beta_list(beta if beta_hi is None else beta_hi, self.p, "beta_hi")
+        return TabulatedWBounds(self, b_lo, b_hi)
 
     def slack(self, beta_lo: Any = 3.0, beta_hi: Any = None) -> tuple[np.ndarray, np.ndarray]:
         """Largest possible excess looseness vs :func:`interval_bounds` ``(method="sound")``
@@ -634,8 +622,8 @@ class TabulatedBounds:
         slack_lo, slack_hi : ndarray, shape (p,)
             ``interval_lo - slack_lo <= w_lo`` and ``w_hi <= interval_hi + slack_hi``.
         """
-        b_lo = _check_beta(beta_lo, self.p, "beta_lo")
-        b_hi = b_lo if beta_hi is None else _check_beta(beta_hi, self.p, "beta_hi")
+        b_lo = beta_list(beta_lo, self.p, "beta_lo")
+        b_hi = b_lo if beta_hi is None else beta_list(beta_hi, self.p, "beta_hi")
         out_lo, out_hi = np.empty(self.p), np.empty(self.p)
         for i in range(self.p):
             comp = self._current(i)
@@ -658,15 +646,19 @@ class TabulatedBounds:
         return f"TabulatedBounds(p={self.p}, nodes={self.n_nodes}, outside={self.outside!r})"
 
 
-def _corner(x: Any, n_min: int, name: str) -> list[float]:
-    """A full-state corner as a list of floats (at least ``n_min`` entries)."""
-    if isinstance(x, np.ndarray):
-        v = x.reshape(-1).tolist() if x.dtype == float else x.astype(float).reshape(-1).tolist()
-    else:
-        try:
-            v = np.asarray(x, dtype=float).reshape(-1).tolist()
-        except (TypeError, ValueError) as exc:
-            raise TypeError(f"{name} must be a numeric vector, got {type(x).__name__}") from exc
-    if len(v) < n_min:
-        raise ValueError(f"{name} must have at least {n_min} entries, got {len(v)}")
-    return v
+class TabulatedWBounds:
+    """A :class:`TabulatedBounds` at fixed multipliers ``(beta_lo, beta_hi)``: the
+    :class:`~verimpc.wbounds.WBounds` ``(lower, upper) -> (w_lo, w_hi)`` (numpy)."""
+
+    __slots__ = ("table", "beta_lo", "beta_hi")
+
+    def __init__(self, table: TabulatedBounds, beta_lo: list[float], beta_hi: list[float]) -> None:
+        self.table = table
+        self.beta_lo = beta_lo
+        self.beta_hi = beta_hi
+
+    def __call__(self, lower: Any, upper: Any) -> tuple[np.ndarray, np.ndarray]:
+        return self.table._bounds(lower, upper, self.beta_lo, self.beta_hi)
+
+    def __repr__(self) -> str:
+        return f"TabulatedWBounds({self.table!r}, beta_lo={self.beta_lo}, beta_hi={self.beta_hi})"

@@ -13,9 +13,10 @@ symbolic formula and a parameter vector that is refreshed before every solve:
 * optionally ``mean_std(i, s, params) -> (mu, sigma)`` for costs that reward
   information (eq. 49).
 
-:class:`verimpc.gp.ParametricBounds` (from ``DisturbanceModel.parametric``) is the GP
-provider.  This module adds the two non-GP providers: a known constant box and the
-exact (true) disturbance field for the certainty-equivalent "Best" baseline.
+The GP provider is the implicit :class:`verimpc.mpc.GPSurrogate`.  This module holds the
+explicit ones: a known constant box, the exact (true) disturbance field for the
+certainty-equivalent "Best" baseline, and the GP mean at the box centre (the nominal
+model that seeds the goal MPC).
 """
 
 from __future__ import annotations
@@ -23,10 +24,13 @@ from __future__ import annotations
 from collections.abc import Callable, Sequence
 from typing import Any
 
+import casadi as ca
 import numpy as np
 
 from ..backend import backend_of
 from ..boxes import Box
+from ..gp.posterior import casadi_se_mean_var, numpy_se_mean
+from ..wbounds import ConstantBounds, WBounds
 
 __all__ = ["ConstantDisturbance", "ExactDisturbance", "AnchorFieldDisturbance", "MeanDisturbance"]
 
@@ -67,9 +71,9 @@ class ConstantDisturbance:
         B = backend_of(lower, upper)
         return B.vector(self.box.lower), B.vector(self.box.upper)
 
-    def w_bounds(self, *args: Any, **kwargs: Any) -> Box:
-        """The numpy bounds for :func:`verimpc.reach.embedding_tube` (a constant Box)."""
-        return self.box
+    def w_bounds(self) -> ConstantBounds:
+        """The box as a :class:`~verimpc.wbounds.WBounds` for :func:`verimpc.reach.embedding_tube`."""
+        return ConstantBounds(self.box.lower.copy(), self.box.upper.copy())
 
 
 class ExactDisturbance:
@@ -156,22 +160,23 @@ class AnchorFieldDisturbance:
     def _value(self, i: int, s: Any, params: Any) -> Any:
         X, ls, sf = self._templates[i]
         off = int(sum(self._sizes[:i]))
-        B = backend_of(s)
-        pts = [s] if len(self.inputs[i]) == 1 else [s[c] for c in range(len(self.inputs[i]))]
-        total = 0.0
-        for j in range(X.shape[0]):
-            sq = 0.0
-            for c, sc in enumerate(pts):
-                d = (sc - float(X[j, c])) / float(ls[c] if ls.size > 1 else ls[0])
-                sq = sq + d * d
-            total = total + params[off + j] * sf * B.exp(-0.5 * sq)
-        return total
+        d = len(self.inputs[i])
+        ls_d = np.full(d, float(ls[0])) if ls.size == 1 else ls
+        weights = params[off : off + X.shape[0]]
+        pts = [s] if d == 1 else [s[c] for c in range(d)]
+        if backend_of(s, weights).name == "casadi":
+            S = ca.vertcat(*pts)
+            w = ca.vec(weights) if isinstance(weights, (ca.SX, ca.MX, ca.DM)) else weights
+            return casadi_se_mean_var(S, X, ls_d, sf, w)[0]
+        point = np.array([float(np.asarray(v)) for v in pts])
+        return float(numpy_se_mean(point, X, ls_d, sf, np.asarray(weights, dtype=float)))
 
     def bounds(self, lower: Any, upper: Any, params: Any, beta_lo: Any = None, beta_hi: Any = None):
         return _at_centre(self.inputs, lower, upper, lambda i, s: self._value(i, s, params))
 
-    def w_bounds(self) -> Any:
-        """Numpy ``(lower, upper) -> (w, w)`` at the box centre with the current fields."""
+    def w_bounds(self) -> WBounds:
+        """The known field as a :class:`~verimpc.wbounds.WBounds`: numpy
+        ``(lower, upper) -> (w, w)`` at the box centre with the current fields."""
         params = self.values()
 
         def fn(lower: Any, upper: Any):

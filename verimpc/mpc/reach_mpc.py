@@ -12,8 +12,7 @@ and a fixed beta are NLP *parameters*: the NLP is built once and re-solved every
 Disturbance bounds come from a *provider* (:mod:`verimpc.mpc.providers`):
 
 * *explicit* providers (a known constant box, the true field at the box centre, the
-  tabulated :class:`verimpc.gp.ParametricBounds`) are evaluated inside every RK stage
-  (eq. 11 as written);
+  GP mean at the box centre) are evaluated inside every RK stage (eq. 11 as written);
 * *implicit* providers (:class:`verimpc.mpc.GPSurrogate`, the default for the GP) make
   the disturbance box ``W[d]`` of every move a decision variable: the move's tube uses
   it as constant bounds (eq. 7) and constraints require it to contain the GP bounds at
@@ -63,6 +62,7 @@ from ..boxes import Box
 from ..problem import checked_coordinates
 from ..reach import Tube, embedding_tube_function
 from ..system import MixedMonotoneSystem
+from ..wbounds import ParamBounds
 from .costs import CostContext, CostTerms
 from .smooth import lower_softmax, softmax, softmin
 
@@ -210,7 +210,7 @@ class ReachMPC:
     system : MixedMonotoneSystem
     disturbance : provider
         ``p``, ``n_params``, ``values()``, ``bounds(lower, upper, params, beta_lo, beta_hi)``
-        (e.g. ``DisturbanceModel.parametric(...)`` or :class:`ConstantDisturbance`).
+        (e.g. :class:`ConstantDisturbance` or :class:`AnchorFieldDisturbance`).
     D : int
         Number of moves.
     h : float
@@ -413,9 +413,9 @@ class ReachMPC:
                 lo_k, hi_k = lo_rows[-1, :].T, hi_rows[-1, :].T
             lower, upper = ca.vertcat(*rows_lo), ca.vertcat(*rows_hi)
         else:
-
-            def w_bounds(lower_, upper_, prm):
-                return disturbance.bounds(lower_, upper_, prm[:ngp], prm[ngp], prm[ngp + 1])
+            w_bounds = ParamBounds(
+                lambda lower_, upper_, prm: disturbance.bounds(lower_, upper_, prm[:ngp], prm[ngp], prm[ngp + 1])
+            )
 
             with smoothing_context:
                 self._tube_fn = embedding_tube_function(

@@ -89,7 +89,7 @@ class _Component:
         self.d = len(self.idx)
         if self.d not in (1, 2):
             raise ValueError(f"GPSurrogate supports 1-D and 2-D GP inputs, component {i} has {self.d}")
-        self.ls = gp._ls(self.d)
+        self.ls = gp.lengthscales(self.d)
         self.sf = gp.signal_variance
         lo = domain.lower[list(self.idx)]
         hi = domain.upper[list(self.idx)]
@@ -250,7 +250,7 @@ class GPSurrogate:
         if not isinstance(model, DisturbanceModel) or model.p != self.p or list(model.inputs) != self.inputs:
             raise ValueError("the new model must have the same components and inputs")
         for comp, gp in zip(self.components, model.gps, strict=True):
-            same = np.allclose(gp._ls(comp.d), comp.ls) and np.isclose(gp.signal_variance, comp.sf)
+            same = np.allclose(gp.lengthscales(comp.d), comp.ls) and np.isclose(gp.signal_variance, comp.sf)
             if not same:
                 raise ValueError("the new model's GP hyperparameters differ from the surrogate's")
             comp.gp = gp
