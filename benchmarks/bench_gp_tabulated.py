@@ -30,23 +30,26 @@ from verimpc.models import boat_problem
 from verimpc.reach import embedding_tube
 
 
+def xy_domain(problem):
+    """The (x, y) corners of the boat's GP domains (g_x on x, g_y on y)."""
+    gx, gy = problem.gp_domain
+    return np.array([gx.lower[0], gy.lower[0]]), np.array([gx.upper[0], gy.upper[0]])
+
+
 def boat_model(problem, n_obs, rng):
     """The boat's learner with ``n_obs`` observations per GP (3 initial + random)."""
     m = problem.disturbance_model()
-    dom = problem.gp_domain
+    lo, hi = xy_domain(problem)
     for _ in range(max(n_obs - m.gps[0].n_observations, 0)):
-        x, y = rng.uniform(dom.lower[2:], dom.upper[2:])
+        x, y = rng.uniform(lo, hi)
         state = np.array([0.0, 0.0, x, y])
         m.observe(state, problem.true_disturbance(state))
     return m
 
 
 def bench_rebuild(problem, rng):
-    print(
-        f"table rebuild (boat, both components, "
-        f"domain x {problem.gp_domain.lower[2]:g}..{problem.gp_domain.upper[2]:g}, "
-        f"y {problem.gp_domain.lower[3]:g}..{problem.gp_domain.upper[3]:g}):"
-    )
+    lo, hi = xy_domain(problem)
+    print(f"table rebuild (boat, both components, domain x {lo[0]:g}..{hi[0]:g}, y {lo[1]:g}..{hi[1]:g}):")
     for spacing in (None, 0.005):
         for t in (10, 50, 200):
             m = boat_model(problem, t, rng)
@@ -68,6 +71,7 @@ def bench_rebuild(problem, rng):
 def bench_queries(problem, rng):
     m = boat_model(problem, 50, rng)
     dom = problem.gp_domain
+    xy_lo, xy_hi = xy_domain(problem)
     tab = {q: TabulatedBounds(m, dom, range_query=q) for q in ("sparse", "slice")}
     fast = {q: t.w_bounds(3.0) for q, t in tab.items()}
     old = sound_bounds(m, beta=3.0)
@@ -75,7 +79,7 @@ def bench_queries(problem, rng):
     for width in (0.1, 1.0, 5.0):
         boxes = []
         for _ in range(20):
-            lo = np.array([0.0, 0.0, *rng.uniform(dom.lower[2:] + 0.5, dom.upper[2:] - width - 0.5)])
+            lo = np.array([0.0, 0.0, *rng.uniform(xy_lo + 0.5, xy_hi - width - 0.5)])
             boxes.append((lo, lo + np.array([0.2, 0.1, width, width])))
         t_fast = {
             q: best_of(lambda f=f: [f(a, b) for a, b in boxes], repeat=5, number=5) / len(boxes)

@@ -12,10 +12,10 @@ from hypothesis import strategies as st
 
 from proofs_checks.theorem1 import check_persistent_safety
 from verimpc import Box
-from verimpc.algorithms import Algorithm1Controller, run_algorithm1
+from verimpc.algorithms import Algorithm1Controller, build_nominal_mpc, run_algorithm1
 from verimpc.models import BOAT_GOAL, BOAT_SAFE, AnchorField, boat_problem
 from verimpc.models.fields import BOAT_GP
-from verimpc.mpc import MPCResult
+from verimpc.mpc import ConstantDisturbance, MPCResult
 
 
 def _known_river(problem, x_obs=None, y_obs=None):
@@ -184,3 +184,11 @@ def test_boat_run_reaches_the_goal_after_exploring():
     modes = res.modes
     assert "explore" in modes and modes.index("explore") < modes.index("goal")
     assert check_persistent_safety(res).passed
+
+
+def test_nominal_seed_is_a_field_of_the_controller(controller):
+    """The goal MPC's certainty-equivalent companion belongs to the controller (built for
+    the implicit GP provider), not to an attribute patched onto the goal MPC."""
+    assert controller.nominal is not None and controller.nominal.name == "nominal_mpc"
+    assert not hasattr(controller.goal, "nominal")
+    assert build_nominal_mpc(boat_problem(), ConstantDisturbance(Box([-1.0, -1.0], [1.0, 1.0]))) is None

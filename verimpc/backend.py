@@ -27,6 +27,7 @@ from __future__ import annotations
 import math
 from collections.abc import Sequence
 from contextlib import contextmanager
+from contextvars import ContextVar
 from types import SimpleNamespace
 from typing import Any
 
@@ -263,7 +264,10 @@ CASADI = SimpleNamespace(
 )
 
 
-_ACTIVE: dict[str, SimpleNamespace | None] = {"casadi": None}
+#: The CasADi namespace in force (None: :data:`CASADI`); set by :func:`smooth_minmax` for
+#: the current thread / asyncio task only (a context variable: NLPs built concurrently in
+#: other threads are unaffected).
+_ACTIVE_CASADI: ContextVar[SimpleNamespace | None] = ContextVar("verimpc_active_casadi", default=None)
 
 
 def _soft_min2(tau: float):
@@ -299,15 +303,16 @@ def smooth_minmax(tau: float):
     certified with the exact functions.  numpy and float evaluation are unaffected."""
     if not tau > 0:
         raise ValueError(f"tau must be positive, got {tau!r}")
-    previous = _ACTIVE["casadi"]
     smin, smax = _soft_min2(float(tau)), _soft_max2(float(tau))
-    _ACTIVE["casadi"] = SimpleNamespace(
-        **{**vars(CASADI), "minimum": smin, "maximum": smax, "emin": smin, "emax": smax, "name": "casadi"}
+    token = _ACTIVE_CASADI.set(
+        SimpleNamespace(
+            **{**vars(CASADI), "minimum": smin, "maximum": smax, "emin": smin, "emax": smax, "name": "casadi"}
+        )
     )
     try:
         yield
     finally:
-        _ACTIVE["casadi"] = previous
+        _ACTIVE_CASADI.reset(token)
 
 
 def backend_of(*values: Any) -> SimpleNamespace:
@@ -321,14 +326,14 @@ def backend_of(*values: Any) -> SimpleNamespace:
         if t in _SCALAR_TYPES:
             continue
         if t in _CASADI_TYPES:
-            return _ACTIVE["casadi"] or CASADI
+            return _ACTIVE_CASADI.get() or CASADI
         if t is list or t is tuple:
             for e in v:
                 te = type(e)
                 if te in _SCALAR_TYPES:
                     continue
                 if te in _CASADI_TYPES:
-                    return _ACTIVE["casadi"] or CASADI
+                    return _ACTIVE_CASADI.get() or CASADI
                 scalar = False
             continue
         scalar = False

@@ -12,7 +12,7 @@ from typing import Any
 
 import numpy as np
 
-__all__ = ["Box", "se_leq", "as_vector"]
+__all__ = ["Box", "se_leq", "as_vector", "checked_coordinates"]
 
 
 def as_vector(value: Any, name: str, *, size: int | None = None, allow_inf: bool = False) -> np.ndarray:
@@ -229,3 +229,22 @@ def se_leq(a: Any, b: Any) -> bool | np.ndarray:
     n = av.shape[-1] // 2
     res = np.all(av[..., :n] <= bv[..., :n], axis=-1) & np.all(bv[..., n:] <= av[..., n:], axis=-1)
     return bool(res) if np.ndim(res) == 0 else res
+
+
+def checked_coordinates(box: Box, reference: Box | None = None) -> np.ndarray:
+    """Coordinates along which an unsafe box actually restricts the state.
+
+    A coordinate whose interval is unbounded (or, given ``reference``, covers the
+    reference box's extent there) can never separate a tube box from it; dropping it
+    keeps the avoidance constraints small (the authors check only positions).
+
+    Returns
+    -------
+    ndarray of int
+        The indices, ascending.
+    """
+    lo, hi = box.lower, box.upper
+    keep = np.isfinite(lo) | np.isfinite(hi)
+    if reference is not None:
+        keep &= ~((lo <= reference.lower) & (hi >= reference.upper))
+    return np.flatnonzero(keep)

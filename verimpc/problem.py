@@ -9,43 +9,35 @@ and the safety controller ``pi_safe`` of Assumption 1.
 
 from __future__ import annotations
 
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
 
 from .boxes import Box, as_vector
-from .gp import GaussianProcess
+from .gp import DisturbanceModel, GaussianProcess, component_domains
+from .mpc.costs import MPCCost
 from .system import MixedMonotoneSystem
 
-__all__ = ["SafeExplorationProblem", "CostAwareProblem", "checked_coordinates"]
-
-
-def checked_coordinates(box: Box, reference: Box | None = None) -> np.ndarray:
-    """Coordinates along which an unsafe box actually restricts the state.
-
-    A coordinate whose interval is unbounded (or, given ``reference``, covers the
-    reference box's extent there) can never separate a tube box from it; dropping it
-    keeps the avoidance constraints small (the authors check only positions)."""
-    lo, hi = box.lower, box.upper
-    keep = np.isfinite(lo) | np.isfinite(hi)
-    if reference is not None:
-        keep &= ~((lo <= reference.lower) & (hi >= reference.upper))
-    return np.flatnonzero(keep)
+__all__ = ["SafeExplorationProblem", "CostAwareProblem"]
 
 
 class _GPScenario:
     """What both problem kinds share: the MPC's box around the measured state and the
     GP learner with its initial (exact) observations."""
 
-    def _validate_common(self, integers: Sequence[str]) -> None:
+    def _set(self, name: str, value: Any) -> None:
+        """Normalise a field of the frozen dataclass during ``__post_init__``."""
+        object.__setattr__(self, name, value)
+
+    def _validate_common(self, integers: Sequence[str], default_domain: Box) -> None:
         """Checks of the fields both problem kinds have (the ``ValueError`` names the field)."""
         if not isinstance(self.system, MixedMonotoneSystem):
             raise TypeError("system must be a MixedMonotoneSystem")
         n, m, p = self.system.n, self.system.m, self.system.p
-        self.x0 = as_vector(self.x0, "x0", size=n)
-        self.box_radius = np.broadcast_to(as_vector(self.box_radius, "box_radius"), (n,)).copy()
+        self._set("x0", as_vector(self.x0, "x0", size=n))
+        self._set("box_radius", np.broadcast_to(as_vector(self.box_radius, "box_radius"), (n,)).copy())
         if np.any(self.box_radius < 0):
             raise ValueError("box_radius must be non-negative")
         for label, size in (("goal_set", n), ("input_box", m)):
@@ -68,11 +60,11 @@ class _GPScenario:
             or len(self.initial_observations) != p
         ):
             raise ValueError(f"disturbance_inputs, gp_hyperparameters and initial_observations need p = {p} entries")
-        self.disturbance_inputs = [tuple(int(i) for i in idx) for idx in self.disturbance_inputs]
+        self._set("disturbance_inputs", [tuple(int(i) for i in idx) for idx in self.disturbance_inputs])
         for idx in self.disturbance_inputs:
             if not idx or min(idx) < 0 or max(idx) >= n:
                 raise ValueError(f"disturbance input indices {idx} out of range for n = {n}")
-        self.unsafe_sets = list(self.unsafe_sets)
+        self._set("unsafe_sets", list(self.unsafe_sets))
         for j, box in enumerate(self.unsafe_sets):
             if not isinstance(box, Box) or box.n != n:
                 raise ValueError(f"unsafe_sets[{j}] must be a Box of dimension {n}")
@@ -81,6 +73,22 @@ class _GPScenario:
         w0 = np.asarray(self.true_disturbance(self.x0), dtype=float)
         if w0.shape != (p,):
             raise ValueError(f"true_disturbance must return shape ({p},), got {w0.shape}")
+        domain = default_domain if self.gp_domain is None else self.gp_domain
+        self._set("gp_domain", tuple(component_domains(self.disturbance_inputs, domain)))
+        guesses = self.initial_guesses
+        if guesses is not None:
+            arrs = tuple(np.asarray(g, dtype=float) for g in guesses)
+            for j, g in enumerate(arrs):
+                if g.shape != (self.D, m) or not np.all(np.isfinite(g)):
+                    raise ValueError(
+                        f"initial_guesses[{j}] must be a finite ({self.D}, {m}) array, got shape {g.shape}"
+                    )
+            self._set("initial_guesses", arrs)
+        if not isinstance(self.surrogate_options, Mapping):
+            raise TypeError(
+                f"surrogate_options must be a mapping of GPSurrogate options, got {self.surrogate_options!r}"
+            )
+        self._set("surrogate_options", dict(self.surrogate_options))
 
     def state_box(self, x: Any) -> Box:
         """The box ``x ± box_radius`` used as the MPC's initial box at state ``x``."""
@@ -93,10 +101,8 @@ class _GPScenario:
             for (ls, sf, sn2), (X, y) in zip(self.gp_hyperparameters, self.initial_observations, strict=True)
         ]
 
-    def disturbance_model(self):
+    def disturbance_model(self) -> DisturbanceModel:
         """A :class:`verimpc.gp.DisturbanceModel` holding the initial observations."""
-        from .gp import DisturbanceModel  # noqa: PLC0415
-
         return DisturbanceModel(self.new_gps(), self.disturbance_inputs)
 
     def observe(self, x: Any) -> tuple[np.ndarray, np.ndarray]:
@@ -106,7 +112,7 @@ class _GPScenario:
         return x, np.asarray(self.true_disturbance(x), dtype=float)
 
 
-@dataclass
+@dataclass(frozen=True, kw_only=True)
 class SafeExplorationProblem(_GPScenario):
     """A scenario for Algorithm 1 (Problem 1 with Assumption 1).
 
@@ -139,21 +145,33 @@ class SafeExplorationProblem(_GPScenario):
         Safety controller of Assumption 1.
     beta : float
         Confidence multiplier (the paper's ``sqrt(beta_t)``; the authors fix 3).
-    gp_domain : Box
-        State region over which the GP posterior is tabulated for the MPC.
+    gp_domain : tuple of Box, one per component
+        Where the GP posterior is tabulated (sound bounds) and fitted (the MPC's
+        surrogate), in each component's own GP input coordinates.  Given as one Box per
+        component or as a Box over the full state (projected); default: the hull of the
+        safe and the goal set, projected.
     goal_center : ndarray (n,)
         ``C_goal`` of the goal cost (48); defaults to the goal box centre (finite part).
     true_fields : sequence of callables, optional
         The ``g_i`` as functions of their GP inputs (numpy and CasADi), when known
         (used by the "Best" baseline and the plots).
-    explore_cost : str
-        ``"paper"`` (eq. 49 as printed) or ``"authors"`` (eq. 48, what the code used).
+    explore_cost : {"paper", "authors"} or MPCCost
+        ``"paper"`` (eq. 49 as printed, with ``exploration_terms``), ``"authors"`` (eq. 48,
+        what the code used) or a cost object of the scenario (:class:`verimpc.mpc.MPCCost`).
     explore_weights : (float, float)
         Weights of the two information terms of eq. (49) (the paper: 1 and 0.5).
+    exploration_terms : sequence of (component, state coordinate, weight), optional
+        The information terms of eq. (49) (needed by ``explore_cost="paper"``).
     explore_target : Box, optional
         Terminal set of the explore MPC, a subset of ``safe_set`` (default: the safe
         set itself, as in (24)); e.g. the safe set with a speed bound, from which the
         ``pi_safe`` tail of the fallback can be certified.
+    initial_guesses : sequence of arrays (D, m), optional
+        Cold-start input sequences of the NLPs (default: the centre of the input box).
+    surrogate_options : mapping, optional
+        Options of the planning NLPs' :class:`verimpc.mpc.GPSurrogate` for this scenario.
+    safety_partition : sequence of int, optional
+        Cells per state coordinate of the Assumption-1 check from the safe set.
     """
 
     name: str
@@ -173,38 +191,54 @@ class SafeExplorationProblem(_GPScenario):
     substeps: int
     pi_safe: Callable[[np.ndarray], np.ndarray]
     beta: float = 3.0
-    gp_domain: Box | None = None
+    gp_domain: Box | Sequence[Box] | None = None
     goal_center: Any = None
     true_fields: Sequence[Callable[[Any], Any]] | None = None
-    explore_cost: str = "paper"
+    explore_cost: str | MPCCost = "paper"
     explore_weights: tuple = (1.0, 0.5)
+    exploration_terms: Sequence[tuple[int, int, float]] | None = None
     explore_target: Box | None = None
-    metadata: dict = field(default_factory=dict)
+    initial_guesses: Sequence[np.ndarray] | None = None
+    surrogate_options: Mapping[str, Any] = field(default_factory=dict)
+    safety_partition: Sequence[int] | None = None
 
     def __post_init__(self) -> None:
-        self._validate_common(("D", "substeps"))
-        n, m = self.system.n, self.system.m
         if not isinstance(self.safe_set, Box):
             raise TypeError(f"safe_set must be a Box, got {type(self.safe_set).__name__}")
-        if self.safe_set.n != n:
-            raise ValueError(f"safe_set must have dimension {n}, got {self.safe_set.n}")
+        if isinstance(self.system, MixedMonotoneSystem) and self.safe_set.n != self.system.n:
+            raise ValueError(f"safe_set must have dimension {self.system.n}, got {self.safe_set.n}")
+        default_domain = self.safe_set.hull(self.goal_set) if isinstance(self.goal_set, Box) else None
+        self._validate_common(("D", "substeps"), default_domain)
+        n, m = self.system.n, self.system.m
         if not self.safe_set.contains(self.x0):
             raise ValueError("the initial state x0 must lie in safe_set (Problem 1)")
         if not (np.isfinite(self.beta) and self.beta >= 0):
             raise ValueError(f"beta must be a non-negative number, got {self.beta!r}")
-        if self.explore_cost not in ("paper", "authors"):
-            raise ValueError(f"explore_cost must be 'paper' or 'authors', got {self.explore_cost!r}")
+        if isinstance(self.explore_cost, str):
+            if self.explore_cost not in ("paper", "authors"):
+                raise ValueError(f"explore_cost must be 'paper', 'authors' or an MPCCost, got {self.explore_cost!r}")
+        elif not isinstance(self.explore_cost, MPCCost):
+            raise TypeError(
+                f"explore_cost must be 'paper', 'authors' or an MPCCost, got {type(self.explore_cost).__name__}"
+            )
+        if self.exploration_terms is not None:
+            self._set("exploration_terms", tuple((int(i), int(c), float(w)) for i, c, w in self.exploration_terms))
+        if self.explore_cost == "paper" and self.exploration_terms is None:
+            raise ValueError("explore_cost='paper' needs exploration_terms = [(component, coord, weight), ...]")
+        if self.safety_partition is not None:
+            cells = tuple(int(k) for k in self.safety_partition)
+            if len(cells) != n or min(cells) < 1:
+                raise ValueError(f"safety_partition needs {n} positive cell counts, got {self.safety_partition!r}")
+            self._set("safety_partition", cells)
         u0 = np.asarray(self.pi_safe(self.x0), dtype=float)
         if u0.shape != (m,):
             raise ValueError(f"pi_safe must return an input of shape ({m},), got {u0.shape}")
-        if self.goal_center is None:
-            c = np.where(np.isfinite(self.goal_set.center), self.goal_set.center, 0.0)
-            self.goal_center = c
-        self.goal_center = as_vector(self.goal_center, "goal_center", size=n)
-        if self.gp_domain is None:
-            self.gp_domain = self.safe_set.hull(self.goal_set)
+        goal_center = self.goal_center
+        if goal_center is None:
+            goal_center = np.where(np.isfinite(self.goal_set.center), self.goal_set.center, 0.0)
+        self._set("goal_center", as_vector(goal_center, "goal_center", size=n))
         if self.explore_target is None:
-            self.explore_target = self.safe_set
+            self._set("explore_target", self.safe_set)
         if not isinstance(self.explore_target, Box) or not self.safe_set.contains_box(self.explore_target):
             raise ValueError("explore_target must be a Box inside safe_set")
 
@@ -217,7 +251,7 @@ class SafeExplorationProblem(_GPScenario):
         return None
 
 
-@dataclass
+@dataclass(frozen=True, kw_only=True)
 class CostAwareProblem(_GPScenario):
     """Problem 2 of the paper as data: reach the goal with minimal incurred cost
     (Algorithms 2 and 3; the planar-multirotor Monte Carlo of Sec. 8.2).
@@ -243,13 +277,23 @@ class CostAwareProblem(_GPScenario):
         Cost incurred by applying one move (eq. 53 per move).
     beta_max : float
         ``beta_MAX`` (the authors: 3).
-    gp_domain : Box
+    gp_domain : tuple of Box, one per component
+        As in :class:`SafeExplorationProblem` (default: the goal set, projected).
     unsafe_sets : list of Box
         Usually empty (the authors' MC defines but does not use them).
     max_steps : int
     goal_relaxation : {"authors", "paper"}
         ``"paper"``: the final box must lie in the goal at every solve (27); ``"authors"``:
         only at the first solve, afterwards any control-instant box (their ``hit_goal``).
+    mpc_cost : MPCCost, optional
+        The planning cost of the NLPs (default: :class:`verimpc.mpc.InputForceCost` with
+        ``L = 0.5``); ``move_cost`` is what a run incurs.
+    initial_guesses : sequence of arrays (D, m), optional
+        Cold-start input sequences of the NLPs (default: the centre of the input box).
+    surrogate_options : mapping, optional
+        Options of the NLPs' :class:`verimpc.mpc.GPSurrogate` for this scenario.
+    seed : int, optional
+        The Monte Carlo seed the scenario was drawn with (reported by the runs).
     """
 
     name: str
@@ -268,19 +312,22 @@ class CostAwareProblem(_GPScenario):
     substeps: int
     move_cost: Callable[[np.ndarray], float]
     beta_max: float = 3.0
-    gp_domain: Box | None = None
+    gp_domain: Box | Sequence[Box] | None = None
     unsafe_sets: Sequence[Box] = ()
     max_steps: int = 100
     goal_relaxation: str = "authors"
-    metadata: dict = field(default_factory=dict)
+    mpc_cost: MPCCost | None = None
+    initial_guesses: Sequence[np.ndarray] | None = None
+    surrogate_options: Mapping[str, Any] = field(default_factory=dict)
+    seed: int | None = None
 
     def __post_init__(self) -> None:
-        self._validate_common(("D", "substeps", "max_steps"))
+        self._validate_common(("D", "substeps", "max_steps"), self.goal_set)
         if len(self.true_fields) != self.system.p:
             raise ValueError(f"true_fields needs p = {self.system.p} entries")
         if not (np.isfinite(self.beta_max) and self.beta_max >= 0):
             raise ValueError(f"beta_max must be non-negative, got {self.beta_max!r}")
         if self.goal_relaxation not in ("authors", "paper"):
             raise ValueError(f"goal_relaxation must be 'authors' or 'paper', got {self.goal_relaxation!r}")
-        if self.gp_domain is None:
-            self.gp_domain = self.goal_set
+        if self.mpc_cost is not None and not isinstance(self.mpc_cost, MPCCost):
+            raise TypeError(f"mpc_cost must be an MPCCost, got {type(self.mpc_cost).__name__}")

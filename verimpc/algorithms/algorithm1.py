@@ -45,6 +45,8 @@ from ..mpc import (
     ReachMPC,
     verify_plan,
 )
+from ..mpc.costs import MPCCost
+from ..mpc.providers import ExplicitProvider, ImplicitProvider
 from ..problem import SafeExplorationProblem
 from ..reach import Tube
 from .plant import simulate_step
@@ -56,6 +58,7 @@ __all__ = [
     "StepRecord",
     "Algorithm1Controller",
     "build_mpcs",
+    "build_nominal_mpc",
     "seeded_goal_solve",
     "SolveHook",
 ]
@@ -190,18 +193,7 @@ class Algorithm1Result:
         )
 
 
-def build_mpcs(problem: SafeExplorationProblem, provider: Any, **options: Any) -> tuple[ReachMPC, ReachMPC]:
-    """The goal MPC (24, obj = goal, cost 48) and the explore MPC (24, obj = safe, cost 49
-    or the authors' 48) of a problem, built once on a disturbance provider.
-
-    ``problem.metadata["explore_cost_object"]`` (a cost object of :mod:`verimpc.mpc.costs`)
-    replaces the explore cost chosen by ``problem.explore_cost``.
-
-    The goal MPC carries a ``nominal`` companion (attribute): the same problem for a point
-    with the GP *mean* as disturbance, aiming at the goal box shrunk by a quarter of its
-    finite widths (elastic).  Its plan seeds the goal MPC (see :func:`seeded_goal_solve`):
-    the tube NLP is strongly non-convex and local, and a certainty-equivalent path is a
-    good start."""
+def _common_options(problem: SafeExplorationProblem, options: dict) -> dict:
     common = dict(
         D=problem.D,
         h=problem.h,
@@ -209,58 +201,83 @@ def build_mpcs(problem: SafeExplorationProblem, provider: Any, **options: Any) -
         input_box=problem.input_box,
         unsafe_sets=problem.unsafe_sets,
         beta=problem.beta,
-        initial_guesses=problem.metadata.get("initial_guesses"),
+        initial_guesses=problem.initial_guesses,
     )
     common.update(options)
-    goal_options = {
+    return common
+
+
+def _goal_options(common: dict) -> dict:
+    """The goal MPC's options over the common ones (elastic target, larger budget)."""
+    return {
         "terminal_penalty": GOAL_TERMINAL_PENALTY,
         **common,
         "max_iter": max(int(common.get("max_iter", 60)), GOAL_MAX_ITER),
     }
+
+
+def build_mpcs(
+    problem: SafeExplorationProblem, provider: ExplicitProvider | ImplicitProvider, **options: Any
+) -> tuple[ReachMPC, ReachMPC]:
+    """The goal MPC (24, obj = goal, cost 48) and the explore MPC (24, obj = safe, cost 49
+    or the authors' 48) of a problem, built once on a disturbance provider.
+
+    ``problem.explore_cost`` is ``"paper"`` (eq. 49 with ``problem.exploration_terms``),
+    ``"authors"`` (eq. 48) or a scenario's own :class:`~verimpc.mpc.MPCCost`."""
+    common = _common_options(problem, options)
     goal = ReachMPC(
         problem.system,
         provider,
         target_set=problem.goal_set,
         cost=GoalDistanceCost(problem.goal_center),
         name="goal_mpc",
-        **goal_options,
+        **_goal_options(common),
     )
-    if problem.metadata.get("explore_cost_object") is not None:  # a problem-specific cost object
-        cost = problem.metadata["explore_cost_object"]
+    if isinstance(problem.explore_cost, MPCCost):  # a problem-specific cost object
+        cost = problem.explore_cost
     elif problem.explore_cost == "paper":
-        terms = problem.metadata.get("exploration_terms")
-        if terms is None:
-            raise ValueError("explore_cost='paper' needs metadata['exploration_terms'] = [(component, coord, weight)]")
-        cost = ExplorationCost(terms, problem.goal_center)
+        cost = ExplorationCost(problem.exploration_terms, problem.goal_center)
     else:
         cost = AuthorsExplorationCost(problem.goal_center)
     explore = ReachMPC(
         problem.system, provider, target_set=problem.explore_target, cost=cost, name="explore_mpc", **common
     )
-    if getattr(provider, "kind", "explicit") == "implicit":
-        g = problem.goal_set
-        inset = np.where(np.isfinite(g.width), 0.25 * np.where(np.isfinite(g.width), g.width, 0.0), 0.0)
-        shrunk = Box(
-            np.where(np.isfinite(g.lower), g.lower + inset, g.lower),
-            np.where(np.isfinite(g.upper), g.upper - inset, g.upper),
-            allow_inf=True,
-        )
-        nominal_options = {**goal_options, "substeps": max(1, problem.substeps // 2), "max_iter": 100}
-        goal.nominal = ReachMPC(
-            problem.system,
-            MeanDisturbance(provider),
-            target_set=shrunk,
-            cost=GoalDistanceCost(problem.goal_center),
-            name="nominal_mpc",
-            **nominal_options,
-        )
     return goal, explore
 
 
-def seeded_goal_solve(goal_mpc: ReachMPC, box0: Box) -> MPCResult:
+def build_nominal_mpc(
+    problem: SafeExplorationProblem, provider: ExplicitProvider | ImplicitProvider, **options: Any
+) -> ReachMPC | None:
+    """The goal MPC's nominal companion (None for an explicit provider): the same problem
+    for a point with the GP *mean* as disturbance, aiming at the goal box shrunk by a
+    quarter of its finite widths (elastic).  Its plan seeds the goal MPC (see
+    :func:`seeded_goal_solve`): the tube NLP is strongly non-convex and local, and a
+    certainty-equivalent path is a good start.  ``options`` as for :func:`build_mpcs`."""
+    if not isinstance(provider, ImplicitProvider):
+        return None
+    goal_options = _goal_options(_common_options(problem, options))
+    g = problem.goal_set
+    inset = np.where(np.isfinite(g.width), 0.25 * np.where(np.isfinite(g.width), g.width, 0.0), 0.0)
+    shrunk = Box(
+        np.where(np.isfinite(g.lower), g.lower + inset, g.lower),
+        np.where(np.isfinite(g.upper), g.upper - inset, g.upper),
+        allow_inf=True,
+    )
+    nominal_options = {**goal_options, "substeps": max(1, problem.substeps // 2), "max_iter": 100}
+    return ReachMPC(
+        problem.system,
+        MeanDisturbance(provider),
+        target_set=shrunk,
+        cost=GoalDistanceCost(problem.goal_center),
+        name="nominal_mpc",
+        **nominal_options,
+    )
+
+
+def seeded_goal_solve(goal_mpc: ReachMPC, box0: Box, nominal: ReachMPC | None = None) -> MPCResult:
     """The goal MPC started from the plan of its ``nominal`` companion (a point at the
-    box centre, GP mean disturbance), then from its own warm start if that fails."""
-    nominal = getattr(goal_mpc, "nominal", None)
+    box centre, GP mean disturbance; :func:`build_nominal_mpc`), then from its own warm
+    start if that fails.  Without a companion: the goal MPC's own solve."""
     if nominal is None:
         return goal_mpc.solve(box0)
     c = box0.center
@@ -299,7 +316,15 @@ class Algorithm1Controller:
     problem : SafeExplorationProblem
     mpc_options, surrogate_options : dict, optional
         Over :data:`DEFAULT_MPC` / :data:`DEFAULT_SURROGATE` (and, for the surrogate,
-        over ``problem.metadata["surrogate_options"]``).
+        over ``problem.surrogate_options``).
+
+    Attributes
+    ----------
+    model : DisturbanceModel
+    provider : GPSurrogate
+    goal, explore : ReachMPC
+    nominal : ReachMPC or None
+        The goal MPC's certainty-equivalent seed (:func:`build_nominal_mpc`).
     """
 
     def __init__(
@@ -307,24 +332,26 @@ class Algorithm1Controller:
     ) -> None:
         start = time.perf_counter()
         self.model = problem.disturbance_model()
-        sur = {**DEFAULT_SURROGATE, **problem.metadata.get("surrogate_options", {}), **(surrogate_options or {})}
+        sur = {**DEFAULT_SURROGATE, **problem.surrogate_options, **(surrogate_options or {})}
         self.provider = GPSurrogate(self.model, problem.gp_domain, **sur)
-        self.goal, self.explore = build_mpcs(problem, self.provider, **{**DEFAULT_MPC, **(mpc_options or {})})
+        options = {**DEFAULT_MPC, **(mpc_options or {})}
+        self.goal, self.explore = build_mpcs(problem, self.provider, **options)
+        self.nominal = build_nominal_mpc(problem, self.provider, **options)
         self.build_time = time.perf_counter() - start
 
     def bind(self, model: Any) -> None:
         """Use ``model``'s data from now on and forget the warm starts."""
         self.provider.rebind(model)
         self.model = model
-        for mpc in (self.goal, self.explore, getattr(self.goal, "nominal", None)):
+        for mpc in (self.goal, self.explore, self.nominal):
             if mpc is not None:
                 mpc.reset()
 
 
-def _default_solver(rng: np.random.Generator) -> SolveHook:
+def _default_solver(rng: np.random.Generator, nominal: ReachMPC | None = None) -> SolveHook:
     def solve(kind: str, mpc: ReachMPC, box0: Box, step: int) -> MPCResult:
         if kind == "goal":
-            return seeded_goal_solve(mpc, box0)
+            return seeded_goal_solve(mpc, box0, nominal)
         res = mpc.solve(box0)
         if not res.success:  # one seeded random restart (gentle inputs around the box centre)
             c, half = mpc.input_box.center, 0.5 * mpc.input_box.width
@@ -398,7 +425,7 @@ def _run_algorithm1(
         (Assumption 1 fails), so the fallback is only as safe as its certified horizon.
     assume_safe : bool
         Skip the Assumption-1 check (:func:`verify_safety_controller` from the whole safe
-        set — or from each cell of ``problem.metadata["safety_partition"]`` — over ``D``
+        set — or from each cell of ``problem.safety_partition`` — over ``D``
         periods, with the initial data), which otherwise
         makes the run refuse a problem whose ``pi_safe`` fails it.  The initial
         all-``pi_safe`` plan must be certified safe from the initial box in any case
@@ -414,19 +441,17 @@ def _run_algorithm1(
     if not isinstance(max_steps, (int, np.integer)) or max_steps < 1:
         raise ValueError(f"max_steps must be a positive integer, got {max_steps!r}")
     if not assume_safe:
-        report = verify_safety_controller(
-            problem, horizon=problem.D, partition=problem.metadata.get("safety_partition")
-        )
+        report = verify_safety_controller(problem, horizon=problem.D, partition=problem.safety_partition)
         if not report.success:
             raise ValueError(
                 f"{problem.name}: the safety controller fails Assumption 1 ({report.message}); fix "
                 "pi_safe or the safe set, or pass assume_safe=True to run anyway"
             )
     rng = np.random.default_rng(seed)
-    solve = solve or _default_solver(rng)
     system, h, D = problem.system, problem.h, problem.D
     if controller is None:
         controller = Algorithm1Controller(problem, mpc_options=mpc_options, surrogate_options=surrogate_options)
+    solve = solve or _default_solver(rng, controller.nominal)
     model = problem.disturbance_model()
     controller.bind(model)
     goal_mpc, explore_mpc = controller.goal, controller.explore

@@ -19,6 +19,7 @@ CasADi symbols), e.g. ``B.minimum``/``B.maximum`` for saturation.
 
 from __future__ import annotations
 
+import functools
 import time
 from collections.abc import Sequence
 from dataclasses import dataclass, field
@@ -41,21 +42,36 @@ __all__ = [
     "SafetyControllerReport",
 ]
 
-_CACHE: dict[int, MixedMonotoneSystem] = {}
+
+class _Identity:
+    """Hashable by object identity, holding the object (so its id cannot be reused while
+    a cache entry exists)."""
+
+    __slots__ = ("obj",)
+
+    def __init__(self, obj: Any) -> None:
+        self.obj = obj
+
+    def __hash__(self) -> int:
+        return id(self.obj)
+
+    def __eq__(self, other: object) -> bool:
+        return isinstance(other, _Identity) and other.obj is self.obj
 
 
 def closed_loop_system(problem: Any) -> MixedMonotoneSystem:
     """``x' = f(x, pi_safe(x), w)`` as a mixed monotone system with no input (m = 0),
     its decomposition built automatically (:func:`verimpc.auto.mixed_monotone`).
-    Cached per problem object."""
-    key = id(problem)
-    cached = _CACHE.get(key)
-    if cached is not None and getattr(cached, "_problem_ref", None) is problem:
-        return cached
+    Cached per (system, pi_safe) pair (the last 32 pairs)."""
+    return _closed_loop(_Identity(problem.system), _Identity(problem.pi_safe))
+
+
+@functools.lru_cache(maxsize=32)
+def _closed_loop(system_key: _Identity, pi_key: _Identity) -> MixedMonotoneSystem:
     from ..auto import mixed_monotone  # noqa: PLC0415
 
-    system = problem.system
-    pi = problem.pi_safe
+    system = system_key.obj
+    pi = pi_key.obj
 
     def f_cl(x, u, w):
         B = backend_of(x, w)
@@ -64,7 +80,7 @@ def closed_loop_system(problem: Any) -> MixedMonotoneSystem:
             ux = B.stack(list(ux))
         return system.f(x, ux, w)
 
-    cl = mixed_monotone(
+    return mixed_monotone(
         f_cl,
         system.n,
         0,
@@ -73,9 +89,6 @@ def closed_loop_system(problem: Any) -> MixedMonotoneSystem:
         state_names=system.state_names,
         disturbance_names=system.disturbance_names,
     )
-    object.__setattr__(cl, "_problem_ref", problem)
-    _CACHE[key] = cl
-    return cl
 
 
 @dataclass

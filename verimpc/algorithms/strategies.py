@@ -193,7 +193,8 @@ class CostAwareController:
     mpc_options : dict, optional
         Extra :class:`ReachMPC` options (defaults: :data:`DEFAULT_MPC`).
     surrogate_options : dict, optional
-        :class:`GPSurrogate` options (defaults: :data:`DEFAULT_SURROGATE`).
+        :class:`GPSurrogate` options (over :data:`DEFAULT_SURROGATE` and the problem's
+        ``surrogate_options``).
 
     Notes
     -----
@@ -208,9 +209,8 @@ class CostAwareController:
     ) -> None:
         self.template = problem
         self.mpc_options = {**self.DEFAULT_MPC, **(mpc_options or {})}
-        self.surrogate_options = {**self.DEFAULT_SURROGATE, **(surrogate_options or {})}
-        cost = problem.metadata.get("cost")
-        self.cost = cost if cost is not None else InputForceCost(problem.metadata.get("L", 0.5))
+        self.surrogate_options = {**self.DEFAULT_SURROGATE, **problem.surrogate_options, **(surrogate_options or {})}
+        self.cost = problem.mpc_cost if problem.mpc_cost is not None else InputForceCost(0.5)
         self._model = problem.disturbance_model()
         self._fields = list(problem.true_fields)
         self._surrogate: GPSurrogate | None = None
@@ -236,11 +236,7 @@ class CostAwareController:
         if key not in self._mpcs:
             t0 = time.perf_counter()
             prob = self.template
-            guess = (
-                np.tile(np.clip(np.array([9.81, 0.0]), prob.input_box.lower, prob.input_box.upper), (prob.D, 1))
-                if prob.system.m == 2
-                else np.tile(prob.input_box.center, (prob.D, 1))
-            )
+            guesses = prob.initial_guesses or [np.tile(prob.input_box.center, (prob.D, 1))]
             options = dict(
                 D=prob.D,
                 h=prob.h,
@@ -250,7 +246,7 @@ class CostAwareController:
                 unsafe_sets=prob.unsafe_sets,
                 cost=self.cost,
                 terminal=rule,
-                initial_guesses=[guess],
+                initial_guesses=list(guesses),
                 name=f"{kind}_{rule}",
             )
             if kind == "gp":
@@ -421,7 +417,7 @@ def _run(problem, strat, controller, verify, max_steps, samples_per_step, keep_p
         failure = "max-steps"
     return StrategyRun(
         strat.name,
-        problem.metadata.get("seed"),
+        problem.seed,
         cost,
         k,
         bool(reached),

@@ -141,13 +141,11 @@ def boat_problem(
         substeps=substeps,
         pi_safe=boat_pi_safe,
         beta=beta,
-        gp_domain=Box([-_BIG, -6 * math.pi, -6.0, -8.0], [_BIG, 6 * math.pi, 16.0, 18.0]),
+        gp_domain=(Box([-6.0], [16.0]), Box([-8.0], [18.0])),  # g_x on x, g_y on y
         goal_center=[0.0, 0.0, 10.5, 5.0],
         true_fields=[gx, gy],
         explore_cost=explore_cost,
         explore_weights=(1.0, 0.5),
-        metadata={
-            "exploration_terms": [(0, 2, 1.0), (1, 3, 0.5)],
-            "initial_guesses": [np.zeros((D, 2)), np.tile([20.0, 0.0], (D, 1))],
-        },
+        exploration_terms=[(0, 2, 1.0), (1, 3, 0.5)],
+        initial_guesses=[np.zeros((D, 2)), np.tile([20.0, 0.0], (D, 1))],
     )

@@ -366,14 +366,11 @@ def icy_vehicle_problem(
       which fail it (``run_algorithm1`` then refuses the problem unless
       ``assume_safe=True``);
     * exploration cost: the authors' AV cost :class:`IcyExplorationCost`
-      (``sum(|p - (6, 0)| exp(-5 sigma) - 5 sigma)`` on the 2-D GP), stored as
-      ``metadata["explore_cost_object"]``.  :func:`verimpc.algorithms.build_mpcs` does not
-      read it (its eq.-(49) cost supports 1-D GP inputs only, and eq. (48) over the full
-      state penalises speed, so the car creeps); build the controller with
-      :class:`verimpc.algorithms.Algorithm1Controller` (it reads this metadata).  ``explore_cost="authors"``
-      (eq. 48) is what a default :class:`~verimpc.algorithms.Algorithm1Controller` uses.
+      (``sum(|p - (6, 0)| exp(-5 sigma) - 5 sigma)`` on the 2-D GP) as the problem's
+      ``explore_cost`` (eq. (49) supports 1-D GP inputs only, and eq. (48) over the full
+      state penalises speed, so the car creeps).
     * the GP surrogate of the planning NLPs samples hulls at 3 x 3 points
-      (``metadata["surrogate_options"]``); plans are certified with sound bounds anyway.
+      (``surrogate_options``); plans are certified with sound bounds anyway.
 
     Parameters
     ----------
@@ -433,18 +430,12 @@ def icy_vehicle_problem(
         substeps=substeps,
         pi_safe=pi_safe,
         beta=beta,
-        gp_domain=Box([-3.0, -5.5, -1e4, -1e4], [8.0, 5.5, 1e4, 1e4]),
+        gp_domain=(Box([-3.0, -5.5], [8.0, 5.5]),),  # gamma on (X, Y)
         goal_center=[6.0, 0.0, 0.0, 0.0],
         true_fields=[gamma],
-        explore_cost="authors",
-        metadata={
-            "initial_guesses": guesses,
-            "field": gamma,
-            "safety": safety,
-            # the authors' AV exploration cost and a lighter GP surrogate (3 x 3 samples
-            # per hull instead of 5 x 5: the 2-D surrogate dominates the NLP's size);
-            # read by verimpc.algorithms.build_mpcs / Algorithm1Controller
-            "explore_cost_object": IcyExplorationCost((6.0, 0.0)),
-            "surrogate_options": {"n_samples": 3},
-        },
+        # the authors' AV exploration cost and a lighter GP surrogate (3 x 3 samples per
+        # hull instead of 5 x 5: the 2-D surrogate dominates the NLP's size)
+        explore_cost=IcyExplorationCost((6.0, 0.0)),
+        initial_guesses=guesses,
+        surrogate_options={"n_samples": 3},
     )

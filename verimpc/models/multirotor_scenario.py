@@ -20,7 +20,7 @@ from ..boxes import Box
 from ..mpc.costs import InputForceCost
 from ..problem import CostAwareProblem
 from .fields import MULTIROTOR_GP, multirotor_wind
-from .multirotor import planar_multirotor
+from .multirotor import GRAVITY, planar_multirotor
 
 __all__ = ["multirotor_problem", "MULTIROTOR_GOAL", "MULTIROTOR_INPUTS", "MULTIROTOR_X0"]
 
@@ -77,8 +77,11 @@ def multirotor_problem(
         substeps=2,
         move_cost=lambda u: float(force.per_move(np.asarray(u, dtype=float)[None, :])[0]),
         beta_max=3.0,
-        gp_domain=Box([-1e4, -1e4, -12.0, -1e4, -1e4, -1e4], [1e4, 1e4, 24.0, 1e4, 1e4, 1e4]),
+        gp_domain=(Box([-12.0], [24.0]), Box([-12.0], [24.0])),  # g_1, g_2 on z
         max_steps=max_steps,
         goal_relaxation=goal_relaxation,
-        metadata={"seed": int(seed), "L": float(L), "cost": force},
+        mpc_cost=force,
+        # hover thrust, clipped to the input box: the cold start of the NLPs
+        initial_guesses=[np.tile(np.clip([GRAVITY, 0.0], MULTIROTOR_INPUTS.lower, MULTIROTOR_INPUTS.upper), (7, 1))],
+        seed=int(seed),
     )

@@ -238,7 +238,6 @@ def wind_multirotor_problem(
         safe = WIND_SAFE
     else:
         pi_safe, safe = wind_authors_pi_safe, WIND_AUTHORS_SAFE
-    big = 1e4
     return SafeExplorationProblem(
         name="wind multirotor" if safety == "hover" else "wind multirotor (authors' pi_safe)",
         system=planar_multirotor(),
@@ -257,14 +256,11 @@ def wind_multirotor_problem(
         substeps=substeps,
         pi_safe=pi_safe,
         beta=beta,
-        gp_domain=Box([-big, -big, -6.0, -big, -big, -big], [big, big, 16.0, big, big, big]),
+        gp_domain=(Box([-6.0], [16.0]), Box([-6.0], [16.0])),  # g_1, g_2 on z
         goal_center=[0.0, 0.0, 10.0, 0.0, 0.0, 0.0],
         true_fields=[g1, g2],
         explore_cost=explore_cost,
         explore_weights=(1.0, 1.0),
-        metadata={
-            "exploration_terms": [(0, 2, 1.0), (1, 2, 1.0)],
-            "initial_guesses": [np.tile([GRAVITY - 5.0, 0.0], (D, 1)), np.tile([15.0, 0.0], (D, 1))],
-            "safety": safety,
-        },
+        exploration_terms=[(0, 2, 1.0), (1, 2, 1.0)],
+        initial_guesses=[np.tile([GRAVITY - 5.0, 0.0], (D, 1)), np.tile([15.0, 0.0], (D, 1))],
     )

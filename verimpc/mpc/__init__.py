@@ -1,8 +1,23 @@
 """Reachable-set MPC on CasADi + Ipopt (eqs. 24 and 27) and independent plan certificates."""
 
 from .certificate import PlanCertificate, hull_separation, terminal_slack, verify_plan
-from .costs import AuthorsExplorationCost, CostContext, CostTerms, ExplorationCost, GoalDistanceCost, InputForceCost
-from .providers import AnchorFieldDisturbance, ConstantDisturbance, ExactDisturbance, MeanDisturbance
+from .costs import (
+    AuthorsExplorationCost,
+    CostContext,
+    CostTerms,
+    ExplorationCost,
+    GoalDistanceCost,
+    InputForceCost,
+    MPCCost,
+)
+from .providers import (
+    AnchorFieldDisturbance,
+    ConstantDisturbance,
+    ExactDisturbance,
+    ExplicitProvider,
+    ImplicitProvider,
+    MeanDisturbance,
+)
 from .reach_mpc import CONVERGED_STATUSES, MPCResult, ReachMPC
 from .surrogate import GPSurrogate
 
@@ -25,4 +40,7 @@ __all__ = [
     "InputForceCost",
     "CostContext",
     "CostTerms",
+    "MPCCost",
+    "ExplicitProvider",
+    "ImplicitProvider",
 ]

@@ -24,8 +24,7 @@ from typing import Any
 
 import numpy as np
 
-from ..boxes import Box
-from ..problem import checked_coordinates
+from ..boxes import Box, checked_coordinates
 from ..reach import Tube, embedding_tube
 from ..system import MixedMonotoneSystem
 

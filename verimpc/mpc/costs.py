@@ -1,6 +1,6 @@
 """MPC cost functions of the case studies (eqs. 48, 49, 53), as pluggable objects.
 
-A cost is an object with ``build(ctx) -> CostTerms``: the scalar objective as a CasADi
+A cost is an :class:`MPCCost`: a ``name``, ``build(ctx) -> CostTerms``: the scalar objective as a CasADi
 expression of the tube and inputs in ``ctx`` (:class:`CostContext`), plus optional
 auxiliary decision variables and constraints (used for exact epigraph forms of
 non-smooth costs such as absolute values), and ``initial_aux(inputs)`` giving a
@@ -11,12 +11,13 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from dataclasses import dataclass, field
-from typing import Any
+from typing import Any, Protocol, runtime_checkable
 
 import casadi as ca
 import numpy as np
 
 __all__ = [
+    "MPCCost",
     "CostContext",
     "CostTerms",
     "GoalDistanceCost",
@@ -73,6 +74,27 @@ class CostTerms:
     g: Any = None
     lbg: np.ndarray = field(default_factory=lambda: np.zeros(0))
     ubg: np.ndarray = field(default_factory=lambda: np.zeros(0))
+
+
+@runtime_checkable
+class MPCCost(Protocol):
+    """What :class:`verimpc.mpc.ReachMPC` needs of a cost.
+
+    Attributes
+    ----------
+    name : str
+        Reported in :attr:`verimpc.mpc.MPCResult.cost_name`.
+    """
+
+    name: str
+
+    def build(self, ctx: CostContext) -> CostTerms:
+        """The objective (and optional auxiliary variables / constraints) on ``ctx``."""
+        ...
+
+    def initial_aux(self, inputs: np.ndarray) -> np.ndarray:
+        """A starting value of the auxiliary variables for the input guess ``inputs`` (D, m)."""
+        ...
 
 
 def _smooth_abs(x: Any, eps: float) -> Any:

@@ -2,16 +2,20 @@
 
 An NLP is built once per problem, while the disturbance knowledge (GP data) changes
 at every step.  A *provider* therefore splits the disturbance bounds into a fixed
-symbolic formula and a parameter vector that is refreshed before every solve:
+symbolic formula and a parameter vector that is refreshed before every solve.  Two
+kinds, two :class:`typing.Protocol` s:
 
-* ``p`` — number of disturbance components;
-* ``n_params`` — length of the parameter vector;
-* ``values() -> ndarray (n_params,)`` — the current parameters;
-* ``bounds(lower, upper, params, beta_lo, beta_hi) -> (w_lo, w_hi)`` — bounds over the
-  state box ``[lower, upper]`` as CasADi expressions (eq. 11, or eq. 25 with the
-  confidence multipliers ``beta_lo``, ``beta_hi``);
-* optionally ``mean_std(i, s, params) -> (mu, sigma)`` for costs that reward
-  information (eq. 49).
+* :class:`ExplicitProvider` -- ``p``, ``n_params``, ``values() -> ndarray (n_params,)``
+  and ``bounds(lower, upper, params, beta_lo, beta_hi) -> (w_lo, w_hi)``: bounds over
+  the state box ``[lower, upper]`` as CasADi expressions (eq. 11, or eq. 25 with the
+  confidence multipliers), evaluated inside every RK stage;
+* :class:`ImplicitProvider` -- ``p``, ``inputs``, ``n_params``, ``values()``,
+  ``sample_bounds(i, lo_s, hi_s, params, beta_lo, beta_hi)`` and ``mean_std(i, s,
+  params)``: the MPC makes one disturbance box per move a decision variable that must
+  contain the sampled bounds (:class:`verimpc.mpc.GPSurrogate`).
+
+``mean_std(i, s, params) -> (mu, sigma)`` also serves costs that reward information
+(eq. 49).
 
 The GP provider is the implicit :class:`verimpc.mpc.GPSurrogate`.  This module holds the
 explicit ones: a known constant box, the exact (true) disturbance field for the
@@ -22,7 +26,7 @@ model that seeds the goal MPC).
 from __future__ import annotations
 
 from collections.abc import Callable, Sequence
-from typing import Any
+from typing import Any, Protocol, runtime_checkable
 
 import casadi as ca
 import numpy as np
@@ -32,7 +36,54 @@ from ..boxes import Box
 from ..gp.posterior import casadi_se_mean_var, numpy_se_mean
 from ..wbounds import ConstantBounds, WBounds
 
-__all__ = ["ConstantDisturbance", "ExactDisturbance", "AnchorFieldDisturbance", "MeanDisturbance"]
+__all__ = [
+    "ExplicitProvider",
+    "ImplicitProvider",
+    "ConstantDisturbance",
+    "ExactDisturbance",
+    "AnchorFieldDisturbance",
+    "MeanDisturbance",
+]
+
+
+@runtime_checkable
+class ExplicitProvider(Protocol):
+    """Disturbance bounds evaluated inside every RK stage of the NLP's tube (eq. 11)."""
+
+    p: int
+    n_params: int
+
+    def values(self) -> np.ndarray:
+        """The current parameter vector, shape (n_params,)."""
+        ...
+
+    def bounds(self, lower: Any, upper: Any, params: Any, beta_lo: Any = None, beta_hi: Any = None) -> tuple[Any, Any]:
+        """``(w_lo, w_hi)`` over the state box ``[lower, upper]`` (CasADi columns)."""
+        ...
+
+
+@runtime_checkable
+class ImplicitProvider(Protocol):
+    """A GP model the NLP samples: per-move disturbance boxes are decision variables
+    that must contain :meth:`sample_bounds` (see :class:`verimpc.mpc.ReachMPC`)."""
+
+    p: int
+    inputs: list
+    n_params: int
+
+    def values(self) -> np.ndarray:
+        """The current parameter vector, shape (n_params,)."""
+        ...
+
+    def sample_bounds(
+        self, i: int, lo_s: Sequence[Any], hi_s: Sequence[Any], params: Any, beta_lo: Any, beta_hi: Any
+    ) -> tuple[list, list]:
+        """Lower / upper values of component ``i`` at samples of the box ``[lo_s, hi_s]``."""
+        ...
+
+    def mean_std(self, i: int, s: Any, params: Any) -> tuple[Any, Any]:
+        """Mean and std of component ``i`` at the GP input ``s``."""
+        ...
 
 
 def _at_centre(inputs: Sequence[tuple], lower: Any, upper: Any, value: Callable[[int, Any], Any]) -> tuple[Any, Any]:

@@ -58,12 +58,12 @@ import casadi as ca
 import numpy as np
 
 from ..backend import smooth_minmax
-from ..boxes import Box
-from ..problem import checked_coordinates
+from ..boxes import Box, checked_coordinates
 from ..reach import Tube, embedding_tube_function
 from ..system import MixedMonotoneSystem
 from ..wbounds import ParamBounds
-from .costs import CostContext, CostTerms
+from .costs import CostContext, CostTerms, MPCCost
+from .providers import ExplicitProvider, ImplicitProvider
 from .smooth import lower_softmax, softmax, softmin
 
 __all__ = ["ReachMPC", "MPCResult", "CONVERGED_STATUSES"]
@@ -208,8 +208,8 @@ class ReachMPC:
     Parameters
     ----------
     system : MixedMonotoneSystem
-    disturbance : provider
-        ``p``, ``n_params``, ``values()``, ``bounds(lower, upper, params, beta_lo, beta_hi)``
+    disturbance : ExplicitProvider or ImplicitProvider
+        See :mod:`verimpc.mpc.providers`
         (e.g. :class:`ConstantDisturbance` or :class:`AnchorFieldDisturbance`).
     D : int
         Number of moves.
@@ -224,8 +224,8 @@ class ReachMPC:
         ``terminal_margin``.
     unsafe_sets : sequence of Box
         Boxes every tube segment must avoid by ``avoid_margin``.
-    cost : cost object
-        See :mod:`verimpc.mpc.costs` (``build(ctx)``, ``initial_aux(inputs)``).
+    cost : MPCCost
+        See :mod:`verimpc.mpc.costs` (``name``, ``build(ctx)``, ``initial_aux(inputs)``).
     beta : float or (beta_min, beta_max)
         A number: fixed confidence multiplier (a parameter of the NLP; override per
         solve).  A pair: ``beta_lo``, ``beta_hi`` are decision variables in
@@ -281,7 +281,7 @@ class ReachMPC:
     def __init__(
         self,
         system: MixedMonotoneSystem,
-        disturbance: Any,
+        disturbance: ExplicitProvider | ImplicitProvider,
         *,
         D: int,
         h: float,
@@ -289,7 +289,7 @@ class ReachMPC:
         input_box: Box,
         target_set: Box | None,
         unsafe_sets: Sequence[Box] = (),
-        cost: Any,
+        cost: MPCCost,
         beta: float | tuple[float, float] = 3.0,
         min_probability: float | None = None,
         terminal: str = "final",
@@ -364,7 +364,7 @@ class ReachMPC:
         self._ngp = ngp
 
         # ---------------------------------------------------------- symbols
-        self.implicit = getattr(disturbance, "kind", "explicit") == "implicit"
+        self.implicit = isinstance(disturbance, ImplicitProvider)
         self.smooth = float(smooth)
         smoothing_context = smooth_minmax(self.smooth) if self.smooth > 0 else nullcontext()
         p = system.p
@@ -835,7 +835,7 @@ class ReachMPC:
             b_hi,
             viol,
             attempts,
-            getattr(self.cost, "name", ""),
+            self.cost.name,
             aux,
             t_viol,
         )

@@ -33,7 +33,7 @@ import numpy as np
 
 from ..backend import backend_of
 from ..boxes import Box
-from ..gp import DisturbanceModel, smoothness_constants
+from ..gp import DisturbanceModel, component_domains, smoothness_constants
 
 __all__ = ["GPSurrogate"]
 
@@ -91,10 +91,7 @@ class _Component:
             raise ValueError(f"GPSurrogate supports 1-D and 2-D GP inputs, component {i} has {self.d}")
         self.ls = gp.lengthscales(self.d)
         self.sf = gp.signal_variance
-        lo = domain.lower[list(self.idx)]
-        hi = domain.upper[list(self.idx)]
-        if not (np.all(np.isfinite(lo)) and np.all(np.isfinite(hi))):
-            raise ValueError(f"the domain must be bounded along the GP inputs {self.idx}")
+        lo, hi = domain.lower, domain.upper  # the component's own box (GP input coordinates)
         self.mean_basis = [
             _Basis1D(lo[k], hi[k], self.ls[k], spacing * self.ls[k], pad * self.ls[k]) for k in range(self.d)
         ]
@@ -187,9 +184,9 @@ class GPSurrogate:
     ----------
     model : DisturbanceModel
         Read (not copied): :meth:`values` uses its current data.
-    domain : Box
-        State box whose projection on every component's GP input must be bounded; the
-        fit is exact-to-margin there.
+    domain : Box or sequence of Box
+        One Box per component in its GP input coordinates, or a state box projected onto
+        every component's inputs (bounded there); the fit is exact-to-margin there.
     spacing : float
         Centre spacing in lengthscales of each basis' own width (0.6: fit residuals of
         about 1e-4 in the mean and 1e-2 in the std for the boat).
@@ -208,12 +205,10 @@ class GPSurrogate:
 
     Notes
     -----
-    Provider interface (``kind = "implicit"``): ``p``, ``inputs``, ``n_params``,
+    An :class:`~verimpc.mpc.providers.ImplicitProvider`: ``p``, ``inputs``, ``n_params``,
     ``values()``, ``sample_bounds(i, lo_s, hi_s, params, beta_lo, beta_hi)``,
     ``mean_std(i, s, params)``.
     """
-
-    kind = "implicit"
 
     def __init__(
         self,
@@ -229,8 +224,7 @@ class GPSurrogate:
     ) -> None:
         if not isinstance(model, DisturbanceModel):
             raise TypeError("model must be a DisturbanceModel")
-        if not isinstance(domain, Box):
-            raise TypeError("domain must be a Box")
+        domains = component_domains(model.inputs, domain)
         if n_samples < 2:
             raise ValueError("n_samples must be at least 2")
         self.model = model
@@ -240,7 +234,7 @@ class GPSurrogate:
         if not gap_margin >= 0:
             raise ValueError(f"gap_margin must be non-negative, got {gap_margin!r}")
         self.gap_margin = float(gap_margin)
-        self.components = [_Component(model, i, domain, spacing, pad, fit_step, safety) for i in range(model.p)]
+        self.components = [_Component(model, i, domains[i], spacing, pad, fit_step, safety) for i in range(model.p)]
         self.offsets = np.cumsum([0] + [c.n_params for c in self.components])
         self.n_params = int(self.offsets[-1])
 
