@@ -9,7 +9,7 @@ from typing import Any
 import numpy as np
 from scipy import stats
 
-__all__ = ["CheckResult", "STATUSES", "clopper_pearson", "mean_ci", "jsonable", "single_blas_thread"]
+__all__ = ["CheckResult", "STATUSES", "clopper_pearson", "mean_ci", "jsonable"]
 
 #: ``passed`` / ``failed`` (the claim was tested), ``not available`` (the implementation the
 #: check needs is not importable yet: never a pass and not a failure of the run), ``error``
@@ -155,17 +155,3 @@ def mean_ci(samples: Any, level: float = 0.99) -> tuple[float, float, tuple[floa
     se = float(np.std(x, ddof=1) / math.sqrt(n))
     q = float(stats.t.ppf(0.5 + level / 2, n - 1))
     return m, se, (m - q * se, m + q * se)
-
-
-_CONTROLLER: list = []
-
-
-def single_blas_thread():
-    """Context manager limiting BLAS to one thread.  The checks do many tiny solves (GP
-    posteriors of a few points), for which a multi-threaded OpenBLAS spends ~1-5 ms per call
-    waking its threads; one thread is 100x faster there and the machine has 2 cores."""
-    from threadpoolctl import ThreadpoolController  # noqa: PLC0415
-
-    if not _CONTROLLER:
-        _CONTROLLER.append(ThreadpoolController())
-    return _CONTROLLER[0].limit(limits=1, user_api="blas")

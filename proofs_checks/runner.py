@@ -14,9 +14,11 @@ from collections.abc import Callable, Iterable, Sequence
 from pathlib import Path
 from typing import Any
 
+from verimpc._threads import limit_threads
+
 from . import registry as _registry
 from .registry import CheckSpec, get
-from .result import CheckResult, jsonable, single_blas_thread
+from .result import CheckResult, jsonable
 
 __all__ = ["load_check", "run_check", "run_checks", "format_table", "format_markdown", "write_results", "exit_code"]
 
@@ -87,7 +89,7 @@ def run_check(
     kwargs.update(overrides)
     logger.info("running check %s (%s)", spec.name, spec.target)
     try:
-        with single_blas_thread():
+        with limit_threads(1, user_api="blas"):  # many tiny GP solves: one BLAS thread
             res = fn(**kwargs)
     except Exception as exc:  # noqa: BLE001 - reported, counts as a failure
         logger.exception("check %s crashed", spec.name)

@@ -11,12 +11,13 @@ from typing import Any
 import numpy as np
 from scipy.integrate import solve_ivp
 
+from verimpc._threads import limit_threads
 from verimpc.boxes import Box
 from verimpc.reach import embedding_tube
 from verimpc.system import MixedMonotoneSystem
 
 from ._systems import default_domain, resolve_system
-from .result import CheckResult, clopper_pearson, single_blas_thread
+from .result import CheckResult, clopper_pearson
 
 __all__ = ["check_tube_soundness", "check_gp_soundness", "simulate_zoh"]
 
@@ -274,7 +275,7 @@ def check_gp_soundness(
             f"{type(exc).__name__}: {exc}",
             seed=seed,
         )
-    with single_blas_thread():
+    with limit_threads(1, user_api="blas"):
         return _gp_soundness(
             quick,
             seed,

@@ -351,3 +351,25 @@ def test_linear_pieces():
     # range of exp over [0, 1] and of -t over [1, 2] from the pieces
     assert interval(lambda a, ah: d_increasing(np.exp, a, ah), 0.0, 1.0) == (1.0, math.e)
     assert interval(lambda a, ah: d_neg(a, ah), 1.0, 2.0) == (-2.0, -1.0)
+
+
+def test_public_pair_helpers_equal_the_single_rules():
+    """sin_cos_range, excludes_zero and mul_range_pair (the joint embeddings' pieces) give
+    the values of d_sin/d_cos/d_mul on random intervals, both orientations."""
+    from verimpc.decomposition import d_cos, d_mul, d_sin, excludes_zero, mul_range_pair, sin_cos_range
+
+    rng = np.random.default_rng(11)
+    a, ah = rng.uniform(-3, 3, 400), rng.uniform(-3, 3, 400)
+    t, th = rng.uniform(-9, 9, 400), rng.uniform(-9, 9, 400)
+    lo, hi = np.minimum(t, th), np.maximum(t, th)
+    smin, smax, cmin, cmax = sin_cos_range(lo, hi)
+    np.testing.assert_allclose(smin, d_sin(lo, hi), atol=1e-12)
+    np.testing.assert_allclose(smax, d_sin(hi, lo), atol=1e-12)
+    np.testing.assert_allclose(cmin, d_cos(lo, hi), atol=1e-12)
+    np.testing.assert_allclose(cmax, d_cos(hi, lo), atol=1e-12)
+    assert np.array_equal(excludes_zero(a, ah), (np.minimum(a, ah) > 0) | (np.maximum(a, ah) < 0))
+    o1, o2 = a <= ah, t <= th
+    r, rh = np.where(o2, cmin, cmax), np.where(o2, cmax, cmin)
+    first, second = mul_range_pair(a, ah, cmin, cmax, o1, o2, excludes_zero(a, ah))
+    np.testing.assert_allclose(first, d_mul(a, r, ah, rh), atol=1e-12)
+    np.testing.assert_allclose(second, d_mul(ah, rh, a, r), atol=1e-12)

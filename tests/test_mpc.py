@@ -11,7 +11,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from verimpc import Box, embedding_tube
-from verimpc.backend import smooth_minmax
+from verimpc.backend import lower_softmax, smooth_minmax, softmax, softmin
 from verimpc.models import BOAT_UNSAFE, boat, boat_problem
 from verimpc.mpc import (
     ConstantDisturbance,
@@ -22,7 +22,6 @@ from verimpc.mpc import (
     hull_separation,
     verify_plan,
 )
-from verimpc.mpc.smooth import lower_softmax, softmax, softmin
 
 W_BOX = Box([-0.3, -0.3], [0.3, 0.3])
 BOX0 = Box([-0.1, -0.1, -1.0, 14.0], [0.1, 0.1, -1.0, 14.0])

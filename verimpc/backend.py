@@ -35,7 +35,19 @@ import casadi as ca
 import numpy as np
 from scipy import special as _special
 
-__all__ = ["backend_of", "is_symbolic", "smooth_minmax", "NUMPY", "CASADI", "SCALAR"]
+__all__ = [
+    "backend_of",
+    "is_symbolic",
+    "smooth_minmax",
+    "softmax",
+    "softmin",
+    "lower_softmax",
+    "soft_min2",
+    "soft_max2",
+    "NUMPY",
+    "CASADI",
+    "SCALAR",
+]
 
 _SYMBOLIC = (ca.SX, ca.MX)
 
@@ -270,19 +282,71 @@ CASADI = SimpleNamespace(
 _ACTIVE_CASADI: ContextVar[SimpleNamespace | None] = ContextVar("verimpc_active_casadi", default=None)
 
 
-def _soft_min2(tau: float):
-    def soft_min(a: Any, b: Any) -> Any:
-        # -tau*log(exp(-a/tau) + exp(-b/tau)) written stably; <= min(a, b), smooth
-        return ca.fmin(a, b) - tau * ca.log1p(ca.exp(-ca.fabs(a - b) / tau))
-
-    return soft_min
+# ------------------------------------------------------------------ log-sum-exp smoothing
+# The one implementation of the smooth (log-sum-exp) extrema: the planning model's
+# decomposition functions (smooth_minmax), the MPC's constraints (softmax/softmin) and the
+# smoothed GP cell bounds (verimpc.gp.cells.Ops) all use these.
 
 
-def _soft_max2(tau: float):
-    def soft_max(a: Any, b: Any) -> Any:
-        return ca.fmax(a, b) + tau * ca.log1p(ca.exp(-ca.fabs(a - b) / tau))
+def soft_min2(a: Any, b: Any, tau: float) -> Any:
+    """``-tau log(exp(-a/tau) + exp(-b/tau)) <= min(a, b)`` (within ``tau log 2``), element-wise
+    on CasADi expressions, in the stable two-term form ``min - tau log1p(exp(-|a - b|/tau))``."""
+    return ca.fmin(a, b) - tau * ca.log1p(ca.exp(-ca.fabs(a - b) / tau))
 
-    return soft_max
+
+def soft_max2(a: Any, b: Any, tau: float) -> Any:
+    """``tau log(exp(a/tau) + exp(b/tau)) >= max(a, b)`` (within ``tau log 2``), CasADi."""
+    return ca.fmax(a, b) + tau * ca.log1p(ca.exp(-ca.fabs(a - b) / tau))
+
+
+def softmax(values: Any, tau: float) -> Any:
+    """Upper smooth maximum ``tau log(sum_k exp(v_k / tau)) >= max(v)`` (exact max if ``tau <= 0``).
+
+    ``max(v) <= softmax(v) <= max(v) + tau log(len(v))``; computed as
+    ``m + tau log(sum exp((v - m) / tau))`` with the exact maximum ``m`` (the shift cancels
+    in the derivative, so the expression is smooth).
+
+    Parameters
+    ----------
+    values : sequence of scalars / arrays / CasADi expressions, or one vector
+        A list or tuple is reduced element-wise over its items; a single numpy vector or
+        CasADi column is reduced over its entries.
+    tau : float
+    """
+    if isinstance(values, (np.ndarray, ca.SX, ca.MX, ca.DM)):  # one vector: reduce its entries
+        if isinstance(values, np.ndarray):
+            top = np.max(values)
+            return top if tau <= 0 else top + tau * np.log(np.sum(np.exp((values - top) / tau)))
+        top_ca: Any = ca.mmax(values)
+        return top_ca if tau <= 0 else top_ca + tau * ca.log(ca.sum1(ca.exp((values - top_ca) / tau)))
+    vals = list(values)
+    if not vals:
+        raise ValueError("softmax needs at least one value")
+    B = backend_of(*vals)
+    B = CASADI if B.name == "casadi" else B  # the exact maximum, also inside smooth_minmax
+    top = vals[0]
+    for v in vals[1:]:
+        top = B.maximum(top, v)
+    if len(vals) == 1 or tau <= 0:
+        return top
+    total = 0.0
+    for v in vals:
+        total = total + B.exp((v - top) / tau)
+    return top + tau * B.log(total)
+
+
+def softmin(values: Any, tau: float) -> Any:
+    """Lower smooth minimum ``-softmax(-v) <= min(v)`` (same input forms as :func:`softmax`)."""
+    if isinstance(values, (np.ndarray, ca.SX, ca.MX, ca.DM)):
+        return -softmax(-values, tau)
+    return -softmax([-v for v in values], tau)
+
+
+def lower_softmax(values: Sequence[Any], tau: float) -> Any:
+    """A smooth *lower* bound of ``max(v)``: ``softmax_tau(v) - tau log(len(v))``, so that
+    ``lower_softmax(v) >= c`` implies ``max(v) >= c`` (smoothing only makes it stricter)."""
+    vals = list(values)
+    return softmax(vals, tau) - (tau * math.log(len(vals)) if tau > 0 else 0.0)
 
 
 @contextmanager
@@ -303,7 +367,14 @@ def smooth_minmax(tau: float):
     certified with the exact functions.  numpy and float evaluation are unaffected."""
     if not tau > 0:
         raise ValueError(f"tau must be positive, got {tau!r}")
-    smin, smax = _soft_min2(float(tau)), _soft_max2(float(tau))
+    t = float(tau)
+
+    def smin(a: Any, b: Any) -> Any:
+        return soft_min2(a, b, t)
+
+    def smax(a: Any, b: Any) -> Any:
+        return soft_max2(a, b, t)
+
     token = _ACTIVE_CASADI.set(
         SimpleNamespace(
             **{**vars(CASADI), "minimum": smin, "maximum": smax, "emin": smin, "emax": smax, "name": "casadi"}

@@ -582,20 +582,57 @@ def d_cosh(a: Any, ah: Any) -> Any:
 # -----------------------------------------------------------------------------
 
 __all__ += ["d_sin_pair", "d_cos_pair", "d_mul_pair", "d_scale_pair", "d_square_pair", "d_abs_pair"]
+# the shared pieces of hand-written joint embeddings (both ends of eq. 7 in one pass)
+__all__ += ["sin_cos_range", "excludes_zero", "mul_range_pair"]
+
+
+def _trig_extrema(B: Any, f_lo: Any, f_hi: Any, p_lo: Any, p_hi: Any, trough: float, crest: float) -> tuple[Any, Any]:
+    """``(min, max)`` of a 2pi-periodic ``fn`` (troughs at phase ``trough``, crests at
+    ``crest``, in periods) over ``[lo, hi]`` from its end values ``f_lo, f_hi`` and the end
+    points in periods ``p_lo = lo / 2pi``, ``p_hi = hi / 2pi``: an extremum at phase ``c``
+    lies in ``[lo, hi]`` iff ``floor(p_hi - c) >= p_lo - c``."""
+    has_trough = B.floor(p_hi - trough) >= p_lo - trough
+    has_crest = B.floor(p_hi - crest) >= p_lo - crest
+    fmin_ = B.minimum(B.minimum(f_lo, f_hi), 1.0 - 2.0 * has_trough)
+    fmax_ = B.maximum(B.maximum(f_lo, f_hi), 2.0 * has_crest - 1.0)
+    return fmin_, fmax_
 
 
 def _trig_range(B: Any, fn: Callable[[Any], Any], a: Any, ah: Any, trough: float, crest: float) -> tuple[Any, Any]:
     """Both ends of the range of the 2pi-periodic ``fn`` (``sin`` or ``cos``) whose
     troughs lie at the phases ``2 pi (k + trough)`` and crests at ``2 pi (k + crest)``."""
     lo, hi = B.minimum(a, ah), B.maximum(a, ah)
-    f_lo, f_hi = fn(lo), fn(hi)
-    # in units of periods, an extremum at phase c lies in [lo, hi] iff floor(hi - c) >= lo - c
-    p_lo, p_hi = lo / _TWO_PI, hi / _TWO_PI
-    has_trough = B.floor(p_hi - trough) >= p_lo - trough
-    has_crest = B.floor(p_hi - crest) >= p_lo - crest
-    fmin_ = B.minimum(B.minimum(f_lo, f_hi), 1.0 - 2.0 * has_trough)
-    fmax_ = B.maximum(B.maximum(f_lo, f_hi), 2.0 * has_crest - 1.0)
+    fmin_, fmax_ = _trig_extrema(B, fn(lo), fn(hi), lo / _TWO_PI, hi / _TWO_PI, trough, crest)
     return B.where(a > ah, fmax_, fmin_), B.where(ah > a, fmax_, fmin_)
+
+
+def sin_cos_range(lo: Any, hi: Any, B: Any = None) -> tuple[Any, Any, Any, Any]:
+    """Exact ``(min sin, max sin, min cos, max cos)`` over ``[lo, hi]`` (``lo <= hi``),
+    element-wise: the ranges of :func:`d_sin_pair` / :func:`d_cos_pair` of one sorted
+    argument, sharing its phases (for joint embeddings that need both).
+
+    So ``d_sin(x, xh)`` is ``min sin`` if ``x <= xh`` and ``max sin`` otherwise, and
+    likewise for ``d_cos`` -- equal to those functions up to rounding (cos is evaluated
+    directly, not as ``sin(t + pi/2)``, and an extremum within an ulp of an end point may
+    be decided either way, which changes the value by O(ulp**2)).
+
+    Parameters
+    ----------
+    lo, hi : float, ndarray or casadi expression
+    B : backend namespace, optional
+        The caller's backend (default ``backend_of(lo, hi)``).
+    """
+    B = backend_of(lo, hi) if B is None else B
+    p_lo, p_hi = lo / _TWO_PI, hi / _TWO_PI
+    smin, smax = _trig_extrema(B, B.sin(lo), B.sin(hi), p_lo, p_hi, 0.75, 0.25)
+    cmin, cmax = _trig_extrema(B, B.cos(lo), B.cos(hi), p_lo, p_hi, 0.5, 0.0)
+    return smin, smax, cmin, cmax
+
+
+def excludes_zero(a: Any, b: Any, B: Any = None) -> Any:
+    """``0`` is not in the interval between ``a`` and ``b``: ``min(a, b) > 0`` or ``max(a, b) < 0``."""
+    B = backend_of(a, b) if B is None else B
+    return B.logical_or(B.minimum(a, b) > 0.0, B.maximum(a, b) < 0.0)
 
 
 def d_sin_pair(a: Any, ah: Any) -> tuple[Any, Any]:
@@ -616,31 +653,58 @@ def d_cos_pair(a: Any, ah: Any) -> tuple[Any, Any]:
     return _trig_range(B, B.cos, a, ah, 0.5, 0.0)
 
 
-def d_mul_pair(b1: Any, b2: Any, b1h: Any, b2h: Any) -> tuple[Any, Any]:
-    """``(d_mul(b1, b2, b1h, b2h), d_mul(b1h, b2h, b1, b2))``.
-
-    Swapping the roles maps the corner set and the two mixed-mode values onto
-    themselves, so both ends share them: with ``o1 = b1 <= b1h``, the comparable
-    case gives ``(min, max)`` or ``(max, min)`` of the corners and the
-    non-comparable case ``(m12, m21)`` or ``(m21, m12)``, where the mixed-mode values
-    are clamped to 0 when both intervals contain 0 (they are >= 0 then).  Equal in
-    value to the two single calls, ties included (d_mul is continuous there)."""
-    B = backend_of(b1, b2, b1h, b2h)
-    c11, c12, c21, c22 = b1 * b2, b1 * b2h, b1h * b2, b1h * b2h
+def _mul_select(B: Any, c11: Any, c12: Any, c21: Any, c22: Any, o1: Any, o2: Any, nonzero: Any) -> tuple[Any, Any]:
+    """Both ends of ``d_mul`` from the four corner products ``c_ij = b1^(i) b2^(j)``
+    (``b^(1) = b``, ``b^(2) = bh``), the orientations ``o1 = b1 <= b1h``, ``o2 = b2 <= b2h``
+    and ``nonzero`` (not both intervals contain 0).  Swapping the roles maps the corner
+    set and the two mixed-mode values onto themselves, so both ends share them: the
+    comparable case gives ``(min, max)`` or ``(max, min)`` of the corners and the
+    non-comparable case ``(m12, m21)`` or ``(m21, m12)``, where the mixed-mode values are
+    0 when both intervals contain 0 (they are >= 0 then).  The values do not change when
+    the second coordinate's two ends are exchanged (``c11 <-> c12``, ``c21 <-> c22``)."""
     mx_1, mx_1h = B.maximum(c11, c12), B.maximum(c21, c22)
     mn4 = B.minimum(B.minimum(c11, c12), B.minimum(c21, c22))
     mx4 = B.maximum(mx_1, mx_1h)
+    m12 = B.where(nonzero, B.minimum(mx_1, mx_1h), 0.0)
+    m21 = B.where(nonzero, B.minimum(B.maximum(c11, c21), B.maximum(c12, c22)), 0.0)
+    # (o1, o2) = TT: (mn4, mx4); FF: (mx4, mn4); TF: (m12, m21); FT: (m21, m12)
+    same = o1 == o2
+    first = B.where(same, mn4, m12)
+    second = B.where(same, mx4, m21)
+    return B.swap(o1, first, second)
+
+
+def d_mul_pair(b1: Any, b2: Any, b1h: Any, b2h: Any) -> tuple[Any, Any]:
+    """``(d_mul(b1, b2, b1h, b2h), d_mul(b1h, b2h, b1, b2))``, sharing the corner products
+    and the two mixed-mode values (see :func:`_mul_select`).  Equal in value to the two
+    single calls, ties included (d_mul is continuous there)."""
+    B = backend_of(b1, b2, b1h, b2h)
     both_zero = B.logical_and(
         B.logical_and(B.minimum(b1, b1h) <= 0, B.maximum(b1, b1h) >= 0),
         B.logical_and(B.minimum(b2, b2h) <= 0, B.maximum(b2, b2h) >= 0),
     )
-    m12 = B.where(both_zero, 0.0, B.minimum(mx_1, mx_1h))
-    m21 = B.where(both_zero, 0.0, B.minimum(B.maximum(c11, c21), B.maximum(c12, c22)))
-    o1 = b1 <= b1h
-    same = o1 == (b2 <= b2h)
-    first = B.where(same, B.where(o1, mn4, mx4), B.where(o1, m12, m21))
-    second = B.where(same, B.where(o1, mx4, mn4), B.where(o1, m21, m12))
-    return first, second
+    return _mul_select(B, b1 * b2, b1 * b2h, b1h * b2, b1h * b2h, b1 <= b1h, b2 <= b2h, B.logical_not(both_zero))
+
+
+def mul_range_pair(
+    a: Any, ah: Any, rmin: Any, rmax: Any, o1: Any, o2: Any, nonzero_a: Any, B: Any = None
+) -> tuple[Any, Any]:
+    """``(d_mul(b, bh), d_mul(bh, b))`` (eq. 47 and its non-comparable extension in
+    :func:`d_mul`) for ``b = (a, r)``, ``bh = (ah, rh)`` where the second coordinate pair
+    ``{r, rh}`` is the sorted range ``{rmin, rmax}`` (e.g. of ``cos psi`` from
+    :func:`sin_cos_range`): :func:`d_mul_pair` without re-sorting the second coordinate.
+
+    ``o1`` is the orientation of the first coordinate (``a <= ah``), ``o2`` that of the
+    second (``r <= rh``, i.e. ``r = rmin``); ``nonzero_a`` is
+    :func:`excludes_zero` ``(a, ah)`` (shared by several products of ``a``).  At ties
+    (``a == ah`` or ``rmin == rmax``) both orientations give the same value (d_mul is
+    continuous across orientation switches), so the caller may pass the orientation of
+    the quantities that ``r`` was computed from (e.g. ``psi <= psih`` for the range of
+    ``cos psi``).
+    """
+    B = backend_of(a, ah, rmin, rmax) if B is None else B
+    nonzero = B.logical_or(nonzero_a, B.logical_or(rmin > 0.0, rmax < 0.0))
+    return _mul_select(B, a * rmin, a * rmax, ah * rmin, ah * rmax, o1, o2, nonzero)
 
 
 def d_scale_pair(c: Any, a: Any, ah: Any) -> tuple[Any, Any]:

@@ -79,10 +79,11 @@ from typing import Any, NamedTuple, cast
 
 import cvxpy as cp
 import numpy as np
-from scipy.linalg import solve_triangular
-from threadpoolctl import ThreadpoolController
 
+from ._threads import limit_threads
+from ._validation import finite_float
 from .gp.posterior import GaussianProcess, se_kernel
+from .gp.smoothness import smoothness_constants
 
 __all__ = [
     "STRATEGIES",
@@ -109,15 +110,6 @@ _GRID = 31
 #: Clarabel settings (tighter than the defaults: block costs are read individually, so the
 #: absolute accuracy of each block matters; ~1e-10 in practice at ~no extra cost).
 CLARABEL_OPTIONS = {"tol_gap_abs": 1e-10, "tol_gap_rel": 1e-10, "tol_feas": 1e-10, "tol_ktratio": 1e-8}
-_THREADPOOLS: list[ThreadpoolController] = []
-
-
-def _single_blas_thread():
-    """Context limiting BLAS to one thread: the GP solves here are tiny (t x 31) and a
-    multi-threaded OpenBLAS spends ~1 ms per call waking its threads."""
-    if not _THREADPOOLS:
-        _THREADPOOLS.append(ThreadpoolController())
-    return _THREADPOOLS[0].limit(limits=1, user_api="blas")
 
 
 # ============================================================================ problem
@@ -150,7 +142,7 @@ class ScalarProblem:
     u_max: float = math.inf
 
     def __post_init__(self) -> None:
-        x0 = _finite(self.x0, "x0")
+        x0 = finite_float(self.x0, "x0")
         try:
             lo, hi = (float(v) for v in self.goal)
         except (TypeError, ValueError) as exc:
@@ -165,10 +157,10 @@ class ScalarProblem:
             raise ValueError("gp must be fitted on at least one observation")
         if self.gp.input_dim != 1:
             raise ValueError(f"gp must have 1-D inputs, got input_dim = {self.gp.input_dim}")
-        beta = _finite(self.beta_max, "beta_max")
+        beta = finite_float(self.beta_max, "beta_max")
         if beta < 0:
             raise ValueError(f"beta_max must be >= 0, got {self.beta_max!r}")
-        g0 = float(self.gp.predict([x0])[0][0]) if self.g0 is None else _finite(self.g0, "g0")
+        g0 = float(self.gp.predict([x0])[0][0]) if self.g0 is None else finite_float(self.g0, "g0")
         u_max = float(self.u_max)
         if math.isnan(u_max) or u_max < 0:
             raise ValueError(f"u_max must be >= 0 (or inf), got {self.u_max!r}")
@@ -194,16 +186,6 @@ class ScalarProblem:
     def one_step_cost(self) -> float:
         """``min |u[0]|`` with ``x0 + u[0] + g0 in X_G`` (the one-step case), ignoring ``u_max``."""
         return float(_dist(self.drift_point, self.goal_lo, self.goal_hi))
-
-
-def _finite(value: Any, name: str) -> float:
-    try:
-        out = float(value)
-    except (TypeError, ValueError) as exc:
-        raise TypeError(f"{name} must be a number, got {type(value).__name__}") from exc
-    if not math.isfinite(out):
-        raise ValueError(f"{name} must be finite, got {value!r}")
-    return out
 
 
 def _dist(x: Any, lo: Any, hi: Any) -> Any:
@@ -365,14 +347,15 @@ def _block_lp(n: int, bounded: bool) -> _BlockLP:
 class _GPBounds:
     """Values, derivatives and curvature bounds of ``mu`` and ``sigma`` for one GP (1-D SE kernel).
 
-    Curvature bounds (valid everywhere, independent of the data):
+    The data-independent and data-wide constants are those of
+    :func:`verimpc.gp.smoothness_constants` (in the unscaled coordinate ``x``, i.e. divided
+    by ``l`` per derivative):
 
-    * ``|var''| <= 2 (sf2 / l^2 + sqrt(3) sf sigma / l^2) <= 2 (1 + sqrt 3) sf2 / l^2`` (``var =
-      sigma^2`` is the posterior variance; posterior variances of ``g'`` and ``g''`` are at most
-      the prior ones ``sf2 / l^2`` and ``3 sf2 / l^4``, and Cauchy-Schwarz bounds the covariance);
-    * ``|mu''| <= min(sqrt(3) sf ||mu||_H / l^2, sum |alpha_i| sf2 / l^2)`` (RKHS norm
+    * ``|var''| <= 2 (1 + sqrt 3) sf2 / l^2`` (``Mvar``; ``var = sigma^2``);
+    * ``|mu''| <= min(sqrt(3) sf ||mu||_H, sum |alpha_i| sf2) / l^2`` (``M``; RKHS norm
       ``||mu||_H^2 = alpha^T K alpha``);
-    * ``|mu'| <= min(sf ||mu||_H / l, sum_i |alpha_i| sf2 / l max_cell rho(|x - x_i| / l))``;
+    * ``|mu'| <= min(lip_mu / l, sum_i |alpha_i| sf2 / l max_cell rho(|x - x_i| / l))`` (the
+      second, local, bound per cell);
     * ``|sigma(x) - sigma(y)| <= sf |x - y| / l``.
     """
 
@@ -382,16 +365,13 @@ class _GPBounds:
         self.ell = float(gp.lengthscale[0])
         self.X = gp.X[:, 0]
         self.alpha = gp.alpha
-        L = gp.cholesky
-        self.Linv = solve_triangular(L, np.eye(L.shape[0]), lower=True, check_finite=False)
-        K = se_kernel(gp.X, gp.X, gp.lengthscale, self.sf2)
-        norm_h = math.sqrt(max(float(self.alpha @ K @ self.alpha), 0.0))
-        sum_abs = float(np.abs(self.alpha).sum())
+        self.Linv = gp.cholesky_inverse()
+        const = smoothness_constants(gp, 1)
         self.abs_alpha = np.abs(self.alpha)
-        self.L_sigma = self.sf / self.ell
-        self.L_mu_rkhs = self.sf * norm_h / self.ell
-        self.M_mu = min(math.sqrt(3.0) * self.sf * norm_h, sum_abs * self.sf2) / self.ell**2
-        self.M_var = 2.0 * (1.0 + math.sqrt(3.0)) * self.sf2 / self.ell**2
+        self.L_sigma = const.lip_sigma / self.ell
+        self.L_mu_rkhs = const.lip_mu / self.ell
+        self.M_mu = float(const.M[0])
+        self.M_var = float(const.Mvar[0])
 
     def evaluate(self, c: np.ndarray) -> dict[str, np.ndarray]:
         """``mu, sigma`` (eqs. 13, 15), ``dmu = mu'``, ``var = sigma^2`` and ``dvar = var'`` at ``c`` (n,)."""
@@ -765,7 +745,7 @@ def plan_many(
         if not isinstance(p, ScalarProblem):
             raise TypeError(f"problems[{i}] must be a ScalarProblem, got {type(p).__name__}")
     out: list[ScalarPlan | None] = [None] * len(problems)
-    with _single_blas_thread():
+    with limit_threads(1, user_api="blas"):  # tiny GP solves (t x 31): one BLAS thread
         for bounded in (False, True):
             idx = [i for i, p in enumerate(problems) if math.isfinite(p.u_max) == bounded]
             if not idx:
@@ -865,8 +845,8 @@ class GPPriorDraw:
     """
 
     def __init__(self, lengthscale: float, signal_variance: float, rng: Any) -> None:
-        self.lengthscale = np.array([_finite(lengthscale, "lengthscale")])
-        self.signal_variance = _finite(signal_variance, "signal_variance")
+        self.lengthscale = np.array([finite_float(lengthscale, "lengthscale")])
+        self.signal_variance = finite_float(signal_variance, "signal_variance")
         if self.lengthscale[0] <= 0 or self.signal_variance <= 0:
             raise ValueError("lengthscale and signal_variance must be positive")
         self.rng = rng if isinstance(rng, np.random.Generator) else np.random.default_rng(rng)

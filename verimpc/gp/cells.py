@@ -42,7 +42,19 @@ from typing import Any
 import casadi as ca
 import numpy as np
 
-__all__ = ["unit_grid", "grid_shape", "cell_bounds", "sample_bounds", "scaled_norm", "Ops", "NORM_EPS"]
+from ..backend import softmax
+from .smoothness import SmoothnessConstants
+
+__all__ = [
+    "unit_grid",
+    "grid_shape",
+    "cell_bounds",
+    "posterior_cell_bounds",
+    "sample_bounds",
+    "scaled_norm",
+    "Ops",
+    "NORM_EPS",
+]
 
 #: Smoothing of the Euclidean norm for d > 1: ``sqrt(sum v^2 + NORM_EPS^2) >= |v|_2``.
 NORM_EPS = 1e-6
@@ -97,7 +109,8 @@ def _pairs(shape: tuple[int, ...]) -> tuple[tuple[np.ndarray, np.ndarray], ...]:
 
 
 class Ops:
-    """Min/max reductions for one backend, exact or log-sum-exp smoothed (``tau``)."""
+    """Min/max reductions for one backend, exact or log-sum-exp smoothed (``tau``, by
+    :func:`verimpc.backend.softmax`)."""
 
     def __init__(self, symbolic: bool, tau: float | None = None) -> None:
         if tau is not None and not (isinstance(tau, (int, float)) and math.isfinite(tau) and tau > 0):
@@ -124,8 +137,7 @@ class Ops:
         """``>= max(a, b)``."""
         if self.tau is None:
             return self.fmax(a, b)
-        m = self.fmax(a, b)
-        return m + self.tau * self.log(self.exp((a - m) / self.tau) + self.exp((b - m) / self.tau))
+        return softmax((a, b), self.tau)
 
     def min2_down(self, a: Any, b: Any) -> Any:
         """``<= min(a, b)``."""
@@ -143,10 +155,9 @@ class Ops:
 
     def max_up(self, v: Any) -> Any:
         """``>= max(v)`` over a vector."""
-        m = self.vmax(v)
         if self.tau is None:
-            return m
-        return m + self.tau * self.log(self.vsum(self.exp((v - m) / self.tau)))
+            return self.vmax(v)
+        return softmax(v, self.tau)
 
     def min_down(self, v: Any) -> Any:
         """``<= min(v)`` over a vector."""
@@ -181,9 +192,9 @@ def cell_bounds(
     sig_hi: Any,
     var_hi: Any,
     delta: Sequence[Any],
-    M: Sequence[Any],
-    Mvar: Sequence[float],
-    lengthscale: Sequence[float],
+    M: Sequence[Any] | np.ndarray,
+    Mvar: Sequence[float] | np.ndarray,
+    lengthscale: Sequence[float] | np.ndarray,
     signal_variance: float,
     beta_lo: Any,
     beta_hi: Any,
@@ -235,6 +246,37 @@ def cell_bounds(
     v_hi = ops.cell_max_up(mu_hi, shape) + e_mu + b_hi * sig_cell
     upper = ops.max_up(ops.min2_up(a_hi, v_hi))
     return lower, upper
+
+
+def posterior_cell_bounds(
+    ops: Ops,
+    shape: tuple[int, ...],
+    mean: Any,
+    var: Any,
+    delta: Sequence[Any],
+    const: SmoothnessConstants,
+    beta_lo: Any,
+    beta_hi: Any,
+) -> tuple[Any, Any]:
+    """:func:`cell_bounds` from computed posterior node values ``mean``, ``var`` (K,): the
+    node bounds are widened by the round-off allowances ``eps_mu``, ``eps_var`` and the
+    curvature / Lipschitz constants are those of ``const`` (:mod:`verimpc.gp.smoothness`)."""
+    var_hi = var + const.eps_var
+    return cell_bounds(
+        ops,
+        shape,
+        mean - const.eps_mu,
+        mean + const.eps_mu,
+        ops.sqrt(var_hi),
+        var_hi,
+        delta,
+        const.M,
+        const.Mvar,
+        const.lengthscale,
+        const.signal_variance,
+        beta_lo,
+        beta_hi,
+    )
 
 
 def sample_bounds(ops: Ops, mu: Any, sigma: Any, beta_lo: Any, beta_hi: Any) -> tuple[Any, Any]:

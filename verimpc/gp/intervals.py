@@ -39,7 +39,7 @@ import numpy as np
 
 from .._validation import corner_vector, finite_float, split_beta
 from ..backend import is_symbolic
-from .cells import Ops, cell_bounds, grid_shape, sample_bounds, unit_grid
+from .cells import Ops, grid_shape, posterior_cell_bounds, sample_bounds, unit_grid
 from .posterior import GaussianProcess, casadi_se_mean_var
 from .smoothness import smoothness_constants
 
@@ -176,23 +176,8 @@ def interval_bounds(
     if method == "sampled":
         return sample_bounds(ops, mean, ops.sqrt(var), b_lo, b_hi)
     c = smoothness_constants(gp, d)
-    var_hi = var + c.eps_var
     delta = [(hi[i] - lo[i]) / (shape[i] - 1) for i in range(d)]
-    w_lo, w_hi = cell_bounds(
-        ops,
-        shape,
-        mean - c.eps_mu,
-        mean + c.eps_mu,
-        ops.sqrt(var_hi),
-        var_hi,
-        delta,
-        c.M,
-        c.Mvar,
-        c.lengthscale,
-        c.signal_variance,
-        b_lo,
-        b_hi,
-    )
+    w_lo, w_hi = posterior_cell_bounds(ops, shape, mean, var, delta, c, b_lo, b_hi)
     cap_lo, cap_hi = c.global_bounds(ops.fmax(b_lo, 0.0), ops.fmax(b_hi, 0.0))  # |mu| <= sup_mu, sigma <= sqrt(sf)
     w_lo, w_hi = ops.max2_down(w_lo, cap_lo), ops.min2_up(w_hi, cap_hi)
     if not symbolic:

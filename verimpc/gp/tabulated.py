@@ -88,7 +88,7 @@ import numpy as np
 from .._validation import beta_list, corner_list
 from ..backend import is_symbolic
 from ..boxes import Box
-from .cells import NORM_EPS, Ops, cell_bounds
+from .cells import NORM_EPS, Ops, posterior_cell_bounds
 from .disturbance import DisturbanceModel, component_domains
 from .intervals import interval_bounds
 from .posterior import GaussianProcess
@@ -279,23 +279,11 @@ class _Component:
         tab = self.cells.get(key)
         if tab is not None:
             return tab
-        c = self.const
-        var_hi = self.var + c.eps_var
-        lo, hi = cell_bounds(
-            _PER_CELL,
-            self.G,
-            self.mean - c.eps_mu,
-            self.mean + c.eps_mu,
-            np.sqrt(var_hi),
-            var_hi,
-            self.delta,
-            c.M,
-            c.Mvar,
-            c.lengthscale,
-            c.signal_variance,
-            b_lo,
-            b_hi,
-        )
+        mean, var, c = self.mean, self.var, self.const
+        if mean is None or var is None or c is None:
+            raise RuntimeError("cell_table() needs refresh() first (the posterior tables)")
+        var_hi = var + c.eps_var
+        lo, hi = posterior_cell_bounds(_PER_CELL, self.G, mean, var, self.delta, c, b_lo, b_hi)
         bl, bh = max(b_lo, 0.0), max(b_hi, 0.0)
         cap_lo, cap_hi = c.global_bounds(bl, bh)
         lo = np.maximum(np.asarray(lo, dtype=float), cap_lo).reshape(self.cell_shape)
@@ -306,8 +294,8 @@ class _Component:
         if self.d == 1:  # node values for the partial edge cells (see edge())
             sig_hi = np.sqrt(var_hi)
             tab.b_lo, tab.b_hi = bl, bh
-            tab.a_lo = _as_array(self.mean - c.eps_mu - bl * sig_hi)
-            tab.a_hi = _as_array(self.mean + c.eps_mu + bh * sig_hi)
+            tab.a_lo = _as_array(mean - c.eps_mu - bl * sig_hi)
+            tab.a_hi = _as_array(mean + c.eps_mu + bh * sig_hi)
             tab.m_lo = self.e_mu + bl * self.e_s
             tab.m_hi = self.e_mu + bh * self.e_s
         if len(self.cells) >= _BETA_CACHE:

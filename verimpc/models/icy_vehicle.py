@@ -44,11 +44,10 @@ import numpy as np
 
 from ..backend import backend_of
 from ..boxes import Box
-from ..decomposition import d_cos, d_mul, d_scale, d_sin
+from ..decomposition import d_cos, d_mul, d_scale, d_sin, excludes_zero, mul_range_pair, sin_cos_range
 from ..mpc.costs import CostContext, CostTerms
 from ..problem import SafeExplorationProblem
 from ..system import MixedMonotoneSystem
-from .boat import _excludes_zero, _mul_pair, _sin_cos_ranges
 from .fields import AnchorField
 
 __all__ = [
@@ -149,11 +148,11 @@ def icy_vehicle(gamma_range: tuple[float, float] | None = GAMMA_RANGE, auto: boo
         (gh,) = B.split(wh, 1)
         beta = B.arctan(kr * B.tan(delta))
         th, thh = psi + beta, psih + beta
-        smin, smax, cmin, cmax = _sin_cos_ranges(B, B.minimum(th, thh), B.maximum(th, thh))
+        smin, smax, cmin, cmax = sin_cos_range(B.minimum(th, thh), B.maximum(th, thh), B)
         ov, op = v <= vh, th <= thh
-        nonzero_v = _excludes_zero(B, v, vh)
-        x_lo, x_hi = _mul_pair(B, v, vh, cmin, cmax, ov, op, nonzero_v)
-        y_lo, y_hi = _mul_pair(B, v, vh, smin, smax, ov, op, nonzero_v)
+        nonzero_v = excludes_zero(v, vh, B)
+        x_lo, x_hi = mul_range_pair(v, vh, cmin, cmax, ov, op, nonzero_v, B)
+        y_lo, y_hi = mul_range_pair(v, vh, smin, smax, ov, op, nonzero_v, B)
         c = B.sin(beta) / L_R
         p_lo, p_hi = B.swap(c >= 0, c * v, c * vh)
         f_lo, f_hi = 1.0 - clip(B, gh), 1.0 - clip(B, g)  # (lower, upper) ends of 1 - clip(gamma)

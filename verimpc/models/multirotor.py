@@ -9,9 +9,8 @@ writes ``theta' = u2``; case_studies.md §2 explains the difference).
 from __future__ import annotations
 
 from ..backend import backend_of
-from ..decomposition import d_cos, d_scale, d_sin
+from ..decomposition import d_cos, d_scale, d_sin, sin_cos_range
 from ..system import MixedMonotoneSystem
-from .boat import _sin_cos_ranges
 
 __all__ = ["planar_multirotor", "GRAVITY"]
 
@@ -65,7 +64,7 @@ def planar_multirotor(gravity: float = GRAVITY, auto: bool = False) -> MixedMono
         u1, u2 = B.split(u, 2)
         w1, w2 = B.split(w, 2)
         w1h, w2h = B.split(wh, 2)
-        smin, smax, cmin, cmax = _sin_cos_ranges(B, B.minimum(th, thh), B.maximum(th, thh))
+        smin, smax, cmin, cmax = sin_cos_range(B.minimum(th, thh), B.maximum(th, thh), B)
         same = (u1 >= 0) == (th <= thh)
         s_lo, s_hi = B.swap(same, smax, smin)
         c_lo, c_hi = B.swap(same, cmin, cmax)

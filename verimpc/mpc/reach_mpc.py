@@ -57,14 +57,13 @@ from typing import Any
 import casadi as ca
 import numpy as np
 
-from ..backend import smooth_minmax
+from ..backend import lower_softmax, smooth_minmax, softmax, softmin
 from ..boxes import Box, checked_coordinates
 from ..reach import Tube, embedding_tube_function
 from ..system import MixedMonotoneSystem
 from ..wbounds import ParamBounds
 from .costs import CostContext, CostTerms, MPCCost
 from .providers import ExplicitProvider, ImplicitProvider
-from .smooth import lower_softmax, softmax, softmin
 
 __all__ = ["ReachMPC", "MPCResult", "CONVERGED_STATUSES"]
 
