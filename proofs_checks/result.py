@@ -12,9 +12,11 @@ from scipy import stats
 __all__ = ["CheckResult", "STATUSES", "clopper_pearson", "mean_ci", "jsonable"]
 
 #: ``passed`` / ``failed`` (the claim was tested), ``not available`` (the implementation the
-#: check needs is not importable yet: never a pass and not a failure of the run), ``error``
-#: (the check crashed: counts as a failure).
-STATUSES = ("passed", "failed", "not available", "error")
+#: check needs is not importable yet: never a pass and not a failure of the run), ``not
+#: applicable`` (the check does not apply to the object under test, e.g. Assumption 1 for a
+#: system without a safety controller: never a pass and not a failure), ``error`` (the check
+#: crashed: counts as a failure).
+STATUSES = ("passed", "failed", "not available", "not applicable", "error")
 
 
 @dataclass
@@ -105,6 +107,11 @@ class CheckResult:
     def not_available(cls, name: str, claim: str, equation: str, reason: str, seed: int | None = None) -> CheckResult:
         """A result for a check whose implementation cannot be imported yet."""
         return cls(name, claim, equation, False, seed=seed, status="not available", details={"reason": reason})
+
+    @classmethod
+    def not_applicable(cls, name: str, claim: str, equation: str, reason: str, seed: int | None = None) -> CheckResult:
+        """A result for a check that does not apply to the object under test."""
+        return cls(name, claim, equation, False, seed=seed, status="not applicable", details={"reason": reason})
 
 
 def jsonable(value: Any) -> Any:

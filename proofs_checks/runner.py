@@ -18,7 +18,7 @@ from verimpc._threads import limit_threads
 
 from . import registry as _registry
 from .registry import CheckSpec, get
-from .result import CheckResult, jsonable
+from .result import STATUSES, CheckResult, jsonable
 
 __all__ = ["load_check", "run_check", "run_checks", "format_table", "format_markdown", "write_results", "exit_code"]
 
@@ -170,13 +170,15 @@ def _fmt(x: Any) -> str:
 
 
 def status_label(r: CheckResult) -> str:
-    """``PASS``, ``FAIL``, ``FAIL (non-gating)``, ``NOT AVAILABLE`` or ``ERROR``."""
+    """``PASS``, ``FAIL``, ``FAIL (non-gating)``, ``NOT AVAILABLE``, ``NOT APPLICABLE`` or ``ERROR``."""
     if r.status == "passed":
         return "PASS"
     if r.status == "failed":
         return "FAIL" if r.gating else "FAIL (non-gating)"
     if r.status == "not available":
         return "NOT AVAILABLE"
+    if r.status == "not applicable":
+        return "NOT APPLICABLE"
     return "ERROR"
 
 
@@ -209,12 +211,14 @@ def format_table(results: Sequence[CheckResult], claim_width: int = 48) -> str:
 
 
 def _summary(results: Sequence[CheckResult]) -> str:
-    by = {s: sum(r.status == s for r in results) for s in ("passed", "failed", "not available", "error")}
+    by = {s: sum(r.status == s for r in results) for s in STATUSES}
     ng = sum(r.status == "failed" and not r.gating for r in results)
     parts = [f"{by['passed']} passed", f"{by['failed'] - ng} failed"]
     if ng:
         parts.append(f"{ng} failed (non-gating: reported, does not change the exit code)")
     parts.append(f"{by['not available']} not available (implementation not built yet: neither passed nor failed)")
+    if by["not applicable"]:
+        parts.append(f"{by['not applicable']} not applicable (the check does not apply: neither passed nor failed)")
     if by["error"]:
         parts.append(f"{by['error']} crashed")
     verdict = "FAILED" if exit_code(results) else "OK"

@@ -16,7 +16,9 @@ from verimpc.boxes import Box
 from verimpc.reach import embedding_tube
 from verimpc.system import MixedMonotoneSystem
 
-from ._systems import default_domain, resolve_system
+from ._systems import resolve_system
+from .counterexample import disturbance_signal, shrink_tube_soundness
+from .domain import SamplingDomain, resolve_domain
 from .result import CheckResult, clopper_pearson
 
 __all__ = ["check_tube_soundness", "check_gp_soundness", "simulate_zoh"]
@@ -55,21 +57,19 @@ def simulate_zoh(
     return np.array(out)
 
 
-def _disturbance(rng: np.random.Generator, W: Box, n: int) -> Callable[[float, np.ndarray], np.ndarray]:
-    """A random disturbance signal with values in ``W``: a constant (often a corner), a
+def _disturbance(rng: np.random.Generator, W: Box, n: int) -> dict[str, Any]:
+    """A random disturbance signal with values in ``W``, as a description for
+    :func:`proofs_checks.counterexample.disturbance_signal`: a constant (often a corner), a
     time-varying or a state-dependent smooth signal."""
     p = W.n
     kind = rng.integers(3)
     if kind == 0:
         frac = np.where(rng.random(p) < 0.5, rng.integers(0, 2, p).astype(float), rng.random(p))
-        w = W.lower + frac * W.width
-        return lambda t, x: w
+        return {"kind": "constant", "value": W.lower + frac * W.width}
     phase = rng.uniform(0, 2 * np.pi, p)
     if kind == 1:
-        omega = rng.uniform(0.5, 20.0, p)
-        return lambda t, x: W.lower + W.width * (0.5 + 0.5 * np.sin(omega * t + phase))
-    kappa = rng.normal(0.0, 2.0, (p, n))
-    return lambda t, x: W.lower + W.width * (0.5 + 0.5 * np.sin(kappa @ x + phase))
+        return {"kind": "time", "omega": rng.uniform(0.5, 20.0, p), "phase": phase}
+    return {"kind": "state", "kappa": rng.normal(0.0, 2.0, (p, n)), "phase": phase}
 
 
 def check_tube_soundness(
@@ -80,9 +80,10 @@ def check_tube_soundness(
     n: int | None = None,
     tube_fn: Callable[..., Any] = embedding_tube,
     trajectories: int | None = None,
-    domain: dict | None = None,
+    domain: SamplingDomain | dict | None = None,
     tol: float = 1e-6,
     progress: bool = False,
+    shrink: bool = True,
 ) -> CheckResult:
     """Check eq. (9): every true trajectory that starts in ``X0`` and whose disturbance stays in
     ``[w, wh]`` lies in the box of the embedding tube at every recorded time.
@@ -100,29 +101,34 @@ def check_tube_soundness(
         20 tubes x 10 trajectories instead of 150 x 20.
     seed : int
     n : int, optional
-        Number of tubes.
+        Number of tubes (default the domain's ``samples["tubes"]``, else the above).
     tube_fn : callable ``(system, box0, inputs, h, w_bounds) -> Tube``
         Implementation under test (default :func:`verimpc.reach.embedding_tube`).
     trajectories : int, optional
-        True trajectories per tube.
-    domain : dict, optional
-        Overrides of ``tube_x``, ``tube_u``, ``tube_w``, ``h``, ``K``.
+        True trajectories per tube (default the domain's ``samples["trajectories"]``).
+    domain : SamplingDomain, TOML path or dict, optional
+        Its ``tube_x``, ``tube_u``, ``tube_w``, ``h``, ``K`` are used
+        (:func:`proofs_checks.domain.resolve_domain`).
     tol : float
     progress : bool
         Show a tqdm bar.
+    shrink : bool
+        On failure, shrink the first escaping trajectory into ``details["counterexample"]``
+        (:func:`proofs_checks.counterexample.shrink_tube_soundness`).
     """
     from tqdm import tqdm  # noqa: PLC0415
 
     start = time.perf_counter()
     sysm = resolve_system(system)
-    dom = default_domain(sysm) if domain is None else {**default_domain(sysm), **domain}
-    n_tubes = int(n) if n is not None else (20 if quick else 150)
-    per = int(trajectories) if trajectories is not None else (10 if quick else 20)
+    dom = resolve_domain(sysm, domain)
+    n_tubes = int(n) if n is not None else dom.sample_count("tubes", 20, 150, quick)
+    per = int(trajectories) if trajectories is not None else dom.sample_count("trajectories", 10, 20, quick)
     rng = np.random.default_rng(seed)
-    xlo, xhi = dom["tube_x"]
-    wlo, whi = dom["tube_w"]
-    ulo, uhi = dom["tube_u"]
-    K, h = int(dom["K"]), float(dom["h"])
+    xlo, xhi = dom.tube_x
+    wlo, whi = dom.tube_w
+    ulo, uhi = dom.tube_u
+    K, h = dom.K, dom.h
+    failing, failing_strength = None, -np.inf
     escaped = total = 0
     worst = 0.0
     example = None
@@ -140,7 +146,8 @@ def check_tube_soundness(
         for _j in range(per):
             frac = np.where(rng.random(sysm.n) < 0.3, rng.integers(0, 2, sysm.n).astype(float), rng.random(sysm.n))
             x0 = box0.lower + frac * box0.width
-            traj = simulate_zoh(sysm, x0, inputs, h, substeps, _disturbance(rng, W, sysm.n))
+            signal = _disturbance(rng, W, sysm.n)
+            traj = simulate_zoh(sysm, x0, inputs, h, substeps, disturbance_signal(signal, W))
             slack = tol * (1.0 + np.abs(traj))
             excess = np.maximum(lo - traj, traj - hi)
             total += 1
@@ -158,6 +165,15 @@ def check_tube_soundness(
                         "W": [W.lower, W.upper],
                         "inputs": inputs,
                     }
+                # the counterexample to shrink: preferably a state outside even the hull of an
+                # inverted (lower > upper, i.e. empty) box, the most convincing escape
+                hull = np.maximum(np.minimum(lo, hi) - traj, traj - np.maximum(lo, hi)) - slack
+                strength = float(np.nanmax(hull)) if np.any(np.isfinite(hull)) else -np.inf
+                if failing is None or strength > failing_strength:
+                    failing, failing_strength = (box0, x0, inputs, h, W, signal), strength
+    counterexample = None
+    if failing is not None and shrink:
+        counterexample = shrink_tube_soundness(sysm, tube_fn, *failing, tol, dom)
     return CheckResult(
         "tube_soundness",
         f"embedding tubes of the {sysm.name} contain the true reachable set (eq. 9)",
@@ -178,6 +194,8 @@ def check_tube_soundness(
             "tolerance": tol,
             "max_relative_excess (<= 0: inside)": worst,
             "example": example,
+            "domain": dom.to_dict(),
+            "counterexample": counterexample,
         },
     )
 
