@@ -18,6 +18,7 @@ __all__ = [
     "REPORT_HELP",
     "add_check_arguments",
     "run_check",
+    "run_check_system",
     "add_montecarlo_arguments",
     "run_montecarlo",
     "add_report_arguments",
@@ -48,16 +49,42 @@ def add_check_arguments(p: argparse.ArgumentParser) -> None:
         metavar="N",
         help="sample count for the checks that take one (overrides their quick/full default)",
     )
-    p.add_argument("--out", default="results", metavar="DIR", help="output directory (default: results)")
+    p.add_argument(
+        "--out",
+        default=None,
+        metavar="DIR",
+        help="output directory (default: results, with --system results/system)",
+    )
     p.add_argument("--list", action="store_true", help="list the registered checks and exit")
+    p.add_argument(
+        "--system",
+        metavar="MODULE:FACTORY",
+        default=None,
+        help="check your own system instead of the paper's claims: FACTORY() in MODULE (a dotted module or a "
+        ".py file) returns a MixedMonotoneSystem (e.g. from verimpc.auto.mixed_monotone) or a "
+        "SafeExplorationProblem; runs every check that applies to it",
+    )
+    p.add_argument(
+        "--domain",
+        metavar="FILE.toml",
+        default=None,
+        help="with --system: sampling ranges, h, K and sample counts (TOML; see proofs_checks.domain); "
+        "default: the generic domain, reported",
+    )
 
 
 def run_check(args: argparse.Namespace) -> int:
-    """Run ``verimpc check``; returns the exit code."""
+    """Run ``verimpc check`` (with ``--system``: :func:`run_check_system`); returns the exit code."""
 
     from proofs_checks import exit_code, format_table, registry, run_checks, write_results
     from proofs_checks.runner import status_label
 
+    if args.system is not None:
+        return run_check_system(args)
+    if args.domain is not None:
+        print("error: --domain needs --system MODULE:FACTORY", file=sys.stderr)
+        return 2
+    out = "results" if args.out is None else args.out
     REGISTRY = registry.REGISTRY
 
     if args.list:
@@ -94,8 +121,113 @@ def run_check(args: argparse.Namespace) -> int:
         "n": args.n,
         "total_time_s": round(time.perf_counter() - start, 1),
     }
-    jpath, mpath = write_results(results, args.out, meta)
+    jpath, mpath = write_results(results, out, meta)
     print(f"wrote {jpath} and {mpath}")
+    return exit_code(results)
+
+
+def run_check_system(args: argparse.Namespace) -> int:
+    """Run ``verimpc check --system MODULE:FACTORY`` (:func:`proofs_checks.check_system`); returns the exit
+    code: 0 when no applicable check failed, 1 when one did, 2 for bad input (a one-line message)."""
+    import json
+
+    from proofs_checks import exit_code, format_table, write_results
+    from proofs_checks.check_system import (
+        SYSTEM_CHECKS,
+        SystemSpecError,
+        check_system,
+        load_object,
+        not_applicable_reason,
+        system_check_names,
+    )
+    from proofs_checks.counterexample import summary
+    from proofs_checks.domain import default_domain, load_domain, problem_domain
+    from proofs_checks.result import jsonable
+    from proofs_checks.runner import status_label
+    from verimpc.problem import SafeExplorationProblem
+
+    def fail(message: str) -> int:
+        print(f"error: {message}", file=sys.stderr)
+        return 2
+
+    if args.list:
+        for c in SYSTEM_CHECKS:
+            print(
+                f"{c.name:16s} {c.equation:18s} {c.claim}  [needs a {'problem' if c.needs == 'problem' else 'system'}]"
+            )
+        return 0
+    if args.n is not None:
+        return fail("--n does not apply with --system; set sample counts in the [samples] table of the --domain file")
+    names = None
+    if args.only:
+        names = [x.strip() for item in args.only for x in item.split(",") if x.strip()]
+        unknown = [x for x in names if x not in system_check_names()]
+        if unknown:
+            return fail(f"unknown system check(s): {', '.join(unknown)}; known: {', '.join(system_check_names())}")
+    try:
+        obj = load_object(args.system)
+    except SystemSpecError as exc:
+        return fail(str(exc))
+    is_problem = isinstance(obj, SafeExplorationProblem)
+    system = obj.system if is_problem else obj
+    for name in names or []:
+        reason = not_applicable_reason(name, obj)
+        if reason is not None:
+            return fail(f"check {name!r} does not apply to {args.system}: {reason}")
+    base = problem_domain(obj) if is_problem else default_domain(system)
+    if args.domain is not None:
+        try:
+            domain = load_domain(args.domain, system, base)
+        except ValueError as exc:
+            return fail(str(exc))
+    else:
+        domain = base
+        print("no --domain given: using the default domain (pass --domain FILE.toml to choose the ranges)")
+    kind = "SafeExplorationProblem" if is_problem else "MixedMonotoneSystem"
+    print(f"checking {system.name!r} from {args.system} ({kind}, n = {system.n}, m = {system.m}, p = {system.p})")
+    print(domain.describe())
+    total = len(names) if names is not None else len(SYSTEM_CHECKS)
+    done = [0]
+    start = time.perf_counter()
+
+    def report(res) -> None:
+        done[0] += 1
+        print(f"[{done[0]}/{total}] {res.name}: {status_label(res)} ({res.wall_time:.1f} s)", flush=True)
+
+    try:
+        results = check_system(
+            obj,
+            domain=domain,
+            quick=args.quick,
+            only=names,
+            seed=args.seed,
+            progress=sys.stderr.isatty(),
+            on_result=report,
+        )
+    except (TypeError, ValueError) as exc:
+        return fail(str(exc))
+    print()
+    print(format_table(results))
+    out = Path("results/system" if args.out is None else args.out)
+    written = []
+    for r in results:
+        cex = r.details.get("counterexample")
+        if r.status == "failed" and cex is not None:
+            print(f"counterexample of {r.name}: {summary(cex)}")
+            path = out / f"counterexample_{r.name}.json"
+            out.mkdir(parents=True, exist_ok=True)
+            path.write_text(json.dumps(jsonable({"system": args.system, "check": r.name, **cex}), indent=2) + "\n")
+            written.append(str(path))
+    meta = {
+        "system": args.system,
+        "kind": kind,
+        "domain": domain.source,
+        "quick": args.quick,
+        "seed": args.seed,
+        "total_time_s": round(time.perf_counter() - start, 1),
+    }
+    jpath, mpath = write_results(results, out, meta)
+    print(f"wrote {jpath}, {mpath}" + "".join(f", {w}" for w in written))
     return exit_code(results)
 
 
