@@ -4,7 +4,7 @@ Runs Algorithm 1 on the true continuous-time boat, writes ``results/boat_river.p
 snapshots: flow arrows, rocks and banks, safe and goal sets, the certified tube of the
 stored plan and the executed path) and prints a one-line summary.  Headless (Agg).
 
-Run: ``python examples/boat_river.py [--steps 100] [--seed 0] [--explore-cost authors|paper]
+Run: ``python examples/boat_river.py [--quick] [--steps 100] [--seed 0] [--explore-cost authors|paper]
 [--out results/boat_river.png]``.
 """
 
@@ -27,7 +27,10 @@ from verimpc.plotting import pick_snapshots, plot_algorithm1_step  # noqa: E402
 
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--steps", type=int, default=100, help="maximum control steps (default 100)")
+    ap.add_argument("--steps", type=int, default=None, help="maximum control steps (default 100, --quick 1)")
+    ap.add_argument(
+        "--quick", action="store_true", help="a smoke run: 1 step, success without reaching the goal (no violation)"
+    )
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument(
         "--explore-cost",
@@ -37,6 +40,7 @@ def main(argv=None) -> int:
     )
     ap.add_argument("--out", default="results/boat_river.png")
     args = ap.parse_args(argv)
+    args.steps = args.steps if args.steps is not None else (1 if args.quick else 100)
 
     problem = boat_problem(explore_cost=args.explore_cost)
     # the authors' braking pi_safe fails Assumption 1 from their safe set (see
@@ -65,7 +69,7 @@ def main(argv=None) -> int:
     plt.close(fig)
     print(result.summary())
     print(f"figure written to {out}")
-    return 0 if result.reached_goal and not result.violations else 1
+    return 0 if (result.reached_goal or args.quick) and not result.violations else 1
 
 
 if __name__ == "__main__":

@@ -7,7 +7,7 @@ tube of the stored plan, the executed path), the learned field (GP mean, width o
 band) and the learned field with its confidence band along the executed path — and prints a
 one-line summary.  Headless (Agg).
 
-Run: ``python examples/icy_vehicle.py [--steps 100] [--seed 0] [--out results/icy_vehicle.png]``.
+Run: ``python examples/icy_vehicle.py [--quick] [--steps 100] [--seed 0] [--out results/icy_vehicle.png]``.
 """
 
 from __future__ import annotations
@@ -42,10 +42,14 @@ from verimpc.plotting import (  # noqa: E402
 
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--steps", type=int, default=100, help="maximum control steps (default 100)")
+    ap.add_argument("--steps", type=int, default=None, help="maximum control steps (default 100, --quick 1)")
+    ap.add_argument(
+        "--quick", action="store_true", help="a smoke run: 1 step, success without reaching the goal (no violation)"
+    )
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--out", default="results/icy_vehicle.png")
     args = ap.parse_args(argv)
+    args.steps = args.steps if args.steps is not None else (1 if args.quick else 100)
 
     problem = icy_vehicle_problem()
     t0 = time.perf_counter()
@@ -60,7 +64,7 @@ def main(argv=None) -> int:
     xs, ys = np.linspace(*view[0], 81), np.linspace(*view[1], 81)
     steps = pick_snapshots(result, 3)
     fig, axes = plt.subplots(2, 4, figsize=(17, 8.4))
-    for ax, k in zip(axes[0], steps, strict=True):
+    for ax, k in zip(axes[0][: len(steps)], steps, strict=True):
         plot_scalar_field(gamma, xs, ys, ax=ax, levels=np.linspace(0, 0.25, 11), cmap="Blues", alpha=0.6)
         plot_algorithm1_step(result, k, coords=(0, 1), ax=ax, view=view)
     last = axes[0][len(steps)] if len(steps) < 4 else axes[0][3]
@@ -109,7 +113,7 @@ def main(argv=None) -> int:
         f"Theorem 1 audit: {'passed' if check.passed else 'FAILED'}"
     )
     print(f"figure written to {out}")
-    return 0 if result.reached_goal and not result.violations and check.passed else 1
+    return 0 if (result.reached_goal or args.quick) and not result.violations and check.passed else 1
 
 
 if __name__ == "__main__":

@@ -6,7 +6,7 @@ paths (lines, dots at the control instants) with the tube of each strategy's fir
 learner's initial GP mean +- 3 sigma (observations at z = 0, 1, 2, 3).  Writes
 ``results/multirotor_trajectories.png`` and prints the three costs.  Headless (Agg).
 
-Run: ``python examples/multirotor_trajectories.py [--seed 501] [--optimistic Opt2]
+Run: ``python examples/multirotor_trajectories.py [--quick] [--seed 501] [--optimistic Opt2]
 [--out results/multirotor_trajectories.png]``.
 """
 
@@ -30,9 +30,12 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--seed", type=int, default=501)
     ap.add_argument("--optimistic", default="Opt2", choices=[s for s in STRATEGIES if s.startswith("Opt")])
-    ap.add_argument("--max-steps", type=int, default=None)
+    ap.add_argument("--max-steps", type=int, default=None, help="cap on closed-loop steps (default 100, --quick 2)")
+    ap.add_argument("--quick", action="store_true", help="a smoke run: 2 steps per strategy")
     ap.add_argument("--out", default="results/multirotor_trajectories.png")
     args = ap.parse_args(argv)
+    if args.quick and args.max_steps is None:
+        args.max_steps = 2
 
     problem = multirotor_problem(args.seed)
     controller = CostAwareController(problem)

@@ -4,7 +4,7 @@ Left: one random instance (GP band ``mu +/- beta_MAX sigma``, the goal, the Pess
 Optimistic plans of (31)).  Right: empirical CDFs of the incurred costs ``J_O`` and ``J_P``
 (protocol of the proof, eqs. 37-39) over many instances with ``g`` drawn from the GP prior.
 Writes ``results/theorem2.png`` (headless, Agg).  Run:
-``python examples/scalar_theorem2.py [--n 2000] [--seed 0] [--out results/theorem2.png]``.
+``python examples/scalar_theorem2.py [--quick] [--n 2000] [--seed 0] [--out results/theorem2.png]``.
 """
 
 from __future__ import annotations
@@ -25,10 +25,12 @@ from verimpc.scalar import STRATEGIES, plan, plan_many, random_problem, realized
 
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--n", type=int, default=2000, help="instances for the CDFs (default 2000)")
+    ap.add_argument("--n", type=int, default=None, help="instances for the CDFs (default 2000, --quick 100)")
+    ap.add_argument("--quick", action="store_true", help="a smoke run: 100 instances")
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--out", default="results/theorem2.png")
     args = ap.parse_args(argv)
+    args.n = args.n if args.n is not None else (100 if args.quick else 2000)
 
     rng = np.random.default_rng(args.seed)
     # an instance where the two strategies disagree, for the left panel

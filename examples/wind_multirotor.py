@@ -7,7 +7,7 @@ the mid-air obstacle, safe and goal sets, the certified tube of the stored plan,
 path), the learned winds with their confidence bands against the altitude, and the altitude
 history coloured by mode — and prints a one-line summary.  Headless (Agg).
 
-Run: ``python examples/wind_multirotor.py [--steps 100] [--seed 0] [--explore-cost paper|authors]
+Run: ``python examples/wind_multirotor.py [--quick] [--steps 100] [--seed 0] [--explore-cost paper|authors]
 [--out results/wind_multirotor.png]``.
 """
 
@@ -42,7 +42,10 @@ from verimpc.plotting import (  # noqa: E402
 
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--steps", type=int, default=100, help="maximum control steps (default 100)")
+    ap.add_argument("--steps", type=int, default=None, help="maximum control steps (default 100, --quick 1)")
+    ap.add_argument(
+        "--quick", action="store_true", help="a smoke run: 1 step, success without reaching the goal (no violation)"
+    )
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument(
         "--explore-cost",
@@ -52,6 +55,7 @@ def main(argv=None) -> int:
     )
     ap.add_argument("--out", default="results/wind_multirotor.png")
     args = ap.parse_args(argv)
+    args.steps = args.steps if args.steps is not None else (1 if args.quick else 100)
 
     problem = wind_multirotor_problem(explore_cost=args.explore_cost)
     t0 = time.perf_counter()
@@ -73,7 +77,7 @@ def main(argv=None) -> int:
     ys, zs = np.arange(-6.0, 6.5, 1.0), np.arange(-2.0, 12.5, 1.0)
     steps = pick_snapshots(result, 3)
     fig, axes = plt.subplots(2, 4, figsize=(17, 9.5))
-    for ax, k in zip(axes[0], steps, strict=True):
+    for ax, k in zip(axes[0][: len(steps)], steps, strict=True):
         plot_wind_quiver(g1, g2, ys, zs, ax=ax)
         plot_algorithm1_step(result, k, coords=(0, 2), ax=ax, view=view)
     last = axes[0][min(len(steps), 3)]
@@ -113,7 +117,7 @@ def main(argv=None) -> int:
         f"Theorem 1 audit: {'passed' if check.passed else 'FAILED'}"
     )
     print(f"figure written to {out}")
-    return 0 if result.reached_goal and not result.violations and check.passed else 1
+    return 0 if (result.reached_goal or args.quick) and not result.violations and check.passed else 1
 
 
 if __name__ == "__main__":
