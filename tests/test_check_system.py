@@ -3,6 +3,8 @@ its sampling domain (TOML), counterexamples that really violate the property, ba
 
 from __future__ import annotations
 
+import dataclasses
+import functools
 import json
 import math
 from pathlib import Path
@@ -223,6 +225,26 @@ def test_embedding_counterexample_violates(pendulum_module, domain_file):
     assert poke > 1e-5 and poke == pytest.approx(cex["amount"], rel=1e-9)
 
 
+def test_condition_one_counterexample(pendulum_module):
+    good = load_object(f"{pendulum_module(swap=False)}:pendulum")
+
+    def offset(x, u, w, xh, wh):  # 1e-3 added to the velocity row: delta(x, u, w, x, w) != f(x, u, w)
+        d = np.array(good.delta(x, u, w, xh, wh), dtype=float)
+        d[..., 1] += 1e-3
+        return d
+
+    system = dataclasses.replace(good, delta=offset)
+    (res,) = check_system(system, only=["decomposition"], domain={"samples": {"decomposition": 500}})
+    cex = res.details["counterexample"]
+    assert res.status == "failed" and cex["condition"].startswith("(1)") and cex["component"] == 1
+    p = {k: np.array(v, dtype=float) for k, v in cex["point"].items()}
+    gap = np.asarray(system.delta(p["x"], p["u"], p["w"], p["x"], p["w"])) - np.asarray(
+        system.f(p["x"], p["u"], p["w"])
+    )
+    assert gap[1] == pytest.approx(1e-3, rel=1e-6) and gap[0] == 0.0
+    assert np.all(p["x"] == 0.0) and np.all(p["u"] == 0.0)  # shrunk to the simplest point
+
+
 # ============================================================================ not applicable
 def test_only_a_problem_check_on_a_system(pendulum_module, tmp_path, capsys):
     module = pendulum_module(swap=False)
@@ -234,6 +256,8 @@ def test_only_a_problem_check_on_a_system(pendulum_module, tmp_path, capsys):
         check_system(load_object(f"{module}:pendulum"), only=["nope"])
     code, _out, err = _cli(["check", "--system", f"{module}:pendulum", "--only", "nope"], capsys)
     assert code == 2 and "unknown system check" in err
+    code, out, _err = _cli(["check", "--system", f"{module}:pendulum", "--list"], capsys)
+    assert code == 0 and "assumption1" in out and "needs a problem" in out
 
 
 def test_problem_assumption1_passes_and_a_failing_one_reports_its_start_box(capsys, tmp_path):
@@ -243,17 +267,20 @@ def test_problem_assumption1_passes_and_a_failing_one_reports_its_start_box(caps
     )
     assert code == 0 and "no --domain given" in printed and "icy vehicle" in printed
     from verimpc.algorithms import safety_tail
-    from verimpc.models import boat_problem
+    from verimpc.models import icy_vehicle_problem
+    from verimpc.models.icy_vehicle import icy_pi_safe
 
-    problem = boat_problem()  # the authors' braking pi_safe fails Assumption 1 from their safe set
+    # a slightly wrong safety controller: brakes with a tenth of the gain (a = -10 v)
+    problem = dataclasses.replace(icy_vehicle_problem(), pi_safe=functools.partial(icy_pi_safe, gain=10.0))
     (res,) = check_system(problem, only=["assumption1"])
-    assert res.status == "failed"
+    assert res.status == "failed" and res.statistic < 0
     cex = res.details["counterexample"]
     box = Box(*cex["start_box"])
     assert problem.safe_set.contains_box(box) and cex["bisections"] > 0
     model = problem.disturbance_model()
     wb = model.w_bounds(beta=problem.beta, method="sound", domain=problem.gp_domain)
-    assert not safety_tail(problem, box, problem.D, wb).success  # the reported box really fails
+    tail = safety_tail(problem, box, problem.D, wb)
+    assert not tail.success and tail.min_separation < 0  # the reported start box really fails
 
 
 @pytest.mark.slow
