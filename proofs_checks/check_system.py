@@ -245,8 +245,7 @@ ASSUMPTION1_BISECTIONS = 12
 def _assumption1(problem, system, dom, quick, seed, progress) -> CheckResult:
     from verimpc.algorithms import safety_tail, verify_safety_controller  # noqa: PLC0415
 
-    model = problem.disturbance_model()
-    w_bounds = model.w_bounds(beta=problem.beta, method="sound", domain=problem.gp_domain)
+    w_bounds = _initial_sound_bounds(problem)
     partition = problem.metadata.get("safety_partition")
     rep = verify_safety_controller(problem, horizon=problem.D, w_bounds=w_bounds, partition=partition)
     counterexample = None
@@ -277,6 +276,13 @@ def _assumption1(problem, system, dom, quick, seed, progress) -> CheckResult:
             "counterexample": counterexample,
         },
     )
+
+
+def _initial_sound_bounds(problem: Any) -> Any:
+    """The sound GP bounds of the problem's initial data over its ``gp_domain`` (the bounds
+    :func:`verimpc.algorithms.verify_safety_controller` uses by default)."""
+    model = problem.disturbance_model()
+    return model.w_bounds(beta=problem.beta, method="sound", domain=problem.gp_domain)
 
 
 def _shrink_start_box(problem: Any, box: Box, w_bounds: Any, safety_tail: Callable[..., Any]) -> dict[str, Any]:

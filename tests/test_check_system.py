@@ -266,7 +266,7 @@ def test_problem_assumption1_passes_and_a_failing_one_reports_its_start_box(caps
         capsys,
     )
     assert code == 0 and "no --domain given" in printed and "icy vehicle" in printed
-    from verimpc.algorithms import safety_tail
+    from verimpc.algorithms import verify_safety_controller
     from verimpc.models import icy_vehicle_problem
     from verimpc.models.icy_vehicle import icy_pi_safe
 
@@ -277,10 +277,8 @@ def test_problem_assumption1_passes_and_a_failing_one_reports_its_start_box(caps
     cex = res.details["counterexample"]
     box = Box(*cex["start_box"])
     assert problem.safe_set.contains_box(box) and cex["bisections"] > 0
-    model = problem.disturbance_model()
-    wb = model.w_bounds(beta=problem.beta, method="sound", domain=problem.gp_domain)
-    tail = safety_tail(problem, box, problem.D, wb)
-    assert not tail.success and tail.min_separation < 0  # the reported start box really fails
+    rep = verify_safety_controller(problem, problem.D, region=box)  # its own default (sound) GP bounds
+    assert not rep.success and rep.min_separation < 0  # the reported start box really fails
 
 
 @pytest.mark.slow
