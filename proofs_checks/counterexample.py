@@ -37,6 +37,8 @@ __all__ = [
     "shrink_embedding",
     "shrink_tube_soundness",
     "disturbance_signal",
+    "disturbance_box",
+    "NoDisturbance",
     "replay",
     "replay_decomposition",
     "replay_embedding",
@@ -86,6 +88,38 @@ def _nice_values(v: float, lo: float, hi: float, positive: bool = False) -> list
 
 def _vec(value: Any) -> np.ndarray:
     return np.array(value, dtype=float).reshape(-1)
+
+
+def _inputs(value: Any, m: int) -> np.ndarray:
+    """Zero-order-hold inputs of shape (K, m) (also after a JSON round trip, and for m = 0)."""
+    a = np.asarray(value, dtype=float)
+    return a if a.ndim == 2 else a.reshape(-1, m)
+
+
+class NoDisturbance:
+    """The disturbance box of a system without disturbance (``p = 0``): the empty product
+    ``R^0`` (a :class:`~verimpc.boxes.Box` cannot be empty).  It has the attributes of a Box
+    that the checks use and, as the ``w_bounds`` of a tube, returns two empty vectors."""
+
+    n = 0
+
+    def __init__(self) -> None:
+        self.lower = self.upper = self.width = self.center = np.zeros(0)
+
+    def contains(self, point: Any, tol: float = 0.0) -> bool:
+        return True
+
+    def contains_box(self, other: Any, tol: float = 0.0) -> bool:
+        return True
+
+    def __call__(self, lower: Any, upper: Any) -> tuple[np.ndarray, np.ndarray]:
+        return np.zeros(0), np.zeros(0)
+
+
+def disturbance_box(lower: Any, upper: Any) -> Box | NoDisturbance:
+    """``Box(lower, upper)``, or :class:`NoDisturbance` for empty bounds (``p = 0``)."""
+    lo = _vec(lower)
+    return Box(lo, upper) if lo.size else NoDisturbance()
 
 
 # =============================================================================== (1)-(4)
@@ -250,8 +284,8 @@ def replay_embedding(system: Any, cex: dict[str, Any], tube_fn: Callable[..., An
     """Recompute the two tubes of an eq. (8) counterexample and the worst relative amount
     by which the tube of the inner boxes leaves the tube of the outer ones."""
     outer, inner = Box(*cex["outer_box0"]), Box(*cex["inner_box0"])
-    W, Wi = Box(*cex["W"]), Box(*cex["W_inner"])
-    inputs = np.asarray(cex["inputs"], dtype=float).reshape(-1, system.m)
+    W, Wi = disturbance_box(*cex["W"]), disturbance_box(*cex["W_inner"])
+    inputs = _inputs(cex["inputs"], system.m)
     T = tube_fn(system, outer, inputs, float(cex["h"]), W)
     Ti = tube_fn(system, inner, inputs, float(cex["h"]), Wi)
     lo, hi, ilo, ihi = (np.asarray(a, dtype=float) for a in (T.lower, T.upper, Ti.lower, Ti.upper))
@@ -407,8 +441,8 @@ def replay_tube_soundness(
     counterexample and the worst excess of the trajectory over the tube's boxes."""
     from .soundness import simulate_zoh  # noqa: PLC0415
 
-    box0, W = Box(*cex["box0"]), Box(*cex["W"])
-    inputs = np.asarray(cex["inputs"], dtype=float).reshape(-1, system.m)
+    box0, W = Box(*cex["box0"]), disturbance_box(*cex["W"])
+    inputs = _inputs(cex["inputs"], system.m)
     h = float(cex["h"])
     x0 = _vec(cex["x0"])
     tube = tube_fn(system, box0, inputs, h, W)
@@ -505,7 +539,7 @@ def shrink_tube_soundness(
             state = trial
             notes.append(f"horizon cut to {moves} move(s)")
     # 2. a constant disturbance, then its box shrunk to that point
-    Wb = Box(*state["W"])
+    Wb = disturbance_box(*state["W"])
     if state["disturbance"]["kind"] != "constant":
         sig = disturbance_signal(state["disturbance"], Wb)
         for w in (sig(first["time"], first["state"]), Wb.center, Wb.lower, Wb.upper, sig(0.0, state["x0"])):

@@ -13,7 +13,7 @@ from verimpc.boxes import Box
 from verimpc.reach import embedding_tube
 
 from ._systems import resolve_system
-from .counterexample import CONDITION_1, shrink_decomposition, shrink_embedding
+from .counterexample import CONDITION_1, disturbance_box, shrink_decomposition, shrink_embedding
 from .domain import SamplingDomain, resolve_domain
 from .result import CheckResult, clopper_pearson
 
@@ -227,10 +227,10 @@ def check_embedding_monotone(
         )
         wc = wlo + rng.random(sysm.p) * (whi - wlo)
         wr = rng.random(sysm.p) * 0.5 * (whi - wlo) / 2
-        W = Box(wc - wr, wc + wr)
+        W = disturbance_box(wc - wr, wc + wr)
         g1 = rng.random(sysm.p)
         g2 = rng.random(sysm.p) * (1 - g1)
-        Wi = Box(W.lower + g1 * W.width, np.maximum(W.upper - g2 * W.width, W.lower + g1 * W.width))
+        Wi = disturbance_box(W.lower + g1 * W.width, np.maximum(W.upper - g2 * W.width, W.lower + g1 * W.width))
         ulo, uhi = dom.tube_u
         inputs = ulo + rng.random((K, sysm.m)) * (uhi - ulo)
         T = tube_fn(sysm, outer, inputs, h, W)

@@ -17,7 +17,7 @@ from verimpc.reach import embedding_tube
 from verimpc.system import MixedMonotoneSystem
 
 from ._systems import resolve_system
-from .counterexample import disturbance_signal, shrink_tube_soundness
+from .counterexample import disturbance_box, disturbance_signal, shrink_tube_soundness
 from .domain import SamplingDomain, resolve_domain
 from .result import CheckResult, clopper_pearson
 
@@ -138,7 +138,7 @@ def check_tube_soundness(
         box0 = Box(centre - half, centre + half)
         wc = wlo + rng.random(sysm.p) * (whi - wlo)
         wr = rng.random(sysm.p) * 0.25 * (whi - wlo)
-        W = Box(wc - wr, wc + wr)
+        W = disturbance_box(wc - wr, wc + wr)
         inputs = ulo + rng.random((K, sysm.m)) * (uhi - ulo)
         tube = tube_fn(sysm, box0, inputs, h, W)
         lo, hi = np.asarray(tube.lower), np.asarray(tube.upper)

@@ -15,9 +15,10 @@ from hypothesis import given
 from hypothesis import strategies as st
 from scipy.integrate import solve_ivp
 
-from proofs_checks import check_system, load_object
+from proofs_checks import check_system, load_object, replay
 from proofs_checks.check_system import SystemSpecError, system_check_names
 from proofs_checks.domain import SamplingDomain, default_domain, domain_from_mapping, load_domain, resolve_domain
+from proofs_checks.result import jsonable
 from verimpc.boxes import Box
 from verimpc.cli import main
 from verimpc.reach import embedding_tube
@@ -243,6 +244,35 @@ def test_condition_one_counterexample(pendulum_module):
     )
     assert gap[1] == pytest.approx(1e-3, rel=1e-6) and gap[0] == 0.0
     assert np.all(p["x"] == 0.0) and np.all(p["u"] == 0.0)  # shrunk to the simplest point
+
+
+@pytest.mark.parametrize("swap", [False, True])
+def test_systems_without_inputs_or_disturbances(swap):
+    """``m = p = 0``: ``x' = (x2, -sin x1)``; the swapped decomposition fails all three checks,
+    and each counterexample survives a JSON round trip and replays."""
+    from verimpc.backend import backend_of
+    from verimpc.decomposition import d_sin
+
+    def f(x, u, w):
+        B = backend_of(x)
+        a, b = B.split(x, 2)
+        return B.stack([b, -B.sin(a)])
+
+    def delta(x, u, w, xh, wh):
+        B = backend_of(x, xh)
+        a, b = B.split(x, 2)
+        ah, _bh = B.split(xh, 2)
+        return B.stack([b, -(d_sin(a, ah) if swap else d_sin(ah, a))])
+
+    system = MixedMonotoneSystem(2, 0, 0, f, delta, name="oscillator")
+    results = check_system(system, only=["decomposition", "embedding_order", "tube_soundness"])
+    assert [r.status for r in results] == ["failed" if swap else "passed"] * 3
+    for r in results:
+        cex = r.details["counterexample"]
+        assert (cex is None) != swap
+        if swap:
+            again = replay(system, json.loads(json.dumps(jsonable(cex))))
+            assert again["violates"] and again["amount"] == pytest.approx(cex["amount"], rel=1e-6)
 
 
 # ============================================================================ not applicable
