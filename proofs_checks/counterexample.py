@@ -22,6 +22,7 @@ reproduce a reported failure with ``replay(system, json.load(open(path)))``.
 
 from __future__ import annotations
 
+import functools
 import math
 from collections.abc import Callable
 from typing import Any
@@ -183,7 +184,7 @@ def shrink_decomposition(
 
     if label == CONDITION_1:
 
-        def make(p: dict[str, np.ndarray]) -> dict[str, Any]:
+        def make(p: dict[str, np.ndarray], s: np.ndarray | None = None) -> dict[str, Any]:
             return {
                 "property": "decomposition",
                 "condition": label,
@@ -191,7 +192,7 @@ def shrink_decomposition(
                 "point": {k: p[k].copy() for k in ("x", "u", "w")},
             }
 
-        def excess(p: dict[str, np.ndarray]) -> float:
+        def excess(p: dict[str, np.ndarray], s: np.ndarray | None = None) -> float:
             r = replay_decomposition(system, make(p))
             return r["amount"] - max(r["tolerance"], floor)
 
@@ -226,7 +227,7 @@ def shrink_decomposition(
                 break
             s = np.zeros_like(stp)
             s[j] = stp[j]
-            e = _safe(lambda s=s: excess(pt, s))
+            e = _safe(functools.partial(excess, pt, s))
             if e > 0 and e > best:
                 best, best_j = e, int(j)
         if best_j is not None and np.count_nonzero(stp) > 1:
@@ -241,7 +242,7 @@ def shrink_decomposition(
                     break
                 s = stp.copy()
                 s[j] = c
-                if _safe(lambda s=s: excess(pt, s)) > 0:
+                if _safe(functools.partial(excess, pt, s)) > 0:
                     stp = s
                     break
 
@@ -250,13 +251,13 @@ def shrink_decomposition(
     for _pass in range(2):
         for key in pt:
             lo, hi = ranges[key]
-            for j in range(pt[key].size):
-                for c in _nice_values(float(pt[key][j]), float(lo[j]), float(hi[j])):
+            for idx in range(pt[key].size):
+                for c in _nice_values(float(pt[key][idx]), float(lo[idx]), float(hi[idx])):
                     if not budget.spend():
                         break
                     trial = {k: v.copy() for k, v in pt.items()}
-                    trial[key][j] = c
-                    if _safe(lambda t=trial: excess(t)) > 0:
+                    trial[key][idx] = c
+                    if _safe(functools.partial(excess, trial)) > 0:
                         pt = trial
                         rounded += 1
                         break
@@ -315,8 +316,8 @@ def shrink_embedding(
     tube_fn: Callable[..., Any],
     outer: Box,
     inner: Box,
-    W: Box,
-    Wi: Box,
+    W: Box | NoDisturbance,
+    Wi: Box | NoDisturbance,
     inputs: np.ndarray,
     h: float,
     tol: float,
@@ -325,7 +326,7 @@ def shrink_embedding(
     """Shrink a failing pair of eq. (8) (see the module docstring)."""
     budget = _Budget()
     notes: list[str] = []
-    state = {
+    state: dict[str, Any] = {
         "property": "embedding_order",
         "outer_box0": [outer.lower.copy(), outer.upper.copy()],
         "inner_box0": [inner.lower.copy(), inner.upper.copy()],
@@ -413,7 +414,7 @@ def shrink_embedding(
 
 
 # =============================================================================== eq. (9)
-def disturbance_signal(spec: dict[str, Any], W: Box) -> Callable[[float, np.ndarray], np.ndarray]:
+def disturbance_signal(spec: dict[str, Any], W: Box | NoDisturbance) -> Callable[[float, np.ndarray], np.ndarray]:
     """The disturbance signal ``w(t, x)`` described by ``spec`` (values in ``W``):
 
     * ``{"kind": "constant", "value": w}``;
@@ -485,7 +486,7 @@ def shrink_tube_soundness(
     x0: np.ndarray,
     inputs: np.ndarray,
     h: float,
-    W: Box,
+    W: Box | NoDisturbance,
     disturbance: dict[str, Any],
     tol: float,
     domain: Any,
@@ -517,7 +518,7 @@ def shrink_tube_soundness(
         return bool(r["violates"] and r["amount"] > floor)
 
     def copy(c: dict[str, Any]) -> dict[str, Any]:
-        out = {}
+        out: dict[str, Any] = {}
         for k, v in c.items():
             if isinstance(v, list):
                 out[k] = [a.copy() for a in v]

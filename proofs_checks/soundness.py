@@ -17,7 +17,7 @@ from verimpc.reach import embedding_tube
 from verimpc.system import MixedMonotoneSystem
 
 from ._systems import resolve_system
-from .counterexample import disturbance_box, disturbance_signal, shrink_tube_soundness
+from .counterexample import NoDisturbance, disturbance_box, disturbance_signal, shrink_tube_soundness
 from .domain import SamplingDomain, resolve_domain
 from .result import CheckResult, clopper_pearson
 
@@ -57,7 +57,7 @@ def simulate_zoh(
     return np.array(out)
 
 
-def _disturbance(rng: np.random.Generator, W: Box, n: int) -> dict[str, Any]:
+def _disturbance(rng: np.random.Generator, W: Box | NoDisturbance, n: int) -> dict[str, Any]:
     """A random disturbance signal with values in ``W``, as a description for
     :func:`proofs_checks.counterexample.disturbance_signal`: a constant (often a corner), a
     time-varying or a state-dependent smooth signal."""

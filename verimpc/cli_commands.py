@@ -169,7 +169,7 @@ def run_check_system(args: argparse.Namespace) -> int:
     except SystemSpecError as exc:
         return fail(str(exc))
     is_problem = isinstance(obj, SafeExplorationProblem)
-    system = obj.system if is_problem else obj
+    system = obj.system if isinstance(obj, SafeExplorationProblem) else obj
     for name in names or []:
         reason = not_applicable_reason(name, obj)
         if reason is not None:
