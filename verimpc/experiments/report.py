@@ -353,7 +353,7 @@ def _scatter_figure(ours: Table, matlab: Table, path: Path) -> None:
     cols = 3
     rows = max(1, math.ceil(len(names) / cols))
     fig, axes = _figure(4.0 * cols, 3.8 * rows, rows, cols)
-    for ax, name in zip(axes.flat, names, strict=True):
+    for ax, name in zip(list(axes.flat)[: len(names)], names, strict=True):
         seeds = sorted(set(ours[name]) & set(matlab[name]))
         x = [ours[name][s].cost for s in seeds]
         y = [matlab[name][s].cost for s in seeds]
