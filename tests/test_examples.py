@@ -30,7 +30,7 @@ TIMEOUT = 600
 
 def _params():
     for path in EXAMPLES:
-        marks = [pytest.mark.slow] if path.stem in SLOW else []
+        marks = [pytest.mark.timeout(TIMEOUT)] + ([pytest.mark.slow] if path.stem in SLOW else [])
         yield pytest.param(path, id=path.stem, marks=marks)
 
 
