@@ -246,7 +246,7 @@ def _assumption1(problem, system, dom, quick, seed, progress) -> CheckResult:
     from verimpc.algorithms import safety_tail, verify_safety_controller  # noqa: PLC0415
 
     w_bounds = _initial_sound_bounds(problem)
-    partition = problem.metadata.get("safety_partition")
+    partition = problem.safety_partition
     rep = verify_safety_controller(problem, horizon=problem.D, w_bounds=w_bounds, partition=partition)
     counterexample = None
     if not rep.success and rep.failures:
@@ -281,8 +281,9 @@ def _assumption1(problem, system, dom, quick, seed, progress) -> CheckResult:
 def _initial_sound_bounds(problem: Any) -> Any:
     """The sound GP bounds of the problem's initial data over its ``gp_domain`` (the bounds
     :func:`verimpc.algorithms.verify_safety_controller` uses by default)."""
-    model = problem.disturbance_model()
-    return model.w_bounds(beta=problem.beta, method="sound", domain=problem.gp_domain)
+    from verimpc.gp import sound_bounds  # noqa: PLC0415
+
+    return sound_bounds(problem.disturbance_model(), domain=problem.gp_domain, beta=problem.beta)
 
 
 def _shrink_start_box(problem: Any, box: Box, w_bounds: Any, safety_tail: Callable[..., Any]) -> dict[str, Any]:
@@ -341,7 +342,7 @@ def _theorem1(problem, system, dom, quick, seed, progress) -> CheckResult:
     from .theorem1 import check_theorem1  # noqa: PLC0415
 
     steps = dom.sample_count("algorithm1_steps", 10, 100, quick)
-    rep = verify_safety_controller(problem, horizon=problem.D, partition=problem.metadata.get("safety_partition"))
+    rep = verify_safety_controller(problem, horizon=problem.D, partition=problem.safety_partition)
     assume_safe = not rep.success
     try:
         res = check_theorem1(
