@@ -1,5 +1,6 @@
 """Closed-loop algorithms of the paper: Algorithm 1 (safe exploration), Algorithms 2-3
-(Pessimism / Optimism) and the Assumption-1 safety-controller checks."""
+(Pessimism / Optimism), the Assumption-1 safety-controller checks and their
+invariance certificates (Assumption 1 for all time)."""
 
 from .algorithm1 import (
     Algorithm1Controller,
@@ -8,6 +9,15 @@ from .algorithm1 import (
     build_mpcs,
     build_nominal_mpc,
     run_algorithm1,
+)
+from .invariance import (
+    CertifiedCell,
+    ConfidenceBand,
+    Coordinates,
+    IdentityCoordinates,
+    InvarianceCertificate,
+    certify_invariance,
+    closed_loop_of,
 )
 from .plant import simulate_step
 from .safety import SafetyControllerReport, SafetyTailResult, closed_loop_system, safety_tail, verify_safety_controller
@@ -35,6 +45,13 @@ __all__ = [
     "verify_safety_controller",
     "SafetyTailResult",
     "SafetyControllerReport",
+    "certify_invariance",
+    "InvarianceCertificate",
+    "CertifiedCell",
+    "Coordinates",
+    "IdentityCoordinates",
+    "ConfidenceBand",
+    "closed_loop_of",
     "STRATEGIES",
     "Strategy",
     "StrategyRun",
