@@ -66,8 +66,7 @@ from typing import Any
 import numpy as np
 
 from ..backend import backend_of
-from ..boxes import Box
-from ..problem import checked_coordinates
+from ..boxes import Box, checked_coordinates
 from ..reach import embedding_tube, rk4_embedding_step
 from ..system import MixedMonotoneSystem
 
@@ -279,10 +278,11 @@ class ConfidenceBand:
     ``|g_i(s) - mu_i(s)| <= beta sigma_i(s)`` at every point ``s``.
 
     Called as ``band(lower, upper)`` it returns the sound bounds of the band over the
-    state box (:class:`verimpc.gp.TabulatedBounds`, valid at every point of the box), so
-    it is an ordinary ``w_bounds`` callable; :meth:`mean_bounds`, :meth:`residual_bounds`
-    give the sound ranges of ``mu_i`` and of ``-/+ beta sigma_i`` alone over a box
-    (used by certification coordinates that move the posterior mean into the model).
+    state box (:func:`verimpc.gp.sound_bounds`, valid at every point of the box), so it is
+    an ordinary ``w_bounds`` callable; :meth:`residual_bounds` gives the sound range of
+    ``-/+ beta sigma_i`` alone over a box (the band of the same posterior with zero
+    observations' values), used by certification coordinates that move the posterior
+    mean into the model.
 
     Parameters
     ----------
@@ -291,23 +291,21 @@ class ConfidenceBand:
         is kept, so later observations do not change the band.
     beta : float
         The confidence multiplier (the paper's ``sqrt(beta_t)``).
-    domain : Box
-        Full-state box on which the bounds are tabulated (e.g. ``problem.gp_domain``);
-        boxes outside get the (sound, looser) Lipschitz extension.
+    domain : Box or sequence of Box
+        Where the bounds are tabulated (a full-state Box or one Box per component, e.g.
+        ``problem.gp_domain``); boxes outside get the (sound, looser) Lipschitz extension.
     probability : str, optional
         The probability statement attached to ``beta`` (default: none stated).
     """
 
-    def __init__(self, model: Any, beta: float, domain: Box, probability: str | None = None) -> None:
-        from ..gp import DisturbanceModel, GaussianProcess  # noqa: PLC0415
+    def __init__(self, model: Any, beta: float, domain: Any, probability: str | None = None) -> None:
+        from ..gp import DisturbanceModel, GaussianProcess, sound_bounds  # noqa: PLC0415
 
         if not isinstance(model, DisturbanceModel):
             raise TypeError(f"model must be a DisturbanceModel, got {type(model).__name__}")
         beta = float(beta)
         if not (math.isfinite(beta) and beta >= 0):
             raise ValueError(f"beta must be a finite non-negative number, got {beta!r}")
-        if not isinstance(domain, Box):
-            raise TypeError(f"domain must be a Box, got {type(domain).__name__}")
         self.model = model.copy()
         self.beta = beta
         self.domain = domain
@@ -319,17 +317,14 @@ class ConfidenceBand:
                 z.fit(gp.X, np.zeros(gp.n_observations))
             zero.append(z)
         self._zero = DisturbanceModel(zero, list(self.model.inputs), list(self.model.names))
-        self._band = self.model.w_bounds(beta=beta, method="sound", domain=domain)
-        self._mean = self.model.w_bounds(beta=0.0, method="sound", domain=domain)
-        self._resid = self._zero.w_bounds(beta=beta, method="sound", domain=domain)
+        self._band = sound_bounds(self.model, domain=domain, beta=beta)
+        self._resid = sound_bounds(self._zero, domain=domain, beta=beta)
         self.p = self.model.p
+        #: length of the full-state corners the bounds take
+        self.state_dim = self.model.min_state_dim
 
     def __call__(self, lower: Any, upper: Any) -> tuple[np.ndarray, np.ndarray]:
         return self._band(lower, upper)
-
-    def mean_bounds(self, lower: Any, upper: Any) -> tuple[np.ndarray, np.ndarray]:
-        """Sound range of the posterior means over the box, each shape (p,)."""
-        return self._mean(lower, upper)
 
     def residual_bounds(self, lower: Any, upper: Any) -> tuple[np.ndarray, np.ndarray]:
         """Sound range of ``g - mu`` over the box: ``-/+ beta max sigma`` (and the
@@ -357,7 +352,10 @@ class ConfidenceBand:
             ),
             "beta": self.beta,
             "probability": self.probability,
-            "domain": [self.domain.lower.tolist(), self.domain.upper.tolist()],
+            "domain": [
+                [b.lower.tolist(), b.upper.tolist()]
+                for b in ([self.domain] if isinstance(self.domain, Box) else self.domain)
+            ],
             "observations": obs,
         }
 
@@ -457,7 +455,7 @@ def _consistency(
     wb = _batched_bounds(w_bounds, system.p) if isinstance(w_bounds, Box) else None
     per = max(1, samples // len(boxes))
     for b in boxes:
-        X = b.sample(rng, per)
+        X = b.sample(rng, int(per))
         for x in X:
             if wb is not None:
                 lo, hi = wb(x[None], x[None])
@@ -482,8 +480,9 @@ def _consistency(
 class CertifiedCell:
     """One cell of a certificate: the box (in certification coordinates for core
     cells, original coordinates for region cells), whether it is a core cell, its return
-    time (0 when the region cell maps into the core directly) and the smallest
-    separation of its tube from the unsafe sets."""
+    time (0 when the region cell maps into the core directly), the smallest separation
+    of its tube from the unsafe sets, the depth of its return box inside the core, and
+    the hull of its tube in the original coordinates."""
 
     lower: list
     upper: list
@@ -491,6 +490,8 @@ class CertifiedCell:
     return_time: float
     min_separation: float
     return_margin: float
+    hull_lower: list
+    hull_upper: list
 
 
 @dataclass
@@ -524,6 +525,9 @@ class InvarianceCertificate:
         Integration step.
     disturbance : dict
         The disturbance bounds the certificate assumes (type, statement, data).
+    safe_hull : ([lower], [upper])
+        The hull of every certified tube in the original coordinates: the state stays
+        in it for all time (from the region), and it avoids the unsafe sets.
     min_separation : float
         Smallest separation of any certified tube from the unsafe sets (the safety margin).
     return_margin : float
@@ -549,6 +553,7 @@ class InvarianceCertificate:
     horizon: float
     dt: float
     disturbance: dict
+    safe_hull: list
     min_separation: float
     return_margin: float
     max_return_time: float
@@ -635,6 +640,8 @@ class _Batch:
     closest: np.ndarray
     margin: np.ndarray
     reason: list
+    hull_lo: np.ndarray  # per cell: hull of the tube's boxes in the original coordinates
+    hull_hi: np.ndarray
 
 
 def _rk4_batch(
@@ -659,6 +666,7 @@ def _rk4_batch(
     margin = np.full(N, np.nan)
     reason = ["" for _ in range(N)]
     prev_l, prev_h = xl0, xh0
+    hull_l, hull_h = xl0.copy(), xh0.copy()
     active = sep > 0
     for k in np.flatnonzero(~active):
         reason[k] = "the cell itself touches an unsafe set"
@@ -688,6 +696,8 @@ def _rk4_batch(
         sep[idx] = np.where(worse, s, sep[idx])
         closest[idx] = np.where(worse, c, closest[idx])
         prev_l[idx], prev_h[idx] = xl, xh
+        hull_l[idx] = np.fmin(hull_l[idx], xl)
+        hull_h[idx] = np.fmax(hull_h[idx], xh)
         pl, ph = _pad(np.minimum(nl, nh), np.maximum(nh, nl))
         inside = boxes_in_union(pl, ph, core) & finite
         safe = sep[idx] > 0
@@ -705,7 +715,7 @@ def _rk4_batch(
         active[idx[done | failed]] = False
     for k in np.flatnonzero(active):
         reason[k] = f"the tube does not return into the core within the horizon {steps * dt:.4g} s"
-    return _Batch(ret, sep, closest, margin, reason)
+    return _Batch(ret, sep, closest, margin, reason, hull_l, hull_h)
 
 
 def _depth(lo: np.ndarray, hi: np.ndarray, core: Sequence[Box]) -> np.ndarray:
@@ -741,6 +751,7 @@ def _validated_batch(
     sep = np.full(N, np.inf)
     closest = np.full(N, -1)
     reason = ["" for _ in range(N)]
+    hull_l, hull_h = (np.asarray(a, dtype=float).copy() for a in coords.to_x(zlo, zhi))
     K = max(1, int(round(steps * dt / h)))
 
     def one_box(lower: Any, upper: Any) -> tuple[np.ndarray, np.ndarray]:
@@ -748,10 +759,9 @@ def _validated_batch(
         return a[0], b[0]
 
     for k in range(N):
+        validated: dict[str, Any] = {"method": "validated"}  # the validated integrator's switch
         try:
-            tube = embedding_tube(
-                cl, Box(zlo[k], zhi[k]), np.zeros((K, 0)), h, one_box, substeps=substeps, method="validated"
-            )
+            tube = embedding_tube(cl, Box(zlo[k], zhi[k]), np.zeros((K, 0)), h, one_box, substeps=substeps, **validated)
         except TypeError as exc:  # the installed embedding_tube has no validated method yet
             raise ValueError(
                 "method='validated' needs embedding_tube(..., method='validated') with Tube.enclosures "
@@ -761,14 +771,18 @@ def _validated_batch(
             sep[k] = -np.inf
             reason[k] = f"the validated tube failed: {tube.status} ({tube.message})"
             continue
-        enc_lo = np.asarray([e.lower for e in tube.enclosures]) if tube.enclosures else np.empty((0, cl.n))
-        enc_hi = np.asarray([e.upper for e in tube.enclosures]) if tube.enclosures else np.empty((0, cl.n))
+        enclosures = list(getattr(tube, "enclosures", None) or [])
+        if len(enclosures) != len(tube) - 1:
+            raise ValueError("the validated tube must provide one enclosure per integration step (Tube.enclosures)")
+        enc_lo = np.asarray([e.lower for e in enclosures])
+        enc_hi = np.asarray([e.upper for e in enclosures])
         samples_lo, samples_hi = _pad(tube.lower, tube.upper)
         x0l, x0h = _pad(*coords.to_x(zlo[k : k + 1], zhi[k : k + 1]))
         s0, c0 = _separation(x0l, x0h, unsafe)
         sep[k], closest[k] = s0[0], c0[0]
         for i in range(1, len(tube)):
             el, eh = _pad(*coords.to_x(enc_lo[i - 1 : i], enc_hi[i - 1 : i]))
+            hull_l[k], hull_h[k] = np.fmin(hull_l[k], el[0]), np.fmax(hull_h[k], eh[0])
             s, c = _separation(el, eh, unsafe)
             if s[0] < sep[k]:
                 sep[k], closest[k] = s[0], c[0]
@@ -781,7 +795,7 @@ def _validated_batch(
                 break
         else:
             reason[k] = f"the tube does not return into the core within the horizon {K * h:.4g} s"
-    return _Batch(ret, sep, closest, margin, reason)
+    return _Batch(ret, sep, closest, margin, reason, hull_l, hull_h)
 
 
 # --------------------------------------------------------------------- the API
@@ -795,7 +809,7 @@ def certify_invariance(
     h: float | None = None,
     substeps: int = 10,
     method: str = "rk4",
-    coordinates: Coordinates | None = None,
+    coordinates: Any = None,
     core: Box | Sequence[Box] | None = None,
     unsafe_sets: Sequence[Box] | None = None,
     safe_set: Box | None = None,
@@ -911,7 +925,9 @@ def certify_invariance(
     coords = coordinates if coordinates is not None else IdentityCoordinates(system, pi_safe)
     missing = [a for a in _COORDINATE_API if not callable(getattr(coords, a, None))]
     if missing:
-        raise TypeError(f"coordinates must provide {', '.join(_COORDINATE_API)}; {type(coords).__name__} lacks {missing}")
+        raise TypeError(
+            f"coordinates must provide {', '.join(_COORDINATE_API)}; {type(coords).__name__} lacks {missing}"
+        )
     cl, z_bounds = coords.closed_loop(w_bounds)
     if cl.m != 0:
         raise ValueError(f"the closed loop must have no input (m = 0), got m = {cl.m}")
@@ -985,6 +1001,7 @@ def certify_invariance(
         horizon=horizon,
         dt=dt,
         disturbance=_describe_bounds(w_bounds),
+        safe_hull=_hull(cells, system.n),
         min_separation=float(min(seps)) if seps else math.inf,
         return_margin=float(min(margins)) if margins else math.inf,
         max_return_time=float(max(ret)) if ret else 0.0,
@@ -998,6 +1015,14 @@ def certify_invariance(
     )
     logger.info("certify_invariance: %s", cert.summary())
     return cert
+
+
+def _hull(cells: Sequence[CertifiedCell], n: int) -> list:
+    if not cells:
+        return [[math.nan] * n, [math.nan] * n]
+    lo = np.min([c.hull_lower for c in cells], axis=0)
+    hi = np.max([c.hull_upper for c in cells], axis=0)
+    return [lo.tolist(), hi.tolist()]
 
 
 def _split_scale(split_scale: Any, cores: Sequence[Box], n: int) -> np.ndarray:
@@ -1025,12 +1050,19 @@ def _grid(box: Box, n: Sequence[int]) -> list[tuple[np.ndarray, np.ndarray]]:
 
 
 def _refine(
-    run: Callable, pending: list, is_core: bool, scale: np.ndarray, budget: int, cells: list, failures: list, status: str
+    run: Callable,
+    pending: list,
+    is_core: bool,
+    scale: np.ndarray,
+    budget: int,
+    cells: list,
+    failures: list,
+    status: str,
 ) -> tuple[str, int]:
     """Certify core cells, bisecting the failures while the budget lasts."""
     while pending:
         if budget < len(pending):
-            failures.append(f"cell budget exhausted with {len(pending)} cells still failing")
+            failures.append(f"cell budget exhausted with {len(pending)} cells still to certify")
             return "cell-budget", budget
         budget -= len(pending)
         lo = np.array([c[0] for c in pending])
@@ -1046,6 +1078,8 @@ def _refine(
                     float(res.return_time[k]),
                     float(res.separation[k]),
                     float(res.margin[k]),
+                    res.hull_lo[k].tolist(),
+                    res.hull_hi[k].tolist(),
                 )
             )
         bad = np.flatnonzero(~ok)
@@ -1053,11 +1087,12 @@ def _refine(
             return status, budget
         logger.debug("certify_invariance: %d of %d cells bisected", bad.size, len(pending))
         if budget < 2 * bad.size:
-            k = int(bad[0])
-            failures.append(f"cell lower ({_fmt(lo[k])}) upper ({_fmt(hi[k])}): {res.reason[k]}")
-            reasons = " ".join(res.reason[j] for j in bad)
-            status = "unsafe" if "unsafe set" in reasons else ("tube-failed" if "finite" in reasons else "no-return")
-            return status, budget
+            j = _worst(res, bad)
+            failures.append(
+                f"cell lower ({_fmt(lo[j])}) upper ({_fmt(hi[j])}) still fails after bisection "
+                f"(budget {budget + len(pending)} cells): {res.reason[j]}"
+            )
+            return _status(res.reason[j]), budget
         pending = []
         for k in bad:
             a, b, c, d = _bisect(lo[k], hi[k], scale)
@@ -1087,7 +1122,11 @@ def _refine_region(
         direct = boxes_in_union(zl, zh, cores)
         sep, _ = _separation(lo, hi, unsafe)
         for k in np.flatnonzero(direct):
-            cells.append(CertifiedCell(lo[k].tolist(), hi[k].tolist(), False, 0.0, float(sep[k]), 0.0))
+            cells.append(
+                CertifiedCell(
+                    lo[k].tolist(), hi[k].tolist(), False, 0.0, float(sep[k]), 0.0, lo[k].tolist(), hi[k].tolist()
+                )
+            )
         rest = np.flatnonzero(~direct)
         if not rest.size:
             return status, budget
@@ -1107,16 +1146,18 @@ def _refine_region(
                         float(res.return_time[i]),
                         float(min(res.separation[i], sep[k])),
                         float(res.margin[i]),
+                        np.fmin(res.hull_lo[i], lo[k]).tolist(),
+                        np.fmax(res.hull_hi[i], hi[k]).tolist(),
                     )
                 )
         bad = rest[~ok]
         if not bad.size:
             return status, budget
         if budget < 2 * bad.size:
-            k = int(bad[0])
-            i = int(np.flatnonzero(rest == k)[0])
-            failures.append(f"region cell lower ({_fmt(lo[k])}) upper ({_fmt(hi[k])}): {res.reason[i]}")
-            return ("unsafe" if "unsafe set" in res.reason[i] else "no-return"), budget
+            i = _worst(res, np.flatnonzero(~ok))
+            j = int(rest[i])
+            failures.append(f"region cell lower ({_fmt(lo[j])}) upper ({_fmt(hi[j])}): {res.reason[i]}")
+            return _status(res.reason[i]), budget
         if xscale is None:
             xscale = np.where(hi.max(0) - lo.min(0) > 0, hi.max(0) - lo.min(0), 1.0)
         pending = []
@@ -1124,6 +1165,22 @@ def _refine_region(
             a, b, c, d = _bisect(lo[k], hi[k], xscale)
             pending += [(a, b), (c, d)]
     return status, budget
+
+
+def _worst(res: _Batch, bad: np.ndarray) -> int:
+    """The failing cell to report: an unsafe one first (the smallest separation)."""
+    unsafe = [int(j) for j in bad if "unsafe set" in res.reason[j]]
+    if unsafe:
+        return min(unsafe, key=lambda j: res.separation[j])
+    return int(bad[0])
+
+
+def _status(reason: str) -> str:
+    if "unsafe set" in reason:
+        return "unsafe"
+    if "not finite" in reason or "validated tube failed" in reason:
+        return "tube-failed"
+    return "no-return"
 
 
 def _fmt(v: np.ndarray) -> str:
@@ -1151,9 +1208,11 @@ def _check_controller(system: MixedMonotoneSystem, pi_safe: Callable, regions: S
         return out
 
     enc = mixed_monotone(as_field, system.m, 0, system.n)
+    emb = enc.embedding
+    assert emb is not None  # mixed_monotone always builds the joint embedding
     zero = np.zeros(system.m)
     for b in regions:
-        lo, hi = enc.embedding(zero, zero, np.zeros(0), b.lower, b.upper)
+        lo, hi = emb(zero, zero, np.zeros(0), b.lower, b.upper)
         lo, hi = np.asarray(lo, dtype=float), np.asarray(hi, dtype=float)
         if not (np.all(lo >= input_box.lower - 1e-9) and np.all(hi <= input_box.upper + 1e-9)):
             raise ValueError(

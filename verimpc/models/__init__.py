@@ -27,6 +27,8 @@ __all__ = [
 ]
 
 # ref. [10] case studies (icy-road vehicle, multirotor in a wind field)
+# safety controllers certified by verimpc.algorithms.certify_invariance (Assumption 1 for all time)
+from .boat_station import BOAT_STATION_CORE, BOAT_STATION_SAFE, BoatErrorCoordinates, BoatStationKeeping
 from .icy_vehicle import (
     ICY_GOAL,
     ICY_INPUTS,
@@ -40,6 +42,7 @@ from .icy_vehicle import (
     icy_vehicle,
     icy_vehicle_problem,
 )
+from .wind_hover import HoverErrorCoordinates, HoverHold
 from .wind_multirotor import (
     WIND_GOAL,
     WIND_INPUTS,
@@ -71,4 +74,14 @@ __all__ += [
     "WIND_GOAL",
     "WIND_UNSAFE",
     "WIND_INPUTS",
+]
+
+
+__all__ += [
+    "BoatStationKeeping",
+    "BoatErrorCoordinates",
+    "BOAT_STATION_CORE",
+    "BOAT_STATION_SAFE",
+    "HoverHold",
+    "HoverErrorCoordinates",
 ]

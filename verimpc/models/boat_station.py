@@ -71,7 +71,13 @@ from ..boxes import Box
 from ..system import MixedMonotoneSystem
 from .error_coordinates import GaussianSum, MapEnclosure, ModeEmbedding, dead_zone, gaussian_sum_tables
 
-__all__ = ["BoatStationKeeping", "BoatErrorCoordinates", "boat_station_keeping"]
+__all__ = [
+    "BoatStationKeeping",
+    "BoatErrorCoordinates",
+    "boat_station_keeping",
+    "BOAT_STATION_CORE",
+    "BOAT_STATION_SAFE",
+]
 
 _HALF_PI = 0.5 * math.pi
 
@@ -79,7 +85,9 @@ _HALF_PI = 0.5 * math.pi
 def _finite_positive(name: str, value: float, allow_zero: bool = False) -> float:
     v = float(value)
     if not math.isfinite(v) or v < 0 or (v == 0 and not allow_zero):
-        raise ValueError(f"{name} must be a finite {'non-negative' if allow_zero else 'positive'} number, got {value!r}")
+        raise ValueError(
+            f"{name} must be a finite {'non-negative' if allow_zero else 'positive'} number, got {value!r}"
+        )
     return v
 
 
@@ -381,8 +389,8 @@ class BoatErrorCoordinates:
             def residual(lo: np.ndarray, hi: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
                 out_lo = np.empty((len(lo), 2))
                 out_hi = np.empty((len(lo), 2))
-                full_lo = np.zeros(w_bounds.domain.n)
-                full_hi = np.zeros(w_bounds.domain.n)
+                full_lo = np.zeros(w_bounds.state_dim)
+                full_hi = np.zeros(w_bounds.state_dim)
                 for k in range(len(lo)):
                     full_lo[2:4], full_hi[2:4] = lo[k, 2:4], hi[k, 2:4]
                     a, b = resid(full_lo, full_hi)
@@ -439,8 +447,7 @@ class BoatErrorCoordinates:
         mx, dmx = self.ctrl.mean_x.value(x[2])
         my, dmy = self.ctrl.mean_y.value(x[3])
         wz = np.array([w[0] - mx, w[1] - my, mx, dmx, my, dmy])
-        low, _ = self._embedding(z[None], z[None], np.zeros((1, 0)), wz[None], wz[None])
-        return low[0]
+        return np.asarray(_field(self.ctrl, "saturated")(np.asarray(z, dtype=float), None, wz), dtype=float)
 
     def describe(self) -> dict:
         return {
@@ -448,3 +455,15 @@ class BoatErrorCoordinates:
             "z": "(e_x, e_y, x, y) = (v cos psi - b_x(x), -v sin psi - b_y(y), x, y)",
             "controller": self.ctrl.describe(),
         }
+
+
+#: Invariant core of :class:`BoatStationKeeping` (default gains, the initial data of the
+#: paper's boat) in its error coordinates ``(e_x, e_y, x, y)``: tracking errors of at most
+#: 0.4 m/s, x in [-1.2, 0.2], y in [13, 15.5] (the stretch around the initial observations
+#: at y = 13, 14, 15, where the confidence band is narrow).
+BOAT_STATION_CORE = Box([-0.4, -0.4, -1.2, 13.0], [0.4, 0.4, 0.2, 15.5])
+#: The certified safe set in the original coordinates (v, psi, x, y): speed 5.0-6.4 m/s,
+#: heading 0.3-0.5 rad to the left of upstream (psi = -pi/2 + [-0.5, -0.3]), x in
+#: [-0.9, -0.3], y in [13.8, 15] -- a subset of the paper's X_safe (which allows
+#: |v| <= 5000, any heading, x in [-2, 1], y in [-5, 15]).
+BOAT_STATION_SAFE = Box([5.0, -_HALF_PI - 0.5, -0.9, 13.8], [6.4, -_HALF_PI - 0.3, -0.3, 15.0])

@@ -31,7 +31,24 @@ import numpy as np
 from ..backend import backend_of
 from ..system import MixedMonotoneSystem
 
-__all__ = ["GaussianSum", "RangeTable", "gaussian_sum_tables", "dead_zone", "ModeEmbedding", "MapEnclosure"]
+__all__ = [
+    "GaussianSum",
+    "RangeTable",
+    "gaussian_sum_tables",
+    "dead_zone",
+    "ModeEmbedding",
+    "MapEnclosure",
+    "joint_embedding",
+]
+
+
+def joint_embedding(system: MixedMonotoneSystem) -> Callable[..., Any]:
+    """The system's joint embedding ``(x, xh, u, w, wh) -> (low, high)`` (systems built by
+    :func:`verimpc.auto.mixed_monotone` always have one)."""
+    emb = system.embedding
+    if emb is None:
+        raise ValueError(f"{system.name} has no joint embedding")
+    return emb
 
 
 class GaussianSum:
@@ -171,7 +188,7 @@ def gaussian_sum_tables(g: GaussianSum, a: float, b: float, spacing: float, seco
     """Range tables of ``m`` and ``m'`` (and of ``m''`` with ``second``) on ``[a, b]``."""
     B = backend_of(np.zeros(1))
     sup0, sup1, sup2, sup3 = g.bounds
-    tables = (
+    tables: tuple[RangeTable, ...] = (
         RangeTable(lambda s: g(B, s)[0], sup1, sup0, a, b, spacing),
         RangeTable(lambda s: g(B, s)[1], sup2, sup1, a, b, spacing),
     )
@@ -237,11 +254,11 @@ class ModeEmbedding:
             low = np.full(x.shape, -np.inf)
             high = np.full(x.shape, np.inf)
             for s in self.exact:
-                a, b = s.embedding(x, xh, u0, w, wh)
+                a, b = joint_embedding(s)(x, xh, u0, w, wh)
                 low = np.fmax(low, np.asarray(a, dtype=float))
                 high = np.fmin(high, np.asarray(b, dtype=float))
             if ok.any():
-                a, b = self.linear.embedding(x, xh, u0, w, wh)
+                a, b = joint_embedding(self.linear)(x, xh, u0, w, wh)
                 m = ok[:, None]
                 low = np.where(m, np.fmax(low, np.asarray(a, dtype=float)), low)
                 high = np.where(m, np.fmin(high, np.asarray(b, dtype=float)), high)
@@ -254,7 +271,9 @@ class ModeEmbedding:
         N = len(lo)
         if self.splits:
             pieces = [(i, k) for i, k in self.splits.items() if k > 1]
-            grids = np.stack(np.meshgrid(*[np.arange(k) for _, k in pieces], indexing="ij"), -1).reshape(-1, len(pieces))
+            grids = np.stack(np.meshgrid(*[np.arange(k) for _, k in pieces], indexing="ij"), -1).reshape(
+                -1, len(pieces)
+            )
             K = len(grids)
             slo = np.repeat(lo, K, axis=0)
             shi = np.repeat(hi, K, axis=0)
@@ -269,7 +288,9 @@ class ModeEmbedding:
         else:
             slo, shi, K = lo, hi, 1
         zk = np.zeros((len(slo), self.demands.n))
-        dl, dh = self.demands.embedding(zk, zk, np.zeros((len(slo), 0)), np.hstack([slo, alo]), np.hstack([shi, ahi]))
+        dl, dh = joint_embedding(self.demands)(
+            zk, zk, np.zeros((len(slo), 0)), np.hstack([slo, alo]), np.hstack([shi, ahi])
+        )
         dl = np.asarray(dl, dtype=float).reshape(N, K, -1).min(axis=1)
         dh = np.asarray(dh, dtype=float).reshape(N, K, -1).max(axis=1)
         return dl, dh
@@ -298,5 +319,5 @@ class MapEnclosure:
         N = len(lo)
         z = np.zeros((N, self.n_out))
         with np.errstate(all="ignore"):
-            a, b = self._sys.embedding(z, z, np.zeros((N, 0)), lo, hi)
+            a, b = joint_embedding(self._sys)(z, z, np.zeros((N, 0)), lo, hi)
         return np.asarray(a, dtype=float), np.asarray(b, dtype=float)

@@ -34,11 +34,22 @@ In ``zeta = (y, v_y, e_z, r_z, e, r)``, ``e_z = z - z_ref``, the closed loop is 
 with ``c_1 = d theta_d / d(v_y, v_z)``, ``c_2 = d (D theta_d) / d(v_y, v_z)``, on the
 domain where the thrust does not saturate (``T >= t_min``, ``cos theta >= 0.1``,
 ``T / cos theta <= u1_max``; a domain guard makes the field NaN outside, so a tube that
-could leave it fails instead of using the formula).  Its Metzler part is triangular with
-the negative diagonal ``(-k_v, -lam, -k_rz, -k_th, -k_r)``: the box tube contracts,
-where the tube of the cascade in the original coordinates has a growing mode (the
-reason the previous hover controller was certified for 1 s only).  The core is
-unbounded in ``y`` (nothing depends on ``y``).
+could leave it fails instead of using the formula).  Its Metzler part at the hover point
+is triangular with the negative diagonal ``(-k_v, -lam, -k_rz, -k_th, -k_r)``, where the
+tube of the cascade in the original coordinates has a growing mode (the reason the
+previous hover controller was certified for 1 s only).  The dead zone is dropped on
+boxes where an interval enclosure of ``U2`` (over a 3 x 3 x 3 split of the box in
+``v_y, e, r``) proves that ``u2`` does not saturate.  The core is unbounded in ``y``
+(nothing depends on ``y``).
+
+Status: with the residual of the confidence band of the initial data (``beta = 3``,
+about +-0.3 m/s^2 on both wind components at the hover altitude, where the GP's noise
+level sets the floor) the box tube of this loop still widens until the enclosure of
+``U2`` reaches the input bound (about 2.5 s from a point), so no core is certified
+yet: the coupling coefficients of the residual grow with the box, and their natural
+enclosures grow faster than the loop contracts.  The pieces (the exact field, the maps,
+the controller) are tested; certifying them needs tighter enclosures of those
+coefficients (e.g. centred forms over split boxes) or a smaller residual.
 """
 
 from __future__ import annotations
@@ -97,6 +108,7 @@ class HoverHold:
     u1_max: float = 40.0
     u2_max: float = _TWO_PI
     name: str = field(default="hover hold")
+    _fn: Any = field(default=None, init=False, repr=False, compare=False)
 
     def __post_init__(self) -> None:
         if not math.isfinite(float(self.z_ref)):
@@ -265,7 +277,11 @@ class HoverErrorCoordinates:
         sym = controller._fn
         u2_max = controller.u2_max
         self._embedding = ModeEmbedding(
-            [mixed_monotone(lambda z, u, w: sym.field(z, w[:2], w[2:]), 6, 0, 8, method="best", name="hover (dead zone)")],
+            [
+                mixed_monotone(
+                    lambda z, u, w: sym.field(z, w[:2], w[2:]), 6, 0, 8, method="best", name="hover (dead zone)"
+                )
+            ],
             mixed_monotone(lambda z, u, w: sym.linear(z, w[:2], w[2:]), 6, 0, 8, method="best", name="hover (linear)"),
             mixed_monotone(lambda z, u, w: sym.demand(w[:6], w[6:]), 1, 0, 12, method="best", name="hover demand"),
             slice(2, 8),
@@ -316,7 +332,7 @@ class HoverErrorCoordinates:
         zr = self.ctrl.z_ref
         if resid is not None:
             self._check_band(w_bounds)
-            n_full = w_bounds.domain.n
+            n_full = w_bounds.state_dim
 
             def residual(zlo: np.ndarray, zhi: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
                 out_lo, out_hi = np.empty((len(zlo), 2)), np.empty((len(zlo), 2))
@@ -362,14 +378,12 @@ class HoverErrorCoordinates:
     def point_to_z(self, x: np.ndarray) -> np.ndarray:
         a = np.asarray(x, dtype=float)
         aux = [float(v) for v in self.ctrl.aux(backend_of(0.0), float(a[2]))]
-        return np.asarray(self.ctrl._fn.to_zeta(a, aux), dtype=float).reshape(-1)
+        return self.ctrl._fn.to_zeta(a, aux).full().reshape(-1)
 
     def z_field(self, z: np.ndarray, x: np.ndarray, w: np.ndarray) -> np.ndarray:
         aux = [float(v) for v in self.ctrl.aux(backend_of(0.0), float(x[2]))]
         wt = [float(w[0]) - aux[0], float(w[1]) - aux[3]]
-        wz = np.array(wt + aux)
-        low, _ = self.system.embedding(z[None], z[None], np.zeros((1, 0)), wz[None], wz[None])
-        return np.asarray(low, dtype=float)[0]
+        return self.ctrl._fn.field(np.asarray(z, dtype=float), wt, aux).full().reshape(-1)
 
     def describe(self) -> dict:
         return {
