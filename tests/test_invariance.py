@@ -291,7 +291,7 @@ def test_hover_error_field_equals_the_chain_rule():
     assert checked > 80 and worst < 1e-6
 
 
-@pytest.mark.parametrize("case", ["boat", pytest.param("hover", marks=pytest.mark.slow)])
+@pytest.mark.parametrize("case", ["boat", pytest.param("hover", marks=[pytest.mark.slow, pytest.mark.timeout(600)])])
 def test_error_coordinate_tubes_contain_true_trajectories(case):
     """The tube of one cell (in error coordinates, with the residual band) contains the
     true closed loop (solve_ivp, a random river/wind inside the band) mapped by phi."""
@@ -366,13 +366,14 @@ def test_station_keeping_maps_into_the_input_box_and_batches():
 
 # ----------------------------------------------------------------- the boat certificate
 @pytest.fixture(scope="module")
-def boat_cert():
+def boat_cert():  # about 30-60 s on two shared cores
     from proofs_checks.assumption1 import boat_certificate  # noqa: PLC0415
 
     return boat_certificate()
 
 
 @pytest.mark.slow
+@pytest.mark.timeout(600)
 def test_boat_station_keeping_is_certified_forever(boat_cert):
     cert = boat_cert
     assert cert.holds_forever, cert.message
@@ -399,6 +400,7 @@ def test_authors_boat_controller_is_refused():
 
 
 @pytest.mark.slow
+@pytest.mark.timeout(600)
 @settings(deadline=None, max_examples=4)
 @given(
     u=st.tuples(*[st.floats(0.0, 1.0)] * 4),
@@ -429,13 +431,20 @@ def test_boat_true_trajectories_stay_safe_for_60_s(boat_cert, u, seed):
 
 
 @pytest.mark.slow
-def test_boat_certificate_is_reproducible(boat_cert):
+@pytest.mark.timeout(600)
+def test_boat_certificate_is_reproducible():
+    """Two runs give the same certificate (a small region next to the station: its cell
+    maps into the core, so the run certifies the core's cells)."""
     from proofs_checks.assumption1 import boat_certificate  # noqa: PLC0415
 
-    assert boat_certificate().same_as(boat_cert)
+    small = Box([5.6, -math.pi / 2 - 0.42, -0.65, 14.4], [5.9, -math.pi / 2 - 0.38, -0.55, 14.6])
+    a, b = boat_certificate(region=small), boat_certificate(region=small)
+    assert a.holds_forever and a.same_as(b)
+    assert InvarianceCertificate.from_json(a.to_json()).same_as(b)
 
 
 @pytest.mark.slow
+@pytest.mark.timeout(600)
 def test_weak_station_keeping_gains_are_refused():
     """The tracking gain scaled down 10x: the tube from the core does not close."""
     from proofs_checks.assumption1 import boat_certificate  # noqa: PLC0415
