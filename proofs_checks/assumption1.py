@@ -9,7 +9,7 @@ controllers (:func:`verimpc.algorithms.certify_invariance`).
   the same region (refused: the boat drifts downstream);
 * :func:`wind_certificate` -- the multirotor's hover controller
   (:class:`verimpc.models.HoverHold`, backstepping in error coordinates) around its
-  hover point below the walls;
+  hover point below the walls (not certified yet: see :mod:`verimpc.models.wind_hover`);
 * :func:`icy_certificate` -- the vehicle's braking controller from its safe set, with
   the physical ice range ``gamma in [0, 0.8]``.
 
@@ -48,9 +48,10 @@ __all__ = [
     "check_assumption1_icy_vehicle",
 ]
 
-#: Invariant core of the hover controller in its error coordinates
-#: (y unbounded, v_y, z - z_ref, r_z, e, r).
-WIND_CORE = ([-1.2, -0.45, -0.6, -0.15, -0.5], [1.2, 0.35, 0.6, 0.15, 0.5])
+#: Candidate core of the hover controller in its error coordinates (y unbounded, v_y,
+#: z - z_ref, r_z, e, r): altitudes -1.95..-1.35, below the walls.  Not certified yet
+#: (its corner tubes diverge after about 2 s; verimpc.models.wind_hover, "Status").
+WIND_CORE = ([-1.2, -0.45, -0.3, -0.15, -0.5], [1.2, 0.15, 0.3, 0.15, 0.5])
 
 
 def boat_certificate(
