@@ -8,7 +8,7 @@ export OPENBLAS_NUM_THREADS ?= 1
 export OMP_NUM_THREADS ?= 1
 export MKL_NUM_THREADS ?= 1
 
-.PHONY: test lint docs demo bench clean
+.PHONY: test lint docs demo bench mutate clean
 
 $(PY):
 	$(PYTHON) -m venv $(VENV)
@@ -36,6 +36,11 @@ demo: $(STAMP)
 
 bench: $(STAMP)
 	@for f in benchmarks/bench_*.py; do echo "== $$f"; $(PY) $$f || exit 1; done
+
+# mutation testing of the core math (not in CI; ~1-2 h on 2 cores): `make mutate MODULES="boxes reach"`
+# runs selected groups; `python tools/mutate.py --list` names them, `--report` re-prints results
+mutate: $(STAMP)
+	nice -n 10 $(PY) tools/mutate.py $(MODULES)
 
 clean:
 	rm -rf $(VENV) .pytest_cache .hypothesis .mypy_cache build site *.egg-info

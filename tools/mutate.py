@@ -1,0 +1,296 @@
+"""Mutation testing of verimpc's core math with mutmut (``make mutate``).
+
+Why mutmut (3.x) and not cosmic-ray: mutmut compiles every mutant of a module into one
+trampolined copy of the source and switches between them with an environment
+variable inside a *forked* worker, so a mutant costs only the tests that reach the
+mutated function (mutmut records test -> function coverage in a first "stats" run).
+cosmic-ray rewrites the module on disk and starts the test command afresh for each
+mutant, paying the ~3 s import of numpy/scipy/casadi/cvxpy every time, which for the
+few thousand mutants of the core modules would not fit in two hours on two cores.
+
+Each *module group* below (``boxes``, ``gp``, ``scalar``, ...) runs in its own scratch
+project ``build/mutate/<group>/`` (symlinks to ``verimpc``, ``proofs_checks``, ``tests``
+and ``pyproject.toml`` plus a generated ``setup.cfg`` with the ``[mutmut]`` section),
+mutating only that group's files and running only that group's targeted tests, so
+groups never share (or invalidate) each other's results.  Results are cached by
+mutmut: a second run only re-tests what changed; ``--fresh`` starts over.
+
+Usage::
+
+    make mutate                                  # every group, one after the other
+    make mutate MODULES="boxes reach"            # selected groups
+    python tools/mutate.py boxes                 # the same without make
+    python tools/mutate.py --report boxes        # re-print the last results only
+    python tools/mutate.py --list                # the groups, their files and tests
+
+Output: per group the kill rate (killed / (total - equivalent)), the surviving mutants
+with their diffs (also written to ``build/mutate/<group>/survivors.txt``) and a final
+table of all groups.  Mutants listed in ``tools/equivalent_mutants.txt`` (one
+``name  # reason`` per line) are reported as equivalent, not as survivors; entries
+that no longer match a surviving mutant are reported as stale.
+
+String mutations are disabled: they only alter log/exception messages here (the
+status strings of results are compared by the tests, but a mutated status string is
+indistinguishable from a renamed one), and they would double the run time.
+Hypothesis runs with its derandomized CI profile so that a verdict is reproducible.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import re
+import subprocess
+import sys
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parent.parent
+BUILD = ROOT / "build" / "mutate"
+EQUIVALENTS = ROOT / "tools" / "equivalent_mutants.txt"
+
+
+@dataclass(frozen=True)
+class Group:
+    """A set of source files mutated together and the tests that judge them."""
+
+    files: tuple[str, ...]
+    tests: tuple[str, ...]
+    select: tuple[str, ...] = ()  # extra pytest selection arguments (``-k``, ``-m``)
+
+
+# file globs (relative to the repository root) -> targeted test files
+GROUPS: dict[str, Group] = {
+    "boxes": Group(("verimpc/boxes.py",), ("tests/test_boxes.py", "tests/test_power_core.py")),
+    "decomposition": Group(
+        ("verimpc/decomposition.py",),
+        ("tests/test_decomposition.py", "tests/test_auto_rules.py", "tests/test_power_core.py"),
+    ),
+    "system": Group(("verimpc/system.py",), ("tests/test_reach.py", "tests/test_power_core.py")),
+    "reach": Group(("verimpc/reach.py",), ("tests/test_reach.py", "tests/test_power_core.py")),
+    "gp": Group(
+        ("verimpc/gp/*.py",),
+        (
+            "tests/test_gp_posterior.py",
+            "tests/test_gp_bounds.py",
+            "tests/test_gp_disturbance.py",
+            "tests/test_gp_tabulated.py",
+            "tests/test_power_gp.py",
+        ),
+    ),
+    "certificate": Group(("verimpc/mpc/certificate.py",), ("tests/test_mpc.py", "tests/test_power_certificate.py")),
+    "algorithms": Group(
+        ("verimpc/algorithms/*.py",),
+        (
+            "tests/test_algorithm1.py",
+            "tests/test_strategies.py",
+            "tests/test_safety_controllers.py",
+            "tests/test_power_algorithms.py",
+        ),
+        # the two long closed-loop campaigns (~40 s) would cost every surviving mutant that long
+        ("-k", "not test_random_rivers_stay_safe and not test_boat_run_reaches_the_goal_after_exploring"),
+    ),
+    "scalar": Group(("verimpc/scalar.py",), ("tests/test_scalar.py", "tests/test_power_scalar.py")),
+    "auto": Group(
+        ("verimpc/auto/*.py",),
+        ("tests/test_auto_rules.py", "tests/test_auto_models.py", "tests/test_auto_property.py"),
+    ),
+    "proofs_checks": Group(
+        ("proofs_checks/*.py",), ("tests/test_proofs_checks.py", "tests/test_power_proofs_checks.py")
+    ),
+}
+
+DISABLED_MUTATIONS = ("string.wrap", "string.lower", "string.upper", "string.method.swap")
+
+
+def _setup_cfg(group: Group) -> str:
+    tests = [t for t in group.tests if (ROOT / t).exists()]
+    lines = [
+        "[mutmut]",
+        "source_paths =",
+        "    verimpc",
+        "    proofs_checks",
+        "only_mutate =",
+        *(f"    {f}" for f in group.files),
+        "pytest_add_cli_args_test_selection =",
+        *(f"    {t}" for t in tests),
+        *(f"    {a}" for a in group.select),
+        "pytest_add_cli_args =",
+        "    -p",
+        "    no:cacheprovider",
+        "    -p",
+        "    no:randomly",
+        "disable_mutation_types =",
+        *(f"    {m}" for m in DISABLED_MUTATIONS),
+        "timeout_multiplier = 5.0",
+        "timeout_constant = 2.0",
+        "use_git_change_detection = False",
+        "",
+    ]
+    return "\n".join(lines)
+
+
+def _prepare(name: str, fresh: bool) -> Path:
+    work = BUILD / name
+    if fresh and work.exists():
+        subprocess.run(["rm", "-rf", str(work)], check=True)
+    work.mkdir(parents=True, exist_ok=True)
+    for entry in ("verimpc", "proofs_checks", "tests", "pyproject.toml"):
+        link = work / entry
+        if not link.exists():
+            link.symlink_to(ROOT / entry)
+    cfg = _setup_cfg(GROUPS[name])
+    path = work / "setup.cfg"
+    if not path.exists() or path.read_text() != cfg:
+        path.write_text(cfg)
+    return work
+
+
+def _env() -> dict[str, str]:
+    env = dict(os.environ)
+    env.pop("PYTHONPATH", None)  # mutmut puts the mutated copy first on sys.path itself
+    env.update(CI="true", OMP_NUM_THREADS="1", OPENBLAS_NUM_THREADS="1", MKL_NUM_THREADS="1")
+    return env
+
+
+def _mutmut(work: Path, *args: str, capture: bool = False) -> subprocess.CompletedProcess:
+    cmd = [sys.executable, "-m", "mutmut", *args]
+    return subprocess.run(cmd, cwd=work, env=_env(), text=True, capture_output=capture)
+
+
+def _equivalents() -> dict[str, str]:
+    out: dict[str, str] = {}
+    if EQUIVALENTS.exists():
+        for line in EQUIVALENTS.read_text().splitlines():
+            line = line.strip()
+            if not line or line.startswith("#"):
+                continue
+            name, _, reason = line.partition("#")
+            out[name.strip()] = reason.strip()
+    return out
+
+
+_RESULT = re.compile(r"^\s*(\S+): (.+)$")
+
+
+def _results(work: Path) -> dict[str, str]:
+    proc = _mutmut(work, "results", "--all", "true", capture=True)
+    res: dict[str, str] = {}
+    for line in proc.stdout.splitlines():
+        m = _RESULT.match(line)
+        if m and "__mutmut_" in m.group(1):
+            res[m.group(1)] = m.group(2).strip()
+    return res
+
+
+def _diffs(work: Path, names: list[str]) -> str:
+    if not names:
+        return ""
+    code = (
+        "import sys\nfrom mutmut.__main__ import cli\n"
+        "for n in sys.argv[1:]:\n"
+        "    try:\n        cli(['show', n], standalone_mode=False)\n"
+        "    except Exception as e:\n        print('# ' + n + ': diff unavailable (' + repr(e) + ')')\n"
+    )
+    proc = subprocess.run([sys.executable, "-c", code, *names], cwd=work, env=_env(), text=True, capture_output=True)
+    return proc.stdout
+
+
+def report(name: str, equivalent: dict[str, str], out=sys.stdout) -> dict[str, int]:
+    work = BUILD / name
+    res = _results(work)
+    counts = {"total": len(res), "killed": 0, "survived": 0, "equivalent": 0, "timeout": 0, "no tests": 0, "other": 0}
+    survivors: list[str] = []
+    for mutant, status in sorted(res.items()):
+        if status == "killed":
+            counts["killed"] += 1
+        elif status == "timeout":
+            counts["timeout"] += 1  # a mutant that hangs the tests is detected: counted as killed
+        elif mutant in equivalent:
+            counts["equivalent"] += 1
+        elif status in ("survived", "no tests"):
+            counts["survived" if status == "survived" else "no tests"] += 1
+            survivors.append(mutant)
+        else:
+            counts["other"] += 1
+            survivors.append(mutant)
+    denom = counts["total"] - counts["equivalent"]
+    rate = 100.0 * (counts["killed"] + counts["timeout"]) / denom if denom else 100.0
+    counts["rate_x10"] = round(rate * 10)
+    mine = [m for m in equivalent if m.startswith(_prefixes(name))]
+    stale = [m for m in mine if res.get(m) not in (None, "survived", "no tests")]
+    diff_text = _diffs(work, survivors)
+    (work / "survivors.txt").write_text(diff_text)
+    print(f"\n=== {name}: kill rate {rate:.1f}% ({counts['killed'] + counts['timeout']} killed", file=out, end="")
+    print(
+        f" of {denom}; {counts['timeout']} by timeout), {counts['survived']} survived, "
+        f"{counts['no tests']} not reached by a test, {counts['equivalent']} equivalent, {counts['other']} other",
+        file=out,
+    )
+    for mutant in survivors:
+        print(f"  survived: {mutant} ({res[mutant]})", file=out)
+    for mutant in stale:
+        print(f"  stale equivalent entry (now {res[mutant]}): {mutant}", file=out)
+    print(f"  diffs of the survivors: {work / 'survivors.txt'}", file=out)
+    return counts
+
+
+def _prefixes(name: str) -> tuple[str, ...]:
+    out = []
+    for f in GROUPS[name].files:
+        mod = f.removesuffix(".py").replace("/", ".").replace("*", "")
+        out.append(mod)
+    return tuple(out)
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("groups", nargs="*", help=f"module groups (default: all of {', '.join(GROUPS)})")
+    ap.add_argument("--fresh", action="store_true", help="discard cached results of the groups first")
+    ap.add_argument("--report", action="store_true", help="only print the last results")
+    ap.add_argument("--list", action="store_true", help="list the groups, their files and tests")
+    ap.add_argument("--max-children", type=int, default=2, help="parallel mutant workers (default 2)")
+    args = ap.parse_args(argv)
+    names = args.groups or list(GROUPS)
+    unknown = [n for n in names if n not in GROUPS]
+    if unknown:
+        ap.error(f"unknown group(s) {unknown}; choose from {list(GROUPS)}")
+    if args.list:
+        for n in names:
+            print(f"{n}: files {' '.join(GROUPS[n].files)}; tests {' '.join(GROUPS[n].tests)}")
+        return 0
+    equivalent = _equivalents()
+    summary: dict[str, tuple[dict[str, int], float]] = {}
+    for n in names:
+        t0 = time.perf_counter()
+        if not args.report:
+            work = _prepare(n, args.fresh)
+            print(f"\n##### mutmut run: {n} ({' '.join(GROUPS[n].files)})", flush=True)
+            with open(work / "mutmut.log", "w") as log:
+                proc = subprocess.run(
+                    [sys.executable, "-m", "mutmut", "run", "--max-children", str(args.max_children)],
+                    cwd=work,
+                    env=_env(),
+                    text=True,
+                    stdout=log,
+                    stderr=subprocess.STDOUT,
+                )
+            if proc.returncode != 0:
+                print((work / "mutmut.log").read_text()[-3000:], file=sys.stderr)
+                print(f"mutmut run failed for {n} (exit {proc.returncode}); see {work / 'mutmut.log'}", file=sys.stderr)
+                return proc.returncode
+        summary[n] = (report(n, equivalent), time.perf_counter() - t0)
+    print("\n group           mutants  killed  survived  equivalent  kill rate   time")
+    for n, (c, dt) in summary.items():
+        killed = c["killed"] + c["timeout"]
+        surv = c["survived"] + c["no tests"] + c["other"]
+        print(
+            f" {n:<15} {c['total']:>7}  {killed:>6}  {surv:>8}  {c['equivalent']:>10}  "
+            f"{c['rate_x10'] / 10:>8.1f}%  {dt:>5.0f}s"
+        )
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
