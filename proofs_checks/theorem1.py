@@ -7,7 +7,8 @@ step by step, independently of how the run was produced:
    stored plan was computed at this step, its certified tube is present, avoids every
    unsafe box (re-checked here on the hulls of consecutive tube boxes) and its final
    box lies in the objective set (``X_goal`` for goal plans, ``X_safe`` for explore
-   plans);
+   plans); the certified ``pi_safe`` tail that continues a plan avoids every unsafe box
+   as well (re-checked the same way);
 2. *Lemma 2, fallback*: at a ``fallback`` step the stored plan is exactly the previous
    stored plan shifted by one move with ``pi_safe`` appended, and it descends from a
    certified explore plan (whose tube ends in ``X_safe``) or from the initial
@@ -82,6 +83,7 @@ def check_persistent_safety(
     in_tube = 0
     tube_checks = 0
     records = list(result.records)
+    seen_tails: set[int] = set()
     prev = None
     for rec in records:
         k = rec.k
@@ -119,10 +121,21 @@ def check_persistent_safety(
                     failures.append(
                         f"step {k}: certified tube of the stored plan intersects unsafe set {j} (separation {sep:.4g})"
                     )
+        # the certified pi_safe tail that continues the plan (what makes the fallback safe)
+        # must avoid the unsafe set too: re-checked once per tail
+        tail = getattr(rec, "tail_tube", None)
+        if tail is not None and id(tail) not in seen_tails:
+            seen_tails.add(id(tail))
+            for j, unsafe in enumerate(problem.unsafe_sets):
+                sep = float(hull_separation(tail.lower, tail.upper, unsafe).min())
+                if sep < 0:
+                    failures.append(
+                        f"step {k}: the certified pi_safe tail of the plan of step {rec.plan_origin} intersects "
+                        f"unsafe set {j} (separation {sep:.4g})"
+                    )
         # the true state lies in the certified tube of the plan it executes: the plan's own
         # tube, then the certified pi_safe tail that continues it; beyond both the fallback
         # has no certificate (Assumption 1 is not verified for the authors' problems)
-        tail = getattr(rec, "tail_tube", None)
         if rec.plan_origin >= 0 or tail is not None:
             offset = k - rec.plan_origin if rec.plan_origin >= 0 else k
             checked = False

@@ -1,0 +1,235 @@
+"""Algorithms 1-3 and the safety controller check: verdicts that one-token changes flip.
+
+* :func:`verify_safety_controller` on a partition where SOME cells fail (1-D closed loop
+  ``x' = -x + w`` with a closed-form tube), so "any" vs "all" and the counts matter;
+* the Theorem 1 audit on corrupted GOAL plans and corrupted ``pi_safe`` tails;
+* Algorithm 1 never stores an explore plan whose ``pi_safe`` tail fails;
+* Pessimism (Algorithm 2) uses exactly ``beta_lo = beta_hi = beta_MAX``; Optimism
+  (Algorithm 3) stays in ``[beta_min, beta_MAX]`` with the chance constraint of (27)
+  active at ``1 - eta_o`` (a more conservative level would show as a larger probability).
+"""
+
+from __future__ import annotations
+
+import copy
+import dataclasses
+import math
+from types import SimpleNamespace
+
+import numpy as np
+import pytest
+from scipy import stats
+
+import verimpc.algorithms.algorithm1 as alg1
+from proofs_checks.theorem1 import check_persistent_safety
+from verimpc import Box, MixedMonotoneSystem
+from verimpc.algorithms import Algorithm1Controller, run_algorithm1, safety_tail, verify_safety_controller
+from verimpc.algorithms.safety import SafetyTailResult
+from verimpc.models import boat_problem
+
+# ============================================================================ pi_safe checks
+W = 0.1  # |w| <= W
+DECAY = MixedMonotoneSystem(1, 1, 1, lambda x, u, w: u + w, lambda x, u, w, xh, wh: u + w, name="integrator")
+
+
+def _toy(unsafe_from=3.5, safe=(-0.5, 4.0)):
+    """x' = pi_safe(x) + w = -x + w: the tube of [a, b] is [a e^-t - W (1 - e^-t), b e^-t + W (1 - e^-t)]."""
+    return SimpleNamespace(
+        system=DECAY,
+        pi_safe=lambda x: -x,
+        unsafe_sets=[Box([unsafe_from], [10.0])],
+        safe_set=Box([safe[0]], [safe[1]]),
+        h=0.5,
+        substeps=4,
+    )
+
+
+def test_safety_tail_separation_is_the_closed_form_gap():
+    prob = _toy(unsafe_from=3.5)
+    res = safety_tail(prob, Box([1.0], [2.0]), 4, Box([-W], [W]))
+    assert res.success and res.status == "safe"
+    assert res.min_separation == pytest.approx(1.5, abs=1e-9)  # the upper end starts at 2 and decays
+    t = res.tube.times
+    np.testing.assert_allclose(res.tube.upper[:, 0], 2.0 * np.exp(-t) + W * (1 - np.exp(-t)), atol=1e-6)
+    np.testing.assert_allclose(res.tube.lower[:, 0], 1.0 * np.exp(-t) - W * (1 - np.exp(-t)), atol=1e-6)
+    assert not safety_tail(prob, Box([1.0], [2.0]), 4, Box([-W], [W]), margin=1.51).success
+
+
+def test_partition_with_one_failing_cell_fails_and_counts_it():
+    prob = _toy(unsafe_from=3.5)
+    w = Box([-W], [W])
+    rep = verify_safety_controller(prob, 4, w_bounds=w, region=Box([0.0], [4.0]), partition=[4])
+    assert not rep.success and rep.status == "failed"
+    assert rep.boxes_checked == 4 and rep.boxes_failed == 1
+    (cell, why), *_ = rep.failures
+    assert cell == Box([3.0], [4.0]) and "unsafe set 0" in why
+    assert rep.min_separation == pytest.approx(3.5 - 4.0, abs=1e-9)
+    # without the last cell the same controller passes, with the exact smallest gap
+    ok = verify_safety_controller(prob, 4, w_bounds=w, region=Box([0.0], [3.0]), partition=[3])
+    assert ok.success and ok.boxes_checked == 3 and ok.boxes_failed == 0
+    assert ok.min_separation == pytest.approx(0.5, abs=1e-9)
+    two = verify_safety_controller(prob, 4, w_bounds=w, region=Box([0.0], [4.0]), partition=[2])
+    assert two.boxes_checked == 2 and two.boxes_failed == 1
+
+
+def test_require_return_fails_only_the_cells_that_leave_the_safe_set():
+    """Horizon 2 s: the cell [0, 1] ends at lower = -W (1 - e^-2) = -0.0865, which leaves
+    the safe set [-0.05, 4] but not [-0.1, 4]; the other cells end inside both."""
+    w = Box([-W], [W])
+    tight = _toy(unsafe_from=9.0, safe=(-0.05, 4.0))
+    rep = verify_safety_controller(tight, 4, w_bounds=w, region=Box([0.0], [3.0]), partition=[3], require_return=True)
+    assert not rep.success and rep.boxes_failed == 1 and rep.returns_to_safe is False
+    assert rep.failures[0][0] == Box([0.0], [1.0]) and "return" in rep.failures[0][1]
+    loose = _toy(unsafe_from=9.0, safe=(-0.1, 4.0))
+    rep = verify_safety_controller(loose, 4, w_bounds=w, region=Box([0.0], [3.0]), partition=[3], require_return=True)
+    assert rep.success and rep.returns_to_safe is True
+    assert verify_safety_controller(loose, 4, w_bounds=w, region=Box([0.0], [3.0])).returns_to_safe is None
+
+
+def test_verify_safety_controller_rejects_bad_arguments():
+    prob = _toy()
+    with pytest.raises(ValueError, match="horizon"):
+        verify_safety_controller(prob, 0, w_bounds=Box([-W], [W]))
+    with pytest.raises(ValueError, match="partition"):
+        verify_safety_controller(prob, 2, w_bounds=Box([-W], [W]), partition=[2, 2])
+    with pytest.raises(ValueError, match="bounded"):
+        verify_safety_controller(prob, 2, w_bounds=Box([-W], [W]), region=Box([0.0], [np.inf], allow_inf=True))
+
+
+# ============================================================================ Algorithm 1 + Theorem 1 audit
+def _known_river(problem):
+    gx, gy = problem.true_fields
+    (Xx, yx), (Xy, yy) = problem.initial_observations
+    xo, yo = np.arange(-1.0, 3.01, 0.5), np.arange(6.0, 15.01, 0.5)
+    obs = [
+        (np.vstack([Xx, xo[:, None]]), np.concatenate([yx, np.asarray(gx(xo), dtype=float)])),
+        (np.vstack([Xy, yo[:, None]]), np.concatenate([yy, np.asarray(gy(yo), dtype=float)])),
+    ]
+    return dataclasses.replace(problem, initial_observations=obs)
+
+
+@pytest.fixture(scope="module")
+def boat_controller():
+    return Algorithm1Controller(boat_problem())
+
+
+@pytest.fixture(scope="module")
+def run(boat_controller):
+    return run_algorithm1(_known_river(boat_problem()), max_steps=12, controller=boat_controller, assume_safe=True)
+
+
+def _failures(result):
+    check = check_persistent_safety(result)
+    return check.passed, " | ".join(check.details["failures"])
+
+
+def test_audit_passes_the_genuine_run_and_it_has_goal_and_explore_plans(run):
+    passed, why = _failures(run)
+    assert passed, why
+    assert "goal" in run.modes and run.reached_goal
+
+
+def test_audit_catches_a_goal_plan_whose_final_box_misses_the_goal(run):
+    bad = copy.deepcopy(run)
+    rec = next(r for r in bad.records if r.plan_origin == r.k and r.plan_kind == "goal")
+    goal = bad.problem.goal_set
+    i = int(np.flatnonzero(np.isfinite(goal.lower))[0])
+    rec.plan_tube.lower[-1, i] = goal.lower[i] - 0.05  # sticks out of X_goal by 5 cm
+    passed, why = _failures(bad)
+    assert not passed and "goal plan's final box is not in its objective set" in why
+
+
+def test_audit_catches_goal_steps_that_do_not_execute_the_stored_goal_plan(run):
+    bad = copy.deepcopy(run)
+    goal_steps = [r for r in bad.records if r.mode == "goal" and r.plan_origin != r.k]
+    if not goal_steps:
+        pytest.skip("the goal plan was reached in one step")
+    rec = goal_steps[0]
+    rec.plan = [None if u is None else np.asarray(u) + 1e-3 for u in rec.plan]  # a slightly different move
+    passed, why = _failures(bad)
+    assert not passed and "not the previous plan shifted" in why
+
+
+def test_audit_catches_a_goal_step_carrying_an_explore_plan(run):
+    bad = copy.deepcopy(run)
+    rec = next(r for r in bad.records if r.plan_origin == r.k and r.plan_kind == "goal")
+    rec.plan_kind = "explore"
+    passed, _why = _failures(bad)
+    assert not passed
+
+
+def test_audit_rechecks_the_separation_of_the_pi_safe_tail(run):
+    """A stored explore plan's certified pi_safe tail moved onto a rock must fail the audit
+    (the tail is what makes the fallback safe)."""
+    bad = copy.deepcopy(run)
+    rec = next((r for r in bad.records if r.tail_tube is not None and r.plan_kind == "explore"), None)
+    if rec is None:
+        rec = next(r for r in bad.records if r.tail_tube is not None)
+    rock = bad.problem.unsafe_sets[1]  # x in [7, 8], y in [2, 4]
+    tail = rec.tail_tube
+    tail.lower[len(tail) // 2, 2:] = [7.2, 2.5]
+    tail.upper[len(tail) // 2, 2:] = [7.6, 3.5]
+    assert rock.contains([0.0, 0.0, 7.4, 3.0])
+    passed, why = _failures(bad)
+    assert not passed and "tail" in why
+
+
+def test_an_explore_plan_whose_tail_fails_is_never_stored(boat_controller, monkeypatch):
+    """Algorithm 1 line 10 stores an explore plan only when the pi_safe tail appended by the
+    fallback (line 12) is certified: with every tail after the initial one reported unsafe,
+    no step may store an explore plan (each falls back)."""
+    real = alg1.safety_tail
+    calls = {"n": 0}
+
+    def tails_fail(problem, box, steps, w_bounds, **kw):
+        calls["n"] += 1
+        res = real(problem, box, steps, w_bounds, **kw)
+        if calls["n"] == 1:  # Lemma 1's base case: the initial all-pi_safe plan
+            return res
+        return SafetyTailResult(False, "unsafe", "injected: tail reaches the rock", res.tube, -1.0, 0.0)
+
+    monkeypatch.setattr(alg1, "safety_tail", tails_fail)
+    res = run_algorithm1(boat_problem(), max_steps=2, controller=boat_controller, assume_safe=True)
+    assert calls["n"] > 1  # explore plans were certified and their tails checked
+    assert "explore" not in res.modes
+    assert all(r.plan_kind != "explore" for r in res.records)
+
+
+# ============================================================================ Algorithms 2 and 3
+@pytest.fixture(scope="module")
+def multirotor():
+    from verimpc.algorithms.strategies import CostAwareController
+    from verimpc.models.multirotor_scenario import multirotor_problem
+
+    problem = multirotor_problem(501)
+    return problem, CostAwareController(problem)
+
+
+def _coverage(b_lo, b_hi):
+    return stats.norm.cdf(b_hi) - stats.norm.cdf(-b_lo)
+
+
+def test_run_pessimistic_uses_exactly_beta_max(multirotor):
+    from verimpc.algorithms.strategies import run_pessimistic
+
+    problem, ctrl = multirotor
+    run = run_pessimistic(problem, controller=ctrl, max_steps=2)
+    assert run.strategy == "Pessimism" and run.steps == 2 and len(run.step_costs) == 2
+    assert run.betas and all(b == (problem.beta_max, problem.beta_max) for b in run.betas)
+    assert run.cost == pytest.approx(sum(run.step_costs))
+
+
+@pytest.mark.parametrize(("min_probability", "beta_min"), [(0.2, 0.0), (0.5, 1.0)])
+def test_run_optimistic_keeps_betas_in_range_with_the_chance_constraint_active(multirotor, min_probability, beta_min):
+    from verimpc.algorithms.strategies import run_optimistic
+
+    problem, ctrl = multirotor
+    run = run_optimistic(problem, min_probability, beta_min=beta_min, controller=ctrl, max_steps=2)
+    assert run.betas
+    for b_lo, b_hi in run.betas:
+        assert beta_min - 1e-6 <= b_lo <= problem.beta_max + 1e-6 and beta_min - 1e-6 <= b_hi <= problem.beta_max + 1e-6
+        p = _coverage(b_lo, b_hi)
+        # feasible, and active: smaller bounds are cheaper, so the optimum sits on 1 - eta_o
+        assert p == pytest.approx(min_probability, abs=2e-3) or min(b_lo, b_hi) <= beta_min + 1e-6
+        assert p >= min_probability - 1e-6
+    assert run.strategy.startswith("Opt") and math.isfinite(run.cost)
