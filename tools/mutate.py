@@ -62,13 +62,22 @@ class Group:
 
 # file globs (relative to the repository root) -> targeted test files
 GROUPS: dict[str, Group] = {
-    "boxes": Group(("verimpc/boxes.py",), ("tests/test_boxes.py", "tests/test_power_core.py")),
+    "boxes": Group(
+        ("verimpc/boxes.py",), ("tests/test_boxes.py", "tests/test_power_core.py", "tests/test_power_bad_input.py")
+    ),
     "decomposition": Group(
         ("verimpc/decomposition.py",),
-        ("tests/test_decomposition.py", "tests/test_auto_rules.py", "tests/test_power_core.py"),
+        ("tests/test_decomposition.py", "tests/test_auto_rules.py", "tests/test_power_decomposition.py"),
     ),
-    "system": Group(("verimpc/system.py",), ("tests/test_reach.py", "tests/test_power_core.py")),
-    "reach": Group(("verimpc/reach.py",), ("tests/test_reach.py", "tests/test_power_core.py")),
+    "system": Group(
+        ("verimpc/system.py",), ("tests/test_reach.py", "tests/test_power_core.py", "tests/test_power_bad_input.py")
+    ),
+    "reach": Group(
+        ("verimpc/reach.py",),
+        ("tests/test_reach.py", "tests/test_power_core.py", "tests/test_power_certificate.py"),
+        # the hypothesis soundness properties of the case-study models take ~25 s per run
+        ("-k", "not test_soundness_property and not test_numpy_tube_equals_casadi_function"),
+    ),
     "gp": Group(
         ("verimpc/gp/*.py",),
         (
@@ -77,27 +86,44 @@ GROUPS: dict[str, Group] = {
             "tests/test_gp_disturbance.py",
             "tests/test_gp_tabulated.py",
             "tests/test_power_gp.py",
+            "tests/test_power_bad_input.py",
         ),
     ),
-    "certificate": Group(("verimpc/mpc/certificate.py",), ("tests/test_mpc.py", "tests/test_power_certificate.py")),
+    "certificate": Group(
+        ("verimpc/mpc/certificate.py",),
+        ("tests/test_mpc.py", "tests/test_power_certificate.py"),
+        ("-k", "not test_mpc_runs_unchanged_on_the_automatic_decomposition and not test_warm_start"),
+    ),
+    # algorithm1.py and strategies.py are left out: nearly every function there is reached
+    # only through closed-loop MPC runs (10-50 s per mutant), which does not fit two hours
     "algorithms": Group(
-        ("verimpc/algorithms/*.py",),
+        ("verimpc/algorithms/safety.py", "verimpc/algorithms/plant.py"),
+        ("tests/test_safety_controllers.py", "tests/test_power_algorithms.py"),
+        # closed-loop runs and the long trajectory properties would cost every surviving mutant that long
         (
-            "tests/test_algorithm1.py",
-            "tests/test_strategies.py",
-            "tests/test_safety_controllers.py",
-            "tests/test_power_algorithms.py",
+            "-k",
+            "not test_random_rivers_stay_safe and not test_boat_run_reaches_the_goal_after_exploring "
+            "and not trajectories_stay_in_the_verified_tube and not test_algorithm1 and not test_audit "
+            "and not test_run_ and not test_an_explore_plan",
         ),
-        # the two long closed-loop campaigns (~40 s) would cost every surviving mutant that long
-        ("-k", "not test_random_rivers_stay_safe and not test_boat_run_reaches_the_goal_after_exploring"),
     ),
-    "scalar": Group(("verimpc/scalar.py",), ("tests/test_scalar.py", "tests/test_power_scalar.py")),
+    "scalar": Group(
+        ("verimpc/scalar.py",), ("tests/test_scalar.py", "tests/test_power_scalar.py", "tests/test_power_bad_input.py")
+    ),
     "auto": Group(
         ("verimpc/auto/*.py",),
-        ("tests/test_auto_rules.py", "tests/test_auto_models.py", "tests/test_auto_property.py"),
+        (
+            "tests/test_auto_rules.py",
+            "tests/test_auto_models.py",
+            "tests/test_auto_property.py",
+            "tests/test_power_bad_input.py",
+        ),
+        ("-k", "not test_random_systems_condition_one_and_soundness"),
     ),
     "proofs_checks": Group(
-        ("proofs_checks/*.py",), ("tests/test_proofs_checks.py", "tests/test_power_proofs_checks.py")
+        ("proofs_checks/*.py",),
+        ("tests/test_proofs_checks.py", "tests/test_power_proofs_checks.py"),
+        ("-k", "not test_cli_check_command and not test_cli_exit_code"),
     ),
 }
 
