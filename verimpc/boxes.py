@@ -184,7 +184,10 @@ class Box:
     def from_point(cls, point: Any, radius: Any = 0.0) -> Box:
         """The box ``point ± radius``."""
         p = as_vector(point, "point")
-        r = np.broadcast_to(np.asarray(radius, dtype=float), p.shape)
+        rad = as_vector(radius, "radius")
+        if rad.size not in (1, p.size):
+            raise ValueError(f"radius must be a scalar or have length {p.size}, got {rad.size}")
+        r = np.broadcast_to(rad, p.shape)
         if np.any(r < 0):
             raise ValueError("radius must be non-negative")
         return cls(p - r, p + r)

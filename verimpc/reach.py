@@ -201,7 +201,10 @@ def _scalar_bounds(w_bounds: Box | WBounds, p: int) -> Callable[[list, list], tu
 
 def check_inputs(inputs: Any, m: int, name: str = "inputs") -> np.ndarray:
     """Validate a zero-order-hold input sequence, returning shape (K, m)."""
-    arr = np.asarray(inputs, dtype=float)
+    try:
+        arr = np.asarray(inputs, dtype=float)
+    except (TypeError, ValueError) as exc:
+        raise TypeError(f"{name} must be a numeric array of shape (K, {m}), got {type(inputs).__name__}") from exc
     if arr.ndim == 1 and m == 1:
         arr = arr[:, None]
     if arr.ndim != 2 or arr.shape[1] != m:

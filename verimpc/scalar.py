@@ -161,7 +161,10 @@ class ScalarProblem:
         if beta < 0:
             raise ValueError(f"beta_max must be >= 0, got {self.beta_max!r}")
         g0 = float(self.gp.predict([x0])[0][0]) if self.g0 is None else finite_float(self.g0, "g0")
-        u_max = float(self.u_max)
+        try:
+            u_max = float(self.u_max)
+        except (TypeError, ValueError) as exc:
+            raise TypeError(f"u_max must be a number (or inf), got {type(self.u_max).__name__}") from exc
         if math.isnan(u_max) or u_max < 0:
             raise ValueError(f"u_max must be >= 0 (or inf), got {self.u_max!r}")
         object.__setattr__(self, "x0", x0)
@@ -734,13 +737,16 @@ def plan_many(
         raise ValueError(f"strategy must be one of {STRATEGIES}, got {strategy!r}")
     if not isinstance(grid, (int, np.integer)) or grid < 3:
         raise ValueError(f"grid must be an integer >= 3, got {grid!r}")
-    if not (isinstance(tol, (int, float)) and tol > 0):
-        raise ValueError(f"tol must be a positive number, got {tol!r}")
+    if not (isinstance(tol, (int, float)) and math.isfinite(tol) and tol > 0):
+        raise ValueError(f"tol must be a positive finite number, got {tol!r}")
     if not isinstance(max_passes, (int, np.integer)) or max_passes < 1:
         raise ValueError(f"max_passes must be a positive integer, got {max_passes!r}")
     if not isinstance(batch, (int, np.integer)) or batch < 1:
         raise ValueError(f"batch must be a positive integer, got {batch!r}")
-    problems = list(problems)
+    try:
+        problems = list(problems)
+    except TypeError as exc:
+        raise TypeError(f"problems must be a sequence of ScalarProblem, got {type(problems).__name__}") from exc
     for i, p in enumerate(problems):
         if not isinstance(p, ScalarProblem):
             raise TypeError(f"problems[{i}] must be a ScalarProblem, got {type(p).__name__}")

@@ -226,9 +226,11 @@ def verify_safety_controller(
     if w_bounds is None:
         model = problem.disturbance_model()
         w_bounds = sound_bounds(model, domain=problem.gp_domain, beta=problem.beta)
-    splits = [1] * region.n if partition is None else list(partition)
+    splits = [1] * region.n if partition is None else list(np.atleast_1d(np.asarray(partition, dtype=object)).ravel())
     if len(splits) != region.n:
-        raise ValueError(f"partition needs {region.n} entries")
+        raise ValueError(f"partition needs {region.n} entries, got {len(splits)}")
+    if not all(isinstance(k, (int, np.integer)) and not isinstance(k, bool) and k >= 1 for k in splits):
+        raise ValueError(f"partition must hold positive integers (cells per coordinate), got {list(partition)!r}")
     cells = _partition(region, splits)
     failures, tubes = [], []
     worst = np.inf

@@ -135,6 +135,8 @@ def verify_plan(
     PlanCertificate
     """
     start = time.perf_counter()
+    if not isinstance(substeps, (int, np.integer)) or isinstance(substeps, bool) or substeps < 1:
+        raise ValueError(f"substeps must be a positive integer, got {substeps!r}")
 
     def done(success: bool, status: str, message: str, **kw: Any) -> PlanCertificate:
         return PlanCertificate(success, status, message, compute_time=time.perf_counter() - start, **kw)
