@@ -60,6 +60,10 @@ class Group:
     select: tuple[str, ...] = ()  # extra pytest selection arguments (``-k``, ``-m``)
 
 
+# the hypothesis soundness properties of the case-study models take ~25 s per run (and a
+# mutant that slows the tube down times out only after several times that)
+SLOW_REACH = ("-k", "not test_soundness_property and not test_numpy_tube_equals_casadi_function")
+
 # file globs (relative to the repository root) -> targeted test files
 GROUPS: dict[str, Group] = {
     "boxes": Group(
@@ -70,13 +74,14 @@ GROUPS: dict[str, Group] = {
         ("tests/test_decomposition.py", "tests/test_auto_rules.py", "tests/test_power_decomposition.py"),
     ),
     "system": Group(
-        ("verimpc/system.py",), ("tests/test_reach.py", "tests/test_power_core.py", "tests/test_power_bad_input.py")
+        ("verimpc/system.py",),
+        ("tests/test_reach.py", "tests/test_power_core.py", "tests/test_power_bad_input.py"),
+        SLOW_REACH,
     ),
     "reach": Group(
         ("verimpc/reach.py",),
         ("tests/test_reach.py", "tests/test_power_core.py", "tests/test_power_certificate.py"),
-        # the hypothesis soundness properties of the case-study models take ~25 s per run
-        ("-k", "not test_soundness_property and not test_numpy_tube_equals_casadi_function"),
+        SLOW_REACH,
     ),
     "gp": Group(
         ("verimpc/gp/*.py",),
@@ -149,8 +154,8 @@ def _setup_cfg(group: Group) -> str:
         "    no:randomly",
         "disable_mutation_types =",
         *(f"    {m}" for m in DISABLED_MUTATIONS),
-        "timeout_multiplier = 5.0",
-        "timeout_constant = 2.0",
+        "timeout_multiplier = 3.0",
+        "timeout_constant = 1.0",
         "use_git_change_detection = False",
         "",
     ]
