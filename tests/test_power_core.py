@@ -214,3 +214,103 @@ def test_assert_encloses_reports_the_worst_violation():
     assert_encloses([0.0, 0.0], [0.5, 1.0], [1.0, 1.0])
     with pytest.raises(AssertionError, match="leave their bounds by 0.5 at index \\(1,\\)"):
         assert_encloses([0.0, 0.0], [0.5, 1.5], [1.0, 1.0])
+
+
+# ============================================================================ Tube API and the CasADi tube
+def test_tube_rows_boxes_and_status():
+    from verimpc import Tube
+
+    lo = np.array([[0.0, 0.0], [1.0, 0.5], [2.0, 1.0], [3.0, 1.5], [4.0, 2.0]])
+    tube = Tube(lo, lo + 1.0, np.arange(5) * 0.1, 0.2, 2, np.zeros((2, 1)))
+    assert tube.success and tube.status == "ok" and tube.n == 2 and len(tube) == 5
+    assert tube.box(2) == Box([2.0, 1.0], [3.0, 2.0]) and tube.final_box == Box([4.0, 2.0], [5.0, 3.0])
+    assert [b.lower[0] for b in tube.boxes()] == [0.0, 1.0, 2.0, 3.0, 4.0]
+    ctrl = tube.at_control_steps()  # rows 0, 2, 4 (substeps = 2)
+    np.testing.assert_array_equal(ctrl.lower[:, 0], [0.0, 2.0, 4.0])
+    np.testing.assert_array_equal(ctrl.times, [0.0, 0.2, 0.4])
+    assert ctrl.substeps == 1 and ctrl.h == 0.2
+    states = lo + 0.5
+    states[3] = [4.05, 2.0]  # leaves row 3 by 0.05 along x1
+    assert tube.contains_states(states).tolist() == [True, True, True, False, True]
+    assert tube.contains_states(states, tol=0.06).all()
+    bad = Tube(lo, lo - 0.1, np.arange(5) * 0.1, 0.2, 2, np.zeros((2, 1)))
+    assert not bad.success and bad.status == "unordered" and "row 0, component 0" in bad.message
+    assert bad.box(1) == Box([0.9, 0.4], [1.0, 0.5])  # a swapped row is still read as a box
+    nan = Tube(np.where(lo == 2.0, np.nan, lo), lo + 1, np.arange(5) * 0.1, 0.2, 2, np.zeros((2, 1)))
+    assert not nan.success and nan.status == "non-finite"
+    with pytest.raises(ValueError, match="one entry per tube row"):
+        Tube(lo, lo, np.arange(4), 0.2, 2, np.zeros((2, 1)))
+    with pytest.raises(ValueError, match="one shape"):
+        Tube(lo, lo[:, :1], np.arange(5), 0.2, 2, np.zeros((2, 1)))
+
+
+def test_steps_per_substep_refines_the_integration_only():
+    lin = LinearSystem(np.array([[-1.0, -0.5], [0.8, -0.2]]), np.array([[1.0], [0.5]]), np.array([[0.3], [-0.7]]))
+    box0, w = Box([0.0, 0.2], [0.5, 0.4]), Box([-0.1], [0.2])
+    u = np.array([[1.0], [-0.5], [0.2]])
+    fine = embedding_tube(lin.system(), box0, u, 0.6, w, substeps=3, steps_per_substep=4)
+    ref = embedding_tube(lin.system(), box0, u, 0.6, w, substeps=12)
+    assert len(fine) == 10 and fine.substeps == 3
+    np.testing.assert_allclose(fine.lower, ref.lower[::4], atol=1e-13)
+    np.testing.assert_allclose(fine.upper, ref.upper[::4], atol=1e-13)
+    np.testing.assert_allclose(fine.times, np.arange(10) * 0.2)
+
+
+def test_casadi_tube_function_equals_the_numpy_tube_for_every_bound_kind():
+    from verimpc import embedding_tube_function
+
+    lin = LinearSystem(np.array([[-1.0, -0.5], [0.8, -0.2]]), np.array([[1.0], [0.5]]), np.array([[0.3], [-0.7]]))
+    sysm = lin.system()
+    box0, w = Box([0.0, 0.2], [0.5, 0.4]), Box([-0.1], [0.2])
+    u = np.array([[1.0], [-0.5]])
+    ref = embedding_tube(sysm, box0, u, 0.4, w, substeps=4)
+
+    def run(fn, params=()):
+        lo, hi = fn(box0.lower, box0.upper, u, np.asarray(params, dtype=float))
+        return np.asarray(lo), np.asarray(hi)
+
+    for fn, params in (
+        (embedding_tube_function(sysm, 2, 0.4, w, substeps=4), ()),
+        (embedding_tube_function(sysm, 2, 0.4, None, substeps=4), (-0.1, 0.2)),  # params = (w_lo, w_hi)
+        (embedding_tube_function(sysm, 2, 0.4, lambda lo, hi, p: (p[0], p[1]), substeps=4, n_params=2), (-0.1, 0.2)),
+    ):
+        lo, hi = run(fn, params)
+        np.testing.assert_allclose(lo, ref.lower, atol=1e-12)
+        np.testing.assert_allclose(hi, ref.upper, atol=1e-12)
+
+    # state-dependent bounds (eq. 11): |w| <= 0.1 + 0.1 |x1| over the box, numpy == CasADi
+    def wb_np(lo, hi):
+        r = 0.1 + 0.1 * np.maximum(np.abs(lo[0]), np.abs(hi[0]))
+        return np.array([-r]), np.array([r])
+
+    def wb_ca(lo, hi):
+        import casadi as ca
+
+        r = 0.1 + 0.1 * ca.fmax(ca.fabs(lo[0]), ca.fabs(hi[0]))
+        return -r, r
+
+    ref2 = embedding_tube(sysm, box0, u, 0.4, wb_np, substeps=4)
+    lo, hi = run(embedding_tube_function(sysm, 2, 0.4, wb_ca, substeps=4))
+    np.testing.assert_allclose(lo, ref2.lower, atol=1e-12)
+    np.testing.assert_allclose(hi, ref2.upper, atol=1e-12)
+    narrow = embedding_tube(sysm, box0, u, 0.4, Box([-0.1], [0.1]), substeps=4)  # r >= 0.1: a wider tube
+    assert np.all(ref2.upper - ref2.lower >= narrow.upper - narrow.lower - 1e-12)
+    assert np.any(ref2.upper - ref2.lower > narrow.upper - narrow.lower + 1e-6)
+    with pytest.raises(ValueError, match="K must be a positive integer"):
+        embedding_tube_function(sysm, 0, 0.4, w)
+    with pytest.raises(ValueError, match="symbolic"):
+        embedding_tube_function(sysm, 1, 0.4, w, symbolic="DM")
+
+
+def test_embedding_tube_argument_checks_name_the_argument():
+    sysm = LinearSystem(np.array([[-1.0]]), np.array([[1.0]]), np.array([[1.0]])).system()
+    box0, w = Box([0.0], [1.0]), Box([0.0], [0.0])
+    with pytest.raises(ValueError, match="box0 has dimension 2"):
+        embedding_tube(sysm, Box([0, 0], [1, 1]), [[0.0]], 0.1, w)
+    with pytest.raises(ValueError, match="w_bounds has dimension 2"):
+        embedding_tube(sysm, box0, [[0.0]], 0.1, Box([0, 0], [1, 1]))
+    with pytest.raises(ValueError, match="steps_per_substep must be a positive integer"):
+        embedding_tube(sysm, box0, [[0.0]], 0.1, w, steps_per_substep=0)
+    with pytest.raises(ValueError, match="inputs must contain at least one move"):
+        embedding_tube(sysm, box0, np.zeros((0, 1)), 0.1, w)
+    assert embedding_tube(sysm, box0, [0.5, 0.5], 0.1, w).inputs.shape == (2, 1)  # (K,) for m = 1

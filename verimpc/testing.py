@@ -32,6 +32,7 @@ from typing import Any
 import numpy as np
 import scipy.linalg
 
+from .backend import is_symbolic
 from .boxes import Box
 from .system import MixedMonotoneSystem
 
@@ -136,17 +137,23 @@ class LinearSystem:
         return Ap, Am, Ep, Em
 
     def system(self, *, joint_embedding: bool = False) -> MixedMonotoneSystem:
-        """The :class:`~verimpc.system.MixedMonotoneSystem` (numpy only, batched on leading axes).
+        """The :class:`~verimpc.system.MixedMonotoneSystem` (numpy, batched on leading axes, and CasADi).
         With ``joint_embedding`` it also supplies an ``embedding`` (both halves in one call)."""
         A, B, E = self.A, self.B, self.E
         Ap, Am, Ep, Em = self._parts()
 
+        def lin(M, v):  # M v for numpy rows (..., k) and CasADi columns (k, 1)
+            if is_symbolic(v) or type(v).__module__.startswith("casadi"):
+                import casadi as ca  # noqa: PLC0415
+
+                return ca.mtimes(ca.DM(M), ca.reshape(v, M.shape[1], 1))
+            return np.asarray(v, dtype=float) @ M.T
+
         def f(x, u, w):
-            return np.asarray(x) @ A.T + np.asarray(u) @ B.T + np.asarray(w) @ E.T
+            return lin(A, x) + lin(B, u) + lin(E, w)
 
         def delta(x, u, w, xh, wh):
-            x, u, w, xh, wh = (np.asarray(v, dtype=float) for v in (x, u, w, xh, wh))
-            return x @ Ap.T + xh @ Am.T + u @ B.T + w @ Ep.T + wh @ Em.T
+            return lin(Ap, x) + lin(Am, xh) + lin(B, u) + lin(Ep, w) + lin(Em, wh)
 
         def embedding(x, xh, u, w_lo, w_hi):
             return delta(x, u, w_lo, xh, w_hi), delta(xh, u, w_hi, x, w_lo)
