@@ -31,7 +31,11 @@ that no longer match a surviving mutant are reported as stale.
 
 String mutations are disabled: they only alter log/exception messages here (the
 status strings of results are compared by the tests, but a mutated status string is
-indistinguishable from a renamed one), and they would double the run time.
+indistinguishable from a renamed one).  So are argument removals (``f(a, b)`` ->
+``f(None, b)`` / ``f(b)``): on numeric code they almost always raise, so any test that
+runs the line kills them, and they would double the run time.  The kill rate therefore
+measures the mutations of the math: operators and comparisons, numbers, booleans,
+``and``/``or``, ternary branches and assignments (``x = ...`` -> ``x = None``).
 Hypothesis runs with its derandomized CI profile so that a verdict is reproducible.
 """
 
@@ -132,7 +136,14 @@ GROUPS: dict[str, Group] = {
     ),
 }
 
-DISABLED_MUTATIONS = ("string.wrap", "string.lower", "string.upper", "string.method.swap")
+DISABLED_MUTATIONS = (
+    "string.wrap",
+    "string.lower",
+    "string.upper",
+    "string.method.swap",
+    "argument.removal",
+    "argument.keyword",
+)
 
 
 def _setup_cfg(group: Group) -> str:
