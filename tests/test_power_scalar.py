@@ -171,3 +171,39 @@ def test_realized_u1_and_cost_closed_forms():
     if two.reaches_at == 2:
         g1 = -0.3
         assert realized_cost(p, two, lambda x: g1) == pytest.approx(abs(two.u0) + abs(realized_u1(p, x1, g1)))
+
+
+def test_prior_draws_have_the_se_kernel_covariance():
+    """Across seeds, (g(0), g(0.7)) of GPPriorDraw(l = 0.5, sf = 2) has covariance
+    sf [[1, rho], [rho, 1]], rho = exp(-0.7^2 / (2 0.5^2)) (a chi-square-sized tolerance);
+    repeated and already drawn points return the stored values."""
+    from verimpc.scalar import GPPriorDraw
+
+    vals = np.array([GPPriorDraw(0.5, 2.0, s)([0.0, 0.7]) for s in range(3000)])
+    rho = math.exp(-(0.7**2) / (2 * 0.5**2))
+    np.testing.assert_allclose(np.cov(vals.T), 2.0 * np.array([[1, rho], [rho, 1]]), atol=0.15)
+    np.testing.assert_allclose(vals.mean(axis=0), 0.0, atol=0.1)
+    g = GPPriorDraw(1.0, 1.0, 5)
+    first = g([0.3, 1.2, 0.3])
+    assert first[0] == first[2] and g(1.2) == first[1]
+    again = GPPriorDraw(1.0, 1.0, 5)([0.3, 1.2, 0.3])
+    np.testing.assert_array_equal(first, again)  # same seed, same path
+    # conditioning: a point next to a drawn one gets (almost) the same value
+    assert abs(float(g(0.3 + 1e-4)) - first[0]) < 1e-2
+
+
+def test_random_problem_layout():
+    rng = np.random.default_rng(2)
+    for _ in range(20):
+        inst = random_problem(rng, n_obs=4, goal_distance=(1.0, 2.0), goal_width=(0.5, 0.7), x0=0.5)
+        p = inst.problem
+        assert p.x0 == 0.5 and p.gp.n_observations == 5 and p.gp.X[0, 0] == 0.5
+        assert p.g0 == pytest.approx(float(inst.g_true(0.5)))
+        width = p.goal_hi - p.goal_lo
+        assert 0.5 <= width <= 0.7
+        near = p.goal_lo if p.goal_lo > p.x0 else p.goal_hi
+        assert 1.0 <= abs(near - p.x0) <= 2.0 and not (p.goal_lo <= p.x0 <= p.goal_hi)
+    sides = {random_problem(np.random.default_rng(s)).problem.goal_lo > 0 for s in range(12)}
+    assert sides == {True, False}
+    with pytest.raises(ValueError, match="n_obs"):
+        random_problem(rng, n_obs=-1)
