@@ -233,3 +233,31 @@ def test_run_optimistic_keeps_betas_in_range_with_the_chance_constraint_active(m
         assert p == pytest.approx(min_probability, abs=2e-3) or min(b_lo, b_hi) <= beta_min + 1e-6
         assert p >= min_probability - 1e-6
     assert run.strategy.startswith("Opt") and math.isfinite(run.cost)
+
+
+# ============================================================================ the true plant
+def test_simulate_step_matches_the_closed_form_of_a_linear_plant():
+    """x' = A x + B u + E g(x) with g(x) = 0.5 x1 (a state-dependent disturbance): the
+    closed loop is linear, x(t) = expm((A + 0.5 E e1^T) t) x0 + integral of the input."""
+    from scipy.linalg import expm
+
+    from verimpc.algorithms.plant import simulate_step
+    from verimpc.testing import LinearSystem
+
+    lin = LinearSystem(np.array([[-1.0, 0.3], [0.0, -0.5]]), np.array([[1.0], [0.0]]), np.array([[0.0], [1.0]]))
+    g = lambda x: np.array([0.5 * x[0]])  # noqa: E731
+    Acl = lin.A + 0.5 * lin.E @ np.array([[1.0, 0.0]])
+    x0, u = np.array([1.0, -1.0]), np.array([0.4])
+    x_next, times, states = simulate_step(lin.system(), g, x0, u, 0.8, samples=5)
+    np.testing.assert_allclose(times, [0.0, 0.2, 0.4, 0.6, 0.8])
+    aug = np.zeros((3, 3))
+    aug[:2, :2], aug[:2, 2] = Acl, lin.B @ u
+    expected = np.array([(expm(aug * t) @ np.append(x0, 1.0))[:2] for t in times])
+    np.testing.assert_allclose(states, expected, atol=1e-7)
+    np.testing.assert_array_equal(x_next, states[-1])
+    # a feedback u = -x1 is applied continuously, not held
+    fb = lambda x: np.array([-x[0]])  # noqa: E731
+    _, _, st_fb = simulate_step(lin.system(), g, x0, fb, 0.8, samples=3)
+    aug2 = Acl + lin.B @ np.array([[-1.0, 0.0]])
+    np.testing.assert_allclose(st_fb[-1], expm(aug2 * 0.8) @ x0, atol=1e-7)
+    assert simulate_step(lin.system(), g, x0, u, 0.8, samples=1)[1].size == 2  # endpoints at least
