@@ -239,3 +239,56 @@ def test_float_helpers_follow_ieee_instead_of_raising():
     assert X.acos(-1.0) == math.pi and X.acos(1.0) == 0.0 and X.acos(0.0) == pytest.approx(math.pi / 2)
     assert X.atanh(-1.0) == -math.inf and X.atanh(1.0) == math.inf and math.isnan(X.atanh(math.nan))
     assert X.log1p(-1.0) == -math.inf and X.log1p(0.0) == 0.0 and math.isnan(X.log1p(-2.0))
+
+
+# ---------------------------------------------------------------- automatic decompositions (verimpc.auto)
+def _auto_model():
+    def f(x, u, w):
+        return ca.vertcat(ca.sin(x[1]) * w[0] + u[0], x[0] * ca.cos(w[0]) + ca.tanh(x[1]) - ca.exp(-x[0] * 0.0))
+
+    def f_np(x1, x2, u, w):
+        return np.sin(x2) * w + u, x1 * np.cos(w) + np.tanh(x2) - 1.0
+
+    return f, f_np
+
+
+@pytest.mark.parametrize("method", ["natural", "best", "jacobian"])
+def test_auto_decomposition_is_the_exact_face_range_for_single_occurrences(method):
+    """Component i of delta(x, u, w, xh, wh) is the minimum of f_i over the box with x_i held
+    at its face x_i (the upper half: the maximum with x_i = xh_i).  Here every interval
+    variable occurs once in each f_i, so the natural rule (and "best") is exact and the
+    Jacobian rule an enclosure; the expected values come from a dense grid with the
+    critical points of sin and cos."""
+    from verimpc.auto import mixed_monotone
+
+    f, f_np = _auto_model()
+    sysm = mixed_monotone(f, 2, 1, 1, method=method)
+    rng = np.random.default_rng(4)
+    for _ in range(25):
+        x = rng.uniform(-2, 2, 2)
+        xh = x + rng.uniform(0, 1.5, 2)
+        w, wh = sorted(rng.uniform(-2, 2, 2))
+        u = rng.uniform(-1, 1, 1)
+        lo = np.asarray(sysm.delta(x, u, np.array([w]), xh, np.array([wh])), dtype=float).reshape(-1)
+        hi = np.asarray(sysm.delta(xh, u, np.array([wh]), x, np.array([w])), dtype=float).reshape(-1)
+        gx2 = _grid(x[1], xh[1], _periodic(x[1], xh[1], math.pi / 2, math.pi), 301)
+        gx1 = _grid(x[0], xh[0], [], 301)
+        gw = _grid(w, wh, _periodic(w, wh, 0.0, math.pi), 301)
+        f1 = f_np(0.0, gx2[:, None], u[0], gw[None, :])[0]
+        f2_lo = f_np(gx1[:, None], x[1], u[0], gw[None, :])[1]  # x2 held at its lower face
+        f2_hi = f_np(gx1[:, None], xh[1], u[0], gw[None, :])[1]  # ... at its upper face
+        exact_lo = np.array([f1.min(), f2_lo.min()])
+        exact_hi = np.array([f1.max(), f2_hi.max()])
+        if method == "jacobian":
+            assert np.all(lo <= exact_lo + 1e-9) and np.all(hi >= exact_hi - 1e-9)
+        else:
+            np.testing.assert_allclose(lo, exact_lo, atol=1e-9)
+            np.testing.assert_allclose(hi, exact_hi, atol=1e-9)
+        # the joint embedding returns both halves
+        e_lo, e_hi = sysm.embedding(x, xh, u, np.array([w]), np.array([wh]))
+        np.testing.assert_allclose(np.asarray(e_lo, dtype=float).reshape(-1), lo, atol=1e-12)
+        np.testing.assert_allclose(np.asarray(e_hi, dtype=float).reshape(-1), hi, atol=1e-12)
+        # condition (1): a point box gives f
+        fx = np.asarray(sysm.f(x, u, np.array([w])), dtype=float).reshape(-1)
+        at = np.asarray(sysm.delta(x, u, np.array([w]), x, np.array([w])), dtype=float).reshape(-1)
+        np.testing.assert_allclose(at, fx, atol=1e-12)
