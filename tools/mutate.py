@@ -125,6 +125,7 @@ GROUPS: dict[str, Group] = {
             "tests/test_auto_rules.py",
             "tests/test_auto_models.py",
             "tests/test_auto_property.py",
+            "tests/test_power_decomposition.py",
             "tests/test_power_bad_input.py",
         ),
         ("-k", "not test_random_systems_condition_one_and_soundness"),
