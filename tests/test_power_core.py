@@ -56,6 +56,9 @@ def test_contains_and_contains_box_on_nested_boxes(pair):
 
 def test_contains_tolerance_on_the_lower_face():
     b = Box([0.0, 0.0], [1.0, 1.0])
+    assert b.contains([0.5, 0.5]) is True and b.contains([2.0, 0.5]) is False  # plain bools for one point
+    assert Box.from_point([1.0, 2.0]) == Box([1.0, 2.0], [1.0, 2.0])  # default radius 0
+    assert Box.from_point([1.0, 2.0], [0.5, 1.0]) == Box([0.5, 1.0], [1.5, 3.0])
     assert b.contains([-0.05, 0.5], tol=0.1)
     assert not b.contains([-0.05, 0.5], tol=0.01)
     assert b.contains(np.array([[-0.05, 0.5], [2.0, 0.5]]), tol=0.1).tolist() == [True, False]
