@@ -198,3 +198,13 @@ def test_gp_soundness_check_fails_for_a_multiplier_too_small():
     assert not r.passed and r.ci[0] > 0.05
     r = check_gp_soundness(n=12, seed=5, boxes=6, t_max=3, beta_fn=lambda *a: beta_t(*a) ** 0.25)
     assert not r.passed
+
+
+def test_multirotor_checks_fail_for_the_same_slight_errors():
+    from verimpc.models import planar_multirotor
+
+    quad = planar_multirotor()
+    r = check_decomposition(system=_cross_coupled(quad), n=3000, seed=2)
+    assert not r.passed and sum(c["violations"] for c in r.details["conditions"].values()) > 0
+    r = check_tube_soundness(system="multirotor", n=3, trajectories=6, seed=4, tube_fn=_shrunk_disturbance_tube)
+    assert not r.passed
