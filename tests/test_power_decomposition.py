@@ -292,3 +292,47 @@ def test_auto_decomposition_is_the_exact_face_range_for_single_occurrences(metho
         fx = np.asarray(sysm.f(x, u, np.array([w])), dtype=float).reshape(-1)
         at = np.asarray(sysm.delta(x, u, np.array([w]), x, np.array([w])), dtype=float).reshape(-1)
         np.testing.assert_allclose(at, fx, atol=1e-12)
+
+
+# ---------------------------------------------------------------- ties: the switching points of every rule
+TIE_INTERVALS = [(0.0, 1.3), (-1.3, 0.0), (0.0, 0.0), (0.7, 0.7), (-0.7, -0.7), (-1.1, 1.1), (1.5, 1.5)]
+
+
+@pytest.mark.parametrize("name", sorted(ONE_ARG))
+def test_one_argument_rule_at_ties_and_zeros(name):
+    """End points on 0 and point intervals (where an orientation or a zero test switches)."""
+    d, f, crit, dom = ONE_ARG[name]
+    for lo, hi in TIE_INTERVALS:
+        lo, hi = min(max(lo, dom[0]), dom[1]), min(max(hi, dom[0]), dom[1])
+        if lo > hi:
+            continue
+        vals = f(_grid(lo, hi, crit(lo, hi)))
+        for got, exp in ((_three_backends(d, lo, hi), vals.min()), (_three_backends(d, hi, lo), vals.max())):
+            for g in got:
+                assert _same(g, float(exp)), f"{name} on [{lo}, {hi}]: {g} != {exp}"
+
+
+@pytest.mark.parametrize("name", ["mul", "div+", "div-", "pow", "fmin", "fmax"])
+def test_two_argument_rule_at_ties_and_zeros(name):
+    d, f, crit1, crit2, dom1, dom2 = TWO_ARG[name]
+    ends1 = sorted({min(max(v, dom1[0]), dom1[1]) for v in (-1.0, 0.0, 1.0, 2.0)})
+    ends2 = sorted({min(max(v, dom2[0]), dom2[1]) for v in (-1.0, 0.0, 1.0, 2.0)})
+    for a in ends1:
+        for b in ends1:
+            for c in ends2:
+                for e in ends2:
+                    p1, p2 = (min(a, b), max(a, b)), (min(c, e), max(c, e))
+                    g1, g2 = _grid(*p1, crit1, 41), _grid(*p2, crit2, 41)
+                    for o1 in (0, 1):
+                        for o2 in (0, 1):
+                            b1, b1h = p1 if o1 == 0 else p1[::-1]
+                            b2, b2h = p2 if o2 == 0 else p2[::-1]
+                            exp = _minmax(f, g1, g2, ("min", "max")[o1], ("min", "max")[o2])
+                            got = float(np.asarray(d(*(np.array([v]) for v in (b1, b2, b1h, b2h)))).reshape(-1)[0])
+                            assert _same(got, exp, 1e-8), f"{name} {(b1, b2, b1h, b2h)}: {got} != {exp}"
+                            pair = getattr(D, "d_mul_pair") if name == "mul" else None
+                            if pair is not None:
+                                first, second = pair(np.array([b1]), np.array([b2]), np.array([b1h]), np.array([b2h]))
+                                assert _same(float(first[0]), exp, 1e-8)
+                                exp2 = _minmax(f, g1, g2, ("max", "min")[o1], ("max", "min")[o2])
+                                assert _same(float(second[0]), exp2, 1e-8)
