@@ -213,6 +213,10 @@ def test_mul_pair_equals_two_single_calls():
         (lambda a, ah: D.d_powr(-0.5, a, ah), (0.0, 1.0), 1.0),  # decreasing: the value at ah
         (lambda a, ah: D.d_powr(-0.5, a, ah), (1.0, 0.0), math.inf),
         (D.d_pow, (-1.0, 2.0, 1.0, 3.0), math.nan),
+        (D.d_pow, (0.0, 2.0, 1.0, 3.0), 0.0),  # base interval [0, 1]: the minimum 0 at the base 0
+        (D.d_inv, (0.0, 1.0), -math.inf),  # an end point on the pole counts as containing it
+        (D.d_inv, (-1.0, 0.5), -math.inf),
+        (D.d_div, (1.0, 0.0, 2.0, 1.0), -math.inf),
     ],
 )
 def test_poles_and_domains_on_every_backend(d, args, expected):
@@ -231,6 +235,10 @@ def test_float_helpers_follow_ieee_instead_of_raising():
     assert math.isnan(X.pow(-2.0, 0.5)) and X.pow(-2.0, 3.0) == -8.0 and X.pow(0.0, -1.0) == math.inf
     assert X.pow(-0.0, -1.0) == -math.inf and X.pow(0.0, -2.0) == math.inf and X.pow(10.0, 400.0) == math.inf
     assert math.isnan(X.pow(math.nan, 1.0)) and math.isnan(X.pow(1.0, math.nan))
+    assert X.pow(0.0, 0.5) == 0.0 and X.pow(0.25, 0.5) == 0.5 and X.pow(-0.0, -2.0) == math.inf
+    assert X.pow(-0.0, -3.0) == -math.inf and X.pow(-1e200, 3.0) == -math.inf
+    assert X.powi(-0.0, -2) == math.inf and X.powi(-1e200, 2) == math.inf and X.powi(-0.0, -3) == -math.inf
+    assert X.sign(0.5) == 1.0 and X.sqrt(0.0) == 0.0 and X.div(-2.0, 0.0) == -math.inf
     assert [X.sign(v) for v in (2.0, -3.0, 0.0)] == [1.0, -1.0, 0.0] and math.isnan(X.sign(math.nan))
     assert math.isnan(X.sqrt(-1.0)) and X.sqrt(4.0) == 2.0
     assert X.log(0.0) == -math.inf and math.isnan(X.log(-1.0)) and X.log(math.e) == pytest.approx(1.0)
@@ -330,7 +338,7 @@ def test_two_argument_rule_at_ties_and_zeros(name):
                             exp = _minmax(f, g1, g2, ("min", "max")[o1], ("min", "max")[o2])
                             got = float(np.asarray(d(*(np.array([v]) for v in (b1, b2, b1h, b2h)))).reshape(-1)[0])
                             assert _same(got, exp, 1e-8), f"{name} {(b1, b2, b1h, b2h)}: {got} != {exp}"
-                            pair = getattr(D, "d_mul_pair") if name == "mul" else None
+                            pair = D.d_mul_pair if name == "mul" else None
                             if pair is not None:
                                 first, second = pair(np.array([b1]), np.array([b2]), np.array([b1h]), np.array([b2h]))
                                 assert _same(float(first[0]), exp, 1e-8)

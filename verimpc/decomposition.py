@@ -266,10 +266,8 @@ def _sc_pow(a: float, b: float) -> float:
         return _NAN
     try:
         return float(a**b)
-    except ZeroDivisionError:
+    except (ZeroDivisionError, OverflowError):  # a pole, or |a**b| beyond the float range
         return math.copysign(_INF, a) if float(b).is_integer() and int(b) % 2 else _INF
-    except OverflowError:
-        return _INF
 
 
 def _sc_sign(a: float) -> float:
