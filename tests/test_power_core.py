@@ -317,3 +317,38 @@ def test_embedding_tube_argument_checks_name_the_argument():
     with pytest.raises(ValueError, match="inputs must contain at least one move"):
         embedding_tube(sysm, box0, np.zeros((0, 1)), 0.1, w)
     assert embedding_tube(sysm, box0, [0.5, 0.5], 0.1, w).inputs.shape == (2, 1)  # (K,) for m = 1
+
+
+def test_tube_defaults():
+    from verimpc import embedding_tube_function
+
+    lin = LinearSystem(np.array([[-1.0, -0.5], [0.8, -0.2]]), np.array([[1.0], [0.5]]), np.array([[0.3], [-0.7]]))
+    sysm = lin.system()
+    box0, w = Box([0.0, 0.2], [0.5, 0.4]), Box([-0.1], [0.2])
+    # defaults: 5 recorded points per move, one RK4 step between them
+    tube = embedding_tube(sysm, box0, [[1.0], [0.0]], 0.5, w)
+    assert len(tube) == 11 and tube.substeps == 5 and 0.0 <= tube.compute_time < 60.0
+    fine = embedding_tube(sysm, box0, [[1.0], [0.0]], 0.5, w, substeps=5, steps_per_substep=1)
+    np.testing.assert_array_equal(tube.lower, fine.lower)
+    lo, _hi = embedding_tube_function(sysm, 2, 0.5, w)(box0.lower, box0.upper, [[1.0], [0.0]], [])
+    np.testing.assert_allclose(np.asarray(lo), tube.lower, atol=1e-12)
+
+
+def test_a_math_domain_error_is_a_non_finite_tube_and_other_errors_propagate():
+    import math
+
+    def f(x, u, w):
+        return [math.sqrt(x[0])]
+
+    def delta(x, u, w, xh, wh):
+        return [math.sqrt(x[0]) + u[0]]
+
+    sysm = MixedMonotoneSystem(1, 1, 1, f, delta)
+    tube = embedding_tube(sysm, Box([0.5], [1.0]), [[-10.0]], 1.0, Box([0.0], [0.0]), substeps=4)
+    assert not tube.success and tube.status == "non-finite"  # sqrt of a negative corner
+
+    def broken(x, u, w, xh, wh):
+        raise ValueError("a bug in delta")
+
+    with pytest.raises(ValueError, match="a bug in delta"):
+        embedding_tube(MixedMonotoneSystem(1, 1, 1, f, broken), Box([0.5], [1.0]), [[0.0]], 1.0, Box([0.0], [0.0]))
