@@ -330,7 +330,7 @@ def test_tube_defaults():
     assert len(tube) == 11 and tube.substeps == 5 and 0.0 <= tube.compute_time < 60.0
     fine = embedding_tube(sysm, box0, [[1.0], [0.0]], 0.5, w, substeps=5, steps_per_substep=1)
     np.testing.assert_array_equal(tube.lower, fine.lower)
-    lo, _hi = embedding_tube_function(sysm, 2, 0.5, w)(box0.lower, box0.upper, [[1.0], [0.0]], [])
+    lo, _hi = embedding_tube_function(sysm, 2, 0.5, w)(box0.lower, box0.upper, np.array([[1.0], [0.0]]), np.zeros(0))
     np.testing.assert_allclose(np.asarray(lo), tube.lower, atol=1e-12)
 
 
