@@ -59,7 +59,7 @@ def expected_u1(goal_lo: Any, goal_hi: Any, x1: Any, mu: Any, sd: Any) -> tuple[
     likewise for ``E[(Y - hi)^+]``.  Zero when ``x1 in X_G`` (the goal is reached at k = 1)."""
     lo, hi, x1, mu, sd = (np.asarray(v, dtype=float) for v in (goal_lo, goal_hi, x1, mu, sd))
     m = x1 + mu
-    with np.errstate(divide="ignore", invalid="ignore"):
+    with np.errstate(divide="ignore", invalid="ignore", over="ignore"):  # sd = 0 takes the other branch
         s = np.maximum(sd, 1e-300)
         z1, z2 = (lo - m) / s, (m - hi) / s
         below = np.where(sd > 0, (lo - m) * norm.cdf(z1) + sd * norm.pdf(z1), np.maximum(lo - m, 0.0))

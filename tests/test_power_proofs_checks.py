@@ -208,3 +208,12 @@ def test_multirotor_checks_fail_for_the_same_slight_errors():
     assert not r.passed and sum(c["violations"] for c in r.details["conditions"].values()) > 0
     r = check_tube_soundness(system="multirotor", n=3, trajectories=6, seed=4, tube_fn=_shrunk_disturbance_tube)
     assert not r.passed
+
+
+def test_expected_u1_with_zero_sigma_is_the_deterministic_move():
+    """sd = 0: E[u] = clip(0, lo - m, hi - m) exactly (and no overflow warning)."""
+    from proofs_checks.theorem2 import expected_u1
+
+    e, ea = expected_u1([1.0, 1.0], [2.0, 2.0], [0.0, 3.0], [0.5, 0.5], [0.0, 0.0])
+    np.testing.assert_allclose(e, [0.5, -1.5])
+    np.testing.assert_allclose(ea, [0.5, 1.5])

@@ -221,7 +221,7 @@ def verify_safety_controller(
     if not isinstance(horizon, (int, np.integer)) or horizon < 1:
         raise ValueError(f"horizon must be a positive integer, got {horizon!r}")
     region = problem.safe_set if region is None else region
-    if not np.all(np.isfinite(region.width)):
+    if not (np.all(np.isfinite(region.lower)) and np.all(np.isfinite(region.upper))):
         raise ValueError("the start region must be bounded")
     if w_bounds is None:
         model = problem.disturbance_model()
@@ -230,7 +230,7 @@ def verify_safety_controller(
     if len(splits) != region.n:
         raise ValueError(f"partition needs {region.n} entries, got {len(splits)}")
     if not all(isinstance(k, (int, np.integer)) and not isinstance(k, bool) and k >= 1 for k in splits):
-        raise ValueError(f"partition must hold positive integers (cells per coordinate), got {list(partition)!r}")
+        raise ValueError(f"partition must hold positive integers (cells per coordinate), got {partition!r}")
     cells = _partition(region, splits)
     failures, tubes = [], []
     worst = np.inf
