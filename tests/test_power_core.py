@@ -352,3 +352,31 @@ def test_a_math_domain_error_is_a_non_finite_tube_and_other_errors_propagate():
 
     with pytest.raises(ValueError, match="a bug in delta"):
         embedding_tube(MixedMonotoneSystem(1, 1, 1, f, broken), Box([0.5], [1.0]), [[0.0]], 1.0, Box([0.0], [0.0]))
+
+
+def test_tube_messages_point_at_the_first_bad_row_and_infinite_rows_still_give_boxes():
+    from verimpc import Tube
+
+    lo = np.zeros((3, 1))
+    hi = np.array([[0.0], [-0.5], [1.0]])  # row 0 a point, row 1 inverted
+    t = Tube(lo, hi, np.arange(3.0), 1.0, 1, np.zeros((2, 1)))
+    assert t.status == "unordered" and t.message == "lower > upper at row 1, component 0"
+    assert Tube(lo, lo - 5e-10, np.arange(3.0), 1.0, 1, np.zeros((2, 1))).success  # within the 1e-9 slack
+    inf = Tube(lo, np.array([[0.0], [np.inf], [1.0]]), np.arange(3.0), 1.0, 1, np.zeros((2, 1)))
+    assert inf.status == "non-finite" and inf.message == "the tube contains NaN or inf"
+    assert inf.box(1).upper[0] == np.inf
+    assert Tube(lo, hi, np.arange(3.0), 1.0, 1, np.zeros((2, 1)), message="custom").message == "custom"
+
+
+def test_casadi_tube_function_with_extra_parameters_and_finer_steps():
+    from verimpc import embedding_tube_function
+
+    lin = LinearSystem(np.array([[-1.0, -0.5], [0.8, -0.2]]), np.array([[1.0], [0.5]]), np.array([[0.3], [-0.7]]))
+    sysm = lin.system()
+    box0, w = Box([0.0, 0.2], [0.5, 0.4]), Box([-0.1], [0.2])
+    u = np.array([[1.0], [-0.5]])
+    ref = embedding_tube(sysm, box0, u, 0.4, w, substeps=2, steps_per_substep=3)
+    fn = embedding_tube_function(sysm, 2, 0.4, None, substeps=2, steps_per_substep=3, n_params=4)
+    lo, hi = fn(box0.lower, box0.upper, u, np.array([-0.1, 0.2, 7.0, 7.0]))  # (w_lo, w_hi) first, then extras
+    np.testing.assert_allclose(np.asarray(lo), ref.lower, atol=1e-12)
+    np.testing.assert_allclose(np.asarray(hi), ref.upper, atol=1e-12)
