@@ -88,7 +88,18 @@ GROUPS: dict[str, Group] = {
         SLOW_REACH,
     ),
     "gp": Group(
-        ("verimpc/gp/*.py",),
+        # the math of the GP bounds; hyperparameters.py wraps scikit-learn's optimiser and
+        # parametric.py (the CasADi table bounds) is being removed
+        (
+            "verimpc/gp/posterior.py",
+            "verimpc/gp/confidence.py",
+            "verimpc/gp/smoothness.py",
+            "verimpc/gp/cells.py",
+            "verimpc/gp/intervals.py",
+            "verimpc/gp/tabulated.py",
+            "verimpc/gp/disturbance.py",
+            "verimpc/gp/bounds.py",
+        ),
         (
             "tests/test_gp_posterior.py",
             "tests/test_gp_bounds.py",
@@ -131,7 +142,16 @@ GROUPS: dict[str, Group] = {
         ("-k", "not test_random_systems_condition_one_and_soundness"),
     ),
     "proofs_checks": Group(
-        ("proofs_checks/*.py",),
+        # the checks' math and statistics; runner/registry format and dispatch, optimism and
+        # theorem1_ref10 wrap campaigns and runs
+        (
+            "proofs_checks/order.py",
+            "proofs_checks/monotonicity.py",
+            "proofs_checks/soundness.py",
+            "proofs_checks/theorem1.py",
+            "proofs_checks/theorem2.py",
+            "proofs_checks/result.py",
+        ),
         ("tests/test_proofs_checks.py", "tests/test_power_proofs_checks.py"),
         ("-k", "not test_cli_check_command and not test_cli_exit_code"),
     ),
