@@ -261,6 +261,7 @@ def test_steps_per_substep_refines_the_integration_only():
 
 def test_casadi_tube_function_equals_the_numpy_tube_for_every_bound_kind():
     from verimpc import embedding_tube_function
+    from verimpc.wbounds import ParamBounds
 
     lin = LinearSystem(np.array([[-1.0, -0.5], [0.8, -0.2]]), np.array([[1.0], [0.5]]), np.array([[0.3], [-0.7]]))
     sysm = lin.system()
@@ -275,7 +276,10 @@ def test_casadi_tube_function_equals_the_numpy_tube_for_every_bound_kind():
     for fn, params in (
         (embedding_tube_function(sysm, 2, 0.4, w, substeps=4), ()),
         (embedding_tube_function(sysm, 2, 0.4, None, substeps=4), (-0.1, 0.2)),  # params = (w_lo, w_hi)
-        (embedding_tube_function(sysm, 2, 0.4, lambda lo, hi, p: (p[0], p[1]), substeps=4, n_params=2), (-0.1, 0.2)),
+        (
+            embedding_tube_function(sysm, 2, 0.4, ParamBounds(lambda lo, hi, p: (p[0], p[1])), substeps=4, n_params=2),
+            (-0.1, 0.2),
+        ),
     ):
         lo, hi = run(fn, params)
         np.testing.assert_allclose(lo, ref.lower, atol=1e-12)
