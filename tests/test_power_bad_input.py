@@ -167,6 +167,60 @@ ENTRY_POINTS = {
 }
 
 
+from verimpc.gp import beta_t, coverage_probability, interval_bounds, symmetric_beta  # noqa: E402
+
+ENTRY_POINTS.update(
+    {
+        "GaussianProcess": (
+            GaussianProcess,
+            lambda: {"lengthscale": 1.0, "signal_variance": 1.0, "noise_variance": 1e-4},
+            {
+                "lengthscale": ("nan", "inf", "wrong_type", "string", "negative", "zero", "empty"),
+                "signal_variance": ("nan", "inf", "wrong_type", "string", "negative", "zero"),
+                "noise_variance": ("nan", "inf", "wrong_type", "string", "negative"),
+            },
+        ),
+        "GaussianProcess.fit": (
+            lambda X, y: GaussianProcess(1.0, 1.0, 1e-4).fit(X, y),
+            lambda: {"X": [[0.0], [1.0]], "y": [0.0, 1.0]},
+            {"X": ("nan", "inf", "wrong_type", "string", "empty"), "y": ("nan", "inf", "wrong_type", "string")},
+        ),
+        "interval_bounds": (
+            interval_bounds,
+            lambda: {"gp": GP, "lower": [0.0], "upper": [1.0], "beta": 2.0},
+            {
+                "gp": ("wrong_type", "string", "nan"),
+                "lower": ("nan", "inf", "wrong_type", "string", "empty"),  # lower > upper: the same box (documented)
+                "upper": ("nan", "inf", "wrong_type", "string", "empty"),
+                "beta": ("nan", "inf", "wrong_type", "string"),
+                "method": ("wrong_type", "string", "nan"),
+            },
+        ),
+        "beta_t": (
+            beta_t,
+            lambda: {"t": 2, "eta": 0.05, "n": 1, "p": 1, "a": 1.0, "b": 2.0, "r": 14.0},
+            {
+                "t": ("nan", "inf", "wrong_type", "string", "zero", "negative"),
+                "eta": ("nan", "inf", "wrong_type", "string", "zero", "negative"),
+                "n": ("nan", "wrong_type", "string", "zero", "negative"),
+                "a": ("nan", "inf", "wrong_type", "string", "zero", "negative"),
+                "r": ("nan", "inf", "wrong_type", "string", "zero", "negative"),
+            },
+        ),
+        "coverage_probability": (
+            coverage_probability,
+            lambda: {"beta_lo": 1.0, "beta_hi": 1.0},
+            {"beta_lo": ("nan", "wrong_type", "string"), "beta_hi": ("nan", "wrong_type", "string")},
+        ),
+        "symmetric_beta": (
+            symmetric_beta,
+            lambda: {"prob": 0.5},
+            {"prob": ("nan", "wrong_type", "string", "negative")},
+        ),
+    }
+)
+
+
 def _safety_problem():
     from types import SimpleNamespace
 
@@ -191,6 +245,8 @@ def _call(ep, arg, kind):
     kw = valid()
     if arg == "goal" and kind == "inverted":
         kw[arg] = (2.0, 1.0)
+    elif kind == "inverted":  # lower above upper
+        kw["lower"], kw["upper"] = [1.5], [0.5]
     elif arg in kw:
         kw[arg] = _malformed(kind, kw[arg])
     else:  # an optional argument: malform its default-like value

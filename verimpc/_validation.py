@@ -71,6 +71,13 @@ def beta_list(beta: Any, p: int, name: str) -> list[float]:
     return [float(v) for v in arr]
 
 
+def _float_vector(value: Any, name: str, d: int) -> np.ndarray:
+    try:
+        return np.asarray(value, dtype=float).reshape(-1)
+    except (TypeError, ValueError) as exc:
+        raise TypeError(f"{name} must be a numeric vector of length {d}, got {type(value).__name__}") from exc
+
+
 def corner_vector(value: Any, d: int, name: str, symbolic: bool) -> Any:
     """A box corner in a GP's input space: a finite numpy ``(d,)`` vector, or (``symbolic``)
     a CasADi ``(d, 1)`` column."""
@@ -80,11 +87,11 @@ def corner_vector(value: Any, d: int, name: str, symbolic: bool) -> Any:
             if v.shape != (d, 1):
                 raise ValueError(f"{name} must be a ({d}, 1) CasADi vector, got shape {value.shape}")
             return v
-        arr = np.asarray(value, dtype=float).reshape(-1)
+        arr = _float_vector(value, name, d)
         if arr.size != d or not np.all(np.isfinite(arr)):
             raise ValueError(f"{name} must be a finite vector of length {d}")
         return ca.DM(arr)
-    arr = np.asarray(value, dtype=float).reshape(-1)
+    arr = _float_vector(value, name, d)
     if arr.size != d:
         raise ValueError(f"{name} must have {d} entries (the GP input dimension), got {arr.size}")
     if not np.all(np.isfinite(arr)):

@@ -114,12 +114,27 @@ def beta_t(t: float, eta: float, n: int, p: int, a: float, b: float, r: float) -
     return first + second
 
 
+def _numeric(value: Any, name: str) -> np.ndarray:
+    try:
+        return np.asarray(value, dtype=float)
+    except (TypeError, ValueError) as exc:
+        raise TypeError(f"{name} must be a number or a numeric array, got {type(value).__name__}") from exc
+
+
 def coverage_probability(beta_lo: Any, beta_hi: Any) -> Any:
     """``Phi(beta_hi) - Phi(-beta_lo)``: the chance constraint of eq. (27) as coded.
 
     ``= (erf(beta_hi / sqrt 2) + erf(beta_lo / sqrt 2)) / 2``, the probability that a
     single Gaussian variable lies within ``[mu - beta_lo sigma, mu + beta_hi sigma]``.
     A per-point Gaussian z-score, **not** a joint guarantee (see the module docstring).
+
+    Negative multipliers: the value is the exact probability of the interval
+    ``[mu - beta_lo sigma, mu + beta_hi sigma]`` whenever it is not empty, so one
+    negative multiplier (an interval that does not contain the mean) is allowed and
+    gives ``Phi(beta_hi) - Phi(|beta_lo|)`` for ``beta_lo < 0``; an EMPTY interval
+    (``beta_lo + beta_hi < 0``) has no meaning in (27) and raises ``ValueError`` for
+    numeric input.  (The CasADi expression is the formula as is: the MPC keeps both
+    multipliers in ``[beta_MIN, beta_MAX]`` with ``beta_MIN >= 0``.)
 
     Parameters
     ----------
@@ -136,10 +151,14 @@ def coverage_probability(beta_lo: Any, beta_hi: Any) -> Any:
         import casadi as ca
 
         return 0.5 * (ca.erf(beta_hi / math.sqrt(2.0)) + ca.erf(beta_lo / math.sqrt(2.0)))
-    lo = np.asarray(beta_lo, dtype=float)
-    hi = np.asarray(beta_hi, dtype=float)
+    lo, hi = (_numeric(v, label) for v, label in ((beta_lo, "beta_lo"), (beta_hi, "beta_hi")))
     if np.isnan(lo).any() or np.isnan(hi).any():
         raise ValueError("beta_lo and beta_hi must not be NaN")
+    if np.any(lo + hi < 0):
+        raise ValueError(
+            "beta_lo + beta_hi must be >= 0: the interval [mu - beta_lo sigma, mu + beta_hi sigma] is empty "
+            f"otherwise (got beta_lo = {beta_lo!r}, beta_hi = {beta_hi!r})"
+        )
     out = 0.5 * (special.erf(hi / math.sqrt(2.0)) + special.erf(lo / math.sqrt(2.0)))
     return float(out) if out.ndim == 0 else out
 
@@ -159,7 +178,7 @@ def symmetric_beta(prob: Any) -> Any:
     float or ndarray
         ``beta >= 0``.
     """
-    pr = np.asarray(prob, dtype=float)
+    pr = _numeric(prob, "prob")
     if np.isnan(pr).any() or np.any(pr < 0.0) or np.any(pr >= 1.0):
         raise ValueError(f"prob must lie in [0, 1), got {prob!r}")
     out = math.sqrt(2.0) * special.erfinv(pr)

@@ -101,7 +101,12 @@ def interval_bounds(
     gp : GaussianProcess
         The posterior (its input space is the box's space).
     lower, upper : array_like, shape (d,), or CasADi (d, 1)
-        Box corners (ordered componentwise by min / max).
+        Two opposite corners of the box.  A pair with ``lower > upper`` in some component
+        is read as the SAME box (the corners are sorted componentwise, for every method
+        and backend), deliberately: a box given by two opposite corners is unambiguous,
+        and inside an NLP the stage corners are not ordered in every iterate.  (This is
+        not the southeast-order reading of a decomposition function, where the order of
+        the arguments selects min or max mode.)
     beta : float, CasADi scalar, or pair ``(beta_lo, beta_hi)``
         Confidence multiplier(s), i.e. the paper's ``sqrt(beta_t)``.  For ``"sound"`` a
         negative multiplier acts as 0 (still a valid bound).

@@ -25,7 +25,10 @@ _JITTER_STEPS = (0.0, 1e-12, 1e-10, 1e-8, 1e-6)
 
 
 def _positive(value: Any, name: str) -> np.ndarray:
-    arr = np.asarray(value, dtype=float)
+    try:
+        arr = np.asarray(value, dtype=float)
+    except (TypeError, ValueError) as exc:
+        raise TypeError(f"{name} must be a positive number (or array of them), got {type(value).__name__}") from exc
     if arr.size == 0 or not np.all(np.isfinite(arr)) or np.any(arr <= 0):
         raise ValueError(f"{name} must be positive and finite, got {value!r}")
     return arr
@@ -176,7 +179,10 @@ class GaussianProcess:
         return self.lengthscale
 
     def _as_inputs(self, X: Any, name: str) -> np.ndarray:
-        arr = np.asarray(X, dtype=float)
+        try:
+            arr = np.asarray(X, dtype=float)
+        except (TypeError, ValueError) as exc:
+            raise TypeError(f"{name} must be a numeric array of shape (k, d), got {type(X).__name__}") from exc
         d = (
             self.input_dim
             if self.input_dim is not None
@@ -211,7 +217,10 @@ class GaussianProcess:
         self._version += 1
         self._X = None
         Xa = self._as_inputs(X, "X")
-        ya = np.asarray(y, dtype=float).reshape(-1)
+        try:
+            ya = np.asarray(y, dtype=float).reshape(-1)
+        except (TypeError, ValueError) as exc:
+            raise TypeError(f"y must be a numeric vector of shape (t,), got {type(y).__name__}") from exc
         if ya.shape[0] != Xa.shape[0]:
             raise ValueError(f"X has {Xa.shape[0]} rows but y has {ya.shape[0]} entries")
         if not np.all(np.isfinite(ya)):
