@@ -83,7 +83,7 @@ for _k in (-3, -2, -1, 0, 1, 2, 3, 4):
     )
     if _k < 0:
         ONE_ARG[f"powi{_k}neg"] = (ONE_ARG[f"powi{_k}"][0], ONE_ARG[f"powi{_k}"][1], lambda lo, hi: [], (-3.0, -0.2))
-for _r in (0.5, 1.5, -0.5, -2.5):
+for _r in (0.0, 1.0, 0.5, 1.5, -0.5, -2.5):
     ONE_ARG[f"powr{_r}"] = (
         (lambda r: lambda a, ah: D.d_powr(r, a, ah))(_r),
         (lambda r: lambda x: np.power(x, r))(_r),
