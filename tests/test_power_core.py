@@ -384,3 +384,16 @@ def test_casadi_tube_function_with_extra_parameters_and_finer_steps():
     lo, hi = fn(box0.lower, box0.upper, u, np.array([-0.1, 0.2, 7.0, 7.0]))  # (w_lo, w_hi) first, then extras
     np.testing.assert_allclose(np.asarray(lo), ref.lower, atol=1e-12)
     np.testing.assert_allclose(np.asarray(hi), ref.upper, atol=1e-12)
+
+
+def test_checked_coordinates_drop_unbounded_and_covering_intervals():
+    from verimpc.boxes import checked_coordinates
+
+    unsafe = Box([-np.inf, 2.0, -np.inf, 0.0], [np.inf, 3.0, 5.0, 10.0], allow_inf=True)
+    assert checked_coordinates(unsafe).tolist() == [1, 2, 3]  # x0 is unbounded on both sides
+    ref = Box([0.0, 0.0, 0.0, 1.0], [1.0, 1.0, 4.0, 9.0])
+    # x2: (-inf, 5] covers [0, 4]; x3: [0, 10] covers [1, 9]; x1: [2, 3] does not cover [0, 1]
+    assert checked_coordinates(unsafe, ref).tolist() == [1]
+    edge = Box([0.0, 0.0, 0.0, 1.0], [1.0, 1.0, 5.0, 10.0])  # faces coincide: still covered
+    assert checked_coordinates(unsafe, edge).tolist() == [1]
+    assert checked_coordinates(unsafe, Box([0.0, 0.0, -1.0, 0.5], [1.0, 1.0, 4.0, 9.0])).tolist() == [1, 3]
