@@ -396,4 +396,4 @@ def test_checked_coordinates_drop_unbounded_and_covering_intervals():
     assert checked_coordinates(unsafe, ref).tolist() == [1]
     edge = Box([0.0, 0.0, 0.0, 1.0], [1.0, 1.0, 5.0, 10.0])  # faces coincide: still covered
     assert checked_coordinates(unsafe, edge).tolist() == [1]
-    assert checked_coordinates(unsafe, Box([0.0, 0.0, -1.0, 0.5], [1.0, 1.0, 4.0, 9.0])).tolist() == [1, 3]
+    assert checked_coordinates(unsafe, Box([0.0, 0.0, -1.0, -0.5], [1.0, 1.0, 4.0, 9.0])).tolist() == [1, 3]
