@@ -9,6 +9,8 @@ slack below is computed from these formulas.
 
 from __future__ import annotations
 
+import inspect
+
 import numpy as np
 import pytest
 
@@ -28,10 +30,28 @@ def x_of(t):
     return np.stack([1.0 - 2.0 * t, t - t * t], axis=-1)
 
 
+#: verify_plan integrates with a validated method by default where one exists; the exact
+#: numbers below are those of the RK4 tube, checked on hulls of consecutive points
+_METHODS = inspect.signature(verify_plan).parameters.get("method")
+RK4 = {"method": "rk4"} if _METHODS is not None else {}
+
+
 def verify(**kw):
-    opts = dict(h=1.0, substeps=4, w_bounds=W0)
+    opts = dict(h=1.0, substeps=4, w_bounds=W0, **RK4)
     opts.update(kw)
     return verify_plan(SYS, opts.pop("box0", START), opts.pop("inputs", U), **opts)
+
+
+@pytest.mark.skipif(_METHODS is None, reason="verify_plan has no validated method")
+def test_validated_certificate_catches_the_bulge_without_refinement_and_keeps_the_margin():
+    """With validated step enclosures the arc between two integration points is covered, so
+    even one point per move sees the unsafe box under the apex; the separation above the apex
+    is 0.05 less the enclosure overestimation (outward rounding, Taylor remainders; 4e-3 here)."""
+    unsafe = Box([0.4, 0.1], [0.8, 0.2])
+    cert = verify(substeps=1, refine=1, unsafe_sets=[unsafe], margin=0.0, method="validated")
+    assert cert.status == "unsafe"
+    above = verify(unsafe_sets=[Box([-1.0, 0.3], [1.0, 1.0])], margin=0.0, method="validated")
+    assert above.success and 0.04 <= above.min_separation <= 0.05 + 1e-12
 
 
 def test_margin_is_the_exact_gap_and_flips_the_verdict_at_its_value():
