@@ -48,7 +48,8 @@ def test_safety_tail_separation_is_the_closed_form_gap():
     prob = _toy(unsafe_from=3.5)
     res = safety_tail(prob, Box([1.0], [2.0]), 4, Box([-W], [W]))
     assert res.success and res.status == "safe"
-    assert res.min_separation == pytest.approx(1.5, abs=1e-9)  # the upper end starts at 2 and decays
+    # the upper end starts at 2 and decays: 1.5, less the overestimation of validated step enclosures
+    assert 1.5 - 5e-3 <= res.min_separation <= 1.5 + 1e-9
     t = res.tube.times
     np.testing.assert_allclose(res.tube.upper[:, 0], 2.0 * np.exp(-t) + W * (1 - np.exp(-t)), atol=1e-6)
     np.testing.assert_allclose(res.tube.lower[:, 0], 1.0 * np.exp(-t) - W * (1 - np.exp(-t)), atol=1e-6)
@@ -63,11 +64,11 @@ def test_partition_with_one_failing_cell_fails_and_counts_it():
     assert rep.boxes_checked == 4 and rep.boxes_failed == 1
     (cell, why), *_ = rep.failures
     assert cell == Box([3.0], [4.0]) and "unsafe set 0" in why
-    assert rep.min_separation == pytest.approx(3.5 - 4.0, abs=1e-9)
+    assert -0.5 - 5e-3 <= rep.min_separation <= -0.5 + 1e-9
     # without the last cell the same controller passes, with the exact smallest gap
     ok = verify_safety_controller(prob, 4, w_bounds=w, region=Box([0.0], [3.0]), partition=[3])
     assert ok.success and ok.boxes_checked == 3 and ok.boxes_failed == 0
-    assert ok.min_separation == pytest.approx(0.5, abs=1e-9)
+    assert 0.5 - 5e-3 <= ok.min_separation <= 0.5 + 1e-9
     two = verify_safety_controller(prob, 4, w_bounds=w, region=Box([0.0], [4.0]), partition=[2])
     assert two.boxes_checked == 2 and two.boxes_failed == 1
 
