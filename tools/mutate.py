@@ -62,6 +62,7 @@ class Group:
     files: tuple[str, ...]
     tests: tuple[str, ...]
     select: tuple[str, ...] = ()  # extra pytest selection arguments (``-k``, ``-m``)
+    timeout_multiplier: float = 3.0  # a mutant is a timeout (killed) past 2 x this x (test time + 1 s) of CPU
 
 
 # the hypothesis soundness properties of the case-study models take ~25 s per run (and a
@@ -127,8 +128,11 @@ GROUPS: dict[str, Group] = {
             "and not test_run_ and not test_an_explore_plan",
         ),
     ),
+    # many scalar mutants make the branch and bound run to its pass limit: a shorter timeout
     "scalar": Group(
-        ("verimpc/scalar.py",), ("tests/test_scalar.py", "tests/test_power_scalar.py", "tests/test_power_bad_input.py")
+        ("verimpc/scalar.py",),
+        ("tests/test_scalar.py", "tests/test_power_scalar.py", "tests/test_power_bad_input.py"),
+        timeout_multiplier=1.5,
     ),
     "auto": Group(
         ("verimpc/auto/*.py",),
@@ -186,7 +190,7 @@ def _setup_cfg(group: Group) -> str:
         "    no:randomly",
         "disable_mutation_types =",
         *(f"    {m}" for m in DISABLED_MUTATIONS),
-        "timeout_multiplier = 3.0",
+        f"timeout_multiplier = {group.timeout_multiplier}",
         "timeout_constant = 1.0",
         "use_git_change_detection = False",
         "",
