@@ -26,7 +26,9 @@ Usage::
 Output: per group the kill rate (killed / (total - equivalent)), the surviving mutants
 with their diffs (also written to ``build/mutate/<group>/survivors.txt``) and a final
 table of all groups.  Mutants listed in ``tools/equivalent_mutants.txt`` (one
-``name  # reason`` per line) are reported as equivalent, not as survivors; entries
+``name  # reason`` per line) are reported as equivalent and leave the denominator; a
+reason that starts with "out of reach" marks a mutant no test can kill for a practical
+reason (it stays in the rate, counted as not killed, but is not listed as a gap); entries
 that no longer match a surviving mutant are reported as stale.
 
 String mutations are disabled: they only alter log/exception messages here (the
@@ -267,13 +269,24 @@ def _diffs(work: Path, names: list[str]) -> str:
 def report(name: str, equivalent: dict[str, str], out=sys.stdout) -> dict[str, int]:
     work = BUILD / name
     res = _results(work)
-    counts = {"total": len(res), "killed": 0, "survived": 0, "equivalent": 0, "timeout": 0, "no tests": 0, "other": 0}
+    counts = {
+        "total": len(res),
+        "killed": 0,
+        "survived": 0,
+        "equivalent": 0,
+        "out of reach": 0,
+        "timeout": 0,
+        "no tests": 0,
+        "other": 0,
+    }
     survivors: list[str] = []
     for mutant, status in sorted(res.items()):
         if status == "killed":
             counts["killed"] += 1
         elif status == "timeout":
             counts["timeout"] += 1  # a mutant that hangs the tests is detected: counted as killed
+        elif mutant in equivalent and equivalent[mutant].startswith("out of reach"):
+            counts["out of reach"] += 1  # listed with its reason, but not killed: it stays in the rate
         elif mutant in equivalent:
             counts["equivalent"] += 1
         elif status in ("survived", "no tests"):
@@ -292,7 +305,8 @@ def report(name: str, equivalent: dict[str, str], out=sys.stdout) -> dict[str, i
     print(f"\n=== {name}: kill rate {rate:.1f}% ({counts['killed'] + counts['timeout']} killed", file=out, end="")
     print(
         f" of {denom}; {counts['timeout']} by timeout), {counts['survived']} survived, "
-        f"{counts['no tests']} not reached by a test, {counts['equivalent']} equivalent, {counts['other']} other",
+        f"{counts['no tests']} not reached by a test, {counts['equivalent']} equivalent, "
+        f"{counts['out of reach']} listed as out of reach, {counts['other']} other",
         file=out,
     )
     for mutant in survivors:
@@ -351,7 +365,7 @@ def main(argv: list[str] | None = None) -> int:
     print("\n group           mutants  killed  survived  equivalent  kill rate   time")
     for n, (c, dt) in summary.items():
         killed = c["killed"] + c["timeout"]
-        surv = c["survived"] + c["no tests"] + c["other"]
+        surv = c["survived"] + c["no tests"] + c["other"] + c["out of reach"]
         print(
             f" {n:<15} {c['total']:>7}  {killed:>6}  {surv:>8}  {c['equivalent']:>10}  "
             f"{c['rate_x10'] / 10:>8.1f}%  {dt:>5.0f}s"
