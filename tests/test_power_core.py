@@ -236,6 +236,10 @@ def test_tube_rows_boxes_and_status():
     states[3] = [4.05, 2.0]  # leaves row 3 by 0.05 along x1
     assert tube.contains_states(states).tolist() == [True, True, True, False, True]
     assert tube.contains_states(states, tol=0.06).all()
+    below = lo + 0.5
+    below[1] = [0.95, 0.5]  # leaves row 1 by 0.05 below its lower corner
+    assert tube.contains_states(below).tolist() == [True, False, True, True, True]
+    assert tube.contains_states(below, tol=0.06).all() and not tube.contains_states(below, tol=0.04).all()
     bad = Tube(lo, lo - 0.1, np.arange(5) * 0.1, 0.2, 2, np.zeros((2, 1)))
     assert not bad.success and bad.status == "unordered" and "row 0, component 0" in bad.message
     assert bad.box(1) == Box([0.9, 0.4], [1.0, 0.5])  # a swapped row is still read as a box
@@ -334,7 +338,9 @@ def test_tube_defaults():
     assert len(tube) == 11 and tube.substeps == 5 and 0.0 <= tube.compute_time < 60.0
     fine = embedding_tube(sysm, box0, [[1.0], [0.0]], 0.5, w, substeps=5, steps_per_substep=1)
     np.testing.assert_array_equal(tube.lower, fine.lower)
-    lo, _hi = embedding_tube_function(sysm, 2, 0.5, w)(box0.lower, box0.upper, np.array([[1.0], [0.0]]), np.zeros(0))
+    fn = embedding_tube_function(sysm, 2, 0.5, w)
+    assert fn.numel_in(3) == 0  # no parameters by default
+    lo, _hi = fn(box0.lower, box0.upper, np.array([[1.0], [0.0]]), np.zeros(0))
     np.testing.assert_allclose(np.asarray(lo), tube.lower, atol=1e-12)
 
 
