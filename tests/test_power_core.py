@@ -400,6 +400,6 @@ def test_checked_coordinates_drop_unbounded_and_covering_intervals():
     ref = Box([0.0, 0.0, 0.0, 1.0], [1.0, 1.0, 4.0, 9.0])
     # x2: (-inf, 5] covers [0, 4]; x3: [0, 10] covers [1, 9]; x1: [2, 3] does not cover [0, 1]
     assert checked_coordinates(unsafe, ref).tolist() == [1]
-    edge = Box([0.0, 0.0, 0.0, 1.0], [1.0, 1.0, 5.0, 10.0])  # faces coincide: still covered
+    edge = Box([0.0, 0.0, 0.0, 0.0], [1.0, 1.0, 5.0, 9.0])  # faces coincide (x2 above, x3 below): covered
     assert checked_coordinates(unsafe, edge).tolist() == [1]
     assert checked_coordinates(unsafe, Box([0.0, 0.0, -1.0, -0.5], [1.0, 1.0, 4.0, 9.0])).tolist() == [1, 3]
