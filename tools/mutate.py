@@ -332,6 +332,13 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--report", action="store_true", help="only print the last results")
     ap.add_argument("--list", action="store_true", help="list the groups, their files and tests")
     ap.add_argument("--max-children", type=int, default=2, help="parallel mutant workers (default 2)")
+    ap.add_argument(
+        "--only",
+        action="append",
+        default=[],
+        metavar="GLOB",
+        help="run only the mutants whose names match (e.g. 'verimpc.scalar.x*_Search*'); repeatable",
+    )
     args = ap.parse_args(argv)
     names = args.groups or list(GROUPS)
     unknown = [n for n in names if n not in GROUPS]
@@ -350,7 +357,7 @@ def main(argv: list[str] | None = None) -> int:
             print(f"\n##### mutmut run: {n} ({' '.join(GROUPS[n].files)})", flush=True)
             with open(work / "mutmut.log", "w") as log:
                 proc = subprocess.run(
-                    [sys.executable, "-m", "mutmut", "run", "--max-children", str(args.max_children)],
+                    [sys.executable, "-m", "mutmut", "run", "--max-children", str(args.max_children), *args.only],
                     cwd=work,
                     env=_env(),
                     text=True,
