@@ -37,7 +37,7 @@ demo: $(STAMP)
 bench: $(STAMP)
 	@for f in benchmarks/bench_*.py; do echo "== $$f"; $(PY) $$f || exit 1; done
 
-# mutation testing of the core math (not in CI; ~1-2 h on 2 cores): `make mutate MODULES="boxes reach"`
+# mutation testing of the core math (not in CI; minutes to ~45 min per group): `make mutate MODULES="boxes reach"`
 # runs selected groups; `python tools/mutate.py --list` names them, `--report` re-prints results
 mutate: $(STAMP)
 	nice -n 10 $(PY) tools/mutate.py $(MODULES)
