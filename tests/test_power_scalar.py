@@ -78,7 +78,9 @@ def test_plan_cost_and_certified_gap_bracket_the_brute_force_optimum(strategy, m
         if pl.status == "optimal":
             assert pl.gap_bound <= 1e-3 and pl.cost <= opt + 1e-3 + 1e-9
         if max_passes == 12:
-            assert pl.status == "optimal"
+            # the documented search effort: the gap closes in a few passes (at most ~7)
+            assert pl.status == "optimal" and pl.n_solves <= 8 and pl.n_candidates >= 31
+            assert 0.0 <= pl.solve_time < 60.0
 
 
 @pytest.mark.parametrize("strategy", ["pessimistic", "optimistic"])
@@ -148,6 +150,8 @@ def test_infeasible_instances_with_an_input_bound():
     for strategy in ("pessimistic", "optimistic"):
         pl = plan(far, strategy)
         assert pl.status == "infeasible" and not pl.feasible and pl.cost == math.inf
+        # infeasibility is certified (every cell pruned): gap 0 and the message says so
+        assert pl.gap_bound == 0.0 and pl.message == "no input pair reaches X_G"
         assert realized_cost(far, pl, lambda x: 0.0) == math.inf
     near = ScalarProblem(0.0, (1.5, 1.8), gp, 3.0, u_max=1.0)  # one move too short, two can do it
     pl = plan(near, "optimistic")
