@@ -4,25 +4,30 @@
 disturbance bounds depend on the current box — under zero-order-hold inputs and
 returns the boxes at ``substeps`` integration points inside every control period of
 length ``h`` (the paper's "intermediate reachable sets").  :func:`embedding_tube_function`
-builds the *same* computation as a ``casadi.Function`` for use inside NLPs.
+builds the RK4 computation as a ``casadi.Function`` for use inside NLPs.
 
-Integration and what it guarantees
-----------------------------------
-Both versions use the classical fourth-order Runge-Kutta method with the fixed step
-``dt = h / (substeps * steps_per_substep)``; the disturbance bounds are re-evaluated
-at every RK stage from the stage's box.  By the mixed-monotonicity theorem (eqs. 8-9)
-the *exact* solution of the embedding ODE encloses every true trajectory that starts
-in ``box0`` and whose disturbance stays inside the bounds.  RK4 approximates that exact
-solution with a global error of order ``dt**4``; it is **not** a validated
-integrator, so containment of true trajectories holds up to that discretisation error.
-The error depends on the dynamics and the inputs, not only on ``dt``: at ``dt = 1/30`` s
-the soundness tests (tests/test_reach.py) measured true trajectories outside the tube by
-up to 7e-7 for the boat and 4e-6 for the multirotor (|u1| <= 30, |u2| <= 10; about 1e-4
-at its case-study step ``dt = 0.1``), always within ``1e-6 + 2 |T(dt) - T(dt/2)|`` —
-the Richardson estimate of the tube's own RK4 error, which a caller can compute with
-``steps_per_substep``.  The tube is also sampled in time: a property checked at the
-integration points is not proven between them.  :func:`verimpc.mpc.verify_plan`
-therefore re-integrates with a finer step and demands a margin.
+Two integrators, and what they guarantee
+----------------------------------------
+``method="validated"`` (:mod:`verimpc.validated`) encloses the exact solution of the
+embedding system by interval Taylor models in time with an a-priori (Picard) enclosure
+of every step, rounded outward: its boxes contain every true trajectory that starts in
+``box0`` and whose disturbance stays inside the bounds, at the recorded times, and
+``Tube.enclosures`` contain it at *every* time of each integration step — in IEEE
+arithmetic, not only up to a discretisation error.  Certificates use it.
+
+``method="rk4"`` (the default, used for planning) is the classical fourth-order
+Runge-Kutta method with the fixed step ``dt = h / (substeps * steps_per_substep)``; the
+disturbance bounds are re-evaluated at every RK stage from the stage's box.  By the
+mixed-monotonicity theorem (eqs. 8-9) the *exact* solution of the embedding ODE encloses
+every true trajectory; RK4 approximates it with a global error of order ``dt**4`` and is
+**not** a validated integrator, so containment of true trajectories holds up to that
+discretisation error.  The error depends on the dynamics and the inputs, not only on
+``dt``: at ``dt = 1/30`` s the soundness tests (tests/test_reach.py) measured true
+trajectories outside the RK4 tube by up to 7e-7 for the boat and 4e-6 for the multirotor
+(|u1| <= 30, |u2| <= 10; about 1e-4 at its case-study step ``dt = 0.1``), always within
+``1e-6 + 2 |T(dt) - T(dt/2)|`` — the Richardson estimate of the tube's own RK4 error.  The
+RK4 tube is also sampled in time: a property checked at the integration points is not
+proven between them.
 """
 
 from __future__ import annotations
@@ -40,7 +45,88 @@ from .boxes import Box
 from .system import MixedMonotoneSystem, embedding_rhs
 from .wbounds import ConstantBounds, ParamBounds, WBounds
 
-__all__ = ["Tube", "embedding_tube", "embedding_tube_function", "rk4_embedding_step", "check_inputs"]
+__all__ = [
+    "Tube",
+    "StepEnclosures",
+    "embedding_tube",
+    "embedding_tube_function",
+    "rk4_embedding_step",
+    "check_inputs",
+    "METHODS",
+]
+
+#: Integrators of :func:`embedding_tube`.
+METHODS = ("rk4", "validated")
+
+
+@dataclass
+class StepEnclosures:
+    """Boxes that each contain every true state over a time interval (validated tubes).
+
+    Attributes
+    ----------
+    lower, upper : ndarray, shape (N, n)
+        Box ``i`` contains every true state for every ``t`` in ``[t0[i], t1[i]]``.
+    t0, t1 : ndarray, shape (N,)
+        Consecutive intervals (``t1[i] == t0[i + 1]``) covering the tube's time span: one
+        per integration step (more where the validated integrator halved a step).
+    """
+
+    lower: np.ndarray
+    upper: np.ndarray
+    t0: np.ndarray
+    t1: np.ndarray
+
+    def __post_init__(self) -> None:
+        self.lower = np.asarray(self.lower, dtype=float)
+        self.upper = np.asarray(self.upper, dtype=float)
+        self.t0 = np.asarray(self.t0, dtype=float)
+        self.t1 = np.asarray(self.t1, dtype=float)
+        if self.lower.shape != self.upper.shape or self.lower.ndim != 2:
+            raise ValueError("lower and upper must be (N, n) arrays of one shape")
+        if self.t0.shape != (self.lower.shape[0],) or self.t1.shape != self.t0.shape:
+            raise ValueError("t0 and t1 must have one entry per enclosure")
+
+    def __len__(self) -> int:
+        return int(self.lower.shape[0])
+
+    def box(self, i: int) -> Box:
+        """Enclosure ``i`` as a :class:`Box`."""
+        return Box(self.lower[i], self.upper[i], allow_inf=True)
+
+    def covering(self, t: Any) -> np.ndarray:
+        """Index of an enclosure whose interval contains each time in ``t`` (the first
+        of the two at a boundary); ``-1`` outside the covered span."""
+        t = np.asarray(t, dtype=float)
+        i = np.searchsorted(self.t1, t, side="left")
+        i = np.minimum(i, len(self) - 1)
+        ok = (len(self) > 0) & (t >= self.t0[i]) & (t <= self.t1[i])
+        return np.where(ok, i, -1)
+
+    def contains(self, t: Any, states: Any, tol: float = 0.0) -> np.ndarray:
+        """Boolean per sample: ``states[k]`` (shape (M, n)) lies in an enclosure covering
+        ``t[k]`` (± tol); False outside the covered span."""
+        t = np.asarray(t, dtype=float)
+        s = np.atleast_2d(np.asarray(states, dtype=float))
+        i = self.covering(t)
+        j = np.maximum(i, 0)
+        inside = np.all((s >= self.lower[j] - tol) & (s <= self.upper[j] + tol), axis=1)
+        # at a boundary the next interval covers t as well
+        k = np.minimum(j + 1, len(self) - 1)
+        at_edge = (t == self.t1[j]) & (k != j)
+        inside_next = np.all((s >= self.lower[k] - tol) & (s <= self.upper[k] + tol), axis=1)
+        return (i >= 0) & (inside | (at_edge & inside_next))
+
+    def merged(self, edges: Any) -> StepEnclosures:
+        """The hull of the enclosures inside each interval ``[edges[i], edges[i+1]]``."""
+        edges = np.asarray(edges, dtype=float)
+        lo, hi = [], []
+        mid = 0.5 * (self.t0 + self.t1)
+        for a, b in zip(edges[:-1], edges[1:], strict=True):
+            sel = (mid >= a) & (mid <= b)
+            lo.append(self.lower[sel].min(axis=0))
+            hi.append(self.upper[sel].max(axis=0))
+        return StepEnclosures(np.array(lo), np.array(hi), edges[:-1], edges[1:])
 
 
 @dataclass
@@ -59,12 +145,21 @@ class Tube:
     inputs : ndarray, shape (K, m)
         The zero-order-hold inputs that produced the tube.
     success : bool
-        True when every entry is finite and ``lower <= upper`` (up to 1e-9).
+        True when every entry is finite and ``lower <= upper`` (up to 1e-9) — and, for a
+        validated tube, every step was enclosed.
     status : str
-        ``"ok"``, ``"non-finite"`` or ``"unordered"``.
+        ``"ok"``, ``"non-finite"`` or ``"unordered"``; a validated tube can also report
+        ``"no-enclosure"`` (no a-priori enclosure of a step even after halving it, e.g.
+        a field that blows up) or ``"bad-bounds"``.
     message : str
     compute_time : float
         Wall time in seconds.
+    extra : dict
+        Diagnostics (``method``; for validated tubes the number of step evaluations,
+        halvings and the deterministic coordinates).
+    enclosures : StepEnclosures or None
+        Validated tubes only: boxes containing every true state over each integration
+        step (the rows cover the sample times only).  None for RK4 tubes.
     """
 
     lower: np.ndarray
@@ -78,6 +173,7 @@ class Tube:
     message: str = ""
     compute_time: float = 0.0
     extra: dict = field(default_factory=dict)
+    enclosures: StepEnclosures | None = None
 
     def __post_init__(self) -> None:
         self.lower = np.asarray(self.lower, dtype=float)
@@ -89,6 +185,8 @@ class Tube:
             )
         if self.times.shape != (self.lower.shape[0],):
             raise ValueError("times must have one entry per tube row")
+        if not self.success:  # the producer reported a failure (and its status)
+            return
         if not (np.all(np.isfinite(self.lower)) and np.all(np.isfinite(self.upper))):
             self.success, self.status = False, "non-finite"
             self.message = self.message or "the tube contains NaN or inf"
@@ -115,6 +213,9 @@ class Tube:
     def at_control_steps(self) -> Tube:
         """The sub-tube at the control instants ``0, h, 2h, ...`` (rows 0, s, 2s, ...)."""
         idx = np.arange(0, len(self), self.substeps)
+        enc = None
+        if self.enclosures is not None and len(self.enclosures) and self.success:
+            enc = self.enclosures.merged(self.times[idx])
         return Tube(
             self.lower[idx],
             self.upper[idx],
@@ -126,6 +227,8 @@ class Tube:
             self.status,
             self.message,
             self.compute_time,
+            dict(self.extra),
+            enc,
         )
 
     @property
@@ -231,13 +334,18 @@ def embedding_tube(
     inputs: Any,
     h: float,
     w_bounds: Box | WBounds,
+    *,
     substeps: int = 5,
     steps_per_substep: int = 1,
+    method: str = "rk4",
+    max_halvings: int = 8,
+    enclosure_splits: int = 1,
 ) -> Tube:
     """Reachable tube of the embedding system under zero-order-hold inputs.
 
     Implements the sampled embedding dynamics (23) — with ``w_bounds`` a constant
     box this is eq. (7) with ``(w, wh)`` constant; with a callable it is eq. (11).
+    See the module docstring for the two integrators.
 
     Parameters
     ----------
@@ -254,14 +362,27 @@ def embedding_tube(
     substeps : int, default 5
         Integration points recorded inside each control period.
     steps_per_substep : int, default 1
-        RK4 steps between two recorded points (a finer step for verification).
+        Integration steps between two recorded points (a finer step for verification).
+    method : {"rk4", "validated"}, default "rk4"
+        ``"validated"``: rigorous enclosures (:mod:`verimpc.validated`); the callable
+        ``w_bounds`` is then evaluated on the state enclosure of each whole step.
+    max_halvings : int, default 8
+        ``"validated"`` only: how often a step without an a-priori enclosure is halved
+        before the tube reports ``success=False`` (status ``"no-enclosure"``).
+    enclosure_splits : int, default 1
+        ``"validated"`` only: ``Tube.enclosures`` holds this many boxes per integration
+        step, each covering an equal part of it (read off the step's Taylor model at no
+        extra integration cost: a finer resolution in time for avoidance checks).
 
     Returns
     -------
     Tube
-        ``lower``/``upper`` of shape (K*substeps + 1, n), ``times`` (K*substeps + 1,).
+        ``lower``/``upper`` of shape (K*substeps + 1, n), ``times`` (K*substeps + 1,);
+        validated tubes also carry ``enclosures``.
     """
     start = time.perf_counter()
+    if method not in METHODS:
+        raise ValueError(f"method must be one of {METHODS}, got {method!r}")
     if not isinstance(system, MixedMonotoneSystem):
         raise TypeError("system must be a MixedMonotoneSystem")
     if not isinstance(box0, Box):
@@ -270,6 +391,32 @@ def embedding_tube(
         raise ValueError(f"box0 has dimension {box0.n}, the system has n = {system.n}")
     u_seq = check_inputs(inputs, system.m)
     _check_steps(h, substeps, steps_per_substep)
+    if method == "validated":
+        if not isinstance(max_halvings, (int, np.integer)) or isinstance(max_halvings, bool) or max_halvings < 0:
+            raise ValueError(f"max_halvings must be a non-negative integer, got {max_halvings!r}")
+        if (
+            not isinstance(enclosure_splits, (int, np.integer))
+            or isinstance(enclosure_splits, bool)
+            or enclosure_splits < 1
+        ):
+            raise ValueError(f"enclosure_splits must be a positive integer, got {enclosure_splits!r}")
+        if isinstance(w_bounds, Box) and w_bounds.n != system.p:
+            raise ValueError(f"w_bounds has dimension {w_bounds.n}, the system has p = {system.p}")
+        if not (isinstance(w_bounds, Box) or callable(w_bounds)):
+            raise TypeError("w_bounds must be a Box or a callable (lower, upper) -> (w_lo, w_hi)")
+        from .validated import validated_tube  # noqa: PLC0415  (validated imports Tube from here)
+
+        return validated_tube(
+            system,
+            box0,
+            u_seq,
+            float(h),
+            w_bounds,
+            substeps=int(substeps),
+            steps_per_substep=int(steps_per_substep),
+            max_halvings=int(max_halvings),
+            enclosure_splits=int(enclosure_splits),
+        )
     bounds = _scalar_bounds(w_bounds, system.p)
     K = u_seq.shape[0]
     dt = h / (substeps * steps_per_substep)
@@ -298,6 +445,7 @@ def embedding_tube(
         int(substeps),
         u_seq,
         compute_time=time.perf_counter() - start,
+        extra={"method": "rk4"},
     )
 
 
