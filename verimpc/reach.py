@@ -96,11 +96,17 @@ class StepEnclosures:
 
     def covering(self, t: Any) -> np.ndarray:
         """Index of an enclosure whose interval contains each time in ``t`` (the first
-        of the two at a boundary); ``-1`` outside the covered span."""
+        of the two at a boundary); ``-1`` outside the covered span.  The times are
+        binary64 numbers: ``t`` within ``1e-12 (1 + |t|)`` of an end of the span counts
+        as that end."""
         t = np.asarray(t, dtype=float)
-        i = np.searchsorted(self.t1, t, side="left")
-        i = np.minimum(i, len(self) - 1)
-        ok = (len(self) > 0) & (t >= self.t0[i]) & (t <= self.t1[i])
+        if len(self) == 0:
+            return np.full(t.shape, -1)
+        slack = 1e-12 * (1.0 + np.abs(t))
+        tc = np.where(np.abs(t - self.t0[0]) <= slack, self.t0[0], t)
+        tc = np.where(np.abs(tc - self.t1[-1]) <= slack, self.t1[-1], tc)
+        i = np.minimum(np.searchsorted(self.t1, tc, side="left"), len(self) - 1)
+        ok = (tc >= self.t0[i]) & (tc <= self.t1[i])
         return np.where(ok, i, -1)
 
     def contains(self, t: Any, states: Any, tol: float = 0.0) -> np.ndarray:

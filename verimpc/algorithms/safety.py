@@ -9,7 +9,9 @@ CasADi graph by :mod:`verimpc.auto`), and
 * :func:`safety_tail` computes its embedding tube from a box (e.g. the final box of an
   explore plan) with given disturbance bounds and checks that the tube avoids the
   unsafe set — Algorithm 1 uses it to certify that the ``pi_safe`` tail appended by
-  the fallback (line 12) is safe for the horizon it will be used;
+  the fallback (line 12) is safe for the horizon it will be used.  By default the tube
+  is validated (:mod:`verimpc.validated`) and avoidance is checked on its step
+  enclosures, so it holds at every time, not only at the integration points;
 * :func:`verify_safety_controller` checks the property from the whole safe set (or each
   box of a partition of it).
 
@@ -30,7 +32,7 @@ import numpy as np
 from ..backend import backend_of
 from ..boxes import Box
 from ..gp import sound_bounds
-from ..mpc.certificate import hull_separation
+from ..mpc.certificate import tube_separation
 from ..reach import Tube, embedding_tube
 from ..system import MixedMonotoneSystem
 
@@ -104,11 +106,19 @@ class SafetyTailResult:
 
 
 def safety_tail(
-    problem: Any, box: Box, steps: int, w_bounds: Any, *, margin: float = 0.0, substeps: int | None = None
+    problem: Any,
+    box: Box,
+    steps: int,
+    w_bounds: Any,
+    *,
+    margin: float = 0.0,
+    substeps: int | None = None,
+    method: str = "validated",
 ) -> SafetyTailResult:
     """The embedding tube of ``x' = f(x, pi_safe(x), w)`` from ``box`` over ``steps``
     control periods, with ``w_bounds`` (a Box or a callable of the box), checked against
-    ``problem.unsafe_sets`` on the hulls of consecutive integration boxes.
+    ``problem.unsafe_sets`` on its step enclosures (validated) or on the hulls of
+    consecutive integration boxes (``method="rk4"``).
 
     Parameters
     ----------
@@ -121,16 +131,17 @@ def safety_tail(
         Required separation.
     substeps : int, optional
         Integration points per period (default: 4 times the problem's).
+    method : {"validated", "rk4"}, default "validated"
     """
     start = time.perf_counter()
     cl = closed_loop_system(problem)
     sub = int(substeps) if substeps is not None else 4 * int(problem.substeps)
-    tube = embedding_tube(cl, box, np.zeros((int(steps), 0)), problem.h, w_bounds, substeps=sub)
+    tube = embedding_tube(cl, box, np.zeros((int(steps), 0)), problem.h, w_bounds, substeps=sub, method=method)
     if not tube.success:
         return SafetyTailResult(False, "tube-failed", tube.message, tube, -np.inf, time.perf_counter() - start)
     worst = np.inf
     for j, unsafe in enumerate(problem.unsafe_sets):
-        sep = float(hull_separation(tube.lower, tube.upper, unsafe).min())
+        sep = float(tube_separation(tube, unsafe)[0].min())
         worst = min(worst, sep)
         if sep < margin:
             return SafetyTailResult(
@@ -191,6 +202,7 @@ def verify_safety_controller(
     require_return: bool = False,
     margin: float = 0.0,
     keep_tubes: bool = False,
+    method: str = "validated",
 ) -> SafetyControllerReport:
     """Check Assumption 1 for ``horizon`` control periods: the closed-loop tube of
     ``pi_safe`` from the safe set (or from every box of a partition of it) avoids the
@@ -212,6 +224,8 @@ def verify_safety_controller(
         Also demand that the final box lies in the safe set.
     margin : float
     keep_tubes : bool
+    method : {"validated", "rk4"}, default "validated"
+        Integrator of the closed-loop tubes (:func:`safety_tail`).
 
     Returns
     -------
@@ -236,7 +250,7 @@ def verify_safety_controller(
     worst = np.inf
     returns = True if require_return else None
     for cell in cells:
-        res = safety_tail(problem, cell, horizon, w_bounds, margin=margin)
+        res = safety_tail(problem, cell, horizon, w_bounds, margin=margin, method=method)
         worst = min(worst, res.min_separation)
         ok = res.success
         if ok and require_return:

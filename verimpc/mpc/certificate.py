@@ -1,15 +1,19 @@
 """Independent plan certificates: a plan is feasible only if its tube re-checks.
 
-:func:`verify_plan` re-integrates the tube of a candidate input sequence in numpy with
-a finer step (``refine`` times more integration points than the MPC used) and the
-caller's — normally *sound* — disturbance bounds, and checks every constraint of the
-MPC (24)/(27) with a margin:
+:func:`verify_plan` re-integrates the tube of a candidate input sequence with a finer
+step (``refine`` times more integration points than the MPC used) and the caller's —
+normally *sound* — disturbance bounds, and checks every constraint of the MPC (24)/(27)
+with a margin:
 
 * the inputs lie in the input box;
-* the tube is finite and ordered;
-* the hull of every two consecutive fine boxes (which covers the tube between the
-  two integration points up to the second-order RK4/curvature error) is separated
-  from every unsafe box by at least ``margin`` along some checked coordinate;
+* the tube was computed (finite, ordered; for the validated tube every step enclosed);
+* every true state stays at least ``margin`` away from every unsafe box, along some
+  checked coordinate, at *every* time: by default (``method="validated"``) this is
+  checked on the validated step enclosures (:mod:`verimpc.validated`), which contain the
+  true state over each whole integration step — a proof, given the disturbance bounds;
+  with ``method="rk4"`` on the hull of every two consecutive RK4 boxes, which covers the
+  tube between the integration points only up to the RK4 and curvature error (kept for
+  comparison);
 * the final box lies in the target set shrunk by ``terminal_margin``.
 
 Nothing from the NLP (its tube, its multipliers, Ipopt's status) is trusted.
@@ -25,10 +29,17 @@ from typing import Any
 import numpy as np
 
 from ..boxes import Box, checked_coordinates
-from ..reach import Tube, embedding_tube
+from ..reach import METHODS, StepEnclosures, Tube, embedding_tube
 from ..system import MixedMonotoneSystem
 
-__all__ = ["PlanCertificate", "verify_plan", "hull_separation", "terminal_slack"]
+__all__ = [
+    "PlanCertificate",
+    "verify_plan",
+    "hull_separation",
+    "enclosure_separation",
+    "tube_separation",
+    "terminal_slack",
+]
 
 
 @dataclass
@@ -46,8 +57,8 @@ class PlanCertificate:
     tube : Tube or None
         The fine re-integrated tube.
     min_separation : float
-        Smallest separation of a hull of consecutive boxes from an unsafe box
-        (``inf`` without unsafe sets).
+        Smallest separation from an unsafe box of a step enclosure (validated) or of a
+        hull of consecutive boxes (RK4); ``inf`` without unsafe sets.
     terminal_slack : float
         Smallest distance of the final box to the target boundary (negative when it
         sticks out; ``inf`` without a target).
@@ -78,6 +89,24 @@ def hull_separation(lower: np.ndarray, upper: np.ndarray, unsafe: Box, coords: n
     return gaps.max(axis=1)
 
 
+def enclosure_separation(enclosures: StepEnclosures, unsafe: Box, coords: np.ndarray | None = None) -> np.ndarray:
+    """Separation of every step enclosure from ``unsafe``, shape (N,): the largest gap
+    along the checked coordinates (negative = overlap)."""
+    coords = checked_coordinates(unsafe) if coords is None else coords
+    lo, hi = enclosures.lower[:, coords], enclosures.upper[:, coords]
+    gaps = np.concatenate([unsafe.lower[coords] - hi, lo - unsafe.upper[coords]], axis=1)
+    gaps = np.where(np.isfinite(gaps), gaps, -np.inf)
+    return gaps.max(axis=1)
+
+
+def tube_separation(tube: Tube, unsafe: Box) -> tuple[np.ndarray, np.ndarray]:
+    """``(separation, start time)`` per checked piece of ``tube``: its step enclosures when
+    it has them (validated), else the hulls of consecutive boxes (RK4)."""
+    if tube.enclosures is not None:
+        return enclosure_separation(tube.enclosures, unsafe), tube.enclosures.t0
+    return hull_separation(tube.lower, tube.upper, unsafe), tube.times[: max(len(tube) - 1, 1)]
+
+
 def terminal_slack(final: Box, target: Box) -> float:
     """``min`` over finite target faces of the distance from the final box to the
     boundary (positive inside)."""
@@ -102,6 +131,7 @@ def verify_plan(
     margin: float = 1e-3,
     terminal_margin: float = 0.0,
     target_rule: str = "final",
+    method: str = "validated",
 ) -> PlanCertificate:
     """Re-check a plan with a finer, independent integration (see module docstring).
 
@@ -129,6 +159,9 @@ def verify_plan(
         ``"final"``: the box at the end of the plan must lie in the target (eqs. 24, 27);
         ``"any"``: the box at some control instant ``h, 2h, ...`` must (the authors'
         relaxed goal constraint after the first multirotor step).
+    method : {"validated", "rk4"}, default "validated"
+        ``"validated"``: the tube and its step enclosures are rigorous (a proof, given the
+        bounds); ``"rk4"``: the classical RK4 tube and hulls (the former certificate).
 
     Returns
     -------
@@ -153,12 +186,14 @@ def verify_plan(
         raise ValueError(f"target_rule must be 'final' or 'any', got {target_rule!r}")
     if not isinstance(refine, (int, np.integer)) or refine < 1:
         raise ValueError(f"refine must be a positive integer, got {refine!r}")
-    tube = embedding_tube(system, box0, u, h, w_bounds, substeps=substeps * int(refine))
+    if method not in METHODS:
+        raise ValueError(f"method must be one of {METHODS}, got {method!r}")
+    tube = embedding_tube(system, box0, u, h, w_bounds, substeps=substeps * int(refine), method=method)
     if not tube.success:
         return done(False, "tube-failed", tube.message, tube=tube)
     min_sep = float("inf")
     for j, unsafe in enumerate(unsafe_sets):
-        sep = hull_separation(tube.lower, tube.upper, unsafe)
+        sep, t0 = tube_separation(tube, unsafe)
         worst = float(sep.min())
         min_sep = min(min_sep, worst)
         if worst < margin:
@@ -166,8 +201,7 @@ def verify_plan(
             return done(
                 False,
                 "unsafe",
-                f"tube segment {i} (t = {tube.times[i]:.4f} s) is within {worst:.4g} of unsafe set {j} "
-                f"(margin {margin})",
+                f"tube segment {i} (t = {t0[i]:.4f} s) is within {worst:.4g} of unsafe set {j} (margin {margin})",
                 tube=tube,
                 min_separation=min_sep,
             )
@@ -190,8 +224,10 @@ def verify_plan(
     return done(
         True,
         "verified",
-        "every constraint holds on the refined tube",
+        "every constraint holds on the refined tube"
+        + (" (validated enclosures)" if method == "validated" else " (RK4 tube, hulls between points)"),
         tube=tube,
         min_separation=min_sep,
         terminal_slack=slack,
+        details={"method": method},
     )

@@ -18,7 +18,9 @@ the hull of both branches.  :func:`deterministic_coordinates` finds the largest 
 ``D`` from the dependencies of the graph.
 
 The reader only applies exact simplifications (``x - x = 0``, ``x <= x`` is true,
-``min(x, x) = x``, ``if_else(1, x) = x``, ``x * x**k = x**(k+1)``, ...); the constants
+``min(x, x) = x``, ``if_else(1, x) = x``, ``x * x**k = x**(k+1)``, ...) and turns
+CasADi's ``(c ? x : 0) + (!c ? y : 0)`` back into one ``select(c, x, y)`` (the hull of
+the two branches when ``c`` is undecided, not the sum of two hulls with 0); the constants
 of the graph are the binary64 numbers the code computed and are taken as exact.
 """
 
@@ -163,6 +165,16 @@ class EmbeddingGraph:
                 return x if self.nodes[cond].value != 0.0 else self.const(0.0)
             if c(x, 0.0):
                 return x
+        if op == "select":
+            cond, x, y = args
+            if c(cond):
+                return x if self.nodes[cond].value != 0.0 else y
+            if x == y:
+                return x
+        if op == "add":
+            sel = self._selection(*args)
+            if sel is not None:
+                return sel
         if op == "mul":
             a, b = args
             for s, t in ((a, b), (b, a)):
@@ -173,6 +185,20 @@ class EmbeddingGraph:
         for a in args:
             deps |= self.deps[a]
         return self._new(Node(op, tuple(args), value), deps)
+
+    def _selection(self, a: int, b: int) -> int | None:
+        """``(c ? x : 0) + (!c ? y : 0)`` — how CasADi writes ``if_else(c, x, y)`` — as one
+        ``select(c, x, y)`` node: an interval evaluation of the sum would not know that the
+        two conditions exclude each other."""
+        na, nb = self.nodes[a], self.nodes[b]
+        if na.op != "ifz" or nb.op != "ifz":
+            return None
+        (ca_, xa), (cb, xb) = na.args, nb.args
+        if self.nodes[cb].op == "not" and self.nodes[cb].args[0] == ca_:
+            return self.add("select", ca_, xa, xb)
+        if self.nodes[ca_].op == "not" and self.nodes[ca_].args[0] == cb:
+            return self.add("select", cb, xb, xa)
+        return None
 
     # -------------------------------------------------------------- queries
     @property
@@ -309,8 +335,12 @@ def deterministic_coordinates(
     Returns
     -------
     frozenset of int
-        ``j`` is in ``D`` iff its box is a point and both halves of its dynamics depend
-        only on coordinates in ``D`` (either corner) and point disturbances.
+        ``j`` is in ``D`` iff its box is a point, both halves of its dynamics depend only
+        on coordinates in ``D`` (either corner) and point disturbances, and ``j`` lies on
+        no cycle of these dependencies.  (One leaf per coordinate loses the face
+        structure of the embedding: for ``x' = -k x`` an interval evaluation over ``[x]``
+        grows the width by ``1 + k dt`` per step where the embedding shrinks it; without
+        cycles the widths only accumulate the spread of the inputs of each coordinate.)
     """
     if graph.D:
         raise ValueError("deterministic_coordinates needs the graph traced with D = ()")
@@ -320,22 +350,35 @@ def deterministic_coordinates(
     wp = [False] * p if w_point is None else [bool(v) for v in w_point]
     leaf_coord = [j for _, j in graph.leaves]
     D = {j for j in range(n) if point[j]}
+    uses = {}
+    for j in range(n):
+        mask = graph.output_deps(j)
+        bits = [b for b in range(L + 2 * p) if mask >> b & 1]
+        uses[j] = (
+            {leaf_coord[b] for b in bits if b < L},
+            all(wp[(b - L) % p] for b in bits if b >= L),
+        )
     changed = True
     while changed:
         changed = False
         for j in sorted(D):
-            mask = graph.output_deps(j)
-            ok = True
-            for bit in range(L + 2 * p):
-                if not mask >> bit & 1:
-                    continue
-                if bit < L:
-                    ok = leaf_coord[bit] in D
-                else:
-                    ok = wp[(bit - L) % p]
-                if not ok:
-                    break
-            if not ok:
+            coords, w_ok = uses[j]
+            if not w_ok or not coords <= D or _on_cycle(j, uses, D):
                 D.discard(j)
                 changed = True
     return frozenset(D)
+
+
+def _on_cycle(j: int, uses: dict, D: set) -> bool:
+    """``j`` reaches itself through the dependencies inside ``D``."""
+    seen: set[int] = set()
+    stack = [k for k in uses[j][0] if k in D]
+    while stack:
+        k = stack.pop()
+        if k == j:
+            return True
+        if k in seen:
+            continue
+        seen.add(k)
+        stack.extend(c for c in uses[k][0] if c in D)
+    return False

@@ -127,9 +127,10 @@ class StepFunction:
         rows: dict[str, list] = {k: [] for k in _OUT_KEYS}
         for i in range(L):
             c0, c1, c2 = coefs3[i]
-            e = A.add(A.add(c0_leaf[i], A.mul(A.exact(dt), c0)), A.add(A.mul(half_dt2, c1), A.mul(dt3_3, c2)))
             a2_tight = A.intersect(new_a2[i], new_a2_3[i])
             r = A.add(A.add(c0_leaf[i], A.mul_step(dt, coefs[i][0])), A.mul_step(T.dt2, a2_tight))
+            e = A.add(A.add(c0_leaf[i], A.mul(A.exact(dt), c0)), A.add(A.mul(half_dt2, c1), A.mul(dt3_3, c2)))
+            e = A.intersect(e, r)  # both enclose z(dt)
             for key, iv in zip(_OUT_KEYS, (B1[i], coefs[i][0], new_a2[i], e, r, a2_tight), strict=True):
                 rows[key].append(iv)
         outputs = []
@@ -351,9 +352,15 @@ class _Integrator:
                 nlo, nhi = _inflate(np.minimum(a2[:L], na_lo), np.maximum(a2[L:], na_hi), 0.5)
                 a2[:L] = np.where(bad_a2, nlo, a2[:L])
                 a2[L:] = np.where(bad_a2, nhi, a2[L:])
-            if not ok_s:
+            if not ok_s:  # grow the box on the sides the step went beyond, by 10 % of the reach
                 s_lo, s_hi = self._state_box(r_lo, r_hi)
-                state_guess = _inflate(np.minimum(state_guess[0], s_lo), np.maximum(state_guess[1], s_hi), 0.25)
+                g_lo, g_hi = state_guess
+                reach_lo = np.maximum(g_lo - s_lo, 0.0)
+                reach_hi = np.maximum(s_hi - g_hi, 0.0)
+                state_guess = (
+                    np.minimum(g_lo, s_lo) - 0.1 * (reach_lo + (lo - s_lo).clip(0)) - 1e-12,
+                    np.maximum(g_hi, s_hi) + 0.1 * (reach_hi + (s_hi - hi).clip(0)) + 1e-12,
+                )
         return None
 
     def _sub_enclosures(self, x0: np.ndarray, dhi: np.ndarray, res: np.ndarray, dt: float) -> tuple:
@@ -402,10 +409,12 @@ class _Integrator:
     def _initial_state_guess(self, lo: np.ndarray, hi: np.ndarray, dt: float) -> tuple[np.ndarray, np.ndarray]:
         """A state box that probably contains the step (for bounds that depend on the box):
         the box grown by the last step's motion."""
-        grow = getattr(self, "_last_motion", None)
-        if grow is None:
+        motion = getattr(self, "_last_motion", None)
+        if motion is None:
             grow = 1e-3 * (np.abs(lo) + np.abs(hi)) + 1e-6
-        return lo - grow, hi + grow
+            return lo - grow, hi + grow
+        pad = 1e-9 * (1.0 + np.abs(lo) + np.abs(hi))
+        return lo - 1.1 * motion[0] - pad, hi + 1.1 * motion[1] + pad
 
     def advance(
         self, lo: np.ndarray, hi: np.ndarray, u: np.ndarray, dt: float, t0: float, depth: int = 0
@@ -415,8 +424,9 @@ class _Integrator:
         step = self.try_step(lo, hi, u, dt)
         if step is not None:
             lo1, hi1, elo, ehi = step
-            if self.bounds.fn is not None:
-                self._last_motion = 1.2 * np.maximum(np.maximum(lo - elo, ehi - hi), 0.0) + 1e-9
+            if self.bounds.fn is not None:  # per side: how far the step's enclosure reached out
+                e_lo, e_hi = np.atleast_2d(elo).min(axis=0), np.atleast_2d(ehi).max(axis=0)
+                self._last_motion = (np.maximum(lo - e_lo, 0.0), np.maximum(e_hi - hi, 0.0))
             if self.splits > 1:
                 edges = t0 + np.arange(self.splits + 1) * (dt / self.splits)
                 edges[0], edges[-1] = t0, t0 + dt

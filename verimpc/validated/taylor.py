@@ -24,7 +24,7 @@ interval):
   (``a' = a1 + [0, dt] a2``) holds because ``min`` is 1-Lipschitz;
 * ``floor``, ``ceil``, ``sign``, comparisons and logic: their range over the step, as a
   constant (``c1 = c2 = None``); ``if_else`` with an undecided condition: the hull of
-  the branch and 0, coefficient by coefficient.
+  the two branches, coefficient by coefficient (valid because ``s >= 0``).
 
 So the outputs enclose the right-hand side of eq. (7) along the step to second order
 when every branch is decided (the local error of a step is then ``O(dt^4)``) and to
@@ -330,6 +330,25 @@ class TaylorArith:
 
         return TM(coef(x.c0), coef(x.c1), coef(x.c2))
 
+    def select(self, cond: TM, x: TM, y: TM) -> TM:
+        """``x`` if ``cond != 0`` else ``y``; the coefficient-wise hull when undecided
+        (valid since ``s >= 0``)."""
+        certain, possible = self._nonzero(cond)
+        if x.nonfinite or y.nonfinite:
+            A = self.A
+            A.poison_if(possible if x.nonfinite else A.B.logical_not(certain))
+            return y if x.nonfinite else x
+        A = self.A
+
+        def hull(p: Iv | None, q: Iv | None) -> Iv | None:
+            if p is None and q is None:
+                return None
+            return A.hull(p if p is not None else self._zero(), q if q is not None else self._zero())
+
+        both = TM(hull(x.c0, y.c0), hull(x.c1, y.c1), hull(x.c2, y.c2))
+        B = A.B
+        return self._pick_tm(self._three_way(certain, B.logical_not(possible)), [x, y, both])
+
     def minimum(self, a: TM, b: TM, maximum: bool = False) -> TM:
         A = self.A
         pick = A.maximum if maximum else A.minimum
@@ -464,6 +483,9 @@ def evaluate_graph(
         args = [values[j] for j in node.args]
         if op == "ifz" and not args[0].nonfinite:
             values[i] = T.if_else_zero(args[0], args[1])
+            continue
+        if op == "select" and not args[0].nonfinite:
+            values[i] = T.select(*args)
             continue
         if any(a.nonfinite for a in args):  # an inf/nan constant outside an if_else: always fail
             A.poison_terms.append(math.nan)
