@@ -1,5 +1,14 @@
 """Soundness of the reachable-set over-approximations: eq. (9) (known disturbance bounds)
-and eq. (22) (GP bounds that hold with probability ``>= 1 - eta``)."""
+and eq. (22) (GP bounds that hold with probability ``>= 1 - eta``).
+
+The tubes checked are the validated ones (:mod:`verimpc.validated`), with **zero
+tolerance on the tube**: a state may lie outside its box only by the error of the
+reference integrator, :func:`reference_tol` ``= 1e-9 (1 + |x|)`` for scipy's DOP853 at
+``rtol = atol = 1e-12`` (its measured error against closed forms, tests/test_validated.py,
+is below 1e-11 on these horizons).  Besides the sample times, dense intersample times
+are checked against ``Tube.enclosures``.  ``method="rk4"`` checks the classical RK4 tube
+instead, with the tolerance ``tol * (1 + |x|)`` that its discretisation error needs.
+"""
 
 from __future__ import annotations
 
@@ -21,7 +30,22 @@ from .counterexample import NoDisturbance, disturbance_box, disturbance_signal, 
 from .domain import SamplingDomain, resolve_domain
 from .result import CheckResult, clopper_pearson
 
-__all__ = ["check_tube_soundness", "check_gp_soundness", "simulate_zoh"]
+__all__ = [
+    "check_tube_soundness",
+    "check_gp_soundness",
+    "simulate_zoh",
+    "simulate_dense",
+    "REFERENCE_RTOL",
+    "reference_tol",
+]
+
+#: Tolerances of the reference integrator (scipy DOP853).
+REFERENCE_RTOL = 1e-12
+
+
+def reference_tol(x: np.ndarray) -> np.ndarray:
+    """The stated error bound of the reference solution (DOP853, rtol = atol = 1e-12)."""
+    return 1e-9 * (1.0 + np.abs(x))
 
 
 def simulate_zoh(
@@ -31,30 +55,53 @@ def simulate_zoh(
     h: float,
     substeps: int,
     w_fn: Callable[[float, np.ndarray], np.ndarray],
-    rtol: float = 1e-10,
-    atol: float = 1e-10,
+    rtol: float = REFERENCE_RTOL,
+    atol: float = REFERENCE_RTOL,
 ) -> np.ndarray:
     """True trajectory of ``x' = f(x, u, w(t, x))`` under zero-order-hold inputs (scipy
     ``solve_ivp``, DOP853), sampled at the tube's times ``i h / substeps``; shape (K*substeps+1, n)."""
+    return simulate_dense(system, x0, inputs, h, substeps, w_fn, np.zeros(0), rtol, atol)[0]
+
+
+def simulate_dense(
+    system: MixedMonotoneSystem,
+    x0: np.ndarray,
+    inputs: np.ndarray,
+    h: float,
+    substeps: int,
+    w_fn: Callable[[float, np.ndarray], np.ndarray],
+    dense: np.ndarray,
+    rtol: float = REFERENCE_RTOL,
+    atol: float = REFERENCE_RTOL,
+) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`simulate_zoh` plus the states at the times ``dense`` (sorted, in ``[0, K h]``)
+    from the integrator's dense output: ``(samples (K*substeps+1, n), states (len(dense), n))``."""
     out = [np.asarray(x0, dtype=float)]
     x = out[0]
+    dense_out: list = []
+    dense = np.asarray(dense, dtype=float)
     for k, u in enumerate(np.asarray(inputs, dtype=float)):
         t0 = k * h
         t_eval = t0 + h * np.arange(1, substeps + 1) / substeps
+        t_eval[-1] = min(t_eval[-1], t0 + h)
         sol = solve_ivp(
-            lambda t, s: np.asarray(system.f(s, u, w_fn(t, s)), dtype=float),
+            lambda t, s, u=u: np.asarray(system.f(s, u, w_fn(t, s)), dtype=float),
             (t0, t0 + h),
             x,
             method="DOP853",
             t_eval=t_eval,
             rtol=rtol,
             atol=atol,
+            dense_output=dense.size > 0,
         )
         if not sol.success or sol.y.shape[1] != substeps:
             raise RuntimeError(f"solve_ivp failed: {sol.message}")
         out.extend(sol.y.T)
         x = sol.y[:, -1]
-    return np.array(out)
+        if dense.size:
+            inside = dense[(dense >= t0) & (dense < t0 + h) if k < len(inputs) - 1 else (dense >= t0)]
+            dense_out.extend(sol.sol(inside).T)
+    return np.array(out), np.array(dense_out).reshape(len(dense_out), len(x))
 
 
 def _disturbance(rng: np.random.Generator, W: Box | NoDisturbance, n: int) -> dict[str, Any]:
@@ -72,27 +119,40 @@ def _disturbance(rng: np.random.Generator, W: Box | NoDisturbance, n: int) -> di
     return {"kind": "state", "kappa": rng.normal(0.0, 2.0, (p, n)), "phase": phase}
 
 
+def _validated_tube(method: str) -> Callable[..., Any]:
+    def tube(system, box0, inputs, h, w_bounds):
+        return embedding_tube(system, box0, inputs, h, w_bounds, method=method)
+
+    return tube
+
+
 def check_tube_soundness(
     *,
     system: Any = "boat",
     quick: bool = False,
     seed: int = 0,
     n: int | None = None,
-    tube_fn: Callable[..., Any] = embedding_tube,
+    tube_fn: Callable[..., Any] | None = None,
     trajectories: int | None = None,
     domain: SamplingDomain | dict | None = None,
-    tol: float = 1e-6,
+    method: str = "validated",
+    tol: float | None = None,
+    dense: int = 8,
     progress: bool = False,
     shrink: bool = True,
 ) -> CheckResult:
     """Check eq. (9): every true trajectory that starts in ``X0`` and whose disturbance stays in
-    ``[w, wh]`` lies in the box of the embedding tube at every recorded time.
+    ``[w, wh]`` lies in the box of the embedding tube at every recorded time — and, for a
+    validated tube, in its step enclosures at every time in between.
 
     For each sampled initial box, input sequence and disturbance box ``W``, the tube is
     computed with ``tube_fn`` and ``trajectories`` true trajectories are integrated with
     ``solve_ivp`` (initial states in the box — corners included — and constant, time-varying
     or state-dependent disturbances with values in ``W``).  Pass iff every sampled state
-    lies in its box up to ``tol * (1 + |x|)`` (the tube is RK4, not a validated integrator).
+    lies in its box, and every dense sample in its enclosure, up to the tolerance: for the
+    validated tube only the reference integrator's error :func:`reference_tol` (the tube
+    itself gets zero tolerance); for ``method="rk4"`` ``tol * (1 + |x|)`` (default 1e-6: the
+    RK4 tube is not a validated integrator).
 
     Parameters
     ----------
@@ -102,14 +162,19 @@ def check_tube_soundness(
     seed : int
     n : int, optional
         Number of tubes (default the domain's ``samples["tubes"]``, else the above).
-    tube_fn : callable ``(system, box0, inputs, h, w_bounds) -> Tube``
-        Implementation under test (default :func:`verimpc.reach.embedding_tube`).
+    tube_fn : callable ``(system, box0, inputs, h, w_bounds) -> Tube``, optional
+        Implementation under test (default: :func:`verimpc.reach.embedding_tube` with
+        ``method``).
     trajectories : int, optional
         True trajectories per tube (default the domain's ``samples["trajectories"]``).
     domain : SamplingDomain, TOML path or dict, optional
         Its ``tube_x``, ``tube_u``, ``tube_w``, ``h``, ``K`` are used
         (:func:`proofs_checks.domain.resolve_domain`).
-    tol : float
+    method : {"validated", "rk4"}
+    tol : float, optional
+        Relative tolerance on the tube (default 0 for validated, 1e-6 for RK4).
+    dense : int
+        Random intersample times per control period checked against the enclosures.
     progress : bool
         Show a tqdm bar.
     shrink : bool
@@ -123,14 +188,16 @@ def check_tube_soundness(
     dom = resolve_domain(sysm, domain)
     n_tubes = int(n) if n is not None else dom.sample_count("tubes", 20, 150, quick)
     per = int(trajectories) if trajectories is not None else dom.sample_count("trajectories", 10, 20, quick)
+    tol = (0.0 if method == "validated" else 1e-6) if tol is None else float(tol)
+    fn = tube_fn if tube_fn is not None else _validated_tube(method)
     rng = np.random.default_rng(seed)
     xlo, xhi = dom.tube_x
     wlo, whi = dom.tube_w
     ulo, uhi = dom.tube_u
     K, h = dom.K, dom.h
     failing, failing_strength = None, -np.inf
-    escaped = total = 0
-    worst = 0.0
+    escaped = total = dense_checked = 0
+    worst = worst_dense = -math.inf
     example = None
     for _ in tqdm(range(n_tubes), desc=f"tubes ({sysm.name})", disable=not progress, leave=False):
         centre = xlo + rng.random(sysm.n) * (xhi - xlo)
@@ -140,19 +207,29 @@ def check_tube_soundness(
         wr = rng.random(sysm.p) * 0.25 * (whi - wlo)
         W = disturbance_box(wc - wr, wc + wr)
         inputs = ulo + rng.random((K, sysm.m)) * (uhi - ulo)
-        tube = tube_fn(sysm, box0, inputs, h, W)
+        tube = fn(sysm, box0, inputs, h, W)
         lo, hi = np.asarray(tube.lower), np.asarray(tube.upper)
         substeps = (lo.shape[0] - 1) // K
+        enc = getattr(tube, "enclosures", None)
+        t_dense = np.sort(rng.random(dense * K) * K * h) if enc is not None and len(enc) else np.zeros(0)
         for _j in range(per):
             frac = np.where(rng.random(sysm.n) < 0.3, rng.integers(0, 2, sysm.n).astype(float), rng.random(sysm.n))
             x0 = box0.lower + frac * box0.width
             signal = _disturbance(rng, W, sysm.n)
-            traj = simulate_zoh(sysm, x0, inputs, h, substeps, disturbance_signal(signal, W))
-            slack = tol * (1.0 + np.abs(traj))
+            traj, states = simulate_dense(sysm, x0, inputs, h, substeps, disturbance_signal(signal, W), t_dense)
+            slack = tol * (1.0 + np.abs(traj)) + reference_tol(traj)
             excess = np.maximum(lo - traj, traj - hi)
             total += 1
             out = bool(np.any(excess > slack)) or not np.all(np.isfinite(excess))
             worst = max(worst, float(np.nanmax(excess / (1.0 + np.abs(traj)))))
+            if enc is not None and t_dense.size:  # every dense sample inside an enclosure covering its time
+                idx = enc.covering(t_dense)
+                j = np.maximum(idx, 0)
+                gap = np.max(np.maximum(enc.lower[j] - states, states - enc.upper[j]), axis=1)
+                allowed = np.min(tol * (1.0 + np.abs(states)) + reference_tol(states), axis=1)
+                dense_checked += len(t_dense)
+                worst_dense = max(worst_dense, float(gap.max()))
+                out = out or bool(np.any((idx < 0) | (gap > allowed)))
             if out:
                 escaped += 1
                 if example is None:
@@ -173,10 +250,11 @@ def check_tube_soundness(
                     failing, failing_strength = (box0, x0, inputs, h, W, signal), strength
     counterexample = None
     if failing is not None and shrink:
-        counterexample = shrink_tube_soundness(sysm, tube_fn, *failing, tol, dom)
+        counterexample = shrink_tube_soundness(sysm, fn, *failing, tol, dom)
     return CheckResult(
         "tube_soundness",
-        f"embedding tubes of the {sysm.name} contain the true reachable set (eq. 9)",
+        f"embedding tubes of the {sysm.name} contain the true reachable set (eq. 9)"
+        + (" at every time (validated enclosures)" if method == "validated" else " (RK4 tube, sample times)"),
         "(9)",
         passed=(escaped == 0 and total > 0),
         statistic=escaped / max(total, 1),
@@ -187,12 +265,16 @@ def check_tube_soundness(
         wall_time=time.perf_counter() - start,
         details={
             "system": sysm.name,
+            "method": method,
             "tubes": n_tubes,
             "trajectories_per_tube": per,
             "K": K,
             "h": h,
-            "tolerance": tol,
+            "tolerance on the tube (relative)": tol,
+            "reference integrator": "scipy DOP853, rtol = atol = 1e-12, error bound 1e-9 (1 + |x|)",
+            "dense intersample states checked": dense_checked,
             "max_relative_excess (<= 0: inside)": worst,
+            "max_dense_excess (<= 0: inside)": worst_dense,
             "example": example,
             "domain": dom.to_dict(),
             "counterexample": counterexample,
@@ -382,7 +464,7 @@ def _gp_soundness(
         inputs = rng.uniform(-1.0, 1.0, (3, 1))
         wb = lambda lo_, hi_: bounds(gp, lo_, hi_, betas[t_max], **extra(t_max))  # noqa: E731
         try:
-            tube = embedding_tube(system, Box([x0], [x0]), inputs, 0.2, wb)
+            tube = embedding_tube(system, Box([x0], [x0]), inputs, 0.2, wb, method="validated")
         except ValueError:  # the tube left D (method "paper" needs boxes inside D)
             left_domain += 1
         else:
@@ -393,10 +475,9 @@ def _gp_soundness(
                 0.2,
                 (len(tube) - 1) // 3,
                 lambda _t, s: np.array([float(spline(s[0]))]),
-                rtol=1e-9,
-                atol=1e-9,
             )
-            if not np.all(tube.contains_states(traj, tol=1e-6)):
+            inside = (traj >= tube.lower - reference_tol(traj)) & (traj <= tube.upper + reference_tol(traj))
+            if not (tube.success and np.all(inside)):
                 bad = True
                 tube_fail += 1
         failed += bad

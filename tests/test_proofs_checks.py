@@ -219,11 +219,49 @@ def _no_disturbance_tube(system, box0, inputs, h, w_bounds):
 def test_tube_soundness_check_passes(name):
     r = check_tube_soundness(system=name, n=3, trajectories=4, seed=4)
     assert r.passed and r.n == 12
+    assert r.details["method"] == "validated" and r.details["tolerance on the tube (relative)"] == 0.0
+    assert r.details["dense intersample states checked"] == 12 * 8 * 3
 
 
 def test_tube_soundness_check_fails_without_the_disturbance():
     r = check_tube_soundness(system="boat", n=3, trajectories=4, tube_fn=_no_disturbance_tube)
     assert not r.passed and r.statistic > 0.5
+
+
+def _narrow_validated_tube(system, box0, inputs, h, w_bounds):
+    """A slightly broken validated tube: bounds 10 % too narrow on each side."""
+    shrink = 0.1 * w_bounds.width
+    return embedding_tube(
+        system, box0, inputs, h, Box(w_bounds.lower + shrink, w_bounds.upper - shrink), method="validated"
+    )
+
+
+def _sampled_only_tube(system, box0, inputs, h, w_bounds):
+    """A broken validated tube whose enclosures are only the hulls of the two end boxes of
+    each step (the former intersample heuristic)."""
+    from verimpc.reach import StepEnclosures  # noqa: PLC0415
+
+    t = embedding_tube(system, box0, inputs, h, w_bounds, method="validated")
+    t.enclosures = StepEnclosures(
+        np.minimum(t.lower[:-1], t.lower[1:]), np.maximum(t.upper[:-1], t.upper[1:]), t.times[:-1], t.times[1:]
+    )
+    return t
+
+
+def test_tube_soundness_check_fails_for_a_slightly_broken_validated_tube():
+    r = check_tube_soundness(system="boat", n=6, trajectories=6, seed=1, tube_fn=_narrow_validated_tube)
+    assert not r.passed and r.statistic > 0.05
+
+
+def test_tube_soundness_check_sees_intersample_states():
+    """The multirotor turns between samples: hulls of the sample boxes miss true states."""
+    domain = {"tube_u": (np.array([20.0, -10.0]), np.array([30.0, 10.0])), "h": 0.5, "K": 2}
+    r = check_tube_soundness(system="multirotor", n=4, trajectories=6, seed=2, domain=domain, dense=40)
+    assert r.passed
+    r = check_tube_soundness(
+        system="multirotor", n=4, trajectories=6, seed=2, domain=domain, dense=40, tube_fn=_sampled_only_tube
+    )
+    assert not r.passed and r.details["max_dense_excess (<= 0: inside)"] > 0
 
 
 # ============================================================================ eq. (22)
