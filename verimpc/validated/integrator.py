@@ -33,8 +33,8 @@ logger = logging.getLogger("verimpc.validated")
 #: by the library's decomposition functions, which can misstate a range by at most
 #: (2.5e-16 (1 + |x|/pi))^2 / 2 < 1e-15 for angles |x| < 1e7).
 DEFECT = 1e-15
-#: Outputs of the step function (each ``2L``: lower ends, upper ends).
-_OUT_KEYS = ("B1", "c0", "newA2", "E", "R", "A2t")
+#: Detail outputs of the step function (each ``2L``: lower ends, upper ends).
+_DETAIL_KEYS = ("B1", "c0", "newA2", "a2", "A2t", "R", "E")
 #: Relative (and absolute) slack of the linear coefficients beyond the start derivative.
 _B1_SLACK = 2.0**-40
 
@@ -42,14 +42,22 @@ _B1_SLACK = 2.0**-40
 class StepFunction:
     """One validated step of the embedding system of a system, compiled.
 
-    The ``casadi.Function`` maps one input vector — the leaves' start values ``x0``
-    (``L``), the upper ends ``dhi`` of the deterministic leaves, an extra hull ``b1x``
-    for the linear coefficients (``2L``), the guess ``a2`` of the quadratic coefficients
-    (``2L``), the input ``u``, the disturbance bounds ``w`` (``2p``), the step ``dt``
-    and a zero — to ``B1`` (the linear coefficients used), ``c0`` (the derivative
-    enclosure at the start of the step), ``newA2`` (the Picard image of the quadratic
-    coefficients), the endpoint enclosure ``E`` and the enclosure ``R`` of the whole
-    step (each ``2L``: lower ends then upper ends) and the poison sum.
+    The ``casadi.Function`` maps one input vector to one output vector (layouts in
+    ``layout_in`` / ``layout_out``).  Inputs: the state box ``box`` (``lo``, ``hi``), the
+    history of the quadratic coefficients ``hist`` (midpoints of the last two images and
+    the last radius, ``3L``; ``L`` leaves), a flag ``jump`` (the input changed), an
+    explicit guess ``a2x`` (``2L``) used when ``use_a2x`` is 1, an extra hull ``b1x`` of
+    the linear coefficients (``2L``), a state box ``s`` that the step must stay in when
+    ``check_s`` is 1 (bounds of eq. 11), the input ``u``, the bounds ``w`` (``2p``) and the
+    step ``dt``.  Outputs: ``ok`` (1 iff the Picard test and the ``s`` test pass),
+    ``next`` (the end box), ``enc`` (the box of the whole step), ``hist`` (the history for
+    the next step) and, for retries and finer enclosures, ``B1``, ``c0``, ``newA2``,
+    ``a2`` (the guess used), ``A2t`` (the tightest quadratic coefficients), ``R`` (each
+    ``2L``, lower ends then upper ends) and the ``poison`` sum.
+
+    The guess of the quadratic coefficients is the last image extrapolated linearly,
+    widened by twice its radius, 1.5 times the last change and 5 % of its size (100 %
+    after an input change); only the Picard test sees it — the endpoint uses the image.
 
     Parameters
     ----------
@@ -62,35 +70,52 @@ class StepFunction:
         n, m, p = graph.n, graph.m, graph.p
         L = graph.n_leaves
         self.D = sorted(graph.D)
-        nD = len(self.D)
-        self.L, self.nD = L, nD
-        self.layout_in = {}
-        sizes = (("x0", L), ("dhi", nD), ("b1x", 2 * L), ("a2", 2 * L), ("u", m), ("w", 2 * p), ("dt", 1), ("zero", 1))
-        offset = 0
-        for name, size in sizes:
-            self.layout_in[name] = slice(offset, offset + size)
-            offset += size
-        self.n_in = offset
+        self.L, self.n = L, n
+        sizes = (
+            ("box", 2 * n),
+            ("hist", 3 * L),
+            ("jump", 1),
+            ("use_a2x", 1),
+            ("a2x", 2 * L),
+            ("b1x", 2 * L),
+            ("s", 2 * n),
+            ("check_s", 1),
+            ("u", m),
+            ("w", 2 * p),
+            ("dt", 1),
+            ("zero", 1),
+        )
+        self.layout_in = _layout(sizes)
+        self.n_in = sum(size for _, size in sizes)
         inp = ca.SX.sym("in", self.n_in)
 
         def part(name: str) -> list:
             sl = self.layout_in[name]
             return [inp[i] for i in range(sl.start, sl.stop)]
 
-        x0, dhi, b1x, a2, u, w = (part(k) for k in ("x0", "dhi", "b1x", "a2", "u", "w"))
+        box, hist, a2x, b1x, s_box, u, w = (part(k) for k in ("box", "hist", "a2x", "b1x", "s", "u", "w"))
+        jump, use_a2x, check_s = part("jump")[0], part("use_a2x")[0], part("check_s")[0]
         dt, zero = part("dt")[0], part("zero")[0]
+        lo, hi = box[:n], box[n:]
         A = Arith(CASADI, zero)
         T = TaylorArith(A, dt)
-        dpos = {j: k for k, j in enumerate(self.D)}
         c0_leaf = []
-        for i, (_kind, j) in enumerate(graph.leaves):
-            if i < n and j in dpos:
-                c0_leaf.append(Iv(x0[i], dhi[dpos[j]]))
+        for kind, j in graph.leaves:
+            if kind == "lo" and j in graph.D:
+                c0_leaf.append(Iv(lo[j], hi[j]))  # one leaf for a point coordinate
             else:
-                c0_leaf.append(A.exact(x0[i]))
+                c0_leaf.append(A.exact(lo[j] if kind == "lo" else hi[j]))
         u_iv = [A.exact(v) for v in u]
         w_iv = [A.exact(v) for v in w]
         defect = Iv(-DEFECT, DEFECT)
+        # the guess of the quadratic coefficients (not rigorous: it is tested)
+        a2 = []
+        for i in range(L):
+            m0, m1, r1 = hist[i], hist[L + i], hist[2 * L + i]
+            drift = m1 - m0
+            rad = 2.0 * r1 + 1.5 * ca.fabs(drift) + (0.05 + 0.95 * jump) * ca.fabs(m1) + 1e-9
+            mid = m1 + drift
+            a2.append(Iv(ca.if_else(use_a2x, a2x[i], mid - rad), ca.if_else(use_a2x, a2x[L + i], mid + rad)))
         # pass 1: the right-hand side at the start of the step (plain interval evaluation)
         out0, _ = evaluate_graph(graph, T, [TM(c) for c in c0_leaf], u_iv, w_iv)
         B1 = []
@@ -100,7 +125,6 @@ class StepFunction:
             slack = (A.B.abs(g0.lo) + A.B.abs(g0.hi)) * _B1_SLACK + _B1_SLACK
             g0 = Iv(g0.lo - slack, g0.hi + slack)
             B1.append(A.hull(g0, Iv(b1x[i], b1x[L + i])))
-        # pass 2: Taylor models along the step, leaves z(s) in z0 + s B1 + s^2 A2 (the guess)
         zero_iv = A.const(0.0)
         third = A.div(A.exact(dt), A.const(3.0))  # dt / 3
         half_dt2 = A.scale(0.5, A.both(dt * dt))
@@ -120,30 +144,49 @@ class StepFunction:
                 new.append(A.add(A.scale(0.5, c1), A.mul_step(third.hi, c2)))
             return coefs, new, values
 
-        coefs, new_a2, values = picard([Iv(a2[i], a2[L + i]) for i in range(L)])
-        # pass 3 (valid when newA2 is inside the guess, which the caller checks): the same
-        # with the tighter A2 := newA2, for the endpoint; pass 2's decisions are replayed
+        # pass 2: Taylor models along the step, leaves z(s) in z0 + s B1 + s^2 A2 (the guess)
+        coefs, new_a2, values = picard(a2)
+        # pass 3 (valid when newA2 is inside the guess, i.e. when ok): the same with the
+        # tighter A2 := newA2, for the endpoint; pass 2's decisions are replayed
         coefs3, new_a2_3, _ = picard(new_a2, values)
-        rows: dict[str, list] = {k: [] for k in _OUT_KEYS}
+        rows: dict[str, list] = {k: [] for k in _DETAIL_KEYS}
+        ok = 1
         for i in range(L):
             c0, c1, c2 = coefs3[i]
             a2_tight = A.intersect(new_a2[i], new_a2_3[i])
             r = A.add(A.add(c0_leaf[i], A.mul_step(dt, coefs[i][0])), A.mul_step(T.dt2, a2_tight))
             e = A.add(A.add(c0_leaf[i], A.mul(A.exact(dt), c0)), A.add(A.mul(half_dt2, c1), A.mul(dt3_3, c2)))
             e = A.intersect(e, r)  # both enclose z(dt)
-            for key, iv in zip(_OUT_KEYS, (B1[i], coefs[i][0], new_a2[i], e, r, a2_tight), strict=True):
+            for key, iv in zip(_DETAIL_KEYS, (B1[i], coefs[i][0], new_a2[i], a2[i], a2_tight, r, e), strict=True):
                 rows[key].append(iv)
-        outputs = []
-        self.layout_out = {}
-        offset = 0
-        for key in _OUT_KEYS:
-            outputs.extend([iv.lo for iv in rows[key]] + [iv.hi for iv in rows[key]])
-            self.layout_out[key] = (slice(offset, offset + L), slice(offset + L, offset + 2 * L))
-            offset += 2 * L
-        outputs.append(A.poison())
-        self.poison_index = offset
-        self.n_out = offset + 1
-        self.function = ca.Function("validated_step", [inp], [ca.vertcat(*outputs)], {"cse": True})
+            b1, g = B1[i], coefs[i][0]
+            ok = ca.logic_and(ok, ca.logic_and(g.lo >= b1.lo, g.hi <= b1.hi))
+            ok = ca.logic_and(ok, ca.logic_and(new_a2[i].lo >= a2[i].lo, new_a2[i].hi <= a2[i].hi))
+        # state layout: lower ends of the lo leaves, upper ends of the hi leaves
+        hi_leaf = {j: i for i, (kind, j) in enumerate(graph.leaves) if kind == "hi"}
+        lo_of = list(range(n))
+        hi_of = [hi_leaf.get(j, j) for j in range(n)]
+
+        def state(key: str) -> list:
+            return [rows[key][lo_of[j]].lo for j in range(n)] + [rows[key][hi_of[j]].hi for j in range(n)]
+
+        enc = state("R")
+        inside_s = 1
+        for j in range(n):
+            inside_s = ca.logic_and(inside_s, ca.logic_and(enc[j] >= s_box[j], enc[n + j] <= s_box[n + j]))
+        ok = ca.logic_and(ok, ca.logic_or(ca.logic_not(check_s), inside_s))
+        new_hist = [hist[L + i] for i in range(L)]
+        new_hist += [0.5 * (iv.lo + iv.hi) for iv in new_a2]
+        new_hist += [0.5 * (iv.hi - iv.lo) for iv in new_a2]
+        blocks = [("ok", [ok]), ("next", state("E")), ("enc", enc), ("hist", new_hist)]
+        for key in _DETAIL_KEYS:
+            blocks.append((key, [iv.lo for iv in rows[key]] + [iv.hi for iv in rows[key]]))
+        blocks.append(("poison", [A.poison()]))
+        self.layout_out = _layout([(k, len(v)) for k, v in blocks])
+        self.n_out = sum(len(v) for _, v in blocks)
+        self.function = ca.Function(
+            "validated_step", [inp], [ca.vertcat(*[e for _, v in blocks for e in v])], {"cse": True}
+        )
         self.build_time = time.perf_counter() - start
         self._local = threading.local()
         logger.debug(
@@ -154,7 +197,9 @@ class StepFunction:
             self.build_time,
         )
 
-    def _buffers(self) -> tuple:
+    def buffers(self) -> tuple:
+        """``(evaluate, inp, res)``: the input and output arrays bound to the function
+        (one set per thread); fill ``inp`` (``layout_in``), call ``evaluate()``, read ``res``."""
         loc = self._local
         if not hasattr(loc, "buf"):
             inp = np.zeros(self.n_in)
@@ -165,33 +210,19 @@ class StepFunction:
             loc.buf, loc.evaluate, loc.inp, loc.res = buf, evaluate, inp, res
         return loc.evaluate, loc.inp, loc.res
 
-    def __call__(
-        self,
-        x0: np.ndarray,
-        dhi: np.ndarray,
-        b1x: np.ndarray,
-        a2: np.ndarray,
-        u: np.ndarray,
-        w: np.ndarray,
-        dt: float,
-    ) -> np.ndarray:
-        """Evaluate one step; returns the output vector (see the class docstring)."""
-        evaluate, inp, res = self._buffers()
-        li = self.layout_in
-        inp[li["x0"]] = x0
-        inp[li["dhi"]] = dhi
-        inp[li["b1x"]] = b1x
-        inp[li["a2"]] = a2
-        inp[li["u"]] = u
-        inp[li["w"]] = w
-        inp[li["dt"]] = dt
-        inp[li["zero"]] = 0.0
-        evaluate()
-        return res.copy()
-
     def part(self, res: np.ndarray, key: str) -> tuple[np.ndarray, np.ndarray]:
-        lo, hi = self.layout_out[key]
-        return res[lo], res[hi]
+        """A ``2L`` (or ``2n``) output block as (lower ends, upper ends)."""
+        sl = self.layout_out[key]
+        half = (sl.stop - sl.start) // 2
+        return res[sl.start : sl.start + half], res[sl.start + half : sl.stop]
+
+
+def _layout(sizes: Any) -> dict:
+    out, offset = {}, 0
+    for name, size in sizes:
+        out[name] = slice(offset, offset + size)
+        offset += size
+    return out
 
 
 _CACHE: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
@@ -271,150 +302,142 @@ class _Integrator:
     ) -> None:
         self.n = system.n
         self.splits = int(splits)
-        graph = _full_graph(system)
-        w_point = bounds.point if bounds.point is not None else None
-        D = deterministic_coordinates(graph, box0.lower == box0.upper, w_point)
-        self.fn = step_function(system, D)
-        self.D = self.fn.D
+        D = _deterministic(system, box0, bounds)
+        self.fn = fn = step_function(system, D)
+        self.D = fn.D
         self.bounds = bounds
         self.max_halvings = int(max_halvings)
-        L = self.fn.L
-        g = self.fn.graph
-        self.lo_leaf = np.arange(self.n)
-        hi_pos = {j: i for i, (kind, j) in enumerate(g.leaves) if kind == "hi"}
-        self.hi_leaf = np.array([hi_pos.get(j, j) for j in range(self.n)])  # D: the lo leaf
-        self.nonD_hi = np.array([j for kind, j in g.leaves if kind == "hi"], dtype=int)
-        self.Didx = np.array(self.D, dtype=int)
-        self.last: tuple | None = None  # (mid, radius) of the last accepted quadratic coefficients
-        self.before: tuple | None = None
-        self.b1x = np.concatenate([np.full(L, _EMPTY_LO), np.full(L, _EMPTY_HI)])
+        self.evaluate, self.inp, self.res = fn.buffers()
+        li, lo_ = fn.layout_in, fn.layout_out
+        self.sl_box, self.sl_hist, self.sl_u, self.sl_w = li["box"], li["hist"], li["u"], li["w"]
+        self.i_jump, self.i_use, self.i_dt, self.i_check = (
+            li["jump"].start,
+            li["use_a2x"].start,
+            li["dt"].start,
+            li["check_s"].start,
+        )
+        self.sl_a2x, self.sl_b1x, self.sl_s = li["a2x"], li["b1x"], li["s"]
+        self.o_ok, self.o_next, self.o_enc, self.o_hist = (
+            lo_["ok"].start,
+            lo_["next"],
+            lo_["enc"],
+            lo_["hist"],
+        )
+        self.inp[:] = 0.0
+        self.empty_b1x = np.concatenate([np.full(fn.L, _EMPTY_LO), np.full(fn.L, _EMPTY_HI)])
+        self.inp[self.sl_b1x] = self.empty_b1x
+        self.inp[self.i_use] = 1.0  # no history yet: the explicit guess 0
+        self.inp[li["zero"].start] = 0.0
+        if bounds.fn is None:
+            self.inp[self.sl_w] = bounds.constant
+        self.u_prev: np.ndarray | None = None
+        self.motion: tuple | None = None
         self.calls = 0
         self.halvings = 0
-        self.u_prev: np.ndarray | None = None
-
-    # ---------------------------------------------------------------- one step
-    def _leaves(self, lo: np.ndarray, hi: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        x0 = np.concatenate([lo, hi[self.nonD_hi]])
-        return x0, hi[self.Didx]
-
-    def _state_box(self, lo_l: np.ndarray, hi_l: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """State box from leaf enclosures: lower ends of the lo leaves, upper ends of the hi leaves."""
-        return lo_l[self.lo_leaf], hi_l[self.hi_leaf]
 
     def try_step(self, lo: np.ndarray, hi: np.ndarray, u: np.ndarray, dt: float) -> tuple | None:
         """One step of length ``dt`` from the box ``[lo, hi]``: ``(lo', hi', enc_lo, enc_hi)``
         or None when no a-priori enclosure was found (after a few Picard retries)."""
-        fn = self.fn
+        fn, inp, res, n = self.fn, self.inp, self.res, self.n
         L = fn.L
-        x0, dhi = self._leaves(lo, hi)
-        a2 = self._guess(u, L)
+        inp[self.sl_box] = np.concatenate([lo, hi])
+        inp[self.sl_u] = u
+        inp[self.i_dt] = dt
+        inp[self.i_jump] = 0.0 if self.u_prev is None or np.array_equal(u, self.u_prev) else 1.0
         self.u_prev = u
-        b1x = self.b1x.copy()
         state_guess = None
         if self.bounds.fn is not None:
-            state_guess = self._initial_state_guess(lo, hi, dt)
+            state_guess = self._initial_state_guess(lo, hi)
+            inp[self.i_check] = 1.0
         for _attempt in range(5):
-            if self.bounds.fn is not None:
+            if state_guess is not None:
                 w = self.bounds(*state_guess)
                 if not np.all(np.isfinite(w)) or np.any(w[: self.bounds.p] > w[self.bounds.p :]):
                     raise _Failure("bad-bounds", f"w_bounds returned {w} over the box {state_guess}")
-            else:
-                w = self.bounds.constant
-            res = fn(x0, dhi, b1x, a2, u, w, dt)
+                inp[self.sl_w] = w
+                inp[self.sl_s] = np.concatenate(state_guess)
+            self.evaluate()
             self.calls += 1
             if not np.isfinite(res).all():
-                return None  # overflow or a domain violation: only a smaller step can help
+                break  # overflow or a domain violation: only a smaller step can help
+            if res[self.o_ok] == 1.0:
+                nxt, enc = res[self.o_next], res[self.o_enc]
+                if self.splits > 1:
+                    elo, ehi = self._sub_enclosures(lo, hi, dt)
+                else:
+                    elo, ehi = enc[:n].copy(), enc[n:].copy()
+                inp[self.sl_hist] = res[self.o_hist]
+                inp[self.i_use] = 0.0
+                inp[self.sl_b1x] = self.empty_b1x
+                return nxt[:n].copy(), nxt[n:].copy(), elo, ehi
+            # retry: widen only what failed
             b1_lo, b1_hi = fn.part(res, "B1")
             c0_lo, c0_hi = fn.part(res, "c0")
             na_lo, na_hi = fn.part(res, "newA2")
-            r_lo, r_hi = fn.part(res, "R")
+            a2_lo, a2_hi = fn.part(res, "a2")
             bad_b1 = (c0_lo < b1_lo) | (c0_hi > b1_hi)
-            bad_a2 = (na_lo < a2[:L]) | (na_hi > a2[L:])
-            ok_s = True
-            if state_guess is not None:
-                s_lo, s_hi = self._state_box(r_lo, r_hi)
-                ok_s = bool(np.all(s_lo >= state_guess[0]) and np.all(s_hi <= state_guess[1]))
-            if not bad_b1.any() and not bad_a2.any() and ok_s:
-                e_lo, e_hi = fn.part(res, "E")
-                lo1, hi1 = self._state_box(e_lo, e_hi)
-                if self.splits > 1:
-                    enc_lo, enc_hi = self._sub_enclosures(x0, dhi, res, dt)
-                else:
-                    enc_lo, enc_hi = self._state_box(r_lo, r_hi)
-                self._remember(na_lo, na_hi)
-                return lo1, hi1, enc_lo, enc_hi
-            # retry: widen only what failed
             if bad_b1.any():
                 nlo, nhi = _inflate(np.minimum(b1_lo, c0_lo), np.maximum(b1_hi, c0_hi), 0.1)
+                b1x = inp[self.sl_b1x]
                 b1x[:L] = np.where(bad_b1, nlo, b1x[:L])
                 b1x[L:] = np.where(bad_b1, nhi, b1x[L:])
-            if bad_a2.any():
-                nlo, nhi = _inflate(np.minimum(a2[:L], na_lo), np.maximum(a2[L:], na_hi), 0.5)
-                a2[:L] = np.where(bad_a2, nlo, a2[:L])
-                a2[L:] = np.where(bad_a2, nhi, a2[L:])
-            if not ok_s:  # grow the box on the sides the step went beyond, by 10 % of the reach
-                s_lo, s_hi = self._state_box(r_lo, r_hi)
+                inp[self.sl_b1x] = b1x
+            bad_a2 = (na_lo < a2_lo) | (na_hi > a2_hi)
+            nlo, nhi = _inflate(np.minimum(a2_lo, na_lo), np.maximum(a2_hi, na_hi), 0.5)
+            inp[self.sl_a2x] = np.concatenate([np.where(bad_a2, nlo, a2_lo), np.where(bad_a2, nhi, a2_hi)])
+            inp[self.i_use] = 1.0
+            if state_guess is not None:  # grow the box on the sides the step went beyond
+                enc = res[self.o_enc]
+                s_lo, s_hi = enc[:n], enc[n:]
                 g_lo, g_hi = state_guess
-                reach_lo = np.maximum(g_lo - s_lo, 0.0)
-                reach_hi = np.maximum(s_hi - g_hi, 0.0)
-                state_guess = (
-                    np.minimum(g_lo, s_lo) - 0.1 * (reach_lo + (lo - s_lo).clip(0)) - 1e-12,
-                    np.maximum(g_hi, s_hi) + 0.1 * (reach_hi + (s_hi - hi).clip(0)) + 1e-12,
-                )
+                if np.any(s_lo < g_lo) or np.any(s_hi > g_hi):
+                    state_guess = (
+                        np.minimum(g_lo, s_lo)
+                        - 0.1 * (np.maximum(g_lo - s_lo, 0.0) + np.maximum(lo - s_lo, 0.0))
+                        - 1e-12,
+                        np.maximum(g_hi, s_hi)
+                        + 0.1 * (np.maximum(s_hi - g_hi, 0.0) + np.maximum(s_hi - hi, 0.0))
+                        + 1e-12,
+                    )
+        inp[self.i_use] = 1.0  # a failed step: restart the guesses
+        inp[self.sl_a2x] = 0.0
+        inp[self.sl_b1x] = self.empty_b1x
         return None
 
-    def _sub_enclosures(self, x0: np.ndarray, dhi: np.ndarray, res: np.ndarray, dt: float) -> tuple:
+    def _sub_enclosures(self, lo: np.ndarray, hi: np.ndarray, dt: float) -> tuple:
         """Enclosures of ``splits`` equal parts ``[s_k, s_k+1]`` of an accepted step:
         ``z(s) ∈ z0 + s c0 + s^2 A2`` for every ``s`` (outward rounded in numpy); shapes
         (splits, n)."""
+        fn = self.fn
         A = Arith(NUMPY, 0.0)
         s = np.arange(self.splits + 1) * (dt / self.splits)
         s[0], s[-1] = 0.0, dt
         sa, sb = s[:-1, None], s[1:, None]
-        start_hi = x0.copy()
-        start_hi[self.Didx] = dhi
-        c0 = Iv(*self.fn.part(res, "c0"))
-        a2 = Iv(*self.fn.part(res, "A2t"))
+        g = fn.graph
+        start_lo = np.array([lo[j] if kind == "lo" else hi[j] for kind, j in g.leaves])
+        start_hi = np.array([hi[j] if (kind == "hi" or j in g.D) else lo[j] for kind, j in g.leaves])
+        c0 = Iv(*fn.part(self.res, "c0"))
+        a2 = Iv(*fn.part(self.res, "A2t"))
         s2 = Iv(np.maximum(A.down(sa * sa), 0.0), A.up(sb * sb))
         with np.errstate(all="ignore"):
-            r = A.add(A.add(Iv(x0, start_hi), A.mul(Iv(sa, sb), c0)), A.mul(s2, a2))
+            r = A.add(A.add(Iv(start_lo, start_hi), A.mul(Iv(sa, sb), c0)), A.mul(s2, a2))
             finite = np.all(np.isfinite(A.poison()))
+        enc = self.res[self.o_enc]
+        n = self.n
         if not finite:  # cannot happen for a finite accepted step; keep the whole-step box then
-            r_lo, r_hi = self.fn.part(res, "R")
-            lo, hi = self._state_box(r_lo, r_hi)
-            return np.tile(lo, (self.splits, 1)), np.tile(hi, (self.splits, 1))
-        return r.lo[:, self.lo_leaf], r.hi[:, self.hi_leaf]
+            return np.tile(enc[:n], (self.splits, 1)), np.tile(enc[n:], (self.splits, 1))
+        hi_leaf = {j: i for i, (kind, j) in enumerate(g.leaves) if kind == "hi"}
+        hi_of = [hi_leaf.get(j, j) for j in range(n)]
+        return np.maximum(r.lo[:, :n], enc[:n]), np.minimum(r.hi[:, hi_of], enc[n:])
 
-    def _guess(self, u: np.ndarray, L: int) -> np.ndarray:
-        """Guess of the quadratic coefficients (only the Picard test sees it; the endpoint
-        uses the image): the last accepted image, its midpoint extrapolated linearly,
-        widened by its radius, the last change and 5 % (100 % after an input change)."""
-        if self.last is None:
-            return np.zeros(2 * L)
-        m1, r1 = self.last
-        if self.before is not None:
-            m0, _ = self.before
-            drift = m1 - m0
-        else:
-            drift = np.zeros_like(m1)
-        jump = self.u_prev is not None and not np.array_equal(u, self.u_prev)
-        mid = m1 + drift
-        rad = 2.0 * r1 + 1.5 * np.abs(drift) + (1.0 if jump else 0.05) * np.abs(m1) + 1e-9
-        return np.concatenate([mid - rad, mid + rad])
-
-    def _remember(self, lo: np.ndarray, hi: np.ndarray) -> None:
-        self.before = self.last
-        self.last = (0.5 * (lo + hi), 0.5 * (hi - lo))
-
-    def _initial_state_guess(self, lo: np.ndarray, hi: np.ndarray, dt: float) -> tuple[np.ndarray, np.ndarray]:
+    def _initial_state_guess(self, lo: np.ndarray, hi: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """A state box that probably contains the step (for bounds that depend on the box):
-        the box grown by the last step's motion."""
-        motion = getattr(self, "_last_motion", None)
-        if motion is None:
+        the box grown on each side by 1.1 times the last step's reach beyond its box."""
+        if self.motion is None:
             grow = 1e-3 * (np.abs(lo) + np.abs(hi)) + 1e-6
             return lo - grow, hi + grow
         pad = 1e-9 * (1.0 + np.abs(lo) + np.abs(hi))
-        return lo - 1.1 * motion[0] - pad, hi + 1.1 * motion[1] + pad
+        return lo - 1.1 * self.motion[0] - pad, hi + 1.1 * self.motion[1] + pad
 
     def advance(
         self, lo: np.ndarray, hi: np.ndarray, u: np.ndarray, dt: float, t0: float, depth: int = 0
@@ -426,7 +449,7 @@ class _Integrator:
             lo1, hi1, elo, ehi = step
             if self.bounds.fn is not None:  # per side: how far the step's enclosure reached out
                 e_lo, e_hi = np.atleast_2d(elo).min(axis=0), np.atleast_2d(ehi).max(axis=0)
-                self._last_motion = (np.maximum(lo - e_lo, 0.0), np.maximum(e_hi - hi, 0.0))
+                self.motion = (np.maximum(lo - e_lo, 0.0), np.maximum(e_hi - hi, 0.0))
             if self.splits > 1:
                 edges = t0 + np.arange(self.splits + 1) * (dt / self.splits)
                 edges[0], edges[-1] = t0, t0 + dt
@@ -439,11 +462,24 @@ class _Integrator:
                 f"({depth} halvings): the vector field may blow up or be too stiff",
             )
         self.halvings += 1
-        self.last = self.before = None
         half = 0.5 * dt
         lo_m, hi_m, enc1 = self.advance(lo, hi, u, half, t0, depth + 1)
         lo_e, hi_e, enc2 = self.advance(lo_m, hi_m, u, half, t0 + half, depth + 1)
         return lo_e, hi_e, enc1 + enc2
+
+
+def _deterministic(system: MixedMonotoneSystem, box0: Box, bounds: _Bounds) -> frozenset:
+    point = tuple(bool(v) for v in box0.lower == box0.upper)
+    w_point = None if bounds.point is None else tuple(bool(v) for v in bounds.point)
+    key = ("D", point, w_point)
+    with _CACHE_LOCK:
+        per = _CACHE.setdefault(system, {})
+        D = per.get(key)
+    if D is None:
+        D = deterministic_coordinates(_full_graph(system), point, w_point)
+        with _CACHE_LOCK:
+            per[key] = D
+    return D
 
 
 def validated_tube(
