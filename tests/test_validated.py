@@ -40,6 +40,7 @@ from scipy.integrate import solve_ivp
 from verimpc import Box, MixedMonotoneSystem, embedding_tube
 from verimpc.auto import mixed_monotone
 from verimpc.backend import CASADI, NUMPY, backend_of
+from verimpc.gp import sound_bounds
 from verimpc.models import (
     boat,
     boat_problem,
@@ -594,7 +595,7 @@ def test_safety_controller_tails_soundness(make):
     prob = make()
     cl = closed_loop_system(prob)
     model = prob.disturbance_model()
-    bounds = model.w_bounds(beta=prob.beta, method="sound", domain=prob.gp_domain)
+    bounds = sound_bounds(model, domain=prob.gp_domain, beta=prob.beta)
     x0 = np.asarray(prob.x0, dtype=float)
     box0 = Box(x0, x0).inflate(0.02)
     tube = embedding_tube(cl, box0, np.zeros((3, 0)), prob.h, bounds, substeps=2 * prob.substeps, method="validated")

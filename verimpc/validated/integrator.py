@@ -20,6 +20,7 @@ import numpy as np
 from ..backend import CASADI, NUMPY
 from ..boxes import Box
 from ..system import MixedMonotoneSystem
+from ..wbounds import ConstantBounds, ParamBounds
 from .graph import EmbeddingGraph, deterministic_coordinates, trace_embedding
 from .interval import DBL_MAX, Arith, Iv
 from .taylor import TM, TaylorArith, evaluate_graph
@@ -205,8 +206,9 @@ class StepFunction:
             inp = np.zeros(self.n_in)
             res = np.zeros(self.n_out)
             buf, evaluate = self.function.buffer()
-            buf.set_arg(0, memoryview(inp))
-            buf.set_res(0, memoryview(res))
+            # the stub declares a size argument that the binding does not accept
+            buf.set_arg(0, memoryview(inp))  # type: ignore[call-arg, arg-type]
+            buf.set_res(0, memoryview(res))  # type: ignore[call-arg, arg-type]
             loc.buf, loc.evaluate, loc.inp, loc.res = buf, evaluate, inp, res
         return loc.evaluate, loc.inp, loc.res
 
@@ -267,15 +269,20 @@ class _Bounds:
 
     def __init__(self, w_bounds: Any, p: int) -> None:
         self.p = p
+        self.constant: np.ndarray | None = None
+        self.point: np.ndarray | None = None
+        self.fn: Any = None
+        if isinstance(w_bounds, ConstantBounds):
+            lo, hi = (np.asarray(v, dtype=float).ravel() for v in (w_bounds.w_lo, w_bounds.w_hi))
+            w_bounds = Box(lo, hi)
+        if isinstance(w_bounds, ParamBounds):
+            raise TypeError("ParamBounds read the parameter vector of embedding_tube_function; use a WBounds here")
         if isinstance(w_bounds, Box):
             if w_bounds.n != p:
                 raise ValueError(f"w_bounds has dimension {w_bounds.n}, the system has p = {p}")
             self.constant = np.concatenate([w_bounds.lower, w_bounds.upper])
             self.point = w_bounds.lower == w_bounds.upper
-            self.fn = None
         elif callable(w_bounds):
-            self.constant = None
-            self.point = None
             self.fn = w_bounds
         else:
             raise TypeError("w_bounds must be a Box or a callable (lower, upper) -> (w_lo, w_hi)")
@@ -512,7 +519,7 @@ def validated_tube(
     dt = h / (substeps * steps_per_substep)
     rows_lo = [box0.lower.copy()]
     rows_hi = [box0.upper.copy()]
-    enclosures: list = []
+    pieces: list = []
     status, message, success = "ok", "", True
     integ = None
     try:
@@ -525,7 +532,7 @@ def validated_tube(
                 for _ in range(steps_per_substep):
                     t0 = step * dt
                     lo, hi, enc = integ.advance(lo, hi, u, dt, t0)
-                    enclosures.extend(enc)
+                    pieces.extend(enc)
                     step += 1
                 rows_lo.append(lo)
                 rows_hi.append(hi)
@@ -536,15 +543,15 @@ def validated_tube(
         rows_lo.append(np.full(n, np.nan))
         rows_hi.append(np.full(n, np.nan))
     times = np.arange(N) * (h / substeps)
-    if enclosures:
-        enc = StepEnclosures(
-            np.array([e[2] for e in enclosures]),
-            np.array([e[3] for e in enclosures]),
-            np.array([e[0] for e in enclosures]),
-            np.array([e[1] for e in enclosures]),
+    if pieces:
+        enclosures = StepEnclosures(
+            np.array([e[2] for e in pieces]),
+            np.array([e[3] for e in pieces]),
+            np.array([e[0] for e in pieces]),
+            np.array([e[1] for e in pieces]),
         )
     else:
-        enc = StepEnclosures(np.zeros((0, n)), np.zeros((0, n)), np.zeros(0), np.zeros(0))
+        enclosures = StepEnclosures(np.zeros((0, n)), np.zeros((0, n)), np.zeros(0), np.zeros(0))
     extra = {
         "method": "validated",
         "deterministic_coordinates": [] if integ is None else list(integ.D),
@@ -563,5 +570,5 @@ def validated_tube(
         message=message,
         compute_time=time.perf_counter() - start,
         extra=extra,
-        enclosures=enc,
+        enclosures=enclosures,
     )

@@ -142,11 +142,9 @@ class TaylorArith:
         return Iv(lo, hi)
 
     def _pick_tm(self, flags: list, tms: list) -> TM:
-        return TM(
-            self._pick(flags, [t.c0 for t in tms]),
-            self._pick(flags, [t.c1 for t in tms]),
-            self._pick(flags, [t.c2 for t in tms]),
-        )
+        c0 = self._pick(flags, [t.c0 for t in tms])
+        assert c0 is not None  # every Taylor model has a constant term
+        return TM(c0, self._pick(flags, [t.c1 for t in tms]), self._pick(flags, [t.c2 for t in tms]))
 
     def _three_way(self, first: Any, second: Any) -> list:
         """0/1 flags ``(first, second and not first, neither)``."""
@@ -321,14 +319,12 @@ class TaylorArith:
             return TM(self._zero())
         k, p = A.as_bool(certain), A.as_bool(possible)
 
-        def coef(c: Iv | None) -> Iv | None:
-            if c is None:
-                return None
+        def coef(c: Iv) -> Iv:
             lo = p * B.minimum(c.lo, 0.0) + k * B.maximum(c.lo, 0.0)
             hi = p * B.maximum(c.hi, 0.0) + k * B.minimum(c.hi, 0.0)
             return Iv(lo, hi)
 
-        return TM(coef(x.c0), coef(x.c1), coef(x.c2))
+        return TM(coef(x.c0), None if x.c1 is None else coef(x.c1), None if x.c2 is None else coef(x.c2))
 
     def select(self, cond: TM, x: TM, y: TM) -> TM:
         """``x`` if ``cond != 0`` else ``y``; the coefficient-wise hull when undecided
@@ -345,7 +341,7 @@ class TaylorArith:
                 return None
             return A.hull(p if p is not None else self._zero(), q if q is not None else self._zero())
 
-        both = TM(hull(x.c0, y.c0), hull(x.c1, y.c1), hull(x.c2, y.c2))
+        both = TM(A.hull(x.c0, y.c0), hull(x.c1, y.c1), hull(x.c2, y.c2))
         B = A.B
         return self._pick_tm(self._three_way(certain, B.logical_not(possible)), [x, y, both])
 
@@ -493,7 +489,9 @@ def evaluate_graph(
             continue
         values[i] = _apply(T, rules, op, node, args)
     T.replay = False
-    return [values[o] for o in graph.outputs], values
+    done = [v for v in values if v is not None]
+    assert len(done) == len(values)  # nodes are in topological order: every one is evaluated
+    return [done[o] for o in graph.outputs], done
 
 
 def _powi(T: TaylorArith, a: TM, k: int) -> TM:
