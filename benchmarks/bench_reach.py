@@ -14,7 +14,17 @@ and 1000 tubes (random initial boxes and inputs) batched:
 * one vectorised numpy evaluation (``rk4_embedding_step`` on arrays of shape (1000, n)).
 
 Every variant computes the real tube; the script checks that they agree (1e-12) before
-printing.  Times are medians over repeated calls (``--repeat``), both wall-clock and
+printing.  Then the validated tube (:mod:`verimpc.validated`) next to RK4:
+
+* its time for the same boat tube, and for :func:`verimpc.mpc.verify_plan` of a boat plan
+  at the certificate's resolution (``refine`` 4, as Algorithm 1) and at the MPC's
+  (``refine`` 1), with the constant W box and with the sound GP bounds of the boat's
+  initial data (eq. 11; their evaluation dominates both certificates);
+* its tightness: final-box widths against the RK4 tube at the same step and at 4x
+  refinement, for this boat tube and the multirotor case study (point start, K = 7,
+  2 points per move, the W box of the soundness tests).
+
+Times are medians over repeated calls (``--repeat``), both wall-clock and
 CPU time of this process (summed over threads): on a shared machine the wall time of
 long calls includes time-slicing with other processes.  Run:
 ``python benchmarks/bench_reach.py [--repeat N]``.
@@ -30,7 +40,9 @@ import time
 import numpy as np
 
 from verimpc import Box, embedding_tube, embedding_tube_function
-from verimpc.models import boat
+from verimpc.gp import sound_bounds
+from verimpc.models import boat, boat_problem, planar_multirotor
+from verimpc.mpc import verify_plan
 from verimpc.reach import rk4_embedding_step
 
 K, SUBSTEPS, H = 5, 6, 0.2
@@ -144,7 +156,90 @@ def main(argv=None) -> int:
     for label, (wall, cpu), count in rows:
         print(f"{label:<46}{_fmt(wall):>12}{_fmt(cpu):>12}{_fmt(wall / count):>12}{_fmt(cpu / count):>12}")
     print(f"targets: one casadi tube < 50 us, one numpy tube < 2 ms; numpy vs casadi max |diff| = {err:.1e}")
+    _validated(system, box0, inputs, args.repeat)
     return 0
+
+
+def _widths(tube):
+    return tube.upper[-1] - tube.lower[-1]
+
+
+def _validated(system, box0, inputs, repeat: int) -> None:
+    """The validated tube next to RK4: speed of the tube and of verify_plan, tightness."""
+    print()
+    print("validated tubes (verimpc.validated) next to RK4")
+    tube = embedding_tube(system, box0, inputs, H, W_BOX, substeps=SUBSTEPS, method="validated")  # builds
+    assert tube.success, tube.message
+    rows = [
+        ("RK4 embedding_tube (boat tube)", lambda: embedding_tube(system, box0, inputs, H, W_BOX, substeps=SUBSTEPS)),
+        (
+            "validated embedding_tube (boat tube)",
+            lambda: embedding_tube(system, box0, inputs, H, W_BOX, substeps=SUBSTEPS, method="validated"),
+        ),
+    ]
+    problem = boat_problem()
+    gp_bounds = sound_bounds(problem.disturbance_model(), domain=problem.gp_domain, beta=problem.beta)
+    plan_box = problem.state_box(problem.x0).inflate(np.array([0.1, 0.1, 0.0, 0.0]))
+    plan = np.tile([-3.0, 0.0], (problem.D, 1))  # back off the bank and drift: certified, ends in the safe set
+    for bounds_name, bounds in (("W box", W_BOX), ("sound GP", gp_bounds)):
+        for refine in (4, 1):
+            for method in ("rk4", "validated"):
+                cert = verify_plan(
+                    problem.system,
+                    plan_box,
+                    plan,
+                    h=problem.h,
+                    substeps=problem.substeps,
+                    w_bounds=bounds,
+                    unsafe_sets=problem.unsafe_sets,
+                    input_box=problem.input_box,
+                    target_set=problem.safe_set,
+                    refine=refine,
+                    method=method,
+                )
+                label = f"verify_plan {method:<9} refine {refine}, {bounds_name}"
+
+                def call(bounds=bounds, refine=refine, method=method):
+                    return verify_plan(
+                        problem.system,
+                        plan_box,
+                        plan,
+                        h=problem.h,
+                        substeps=problem.substeps,
+                        w_bounds=bounds,
+                        unsafe_sets=problem.unsafe_sets,
+                        input_box=problem.input_box,
+                        target_set=problem.safe_set,
+                        refine=refine,
+                        method=method,
+                    )
+
+                rows.append((f"{label} [{cert.status}]", call))
+    print(f"{'variant':<58}{'wall/call':>12}{'CPU/call':>12}")
+    for label, fn in rows:
+        wall, cpu = _median_time(fn, max(5, repeat // 10))
+        print(f"{label:<58}{_fmt(wall):>12}{_fmt(cpu):>12}")
+    print("targets: validated boat tube <= 5 ms, verify_plan of a boat plan <= 10 ms")
+    print()
+    print("tightness: final-box width of the validated tube / RK4 tube - 1 (per state coordinate)")
+    rng = np.random.default_rng(7)
+    quad = planar_multirotor()
+    q_box = Box([-4.5, 0.0, 3.0, 0.0, 0.0, 0.0], [-4.5, 0.0, 3.0, 0.0, 0.0, 0.0])
+    q_inputs = np.column_stack([rng.uniform(0, 30, 7), rng.uniform(-10, 10, 7)])
+    q_w = Box([-5.1, -2.0], [2.1, 1.6])
+    cases = (
+        ("boat (K=5, 6/move)", system, box0, inputs, W_BOX, SUBSTEPS),
+        ("multirotor (K=7, 2/move)", quad, q_box, q_inputs, q_w, 2),
+    )
+    for name, sys_, b0, u, w, sub in cases:
+        for factor in (1, 4):
+            r = embedding_tube(sys_, b0, u, H, w, substeps=sub * factor)
+            v = embedding_tube(sys_, b0, u, H, w, substeps=sub * factor, method="validated")
+            wr, wv = _widths(r), _widths(v)
+            rel = np.where(wr > 1e-12, wv / np.where(wr > 1e-12, wr, 1.0) - 1.0, np.nan)
+            cells = " ".join(f"{x:+.2e}" if np.isfinite(x) else "   (point)" for x in rel)
+            print(f"{name:<26} step/{factor}: max {np.nanmax(rel):+.2e}   [{cells}]")
+    print("targets: within 5 % of RK4 at the same step, 2 % at 4x refinement")
 
 
 if __name__ == "__main__":

@@ -32,7 +32,7 @@ import numpy as np
 from ..backend import backend_of
 from ..boxes import Box
 from ..gp import sound_bounds
-from ..mpc.certificate import tube_separation
+from ..mpc.certificate import default_certificate_method, tube_separation
 from ..reach import Tube, embedding_tube
 from ..system import MixedMonotoneSystem
 
@@ -113,7 +113,7 @@ def safety_tail(
     *,
     margin: float = 0.0,
     substeps: int | None = None,
-    method: str = "validated",
+    method: str | None = None,
 ) -> SafetyTailResult:
     """The embedding tube of ``x' = f(x, pi_safe(x), w)`` from ``box`` over ``steps``
     control periods, with ``w_bounds`` (a Box or a callable of the box), checked against
@@ -131,9 +131,11 @@ def safety_tail(
         Required separation.
     substeps : int, optional
         Integration points per period (default: 4 times the problem's).
-    method : {"validated", "rk4"}, default "validated"
+    method : {"validated", "rk4"}, optional
+        Default: :func:`verimpc.mpc.certificate.default_certificate_method` (validated).
     """
     start = time.perf_counter()
+    method = default_certificate_method() if method is None else method
     cl = closed_loop_system(problem)
     sub = int(substeps) if substeps is not None else 4 * int(problem.substeps)
     tube = embedding_tube(cl, box, np.zeros((int(steps), 0)), problem.h, w_bounds, substeps=sub, method=method)
@@ -202,7 +204,7 @@ def verify_safety_controller(
     require_return: bool = False,
     margin: float = 0.0,
     keep_tubes: bool = False,
-    method: str = "validated",
+    method: str | None = None,
 ) -> SafetyControllerReport:
     """Check Assumption 1 for ``horizon`` control periods: the closed-loop tube of
     ``pi_safe`` from the safe set (or from every box of a partition of it) avoids the
@@ -224,8 +226,8 @@ def verify_safety_controller(
         Also demand that the final box lies in the safe set.
     margin : float
     keep_tubes : bool
-    method : {"validated", "rk4"}, default "validated"
-        Integrator of the closed-loop tubes (:func:`safety_tail`).
+    method : {"validated", "rk4"}, optional
+        Integrator of the closed-loop tubes (:func:`safety_tail`; default validated).
 
     Returns
     -------

@@ -22,7 +22,9 @@ Nothing from the NLP (its tube, its multipliers, Ipopt's status) is trusted.
 from __future__ import annotations
 
 import time
-from collections.abc import Sequence
+from collections.abc import Iterator, Sequence
+from contextlib import contextmanager
+from contextvars import ContextVar
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -35,11 +37,36 @@ from ..system import MixedMonotoneSystem
 __all__ = [
     "PlanCertificate",
     "verify_plan",
+    "certificate_method",
+    "default_certificate_method",
     "hull_separation",
     "enclosure_separation",
     "tube_separation",
     "terminal_slack",
 ]
+
+
+_METHOD: ContextVar[str] = ContextVar("verimpc_certificate_method", default="validated")
+
+
+def default_certificate_method() -> str:
+    """The integrator certificates use when none is given (``"validated"`` unless changed
+    by :func:`certificate_method`)."""
+    return _METHOD.get()
+
+
+@contextmanager
+def certificate_method(method: str) -> Iterator[None]:
+    """Within this context, :func:`verify_plan` and :func:`verimpc.algorithms.safety_tail`
+    called without ``method`` use ``method`` — e.g. to run Algorithm 1 with the former RK4
+    certificate for comparison (``benchmarks/bench_certificates.py``)."""
+    if method not in METHODS:
+        raise ValueError(f"method must be one of {METHODS}, got {method!r}")
+    token = _METHOD.set(method)
+    try:
+        yield
+    finally:
+        _METHOD.reset(token)
 
 
 @dataclass
@@ -131,7 +158,7 @@ def verify_plan(
     margin: float = 1e-3,
     terminal_margin: float = 0.0,
     target_rule: str = "final",
-    method: str = "validated",
+    method: str | None = None,
 ) -> PlanCertificate:
     """Re-check a plan with a finer, independent integration (see module docstring).
 
@@ -159,9 +186,10 @@ def verify_plan(
         ``"final"``: the box at the end of the plan must lie in the target (eqs. 24, 27);
         ``"any"``: the box at some control instant ``h, 2h, ...`` must (the authors'
         relaxed goal constraint after the first multirotor step).
-    method : {"validated", "rk4"}, default "validated"
-        ``"validated"``: the tube and its step enclosures are rigorous (a proof, given the
-        bounds); ``"rk4"``: the classical RK4 tube and hulls (the former certificate).
+    method : {"validated", "rk4"}, optional
+        ``"validated"`` (the default, see :func:`certificate_method`): the tube and its step
+        enclosures are rigorous (a proof, given the bounds); ``"rk4"``: the classical RK4
+        tube and hulls (the former certificate).
 
     Returns
     -------
@@ -186,6 +214,7 @@ def verify_plan(
         raise ValueError(f"target_rule must be 'final' or 'any', got {target_rule!r}")
     if not isinstance(refine, (int, np.integer)) or refine < 1:
         raise ValueError(f"refine must be a positive integer, got {refine!r}")
+    method = default_certificate_method() if method is None else method
     if method not in METHODS:
         raise ValueError(f"method must be one of {METHODS}, got {method!r}")
     tube = embedding_tube(system, box0, u, h, w_bounds, substeps=substeps * int(refine), method=method)
