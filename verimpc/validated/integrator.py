@@ -35,7 +35,7 @@ logger = logging.getLogger("verimpc.validated")
 #: (2.5e-16 (1 + |x|/pi))^2 / 2 < 1e-15 for angles |x| < 1e7).
 DEFECT = 1e-15
 #: Detail outputs of the step function (each ``2L``: lower ends, upper ends).
-_DETAIL_KEYS = ("B1", "c0", "newA2", "a2", "A2t", "R", "E")
+_DETAIL_KEYS = ("B1", "c0", "newA2", "a2", "c03", "A2t", "R", "E")
 #: Relative (and absolute) slack of the linear coefficients beyond the start derivative.
 _B1_SLACK = 2.0**-40
 
@@ -53,8 +53,9 @@ class StepFunction:
     step ``dt``.  Outputs: ``ok`` (1 iff the Picard test and the ``s`` test pass),
     ``next`` (the end box), ``enc`` (the box of the whole step), ``hist`` (the history for
     the next step) and, for retries and finer enclosures, ``B1``, ``c0``, ``newA2``,
-    ``a2`` (the guess used), ``A2t`` (the tightest quadratic coefficients), ``R`` (each
-    ``2L``, lower ends then upper ends) and the ``poison`` sum.
+    ``a2`` (the guess used), ``c03`` and ``A2t`` (the pair ``z(s) - z0 ∈ s c03 + s^2 A2t``
+    of the last pass), ``R`` (the step's box), ``E`` (the end box; each ``2L``, lower ends
+    then upper ends) and the ``poison`` sum.
 
     The guess of the quadratic coefficients is the last image extrapolated linearly,
     widened by twice its radius, 1.5 times the last change and 5 % of its size (100 %
@@ -154,11 +155,15 @@ class StepFunction:
         ok = 1
         for i in range(L):
             c0, c1, c2 = coefs3[i]
-            a2_tight = A.intersect(new_a2[i], new_a2_3[i])
-            r = A.add(A.add(c0_leaf[i], A.mul_step(dt, coefs[i][0])), A.mul_step(T.dt2, a2_tight))
+            # each pass encloses the path as z0 + s c0 + s^2 newA2 (its own pair): the boxes
+            # of the step from both passes, intersected
+            r2 = A.add(A.add(c0_leaf[i], A.mul_step(dt, coefs[i][0])), A.mul_step(T.dt2, new_a2[i]))
+            r3 = A.add(A.add(c0_leaf[i], A.mul_step(dt, c0)), A.mul_step(T.dt2, new_a2_3[i]))
+            r = A.intersect(r2, r3)
             e = A.add(A.add(c0_leaf[i], A.mul(A.exact(dt), c0)), A.add(A.mul(half_dt2, c1), A.mul(dt3_3, c2)))
             e = A.intersect(e, r)  # both enclose z(dt)
-            for key, iv in zip(_DETAIL_KEYS, (B1[i], coefs[i][0], new_a2[i], a2[i], a2_tight, r, e), strict=True):
+            values_i = (B1[i], coefs[i][0], new_a2[i], a2[i], c0, new_a2_3[i], r, e)
+            for key, iv in zip(_DETAIL_KEYS, values_i, strict=True):
                 rows[key].append(iv)
             b1, g = B1[i], coefs[i][0]
             ok = ca.logic_and(ok, ca.logic_and(g.lo >= b1.lo, g.hi <= b1.hi))
@@ -423,7 +428,7 @@ class _Integrator:
         g = fn.graph
         start_lo = np.array([lo[j] if kind == "lo" else hi[j] for kind, j in g.leaves])
         start_hi = np.array([hi[j] if (kind == "hi" or j in g.D) else lo[j] for kind, j in g.leaves])
-        c0 = Iv(*fn.part(self.res, "c0"))
+        c0 = Iv(*fn.part(self.res, "c03"))  # the pair (c0, newA2) of the last Taylor pass
         a2 = Iv(*fn.part(self.res, "A2t"))
         s2 = Iv(np.maximum(A.down(sa * sa), 0.0), A.up(sb * sb))
         with np.errstate(all="ignore"):

@@ -221,8 +221,8 @@ class Arith:
         return self.rounded(a.hi * c, a.lo * c)
 
     def mul(self, a: Iv, b: Iv) -> Iv:
-        if a is b:
-            return self.sqr(a)
+        """``a * b`` for two intervals of independent quantities (use :meth:`sqr` for one
+        quantity times itself)."""
         if a.value is not None:
             return self.scale(a.value, b)
         if b.value is not None:

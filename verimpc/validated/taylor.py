@@ -280,8 +280,9 @@ class TaylorArith:
     def ne(self, a: TM, b: TM) -> TM:
         return self.logical_not(self.eq(a, b))
 
-    def _nonzero(self, a: TM) -> tuple[Any, Any]:
-        """(``a != 0`` certainly, possibly) over the step."""
+    def _nonzero(self, a: TM, tag: str = "nonzero") -> tuple[Any, Any]:
+        """(``a != 0`` certainly, possibly) over the step (``tag`` names the decision among
+        those of one node)."""
         if a.truth is not None:
             return a.truth
 
@@ -290,7 +291,7 @@ class TaylorArith:
             r = self.range(a)
             return B.logical_or(r.lo > 0.0, r.hi < 0.0), B.logical_or(r.lo != 0.0, r.hi != 0.0)
 
-        return self._decide("nonzero", compute)
+        return self._decide(tag, compute)
 
     def logical_not(self, a: TM) -> TM:
         B = self.A.B
@@ -299,12 +300,12 @@ class TaylorArith:
 
     def logical_and(self, a: TM, b: TM) -> TM:
         B = self.A.B
-        (ca_, pa), (cb, pb) = self._nonzero(a), self._nonzero(b)
+        (ca_, pa), (cb, pb) = self._nonzero(a, "a"), self._nonzero(b, "b")
         return self._truth(B.logical_and(ca_, cb), B.logical_and(pa, pb))
 
     def logical_or(self, a: TM, b: TM) -> TM:
         B = self.A.B
-        (ca_, pa), (cb, pb) = self._nonzero(a), self._nonzero(b)
+        (ca_, pa), (cb, pb) = self._nonzero(a, "a"), self._nonzero(b, "b")
         return self._truth(B.logical_or(ca_, cb), B.logical_or(pa, pb))
 
     def if_else_zero(self, cond: TM, x: TM) -> TM:
