@@ -639,9 +639,13 @@ def shrink_tube_soundness(
 
 
 # =============================================================================== replay
-def replay(system: Any, cex: dict[str, Any], tube_fn: Callable[..., Any] = embedding_tube) -> dict[str, Any]:
+def replay(system: Any, cex: dict[str, Any], tube_fn: Callable[..., Any] | None = None) -> dict[str, Any]:
     """Re-evaluate a counterexample (as stored in a check's details or its JSON file) on
-    ``system``: ``{"violates": bool, "amount": float, "tolerance": float, ...}``."""
+    ``system``: ``{"violates": bool, "amount": float, "tolerance": float, ...}``; the tube is
+    the counterexample's ``method`` (RK4 if it names none) unless ``tube_fn`` is given."""
+    if tube_fn is None:
+        method = cex.get("method", "rk4")
+        tube_fn = functools.partial(_tube_by_method, method=method)
     prop = cex.get("property")
     if prop == "decomposition":
         return replay_decomposition(system, cex)
@@ -650,6 +654,10 @@ def replay(system: Any, cex: dict[str, Any], tube_fn: Callable[..., Any] = embed
     if prop == "tube_soundness":
         return replay_tube_soundness(system, cex, tube_fn)
     raise ValueError(f"unknown counterexample property {prop!r} (decomposition, embedding_order, tube_soundness)")
+
+
+def _tube_by_method(system: Any, box0: Box, inputs: Any, h: float, W: Any, method: str) -> Any:
+    return embedding_tube(system, box0, inputs, h, W, method=method)
 
 
 def _fmt(v: Any) -> str:

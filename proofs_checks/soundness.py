@@ -251,6 +251,8 @@ def check_tube_soundness(
     counterexample = None
     if failing is not None and shrink:
         counterexample = shrink_tube_soundness(sysm, fn, *failing, tol, dom)
+        if tube_fn is None:  # replays of the counterexample use the same integrator
+            counterexample["method"] = method
     return CheckResult(
         "tube_soundness",
         f"embedding tubes of the {sysm.name} contain the true reachable set (eq. 9)"

@@ -202,7 +202,8 @@ def test_cli_swapped_min_max_fails_with_counterexamples_that_violate(pendulum_mo
     assert amount > 1e-6 and amount == pytest.approx(dec["amount"], rel=1e-9)
     tube = json.loads((out / "counterexample_tube_soundness.json").read_text())
     assert _independent_tube_escape(system, tube) > 1e-4
-    assert len(tube["inputs"]) <= 3 and tube["box0"][0][1] == tube["box0"][1][1]  # omega collapsed onto x0
+    # (the check's tube is the validated one: its shrunk box need not collapse omega as the RK4 one did)
+    assert len(tube["inputs"]) <= 3
 
 
 def test_correct_pendulum_passes(pendulum_module, domain_file):
