@@ -6,6 +6,7 @@ icy-road vehicle and the wind multirotor of ref. [10] (``examples/icy_vehicle.py
 certificate (plans, pi_safe tails, the safety-controller check) on validated tubes, the
 default, and once on RK4 tubes (:func:`verimpc.mpc.certificate.certificate_method`) — and
 prints whether the goal was reached, the steps, the modes and the wall time side by side.
+Each run is a fresh process (no cache or warm start carries over from one run to the next).
 Slow (minutes): run it with ``nice``.
 
 Run: ``python benchmarks/bench_certificates.py [--steps 100] [--only boat icy wind]``.
@@ -15,7 +16,10 @@ from __future__ import annotations
 
 import argparse
 import collections
+import json
 import os
+import subprocess
+import sys
 import time
 
 from verimpc.algorithms import Algorithm1Controller, run_algorithm1
@@ -55,12 +59,19 @@ def main(argv=None) -> int:
     parser.add_argument("--steps", type=int, default=100)
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--only", nargs="*", choices=list(CASES), default=list(CASES))
+    parser.add_argument("--one", nargs=2, metavar=("CASE", "METHOD"), help=argparse.SUPPRESS)
     args = parser.parse_args(argv)
+    if args.one:  # a child process: one run, one JSON line
+        print(json.dumps(_run(args.one[0], args.one[1], args.steps, args.seed)))
+        return 0
     print(f"Algorithm 1, max {args.steps} steps, seed {args.seed}; load average {os.getloadavg()[0]:.2f}")
     print(f"{'case':<6}{'certificate':<12}{'goal':<6}{'viol.':<7}{'steps':<7}{'time':>9}  modes")
     for name in args.only:
         for method in ("rk4", "validated"):
-            r = _run(name, method, args.steps, args.seed)
+            cmd = [sys.executable, __file__, "--one", name, method, "--steps", str(args.steps)]
+            cmd += ["--seed", str(args.seed)]
+            child = subprocess.run(cmd, capture_output=True, text=True, check=True)
+            r = json.loads(child.stdout.strip().splitlines()[-1])
             print(
                 f"{name:<6}{method:<12}{'yes' if r['reached'] else 'no':<6}{r.get('violations', '-')!s:<7}"
                 f"{r['steps']:<7}{r['time']:>8.1f}s  {r['modes']}"
