@@ -50,8 +50,9 @@ What is enclosed, and the theorems used
    under exact inputs) are integrated as one point each (``hi_j := lo_j`` in the graph,
    :mod:`.graph`), off the switching surface ``lo_j = hi_j`` of the decomposition.
 
-In tests the validated boxes are within 0.03 % of the RK4 tube at the same step for the
-boat and the multirotor (``benchmarks/bench_reach.py`` prints the figures).
+The validated boxes are within 0.03 % of the RK4 tube at the same step for the boat's
+case-study tube and within 1 % for the multirotor at its coarse 0.1 s step (0.01 % at a
+four times finer step); ``benchmarks/bench_reach.py`` prints the figures.
 
 Floating point
 --------------
@@ -65,9 +66,10 @@ times of the enclosures are the binary64 multiples of the binary64 step.
 
 Cost
 ----
-One step is one call of a compiled ``casadi.Function`` (three interval passes over the
-graph of ``G``; about 14 000 instructions for the boat), built once per system and set
-of point coordinates (about a second) and cached.
+One step is usually one call of a compiled ``casadi.Function`` (three interval passes
+over the graph of ``G``, the guess and the Picard test; about 14 000 instructions for the
+boat), built once per system and set of point coordinates (about a second) and cached:
+about twice the time of the RK4 tube for the boat at the same step.
 """
 
 from .integrator import DEFECT, StepFunction, step_function, validated_tube
