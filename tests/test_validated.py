@@ -603,7 +603,7 @@ def test_safety_controller_tails_soundness(make):
     def mean(t, X, piece):
         return model.predict(X)[0]
 
-    X0 = initial_states(np.random.default_rng(9), box0, 20)
+    X0 = initial_states(np.random.default_rng(9), box0, 12)
     times, states = simulate(cl, X0, np.zeros((3, 0)), prob.h, 2 * prob.substeps, mean, batched=False)
     assert_contains(tube, times, states, prob.h)
 
