@@ -354,6 +354,28 @@ def test_compiled_rules_match_numpy_rules():
             assert hi == pytest.approx(iv.hi[i], rel=1e-14, abs=1e-300)
 
 
+def test_quadratic_range_encloses_the_path_polynomial():
+    """{s c + s^2 q : s in [sa, sb]} against a dense grid of s and the corners of C, Q; the
+    enclosure is tight (the vertex of a curved path is used, not the ends' hull only)."""
+    rng = np.random.default_rng(14)
+    A = Arith(NUMPY, 0.0)
+    k = 2000
+    cl = rng.normal(0, 3, k)
+    C = Iv(cl, cl + rng.exponential(0.5, k) * (rng.random(k) < 0.7))
+    ql = rng.normal(0, 30, k)
+    Q = Iv(ql, ql + rng.exponential(5.0, k) * (rng.random(k) < 0.7))
+    sa = rng.uniform(0, 0.05, k) * (rng.random(k) < 0.6)
+    sb = sa + rng.uniform(0, 0.1, k)
+    r = A.quadratic_range(C, Q, sa, sb)
+    s = sa[:, None] + (sb - sa)[:, None] * np.linspace(0, 1, 401)[None, :]
+    vals = [s * c[:, None] + s * s * q[:, None] for c in (C.lo, C.hi) for q in (Q.lo, Q.hi)]
+    lo = np.min([v.min(axis=1) for v in vals], axis=0)
+    hi = np.max([v.max(axis=1) for v in vals], axis=0)
+    assert np.all(r.lo <= lo) and np.all(r.hi >= hi)
+    span = (sb - sa) ** 2 * (np.abs(Q.hi) + np.abs(Q.lo)) + (sb - sa) * (np.abs(C.lo) + np.abs(C.hi))
+    assert np.all(lo - r.lo <= 1e-4 * span + 1e-12) and np.all(r.hi - hi <= 1e-4 * span + 1e-12)
+
+
 def test_poison_flags_overflow_and_domain_violations():
     x = ca.SX.sym("x", 2)
     z = ca.SX.sym("z")

@@ -157,8 +157,8 @@ class StepFunction:
             c0, c1, c2 = coefs3[i]
             # each pass encloses the path as z0 + s c0 + s^2 newA2 (its own pair): the boxes
             # of the step from both passes, intersected
-            r2 = A.add(A.add(c0_leaf[i], A.mul_step(dt, coefs[i][0])), A.mul_step(T.dt2, new_a2[i]))
-            r3 = A.add(A.add(c0_leaf[i], A.mul_step(dt, c0)), A.mul_step(T.dt2, new_a2_3[i]))
+            r2 = A.add(c0_leaf[i], A.quadratic_range(coefs[i][0], new_a2[i], 0.0, dt))
+            r3 = A.add(c0_leaf[i], A.quadratic_range(c0, new_a2_3[i], 0.0, dt))
             r = A.intersect(r2, r3)
             e = A.add(A.add(c0_leaf[i], A.mul(A.exact(dt), c0)), A.add(A.mul(half_dt2, c1), A.mul(dt3_3, c2)))
             e = A.intersect(e, r)  # both enclose z(dt)
@@ -430,9 +430,8 @@ class _Integrator:
         start_hi = np.array([hi[j] if (kind == "hi" or j in g.D) else lo[j] for kind, j in g.leaves])
         c0 = Iv(*fn.part(self.res, "c03"))  # the pair (c0, newA2) of the last Taylor pass
         a2 = Iv(*fn.part(self.res, "A2t"))
-        s2 = Iv(np.maximum(A.down(sa * sa), 0.0), A.up(sb * sb))
         with np.errstate(all="ignore"):
-            r = A.add(A.add(Iv(start_lo, start_hi), A.mul(Iv(sa, sb), c0)), A.mul(s2, a2))
+            r = A.add(Iv(start_lo, start_hi), A.quadratic_range(c0, a2, sa, sb))
             finite = np.all(np.isfinite(A.poison()))
         enc = self.res[self.o_enc]
         n = self.n

@@ -486,6 +486,40 @@ class Arith:
         )
         return self.monotone(a, B.tan)
 
+    # -------------------------------------------------------- time polynomials
+    def quadratic_range(self, C: Iv, Q: Iv, sa: Any, sb: Any) -> Iv:
+        """An enclosure of ``{s c + s^2 q : s in [sa, sb], c in C, q in Q}`` for
+        ``0 <= sa <= sb`` (backend values, exact): for each ``s`` the lower end is
+        ``phi(s) = s C.lo + s^2 Q.lo`` (``s >= 0``); its minimum over ``[sa, sb]`` is at an
+        end, or at the vertex ``-C.lo / (2 Q.lo)`` of a convex ``phi`` — taken whenever the
+        vertex may lie inside (the test is biased to include it; the vertex value is below
+        ``phi`` everywhere, so using it is never wrong).  The upper end likewise."""
+        B = self.B
+        ea, eb = self.exact(sa), self.exact(sb)
+        sa2, sb2 = self.sqr(ea), self.sqr(eb)
+
+        def at(s: Iv, s2: Iv, c: Any, q: Any) -> Iv:
+            return self.add(self.mul(s, self.exact(c)), self.mul(s2, self.exact(q)))
+
+        lo_a, lo_b = at(ea, sa2, C.lo, Q.lo), at(eb, sb2, C.lo, Q.lo)
+        hi_a, hi_b = at(ea, sa2, C.hi, Q.hi), at(eb, sb2, C.hi, Q.hi)
+        lo = B.minimum(lo_a.lo, lo_b.lo)
+        hi = B.maximum(hi_a.hi, hi_b.hi)
+        bias_lo, bias_hi = 1.0 - 1e-12, 1.0 + 1e-12
+        # convex lower end with its vertex possibly in [sa, sb]: value -C.lo^2 / (4 Q.lo)
+        convex = Q.lo > 0.0
+        q_lo = B.where(convex, Q.lo, 1.0)
+        inside_lo = B.logical_and(-C.lo >= 2.0 * q_lo * sa * bias_lo, -C.lo <= 2.0 * q_lo * sb * bias_hi)
+        v_lo = self.div(self.neg(self.sqr(self.exact(C.lo))), self.scale(4.0, self.exact(q_lo))).lo
+        lo = B.where(B.logical_and(convex, inside_lo), B.minimum(lo, v_lo), lo)
+        # concave upper end: value C.hi^2 / (4 |Q.hi|)
+        concave = Q.hi < 0.0
+        q_hi = B.where(concave, Q.hi, -1.0)
+        inside_hi = B.logical_and(C.hi >= -2.0 * q_hi * sa * bias_lo, C.hi <= -2.0 * q_hi * sb * bias_hi)
+        v_hi = self.div(self.sqr(self.exact(C.hi)), self.scale(-4.0, self.exact(q_hi))).hi
+        hi = B.where(B.logical_and(concave, inside_hi), B.maximum(hi, v_hi), hi)
+        return Iv(lo, hi)
+
     # ----------------------------------------------------------------- booleans
     def as_bool(self, cond: Any) -> Any:
         """A backend truth value as 0.0/1.0 (CasADi comparisons already are)."""
