@@ -27,7 +27,7 @@ from verimpc.models import boat_problem, icy_vehicle_problem, wind_multirotor_pr
 from verimpc.mpc.certificate import certificate_method
 
 CASES = {
-    "boat": (boat_problem, {"assume_safe": True}),
+    "boat": (lambda: boat_problem(explore_cost="authors"), {"assume_safe": True}),  # as examples/boat_river.py
     "icy": (icy_vehicle_problem, {}),
     "wind": (wind_multirotor_problem, {}),
 }

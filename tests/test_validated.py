@@ -729,6 +729,9 @@ def test_step_enclosures_api():
     np.testing.assert_array_equal(inside, [True, True, False, False])  # t = 0.5 belongs to both steps
     merged = enc.merged([0.0, 1.0])
     assert len(merged) == 1 and merged.box(0) == Box([0.0], [2.0])
+    assert [b for b in enc] == [Box([0.0], [1.0]), Box([1.0], [2.0])]
+    with pytest.raises(ValueError, match="at least one enclosure"):
+        enc.merged([0.0, 0.2, 0.4, 1.0])
     with pytest.raises(ValueError, match="one entry per enclosure"):
         StepEnclosures(np.zeros((2, 1)), np.zeros((2, 1)), np.zeros(3), np.zeros(3))
 
@@ -754,6 +757,13 @@ def test_validated_tube_api():
         assert all(whole.contains_box(split.enclosures.box(3 * i + j), tol=1e-12) for j in range(3))
     ctl = tube.at_control_steps()
     assert len(ctl.enclosures) == 3 and ctl.enclosures.box(0).contains_box(tube.enclosures.box(3))
+    # two integration steps per row: still one enclosure per row interval, the hull of its steps
+    fine = embedding_tube(
+        boat(), box0, U, 0.2, Box([-0.5, -0.5], [0.5, 0.5]), substeps=4, steps_per_substep=2, method="validated"
+    )
+    assert len(fine.enclosures) == len(fine) - 1 == 12
+    np.testing.assert_allclose(fine.enclosures.t0, fine.times[:-1])
+    assert all(fine.enclosures.box(i).contains_box(fine.box(i)) for i in range(12))
 
 
 @pytest.mark.parametrize(

@@ -33,7 +33,7 @@ proven between them.
 from __future__ import annotations
 
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -68,8 +68,10 @@ class StepEnclosures:
     lower, upper : ndarray, shape (N, n)
         Box ``i`` contains every true state for every ``t`` in ``[t0[i], t1[i]]``.
     t0, t1 : ndarray, shape (N,)
-        Consecutive intervals (``t1[i] == t0[i + 1]``) covering the tube's time span: one
-        per integration step (more where the validated integrator halved a step).
+        Consecutive intervals (``t1[i] == t0[i + 1]``) covering the tube's time span.  For a
+        validated tube: one per interval between two rows of the tube (an integration step
+        unless ``steps_per_substep > 1`` or a step was halved: then the hull of its steps),
+        or ``enclosure_splits`` equal parts of it.  Iterating yields the boxes.
     """
 
     lower: np.ndarray
@@ -124,15 +126,24 @@ class StepEnclosures:
         return (i >= 0) & (inside | (at_edge & inside_next))
 
     def merged(self, edges: Any) -> StepEnclosures:
-        """The hull of the enclosures inside each interval ``[edges[i], edges[i+1]]``."""
+        """The hull of the enclosures inside each interval ``[edges[i], edges[i+1]]`` (an
+        enclosure belongs to the interval that contains its midpoint; the intervals must be
+        tiled by the enclosures, in time order)."""
         edges = np.asarray(edges, dtype=float)
-        lo, hi = [], []
         mid = 0.5 * (self.t0 + self.t1)
-        for a, b in zip(edges[:-1], edges[1:], strict=True):
-            sel = (mid >= a) & (mid <= b)
-            lo.append(self.lower[sel].min(axis=0))
-            hi.append(self.upper[sel].max(axis=0))
-        return StepEnclosures(np.array(lo), np.array(hi), edges[:-1], edges[1:])
+        group = np.searchsorted(edges, mid, side="right") - 1
+        keep = (group >= 0) & (group < len(edges) - 1)
+        group, lower, upper = group[keep], self.lower[keep], self.upper[keep]
+        starts = np.flatnonzero(np.r_[True, np.diff(group) != 0])
+        if len(starts) != len(edges) - 1 or np.any(group[starts] != np.arange(len(edges) - 1)):
+            raise ValueError("every interval of edges must contain at least one enclosure")
+        lo = np.minimum.reduceat(lower, starts, axis=0)
+        hi = np.maximum.reduceat(upper, starts, axis=0)
+        return StepEnclosures(lo, hi, edges[:-1], edges[1:])
+
+    def __iter__(self) -> Iterator[Box]:
+        """The enclosures as boxes, in time order."""
+        return (self.box(i) for i in range(len(self)))
 
 
 @dataclass
@@ -376,9 +387,11 @@ def embedding_tube(
         ``"validated"`` only: how often a step without an a-priori enclosure is halved
         before the tube reports ``success=False`` (status ``"no-enclosure"``).
     enclosure_splits : int, default 1
-        ``"validated"`` only: ``Tube.enclosures`` holds this many boxes per integration
-        step, each covering an equal part of it (read off the step's Taylor model at no
-        extra integration cost: a finer resolution in time for avoidance checks).
+        ``"validated"`` only: ``Tube.enclosures`` holds this many boxes per interval
+        between two rows, each covering an equal part of it (read off the steps' Taylor
+        models at no extra integration cost: a finer resolution in time for avoidance
+        checks).  By default one box per interval (``enclosures[i]`` covers
+        ``[times[i], times[i + 1]]``).
 
     Returns
     -------

@@ -479,6 +479,16 @@ class _Integrator:
         return lo_e, hi_e, enc1 + enc2
 
 
+def _completed_rows(rows_lo: list) -> int:
+    """Rows (after the first) computed before a failure."""
+    k = 0
+    for r in rows_lo[1:]:
+        if not np.all(np.isfinite(r)):
+            break
+        k += 1
+    return k
+
+
 def _deterministic(system: MixedMonotoneSystem, box0: Box, bounds: _Bounds) -> frozenset:
     point = tuple(bool(v) for v in box0.lower == box0.upper)
     w_point = None if bounds.point is None else tuple(bool(v) for v in bounds.point)
@@ -511,8 +521,8 @@ def validated_tube(
     Returns
     -------
     Tube
-        Rows at the substep points and ``enclosures`` — one box per integration step
-        (more where a step was halved) containing every true state over that step.
+        Rows at the substep points and ``enclosures`` — one box per interval between two
+        rows (or ``enclosure_splits`` per interval) containing every true state over it.
     """
     from ..reach import StepEnclosures, Tube  # noqa: PLC0415  (reach dispatches to this module)
 
@@ -547,13 +557,23 @@ def validated_tube(
         rows_lo.append(np.full(n, np.nan))
         rows_hi.append(np.full(n, np.nan))
     times = np.arange(N) * (h / substeps)
-    if pieces:
-        enclosures = StepEnclosures(
+    done_rows = len(rows_lo) - 1 if success else _completed_rows(rows_lo)
+    if pieces and done_rows > 0:
+        raw = StepEnclosures(
             np.array([e[2] for e in pieces]),
             np.array([e[3] for e in pieces]),
             np.array([e[0] for e in pieces]),
             np.array([e[1] for e in pieces]),
         )
+        # one box per (part of a) row interval: merge the steps of a row (steps_per_substep >
+        # 1, halved steps); edges are the rows' times split into enclosure_splits parts
+        parts = int(enclosure_splits)
+        edges = (times[:done_rows, None] + (h / substeps) * np.arange(parts)[None, :] / parts).ravel()
+        edges = np.r_[edges, times[done_rows]]
+        if len(raw) == len(edges) - 1:
+            enclosures = StepEnclosures(raw.lower, raw.upper, edges[:-1], edges[1:])
+        else:
+            enclosures = raw.merged(edges)
     else:
         enclosures = StepEnclosures(np.zeros((0, n)), np.zeros((0, n)), np.zeros(0), np.zeros(0))
     extra = {
