@@ -240,6 +240,29 @@ def _validated(system, box0, inputs, repeat: int) -> None:
             cells = " ".join(f"{x:+.2e}" if np.isfinite(x) else "   (point)" for x in rel)
             print(f"{name:<26} step/{factor}: max {np.nanmax(rel):+.2e}   [{cells}]")
     print("targets: within 5 % of RK4 at the same step, 2 % at 4x refinement")
+    # box-dependent bounds (eq. 11): the validated step evaluates them once, on the state
+    # enclosure of the whole step; RK4 at every stage box
+    for refine in (1, 4):
+        tubes = {}
+        for method in ("rk4", "validated"):
+            cert = verify_plan(
+                problem.system,
+                plan_box,
+                plan,
+                h=problem.h,
+                substeps=problem.substeps,
+                w_bounds=gp_bounds,
+                unsafe_sets=problem.unsafe_sets,
+                input_box=problem.input_box,
+                target_set=problem.safe_set,
+                refine=refine,
+                method=method,
+            )
+            tubes[method] = cert.tube
+        wr, wv = _widths(tubes["rk4"]), _widths(tubes["validated"])
+        rel = wv / np.where(wr > 1e-12, wr, 1.0) - 1.0
+        cells = " ".join(f"{x:+.2e}" for x in rel)
+        print(f"{'boat plan, sound GP bounds':<26} refine {refine}: max {rel.max():+.2e}   [{cells}]")
 
 
 if __name__ == "__main__":
