@@ -157,7 +157,7 @@ class StepFunction:
             c0, c1, c2 = coefs3[i]
             # each pass encloses the path as z0 + s c0 + s^2 newA2 (its own pair): the boxes
             # of the step from both passes, intersected
-            r2 = A.add(c0_leaf[i], A.quadratic_range(coefs[i][0], new_a2[i], 0.0, dt))
+            r2 = A.add(A.add(c0_leaf[i], A.mul_step(dt, coefs[i][0])), A.mul_step(T.dt2, new_a2[i]))
             r3 = A.add(c0_leaf[i], A.quadratic_range(c0, new_a2_3[i], 0.0, dt))
             r = A.intersect(r2, r3)
             e = A.add(A.add(c0_leaf[i], A.mul(A.exact(dt), c0)), A.add(A.mul(half_dt2, c1), A.mul(dt3_3, c2)))

@@ -495,16 +495,21 @@ class Arith:
         vertex may lie inside (the test is biased to include it; the vertex value is below
         ``phi`` everywhere, so using it is never wrong).  The upper end likewise."""
         B = self.B
-        ea, eb = self.exact(sa), self.exact(sb)
-        sa2, sb2 = self.sqr(ea), self.sqr(eb)
+        from_zero = isinstance(sa, float) and sa == 0.0  # the whole step: the value at s = 0 is 0
+        eb = self.exact(sb)
+        sb2 = self.sqr(eb)
 
         def at(s: Iv, s2: Iv, c: Any, q: Any) -> Iv:
             return self.add(self.mul(s, self.exact(c)), self.mul(s2, self.exact(q)))
 
-        lo_a, lo_b = at(ea, sa2, C.lo, Q.lo), at(eb, sb2, C.lo, Q.lo)
-        hi_a, hi_b = at(ea, sa2, C.hi, Q.hi), at(eb, sb2, C.hi, Q.hi)
-        lo = B.minimum(lo_a.lo, lo_b.lo)
-        hi = B.maximum(hi_a.hi, hi_b.hi)
+        lo_b, hi_b = at(eb, sb2, C.lo, Q.lo), at(eb, sb2, C.hi, Q.hi)
+        if from_zero:
+            lo, hi = B.minimum(lo_b.lo, 0.0), B.maximum(hi_b.hi, 0.0)
+        else:
+            ea = self.exact(sa)
+            sa2 = self.sqr(ea)
+            lo = B.minimum(at(ea, sa2, C.lo, Q.lo).lo, lo_b.lo)
+            hi = B.maximum(at(ea, sa2, C.hi, Q.hi).hi, hi_b.hi)
         bias_lo, bias_hi = 1.0 - 1e-12, 1.0 + 1e-12
         # convex lower end with its vertex possibly in [sa, sb]: value -C.lo^2 / (4 Q.lo)
         convex = Q.lo > 0.0
