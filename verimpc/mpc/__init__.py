@@ -10,6 +10,7 @@ from .costs import (
     InputForceCost,
     MPCCost,
 )
+from .options import MPCOptions
 from .providers import (
     AnchorFieldDisturbance,
     ConstantDisturbance,
@@ -23,6 +24,7 @@ from .surrogate import GPSurrogate
 
 __all__ = [
     "ReachMPC",
+    "MPCOptions",
     "MPCResult",
     "GPSurrogate",
     "CONVERGED_STATUSES",

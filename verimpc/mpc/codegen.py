@@ -1,0 +1,146 @@
+"""Compile small CasADi functions to C, with an on-disk cache keyed by their content.
+
+:func:`compile_functions` generates C code for a list of ``casadi.Function`` s (the block
+functions of :class:`verimpc.mpc.assembly.BlockNLP` and their derivatives), compiles
+it into one shared library with the system C compiler and returns ``casadi.external``
+handles with the same names, signatures and values.  Every block function also gets
+its reverse-mode derivative (``adj1_<name>``) in the library, which CasADi loads
+automatically when it differentiates an external (Ipopt's multiplier computation does).
+
+The library is stored under ``cache_dir`` (default ``~/.cache/verimpc/casadi``, or the
+``VERIMPC_CACHE`` environment variable) with a name derived from a SHA-256 hash of the
+serialised functions, the CasADi version, the compiler and its flags: building the same
+model again (a new controller, another process, another run) loads the library in
+milliseconds instead of compiling.  Without a C compiler, or when compilation fails, the
+functions are returned unchanged (CasADi's virtual machine evaluates them) and a warning
+is logged; results are identical either way, only speed differs.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import logging
+import os
+import shutil
+import subprocess
+import tempfile
+import time
+from collections.abc import Sequence
+from pathlib import Path
+
+import casadi as ca
+
+__all__ = ["compile_functions", "find_compiler", "default_cache_dir", "CompileReport"]
+
+log = logging.getLogger("verimpc.mpc.codegen")
+
+
+def find_compiler() -> str | None:
+    """The C compiler to use: ``$CC`` or the first of ``cc``, ``gcc``, ``clang`` on the PATH."""
+    for name in (os.environ.get("CC"), "cc", "gcc", "clang"):
+        if name and shutil.which(name):
+            return shutil.which(name)
+    return None
+
+
+def default_cache_dir() -> Path:
+    """``$VERIMPC_CACHE`` or ``~/.cache/verimpc/casadi``."""
+    env = os.environ.get("VERIMPC_CACHE")
+    return Path(env) if env else Path.home() / ".cache" / "verimpc" / "casadi"
+
+
+class CompileReport:
+    """What :func:`compile_functions` did: ``status`` is ``"compiled"``, ``"cached"`` or
+    ``"interpreted"`` (no compiler or a failure; see ``message``)."""
+
+    def __init__(self, status: str, message: str, path: Path | None, seconds: float) -> None:
+        self.status, self.message, self.path, self.seconds = status, message, path, seconds
+
+    def __repr__(self) -> str:
+        return f"CompileReport({self.status!r}, {self.seconds:.2f} s, {self.path})"
+
+
+def _content_hash(functions: Sequence[ca.Function], extra: str) -> str:
+    h = hashlib.sha256()
+    h.update(ca.__version__.encode())
+    h.update(extra.encode())
+    for f in functions:
+        h.update(f.name().encode())
+        h.update(f.serialize().encode())
+    return h.hexdigest()[:24]
+
+
+def compile_functions(
+    functions: Sequence[ca.Function],
+    *,
+    name: str,
+    cache_dir: str | os.PathLike | None = None,
+    flags: Sequence[str] = ("-O1",),
+    with_reverse: Sequence[ca.Function] = (),
+) -> tuple[dict[str, ca.Function], CompileReport]:
+    """Compiled versions of ``functions`` (by name), or the originals if compiling is not
+    possible.
+
+    Parameters
+    ----------
+    functions : sequence of casadi.Function
+        Functions with distinct names.
+    name : str
+        Stem of the library file.
+    cache_dir : path, optional
+        Where compiled libraries are kept (see the module docstring).
+    flags : sequence of str
+        Compiler flags (``-fPIC -shared`` are added).
+    with_reverse : sequence of casadi.Function
+        Functions among ``functions`` whose first-order reverse derivative is compiled too.
+
+    Returns
+    -------
+    (dict, CompileReport)
+        ``{name: function}`` for every input function.
+    """
+    start = time.perf_counter()
+    originals = {f.name(): f for f in functions}
+    if len(originals) != len(functions):
+        raise ValueError("compile_functions needs functions with distinct names")
+    cc = find_compiler()
+    if cc is None:
+        log.warning("no C compiler found: the NLP functions are interpreted (slower, same results)")
+        return originals, CompileReport("interpreted", "no C compiler found", None, time.perf_counter() - start)
+    extra_fns = [f.reverse(1) for f in with_reverse]
+    all_fns = list(functions) + extra_fns
+    key = _content_hash(all_fns, " ".join([os.path.basename(cc), *flags]))
+    directory = Path(cache_dir) if cache_dir is not None else default_cache_dir()
+    safe = "".join(ch if ch.isalnum() or ch in "_-" else "_" for ch in name)
+    library = directory / f"{safe}_{key}.so"
+    status = "cached"
+    if not library.exists():
+        try:
+            directory.mkdir(parents=True, exist_ok=True)
+            with tempfile.TemporaryDirectory(prefix="verimpc_cg_") as tmp:
+                source = f"{safe}_{key}.c"
+                gen = ca.CodeGenerator(source, {"with_header": False})
+                for f in all_fns:
+                    gen.add(f)
+                gen.generate(tmp + os.sep)
+                out = Path(tmp) / f"{safe}_{key}.so"
+                cmd = [cc, "-fPIC", "-shared", *flags, str(Path(tmp) / source), "-o", str(out), "-lm"]
+                proc = subprocess.run(cmd, capture_output=True, text=True, check=False)
+                if proc.returncode != 0:
+                    raise RuntimeError(f"{' '.join(cmd)} failed: {proc.stderr.strip()[:500]}")
+                # atomic publish: concurrent builders of the same model never see a partial file
+                staged = directory / f".{safe}_{key}.{os.getpid()}.so"
+                shutil.copyfile(out, staged)
+                os.replace(staged, library)
+            status = "compiled"
+        except (OSError, RuntimeError) as exc:
+            log.warning("compiling %s failed (%s): the NLP functions are interpreted", name, exc)
+            return originals, CompileReport("interpreted", str(exc), None, time.perf_counter() - start)
+    try:
+        compiled = {fname: ca.external(fname, str(library)) for fname in originals}
+    except RuntimeError as exc:
+        log.warning("loading %s failed (%s): the NLP functions are interpreted", library, exc)
+        return originals, CompileReport("interpreted", str(exc), None, time.perf_counter() - start)
+    seconds = time.perf_counter() - start
+    log.info("%s: %d functions %s (%s) in %.2f s", name, len(compiled), status, library.name, seconds)
+    return compiled, CompileReport(status, f"{status} {library}", library, seconds)

@@ -1,0 +1,808 @@
+"""The multiple-shooting NLP of the reachable-set MPC (24)/(27).
+
+Why multiple shooting
+---------------------
+The tube of a plan is ``D * substeps`` RK4 steps of the embedding system (11) (eq. 23).
+Inlining all of them into one expression of the inputs (single shooting) nests every
+step into the next: each constraint then depends on every earlier input, the graph
+grows to tens of thousands of nodes, and its derivatives are dense.  Here the box at
+every integration point, ``(lo_i, hi_i)`` for ``i = 1 .. N``, is a decision variable,
+and the tube is imposed by the *gap-closing* equalities
+
+    (lo_{i+1}, hi_{i+1}) = step(lo_i, hi_i, u_{d(i)}, w_{d(i)})      (eq. 23, one RK4 step)
+
+where ``step`` is one small ``casadi.Function`` (a few hundred nodes) reused through
+``Function.map`` over the horizon.  Every constraint now touches one or two
+integration points (obstacle avoidance on the hull of consecutive boxes), or the
+``substeps + 1`` points of one move (disturbance pinning), so the Jacobian and the
+exact Hessian of the Lagrangian are block-sparse and cheap; the optimum is the same as
+the single-shooting NLP's (the lifted problem is equivalent).
+
+Blocks (the named builders of :class:`MultipleShootingNLP`)
+-----------------------------------------------------------
+* ``_tube``: the step functions (plan: inputs ``u``; optional tail: the closed-loop
+  ``pi_safe`` system without input) and the gap-closing constraints;
+* ``_avoidance``: for every consecutive pair of integration boxes, the smooth
+  disjunction "the hull avoids the unsafe box" (see :mod:`verimpc.mpc.reach_mpc`);
+* ``_disturbance_pinning``: implicit providers (:class:`verimpc.mpc.GPSurrogate`): the
+  per-move disturbance box ``W_d`` contains the GP bounds sampled on the hull of the
+  move's boxes, with the quadratic pinning penalty (zero at the tightest such box);
+* ``_target``: the final (or some control-instant) box inside the target, optionally
+  elastic;
+* ``_chance``: the chance constraint of (27);
+* ``_cost``: the cost object's expression (:mod:`verimpc.mpc.costs`), built on ``SX``
+  symbols of the tube rows and called on the NLP's rows.
+
+The blocks are assembled in ``MX`` and, by default (``MPCOptions.expand``), expanded
+into one ``SX`` graph, which CasADi's virtual machine evaluates fastest for NLPs of
+this size (a few hundred variables).  Decision vector layout: normalised inputs
+``Z`` (``D*m``, per move), disturbance boxes ``W`` (``(D+T)*2p``, implicit providers),
+``beta_lo, beta_hi`` (Optimism), auxiliary cost variables, terminal slacks, then the
+tube ``S`` (``2n`` per integration point: lower then upper corner).
+
+Warm start
+----------
+:meth:`MultipleShootingNLP.shift` turns a previous solution into the next start: the
+inputs and disturbance boxes move one move forward (the last one repeated), the tube is
+re-integrated from the new initial box (so the start satisfies the gap-closing
+constraints exactly), and the multipliers of every per-move block move with them.
+"""
+
+from __future__ import annotations
+
+import logging
+from collections.abc import Sequence
+from contextlib import nullcontext
+from dataclasses import dataclass
+from typing import Any
+
+import casadi as ca
+import numpy as np
+
+from ..backend import lower_softmax, smooth_minmax, softmax, softmin
+from ..boxes import Box, checked_coordinates
+from ..reach import Tube, rk4_embedding_step
+from ..system import MixedMonotoneSystem
+from ..wbounds import ConstantBounds
+from .assembly import BlockNLP
+from .costs import CostContext, CostTerms
+from .options import MPCOptions
+from .providers import ImplicitProvider
+
+__all__ = ["MPCSpec", "MultipleShootingNLP", "INITIAL_SLACK"]
+
+log = logging.getLogger("verimpc.mpc")
+
+#: Start value of elastic target slacks above the violation of the initial guess.
+INITIAL_SLACK = 0.1
+
+
+@dataclass(frozen=True)
+class MPCSpec:
+    """The problem data of one MPC (24)/(27), validated by :class:`verimpc.mpc.ReachMPC`.
+
+    Attributes
+    ----------
+    system : MixedMonotoneSystem
+    disturbance : provider
+        Explicit (``bounds(lower, upper, params, beta_lo, beta_hi)``) or implicit
+        (:class:`~verimpc.mpc.providers.ImplicitProvider`) disturbance provider.
+    D, h, substeps : int, float, int
+    input_box : Box
+    target_set : Box or None
+    unsafe_sets : tuple of Box
+    cost : cost object (:mod:`verimpc.mpc.costs`)
+    beta_fixed : float or None
+        A fixed confidence multiplier (an NLP parameter), or None for the decision
+        variables ``beta_lo, beta_hi`` in ``beta_range`` (eq. 27).
+    beta_range : (float, float)
+    min_probability : float or None
+    terminal : {"final", "any"}
+    tail_system : MixedMonotoneSystem or None
+    tail_moves : int
+    name : str
+    """
+
+    system: MixedMonotoneSystem
+    disturbance: Any
+    D: int
+    h: float
+    substeps: int
+    input_box: Box
+    target_set: Box | None
+    unsafe_sets: tuple
+    cost: Any
+    beta_fixed: float | None
+    beta_range: tuple
+    min_probability: float | None
+    terminal: str
+    tail_system: MixedMonotoneSystem | None
+    tail_moves: int
+    name: str
+
+    @property
+    def implicit(self) -> bool:
+        return isinstance(self.disturbance, ImplicitProvider)
+
+    @property
+    def n_params(self) -> int:
+        return int(self.disturbance.n_params)
+
+    @property
+    def n_rows(self) -> int:
+        """Integration points of plan and tail, initial box excluded."""
+        return (self.D + self.tail_moves) * self.substeps
+
+    @property
+    def u_center(self) -> np.ndarray:
+        return self.input_box.center.copy()
+
+    @property
+    def u_half(self) -> np.ndarray:
+        return np.where(self.input_box.width > 0, 0.5 * self.input_box.width, 1.0)
+
+
+def _shift(values: np.ndarray, blocks: Sequence[tuple[int, int, int]]) -> np.ndarray:
+    """Shift every ``(offset, size, per_move)`` segment of ``values`` by one move (the
+    last move repeated)."""
+    out = np.array(values, dtype=float, copy=True)
+    for offset, size, per_move in blocks:
+        if per_move and size > per_move:
+            seg = values[offset : offset + size]
+            out[offset : offset + size] = np.concatenate([seg[per_move:], seg[-per_move:]])
+    return out
+
+
+def _take(v: Any, start: int, stop: int) -> Any:
+    """``v[start:stop]`` as a column (empty when ``stop <= start``; CasADi slices a 1x1
+    matrix into a row)."""
+    if stop <= start:
+        return type(v)(0, 1)
+    return v[start:stop]
+
+
+class MultipleShootingNLP:
+    """The NLP of (24)/(27) in multiple-shooting form (see the module docstring).
+
+    Parameters
+    ----------
+    spec : MPCSpec
+    options : MPCOptions
+
+    Attributes
+    ----------
+    blocks : BlockNLP
+        The constraint/objective blocks (:mod:`verimpc.mpc.assembly`).
+    n_x : int
+    lbx, ubx, lbg, ubg : ndarray
+    labels : list of str
+        One per constraint.
+    layout : dict of slices
+        Where ``z``, ``w``, ``beta``, ``aux``, ``tslack`` and the tube ``s`` sit in ``x``.
+    """
+
+    def __init__(self, spec: MPCSpec, options: MPCOptions) -> None:
+        self.spec, self.options = spec, options
+        s = spec.substeps
+        self.n, self.m, self.p = spec.system.n, spec.system.m, spec.system.p
+        self.N = spec.D * s  # plan integration points (after the initial box)
+        self.NT = spec.tail_moves * s  # tail integration points
+        self._layout()
+        self.blocks = BlockNLP(self.n_x, self.n_p, f"{spec.name}_nlp")
+        self._tube()
+        self._avoidance()
+        self._disturbance_pinning()
+        self._target()
+        self._chance()
+        self._cost()
+        self._bounds()
+        self._rollout = self._rollout_function()
+        self._functions: dict | None = None
+        self.compile_report = None
+
+    # ------------------------------------------------------------------- layout
+    def _layout(self) -> None:
+        spec, n, m, p = self.spec, self.n, self.m, self.p
+        D, T = spec.D, spec.tail_moves
+        self._cost_terms()  # sizes of the cost's auxiliary variables
+        self.n_beta = 2 if spec.beta_fixed is None else 0
+        self.n_tslack = self._n_target_rows() if self.options.terminal_penalty is not None else 0
+        # the hull of each move's boxes along every GP input coordinate (lower, upper)
+        self.hull_coords = [c for idx in spec.disturbance.inputs for c in idx] if spec.implicit else []
+        self.n_hull = 2 * len(self.hull_coords)
+        sizes = {
+            "z": D * m,
+            "w": (D + T) * 2 * p if spec.implicit else 0,
+            "beta": self.n_beta,
+            "aux": self.n_cost_aux,
+            "tslack": self.n_tslack,
+            "hull": (D + T) * self.n_hull,
+            "s": (self.N + self.NT) * 2 * n,
+        }
+        self.layout, k = {}, 0
+        for name, size in sizes.items():
+            self.layout[name] = slice(k, k + size)
+            k += size
+        self.n_x = k
+        self.n_p = 2 * n + spec.n_params + (1 if spec.beta_fixed is not None else 0)
+
+    def _iz(self, d: int) -> np.ndarray:
+        return self.layout["z"].start + d * self.m + np.arange(self.m)
+
+    def _iw(self, d: int) -> np.ndarray:
+        return self.layout["w"].start + d * 2 * self.p + np.arange(2 * self.p)
+
+    def _ib(self) -> np.ndarray:
+        return self.layout["beta"].start + np.arange(self.n_beta)
+
+    def _irow(self, i: int) -> np.ndarray:
+        """Indices of tube row ``i`` in ``(x, p)``: row 0 is the initial box (parameters)."""
+        if i == 0:
+            return self.n_x + np.arange(2 * self.n)
+        return self.layout["s"].start + (i - 1) * 2 * self.n + np.arange(2 * self.n)
+
+    def _ihull(self, d: int) -> np.ndarray:
+        return self.layout["hull"].start + d * self.n_hull + np.arange(self.n_hull)
+
+    def _p_gp(self) -> np.ndarray:
+        return 2 * self.n + np.arange(self.spec.n_params)
+
+    def _p_beta(self) -> np.ndarray:
+        return np.array([self.n_p - 1]) if self.spec.beta_fixed is not None else np.zeros(0, dtype=int)
+
+    def _views(self, x: Any, p: Any) -> dict:
+        """Symbolic views of a full decision vector and parameter vector."""
+        spec, n, m, L = self.spec, self.n, self.m, self.layout
+        D, T = spec.D, spec.tail_moves
+        rows = ca.horzcat(p[: 2 * n], ca.reshape(x[L["s"]], 2 * n, self.N + self.NT))
+        z = ca.reshape(x[L["z"]], m, D)
+        u = ca.repmat(ca.DM(spec.u_center), 1, D) + z * ca.repmat(ca.DM(spec.u_half), 1, D)
+        if spec.beta_fixed is None:
+            blo, bhi = x[L["beta"]][0], x[L["beta"]][1]
+        else:
+            blo = bhi = p[self.n_p - 1]
+        W = ca.reshape(x[L["w"]], 2 * self.p, D + T) if spec.implicit else None
+        return {
+            "rows": rows,
+            "u": u,
+            "W": W,
+            "beta_lo": blo,
+            "beta_hi": bhi,
+            "gp": p[2 * n : 2 * n + spec.n_params],
+            "aux": x[L["aux"]],
+            "tslack": x[L["tslack"]],
+        }
+
+    def _smooth_ctx(self):
+        return smooth_minmax(self.options.smooth) if self.options.smooth > 0 else nullcontext()
+
+    # ---------------------------------------------------------------- the tube
+    def _step_function(self, system: MixedMonotoneSystem, name: str) -> ca.Function:
+        """One RK4 step of the embedding system (eq. 23 over ``h / substeps``):
+        ``(xx (2n), u (m), wp) -> xx_next`` with ``wp`` the move's disturbance box
+        ``(w_lo, w_hi)`` (implicit providers) or ``(params, beta_lo, beta_hi)``."""
+        spec, n, p = self.spec, self.n, self.p
+        ngp = spec.n_params
+        xx = ca.SX.sym("xx", 2 * n)
+        u = ca.SX.sym("u", system.m)
+        if spec.implicit:
+            wp = ca.SX.sym("w", 2 * p)
+            bounds: Any = ConstantBounds(wp[:p], wp[p:])
+        else:
+            wp = ca.SX.sym("prm", ngp + 2)
+            provider = spec.disturbance
+
+            def bounds(lower, upper):
+                return provider.bounds(lower, upper, _take(wp, 0, ngp), wp[ngp], wp[ngp + 1])
+
+        dt = spec.h / spec.substeps
+        with self._smooth_ctx():
+            lo, hi = rk4_embedding_step(system, xx[:n], xx[n:], u, dt, bounds)
+        return ca.Function(name, [xx, u, wp], [ca.vertcat(lo, hi)], ["xx", "u", "w"], ["xx_next"], {"cse": True})
+
+    def _gap_block(self, step: ca.Function, name: str, with_input: bool) -> ca.Function:
+        """``vx = (row_i, [z_d], [W_d | betas], row_{i+1}), vp = ([params, beta]) ->
+        step(row_i, u, w) - row_{i+1}`` (the gap-closing constraint)."""
+        spec, n, m = self.spec, self.n, self.m
+        parts = [ca.SX.sym("row", 2 * n)]
+        if with_input:
+            parts.append(ca.SX.sym("z", m))
+        if spec.implicit:
+            parts.append(ca.SX.sym("w", 2 * self.p))
+        elif self.n_beta:
+            parts.append(ca.SX.sym("beta", 2))
+        parts.append(ca.SX.sym("next", 2 * n))
+        vx = ca.vertcat(*parts)
+        n_vp = 0 if spec.implicit else spec.n_params + (1 if spec.beta_fixed is not None else 0)
+        vp = ca.SX.sym("vp", n_vp)
+        u = ca.DM(spec.u_center) + ca.DM(spec.u_half) * parts[1] if with_input else ca.SX(0, 1)
+        if spec.implicit:
+            wp = parts[-2]
+        elif self.n_beta:
+            wp = ca.vertcat(vp, parts[-2])
+        else:
+            wp = ca.vertcat(_take(vp, 0, spec.n_params), vp[-1], vp[-1])
+        gap = step(parts[0], u, wp) - parts[-1]
+        return ca.Function(name, [vx, vp], [gap, ca.SX(0.0)], {"cse": True})
+
+    def _tube(self) -> None:
+        spec, s = self.spec, self.spec.substeps
+        D, T = spec.D, spec.tail_moves
+        self.f_step = self._step_function(spec.system, f"{spec.name}_step")
+        self.f_tail = self._step_function(spec.tail_system, f"{spec.name}_tail_step") if T else None
+        vp = None if spec.implicit else np.concatenate([self._p_gp(), self._p_beta()])[None, :]
+
+        def index(i: int, d: int, with_input: bool) -> np.ndarray:
+            parts = [self._irow(i)]
+            if with_input:
+                parts.append(self._iz(d))
+            if spec.implicit:
+                parts.append(self._iw(d))
+            elif self.n_beta:
+                parts.append(self._ib())
+            parts.append(self._irow(i + 1))
+            return np.concatenate(parts)
+
+        two_n = 2 * self.n
+        fn = self._gap_block(self.f_step, f"{spec.name}_gap", True)
+        ix = np.stack([index(i, i // s, True) for i in range(self.N)])
+        self.blocks.add("dynamics", fn, ix, vp, labels=lambda k, j: f"dyn[{k}][{j}]", per_move=two_n * s)
+        if T:
+            fn_t = self._gap_block(self.f_tail, f"{spec.name}_gap_tail", False)
+            ix_t = np.stack([index(i, D + (i - self.N) // s, False) for i in range(self.N, self.N + self.NT)])
+            self.blocks.add("dynamics_tail", fn_t, ix_t, vp, labels=lambda k, j: f"dyn_tail[{k}][{j}]")
+
+    # ---------------------------------------------------------------- avoidance
+    def _avoidance(self) -> None:
+        """The hull of every two consecutive integration boxes avoids every unsafe box:
+        ``lower_softmax(separating sides) >= avoid_margin`` (conservative smooth max)."""
+        spec, n = self.spec, self.n
+        tau = self.options.smoothing
+        vx = ca.SX.sym("rows", 4 * n)
+        a, b = vx[: 2 * n], vx[2 * n :]
+        outs, which = [], []
+        for j, unsafe in enumerate(spec.unsafe_sets):
+            sides = []
+            for c in checked_coordinates(unsafe):
+                if np.isfinite(unsafe.lower[c]):
+                    sides.append(unsafe.lower[c] - softmax([a[n + c], b[n + c]], tau))
+                if np.isfinite(unsafe.upper[c]):
+                    sides.append(softmin([a[c], b[c]], tau) - unsafe.upper[c])
+            if sides:
+                outs.append(lower_softmax(sides, tau))
+                which.append(j)
+        if not outs:
+            return
+        fn = ca.Function(f"{spec.name}_avoid", [vx, ca.SX.sym("vp", 0)], [ca.vertcat(*outs), ca.SX(0.0)], {"cse": True})
+        margin = self.options.avoid_margin
+        J = len(which)
+        for label, first, last, per_move in (
+            ("avoid", 0, self.N, J * spec.substeps),
+            ("avoid_tail", self.N, self.N + self.NT, 0),
+        ):
+            if last > first:
+                ix = np.stack([np.concatenate([self._irow(i), self._irow(i + 1)]) for i in range(first, last)])
+                self.blocks.add(
+                    label,
+                    fn,
+                    ix,
+                    lbg=margin,
+                    ubg=np.inf,
+                    labels=lambda k, q, first=first: f"avoid[{which[q]}][{first + k}]",
+                    per_move=per_move,
+                )
+
+    # ------------------------------------------------------ disturbance pinning
+    def _hull_exprs(self, blk: Any) -> list:
+        """The hull of a move's boxes ``blk`` (2n, s+1) along the GP input coordinates:
+        ``[lo_c, hi_c for c in hull_coords]`` (conservative smooth min/max)."""
+        n, s = self.n, self.spec.substeps
+        tau_h = 0.2 * self.options.smoothing
+        out = []
+        for c in self.hull_coords:
+            out.append(softmin([blk[c, r] for r in range(s + 1)], tau_h))
+            out.append(softmax([blk[n + c, r] for r in range(s + 1)], tau_h))
+        return out
+
+    def _pin_core(self, hull: Any, w: Any, gp: Any, blo: Any, bhi: Any) -> tuple[list, Any, list, list]:
+        """``W_d`` contains the sampled GP bounds over the hull of the move's boxes: the
+        constraints, the pinning penalty, the tightest such box and the labels."""
+        p = self.p
+        provider = self.spec.disturbance
+        tau_w = 0.2 * self.options.smoothing
+        g, pen, labels = [], 0.0, []
+        w_next = [None] * (2 * p)
+        k = 0
+        for i, idx in enumerate(provider.inputs):
+            lo_s = [hull[k + 2 * j] for j in range(len(idx))]
+            hi_s = [hull[k + 2 * j + 1] for j in range(len(idx))]
+            k += 2 * len(idx)
+            lows, highs = provider.sample_bounds(i, lo_s, hi_s, gp, blo, bhi)
+            # W_d must contain the bounds at every sample; the penalty pins it to the
+            # tightest such box (inequalities alone leave it free along directions the
+            # cost ignores, which stalls the solver; the penalty vanishes at the tight box)
+            g += [val - w[i] for val in lows] + [w[p + i] - val for val in highs]
+            labels += [f"wlo[{i}][{q}]" for q in range(len(lows))] + [f"whi[{i}][{q}]" for q in range(len(highs))]
+            lo_t, hi_t = softmin(lows, tau_w), softmax(highs, tau_w)
+            pen = pen + (lo_t - w[i]) ** 2 + (w[p + i] - hi_t) ** 2
+            w_next[i], w_next[p + i] = lo_t, hi_t
+        return g, pen, w_next, labels
+
+    def _disturbance_pinning(self) -> None:
+        """Implicit providers: the hull of every move's boxes is a decision variable
+        (``hull_d = smooth hull of the move's rows``, an equality), and ``W_d`` must
+        contain the GP bounds sampled on it.  Lifting the hull keeps the expensive GP
+        evaluations a function of a few scalars, so their Hessian stays small."""
+        spec, n, s = self.spec, self.n, self.spec.substeps
+        D, T = spec.D, spec.tail_moves
+        self.f_pin = None
+        if not spec.implicit:
+            return
+        n_rows = 2 * n * (s + 1)
+        # hull_d = hull(rows of move d)
+        vx = ca.SX.sym("vx", n_rows + self.n_hull)
+        blk = ca.reshape(vx[:n_rows], 2 * n, s + 1)
+        hull_fn = ca.Function(
+            f"{spec.name}_hull",
+            [vx, ca.SX.sym("vp", 0)],
+            [ca.vertcat(*self._hull_exprs(blk)) - vx[n_rows:], ca.SX(0.0)],
+            {"cse": True},
+        )
+        # W_d contains the sampled bounds over hull_d
+        vx2 = ca.SX.sym("vx", self.n_hull + 2 * self.p + self.n_beta)
+        vp = ca.SX.sym("vp", spec.n_params + (1 if spec.beta_fixed is not None else 0))
+        hull, w = vx2[: self.n_hull], vx2[self.n_hull : self.n_hull + 2 * self.p]
+        blo, bhi = (vx2[-2], vx2[-1]) if self.n_beta else (vp[-1], vp[-1])
+        g, pen, wn_h, labels = self._pin_core(hull, w, _take(vp, 0, spec.n_params), blo, bhi)
+        equality = self.options.pinning == "equality"
+        if equality:  # W_d is the (smooth) tightest box: a square, well-posed system
+            labels = [f"w_lo[{i}]" for i in range(self.p)] + [f"w_hi[{i}]" for i in range(self.p)]
+            pin_fn = ca.Function(f"{spec.name}_pin", [vx2, vp], [ca.vertcat(*wn_h) - w, ca.SX(0.0)], {"cse": True})
+        else:
+            pin_fn = ca.Function(f"{spec.name}_pin", [vx2, vp], [ca.vertcat(*g), pen], {"cse": True})
+        # the same map for numeric fixed-point iterations: (rows, W_d, gp, betas) -> W_d'
+        b_sx = [ca.SX.sym("beta_lo"), ca.SX.sym("beta_hi")]
+        blk2, w2, gp2 = ca.SX.sym("rows", 2 * n, s + 1), ca.SX.sym("w", 2 * self.p), ca.SX.sym("gp", spec.n_params)
+        _g, _pen, wn, _lab = self._pin_core(self._hull_exprs(blk2), w2, gp2, *b_sx)
+        self.f_pin = ca.Function(f"{spec.name}_w_update", [blk2, w2, gp2, *b_sx], [ca.vertcat(*wn)], {"cse": True})
+        vp_idx = np.concatenate([self._p_gp(), self._p_beta()])[None, :]
+        for suffix, moves, plan in (("", range(D), True), ("_tail", range(D, D + T), False)):
+            if not len(moves):
+                continue
+            ix_h = np.stack(
+                [
+                    np.concatenate([*(self._irow(i) for i in range(d * s, (d + 1) * s + 1)), self._ihull(d)])
+                    for d in moves
+                ]
+            )
+            self.blocks.add(
+                f"hull{suffix}",
+                hull_fn,
+                ix_h,
+                labels=lambda k, q, moves=moves: f"hull[{q}]@{moves[k]}",
+                per_move=self.n_hull if plan else 0,
+            )
+            ix_p = np.stack([np.concatenate([self._ihull(d), self._iw(d), self._ib()]) for d in moves])
+            self.blocks.add(
+                f"pin{suffix}",
+                pin_fn,
+                ix_p,
+                vp_idx,
+                lbg=0.0,
+                ubg=0.0 if equality else np.inf,
+                labels=lambda k, q, moves=moves: f"{labels[q]}@{moves[k]}",
+                f_weight=0.0 if equality else self.options.w_pin,
+                per_move=len(labels) if plan else 0,
+            )
+
+    # ------------------------------------------------------------------- target
+    def _n_target_rows(self) -> int:
+        spec = self.spec
+        if spec.target_set is None:
+            return 0
+        if spec.terminal == "any":
+            return 1
+        t = spec.target_set
+        return int(np.sum(np.isfinite(t.lower)) + np.sum(np.isfinite(t.upper)))
+
+    def _target_exprs(self, rows: Any) -> list:
+        """The target slacks (``>= terminal_margin`` when met) on the row matrix."""
+        spec, n, s = self.spec, self.n, self.spec.substeps
+        target = spec.target_set
+        tau = self.options.smoothing
+        idx = [self.N] if spec.terminal == "final" else [d * s for d in range(1, spec.D + 1)]
+        per_row = []
+        for r in idx:
+            slacks = []
+            for c in range(n):
+                if np.isfinite(target.lower[c]):
+                    slacks.append(rows[c, r] - target.lower[c])
+                if np.isfinite(target.upper[c]):
+                    slacks.append(target.upper[c] - rows[n + c, r])
+            per_row.append(slacks)
+        if spec.terminal == "final":
+            return list(per_row[0])
+        worst = [softmin(sl, tau) for sl in per_row if sl]
+        return [lower_softmax(worst, tau)] if worst else []
+
+    def _full_block(self, name: str, build, **kw: Any) -> None:
+        """A single-instance block over the whole ``(x, p)``."""
+        x, p = ca.SX.sym("x", self.n_x), ca.SX.sym("p", self.n_p)
+        g, f = build(self._views(x, p))
+        g = ca.vertcat(*g) if isinstance(g, list) else g
+        fn = ca.Function(f"{self.spec.name}_{name}", [x, p], [g, f], {"cse": True})
+        self.blocks.add(name, fn, np.arange(self.n_x), np.arange(self.n_p), **kw)
+
+    def _target(self) -> None:
+        spec = self.spec
+        self.f_target = None
+        if spec.target_set is None or not self._n_target_rows():
+            return
+        rows_sx = ca.SX.sym("rows", 2 * self.n, self.N + self.NT + 1)
+        self.f_target = ca.Function(f"{spec.name}_target", [rows_sx], [ca.vertcat(*self._target_exprs(rows_sx))])
+
+        def build(v):
+            tg = self.f_target(v["rows"])
+            return (tg + v["tslack"] if self.n_tslack else tg), ca.SX(0.0)
+
+        n_rows = self._n_target_rows()
+        labels = [f"target[{k}]" for k in range(n_rows)] if spec.terminal == "final" else ["target[any]"]
+        self._full_block("target", build, lbg=self.options.terminal_margin, ubg=np.inf, labels=labels)
+
+    # ------------------------------------------------------------------- chance
+    def _chance(self) -> None:
+        if self.spec.min_probability is None:
+            return
+        from ..gp import coverage_probability  # noqa: PLC0415
+
+        def build(v):
+            return coverage_probability(v["beta_lo"], v["beta_hi"]), ca.SX(0.0)
+
+        self._full_block("chance", build, lbg=self.spec.min_probability, ubg=1.0, labels=["chance"])
+
+    # --------------------------------------------------------------------- cost
+    def _cost_terms(self) -> None:
+        """The cost object's expression as a function of the tube rows (SX)."""
+        spec = self.spec
+        R = self.N + self.NT + 1
+        n, m = spec.system.n, spec.system.m
+        lower, upper = ca.SX.sym("lower", R, n), ca.SX.sym("upper", R, n)
+        inputs = ca.SX.sym("inputs", spec.D, m)
+        gp = ca.SX.sym("gp", spec.n_params)
+        blo, bhi = ca.SX.sym("beta_lo"), ca.SX.sym("beta_hi")
+        ctx = CostContext(lower, upper, inputs, spec.substeps, spec.D, gp, spec.disturbance, blo, bhi)
+        terms: CostTerms = spec.cost.build(ctx)
+        aux = terms.aux if terms.aux is not None else ca.SX(0, 1)
+        g = terms.g if terms.g is not None else ca.SX(0, 1)
+        self._f_cost = ca.Function(
+            f"{spec.name}_cost_terms", [lower, upper, inputs, gp, blo, bhi, aux], [terms.value, g], {"cse": True}
+        )
+        self.n_cost_aux = int(aux.shape[0])
+        self._cost_bounds = (np.asarray(terms.aux_lb, float), np.asarray(terms.aux_ub, float))
+        self._cost_g_bounds = (np.asarray(terms.lbg, float), np.asarray(terms.ubg, float), int(g.shape[0]))
+
+    def _cost_value(self, v: dict) -> tuple[Any, Any]:
+        n = self.n
+        return self._f_cost(
+            v["rows"][:n, :].T, v["rows"][n:, :].T, v["u"].T, v["gp"], v["beta_lo"], v["beta_hi"], v["aux"]
+        )
+
+    def _cost(self) -> None:
+        spec, o = self.spec, self.options
+
+        def build(v):
+            value, g = self._cost_value(v)
+            if self.n_tslack:
+                value = value + float(o.terminal_penalty) * ca.sum1(v["tslack"])
+            if spec.implicit and o.w_regularization > 0:
+                W = v["W"]
+                value = value + o.w_regularization * ca.sum1(ca.vec(W[self.p :, :] - W[: self.p, :]))
+            return g, value
+
+        lbg, ubg, k = self._cost_g_bounds
+        self._full_block("cost", build, lbg=lbg, ubg=ubg, labels=[f"cost[{j}]" for j in range(k)])
+        x, p = ca.SX.sym("x", self.n_x), ca.SX.sym("p", self.n_p)
+        self.cost_fn = ca.Function(f"{spec.name}_cost_value", [x, p], [self._cost_value(self._views(x, p))[0]])
+
+    # ------------------------------------------------------------------- bounds
+    def _bounds(self) -> None:
+        spec, L = self.spec, self.layout
+        z_lo = np.where(spec.input_box.width > 0, -1.0, 0.0)
+        lbx, ubx = np.full(self.n_x, -np.inf), np.full(self.n_x, np.inf)
+        lbx[L["z"]], ubx[L["z"]] = np.tile(z_lo, spec.D), np.tile(-z_lo, spec.D)
+        lbx[L["beta"]], ubx[L["beta"]] = spec.beta_range
+        lbx[L["aux"]], ubx[L["aux"]] = self._cost_bounds
+        lbx[L["tslack"]] = 0.0
+        self.lbx, self.ubx = lbx, ubx
+        self.lbg, self.ubg, self.labels = self.blocks.lbg, self.blocks.ubg, self.blocks.labels
+        two_n, s = 2 * self.n, spec.substeps
+        self._x_shift = [
+            (L["z"].start, spec.D * self.m, self.m),
+            (L["w"].start, spec.D * 2 * self.p if spec.implicit else 0, 2 * self.p),
+            (L["hull"].start, spec.D * self.n_hull, self.n_hull),
+            (L["s"].start, self.N * two_n, two_n * s),
+        ]
+        self._g_shift = [(b.offset, b.size, b.per_move) for b in self.blocks.blocks]
+
+    # ------------------------------------------------------------------ numerics
+    def _rollout_function(self) -> ca.Function:
+        """``(x0_lo, x0_hi, Z (m, D), W (2p, D+T), gp, beta_lo, beta_hi) -> (rows (2n,
+        N+NT+1), W' (2p, D+T), target slacks)``: the tube of given inputs and disturbance
+        boxes, the tightest boxes over it (one fixed-point step) and its target slacks."""
+        spec, n, p = self.spec, self.n, self.p
+        D, T, s = spec.D, spec.tail_moves, spec.substeps
+        x0_lo, x0_hi = ca.MX.sym("x0_lo", n), ca.MX.sym("x0_hi", n)
+        Z = ca.MX.sym("Z", self.m, D)
+        W = ca.MX.sym("W", 2 * p, D + T)
+        gp = ca.MX.sym("gp", spec.n_params)
+        blo, bhi = ca.MX.sym("beta_lo"), ca.MX.sym("beta_hi")
+        U = ca.repmat(ca.DM(spec.u_center), 1, D) + Z * ca.repmat(ca.DM(spec.u_half), 1, D)
+        xx0 = ca.vertcat(x0_lo, x0_hi)
+        prm = ca.vertcat(gp, blo, bhi)
+
+        def w_cols(moves):
+            return W[:, [d for d in moves for _ in range(s)]] if spec.implicit else prm
+
+        u_cols = U[:, [d for d in range(D) for _ in range(s)]]
+        plan = self.f_step.mapaccum(self.N)(xx0, u_cols, w_cols(range(D)))
+        rows = ca.horzcat(xx0, plan)
+        if T:
+            tail = self.f_tail.mapaccum(self.NT)(plan[:, -1], ca.MX(0, self.NT), w_cols(range(D, D + T)))
+            rows = ca.horzcat(rows, tail)
+        if self.f_pin is not None:
+            blocks = ca.horzcat(*[rows[:, d * s : (d + 1) * s + 1] for d in range(D + T)])
+            w_next = self.f_pin.map(D + T)(blocks, W, gp, blo, bhi)
+        else:
+            w_next = ca.MX(2 * p, 0)
+        tg = self.f_target(rows) if self.f_target is not None else ca.MX(0, 1)
+        if self.n_hull:
+            blk = ca.SX.sym("rows", 2 * n, s + 1)
+            self._hull_map = ca.Function("hull", [blk], [ca.vertcat(*self._hull_exprs(blk))]).map(D + T)
+        return ca.Function(f"{spec.name}_rollout", [x0_lo, x0_hi, Z, W, gp, blo, bhi], [rows, w_next, tg])
+
+    def _betas(self, pvec: np.ndarray, betas: np.ndarray | None) -> tuple[float, float]:
+        if self.spec.beta_fixed is not None:
+            return float(pvec[-1]), float(pvec[-1])
+        return float(betas[0]), float(betas[1])
+
+    def rollout(self, pvec: np.ndarray, z: np.ndarray, W: np.ndarray, betas: np.ndarray | None) -> tuple:
+        """Numeric tube rows ``(2n, N+NT+1)``, tightest disturbance boxes and target slacks."""
+        n, ngp = self.n, self.spec.n_params
+        b = self._betas(pvec, betas)
+        out = self._rollout(pvec[:n], pvec[n : 2 * n], z, W, pvec[2 * n : 2 * n + ngp], b[0], b[1])
+        rows, w_next, tg = (np.array(v) for v in out)
+        return rows, w_next, tg.reshape(-1)
+
+    def functions(self) -> dict:
+        """The NLP functions for :class:`verimpc.mpc.solvers.NLPSolver`: objective,
+        constraints and their block-assembled exact derivatives; with ``options.jit`` the
+        small block functions are compiled (:func:`verimpc.mpc.codegen.compile_functions`)."""
+        if self._functions is None:
+            compiled = None
+            if self.options.jit:
+                from .codegen import compile_functions  # noqa: PLC0415
+
+                small = self.blocks.small_functions()
+                compiled, self.compile_report = compile_functions(
+                    small,
+                    name=self.spec.name,
+                    cache_dir=self.options.cache_dir,
+                    flags=self.options.jit_flags,
+                    with_reverse=[b.fn for b in self.blocks.blocks],
+                )
+            self._functions = self.blocks.build(compiled)
+        return self._functions
+
+    def evaluate(self, xs: np.ndarray, pvec: np.ndarray) -> tuple[float, np.ndarray]:
+        """``(cost, g)`` at a point (the cost object's value, without penalties)."""
+        _f, g = self.functions()["nlp"](xs, pvec)
+        return float(self.cost_fn(xs, pvec)), np.array(g).reshape(-1)
+
+    def consistent(self, xs: np.ndarray, pvec: np.ndarray) -> np.ndarray:
+        """``xs`` with the tube (and hulls) re-integrated from its inputs, disturbance boxes
+        and betas: the gap-closing constraints then hold exactly, and the remaining
+        violations are those of the plan itself."""
+        spec = self.spec
+        z = xs[self.layout["z"]].reshape(spec.D, self.m).T
+        _u, W, b, aux, ts = self.split(xs)
+        rows, _wn, _tg = self.rollout(pvec, z, W, b)
+        return self._assemble_x(z, W, b, aux, ts, rows)
+
+    def split(self, xs: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """``(inputs (D, m), W (2p, D+T), betas, cost aux, terminal slacks)`` of a decision vector."""
+        spec, L = self.spec, self.layout
+        z = xs[L["z"]].reshape(spec.D, self.m)
+        u = spec.u_center + spec.u_half * z
+        W = xs[L["w"]].reshape(-1, 2 * self.p).T if spec.implicit else np.zeros((2 * self.p, 0))
+        return u, W, xs[L["beta"]], xs[L["aux"]], xs[L["tslack"]]
+
+    def _hull_values(self, rows: np.ndarray) -> np.ndarray:
+        if not self.n_hull:
+            return np.zeros(0)
+        s = self.spec.substeps
+        blocks = np.concatenate(
+            [rows[:, d * s : (d + 1) * s + 1] for d in range(self.spec.D + self.spec.tail_moves)], 1
+        )
+        return np.array(self._hull_map(blocks)).T.reshape(-1)
+
+    def _assemble_x(self, z, W, b, aux, ts, rows) -> np.ndarray:
+        L = self.layout
+        xs = np.zeros(self.n_x)
+        xs[L["z"]] = np.asarray(z).T.reshape(-1)
+        xs[L["w"]] = np.asarray(W).T.reshape(-1)
+        xs[L["beta"]] = b
+        xs[L["aux"]] = aux
+        xs[L["tslack"]] = ts
+        xs[L["hull"]] = self._hull_values(rows)
+        xs[L["s"]] = np.asarray(rows)[:, 1:].T.reshape(-1)
+        return xs
+
+    def _fixed_point_w(self, pvec, z, b, W=None, iterations: int = 4) -> np.ndarray:
+        spec = self.spec
+        if not spec.implicit:
+            return np.zeros((2 * self.p, 0))
+        # W -> bounds(tube(W)) is monotone, so iterating from W = 0 increases towards the
+        # least fixed point
+        W = np.zeros((2 * self.p, spec.D + spec.tail_moves)) if W is None else W
+        for _ in range(iterations):
+            _rows, W_new, _tg = self.rollout(pvec, z, W, b)
+            if not np.all(np.isfinite(W_new)):
+                break
+            W = W_new
+        return W
+
+    def _slacks(self, tg: np.ndarray) -> np.ndarray:
+        if not self.n_tslack:
+            return np.zeros(0)
+        need = np.maximum(self.options.terminal_margin - tg, 0.0)
+        return np.where(np.isfinite(need), need, 0.0) + INITIAL_SLACK
+
+    def initial_point(self, inputs: np.ndarray, pvec: np.ndarray, betas: np.ndarray) -> np.ndarray:
+        """A start consistent with the inputs: disturbance boxes from a few fixed-point
+        iterations, the tube integrated from the initial box, slacks that meet the
+        target constraint."""
+        spec = self.spec
+        u = np.clip(np.asarray(inputs, dtype=float).reshape(spec.D, self.m), spec.input_box.lower, spec.input_box.upper)
+        z = ((u - spec.u_center) / spec.u_half).T
+        b = np.asarray(betas, dtype=float).reshape(-1)
+        W = self._fixed_point_w(pvec, z, b)
+        rows, _wn, tg = self.rollout(pvec, z, W, b)
+        aux = np.asarray(spec.cost.initial_aux(u), dtype=float).reshape(-1) if self.n_cost_aux else np.zeros(0)
+        return self._assemble_x(z, W, b, aux, self._slacks(tg), rows)
+
+    def shift(
+        self, xs: np.ndarray, pvec: np.ndarray, lam_x: np.ndarray | None, lam_g: np.ndarray | None
+    ) -> tuple[np.ndarray, np.ndarray | None, np.ndarray | None]:
+        """The previous solution moved one move forward (see the module docstring)."""
+        spec = self.spec
+        u, W, b, aux, _ts = self.split(xs)
+        u = np.vstack([u[1:], u[-1:]])
+        z = ((u - spec.u_center) / spec.u_half).T
+        if spec.implicit:
+            Wd = W[:, : spec.D]
+            W = np.concatenate([Wd[:, 1:], Wd[:, -1:], W[:, spec.D :]], axis=1)
+            W = self._fixed_point_w(pvec, z, b, W, iterations=1)
+        rows, _wn, tg = self.rollout(pvec, z, W, b)
+        if self.n_cost_aux:
+            aux = np.asarray(spec.cost.initial_aux(u), dtype=float).reshape(-1)
+        x_new = self._assemble_x(z, W, b, aux, self._slacks(tg), rows)
+        lx = None if lam_x is None else _shift(lam_x, self._x_shift)
+        lg = None if lam_g is None else _shift(lam_g, self._g_shift)
+        return x_new, lx, lg
+
+    def tube(self, xs: np.ndarray, pvec: np.ndarray, inputs: np.ndarray) -> Tube:
+        """The tube of a decision vector's inputs, disturbance boxes and betas
+        (re-integrated from the initial box, so it satisfies eq. 23 exactly)."""
+        spec, n, s = self.spec, self.n, self.spec.substeps
+        z = xs[self.layout["z"]].reshape(spec.D, self.m).T
+        _u, W, b, _aux, _ts = self.split(xs)
+        rows, _wn, _tg = self.rollout(pvec, z, W, b)
+        lo, hi = rows[:n].T, rows[n:].T
+        times = np.arange(lo.shape[0]) * (spec.h / s)
+        k = self.N + 1
+        tube = Tube(lo[:k], hi[:k], times[:k], spec.h, s, inputs)
+        if spec.tail_moves:
+            tube.extra["tail"] = Tube(
+                lo[k - 1 :], hi[k - 1 :], times[k - 1 :], spec.h, s, np.zeros((spec.tail_moves, 0))
+            )
+        return tube

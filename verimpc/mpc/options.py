@@ -1,0 +1,205 @@
+"""The numerical options of the reachable-set MPC, in one frozen dataclass.
+
+:class:`MPCOptions` is the single source of the MPC defaults: the closed loops of
+Algorithm 1 (:class:`verimpc.algorithms.Algorithm1Controller`) and of Algorithms 2-3
+(:class:`verimpc.algorithms.CostAwareController`) both start from ``MPCOptions()`` and
+change only what their problems need (the goal MPC's elastic target, for instance).
+The *problem* data of an MPC (system, horizon, sets, cost, beta) are the arguments of
+:class:`verimpc.mpc.ReachMPC`; everything here only changes how the NLP is formulated
+and solved, never which plans are acceptable (a plan is applied only once
+:func:`verimpc.mpc.verify_plan` certifies it).
+
+Solvers
+-------
+``solver="ipopt"`` (default) runs Ipopt with the exact, sparse Hessian of the
+multiple-shooting NLP.  ``solver="sqp"`` runs CasADi's ``sqpmethod`` with the QP solver
+``qpsol`` (``"qrqp"``, ``"osqp"``, ``"hpipm"``, ...), and ``max_iter`` bounds its SQP
+iterations; :meth:`MPCOptions.real_time` is that real-time-iteration preset (a fixed
+number of SQP iterations per step, warm-started from the shifted previous plan).
+See :mod:`verimpc.mpc.solvers` for what was measured.
+
+Code generation
+---------------
+``jit=True`` compiles the NLP's functions (objective, constraints and their exact
+derivatives) to C with the system C compiler and loads them as a shared library;
+compiled libraries are cached on disk (``cache_dir``, default
+``~/.cache/verimpc/casadi``) under a hash of the NLP, so a second build of the same
+model costs no compilation.  Without a compiler the NLP is evaluated by CasADi's
+virtual machine (the default ``jit=False``); see :mod:`verimpc.mpc.codegen`.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+from typing import Any
+
+__all__ = ["MPCOptions", "FORMULATIONS", "SOLVERS", "WARM_STARTS"]
+
+FORMULATIONS = ("multiple-shooting", "single-shooting")
+SOLVERS = ("ipopt", "sqp")
+WARM_STARTS = ("primal-dual", "primal", "none")
+
+
+@dataclass(frozen=True)
+class MPCOptions:
+    """How the MPC (24)/(27) is formulated and solved.
+
+    Attributes
+    ----------
+    formulation : {"multiple-shooting", "single-shooting"}
+        ``"multiple-shooting"`` (default; :mod:`verimpc.mpc.formulation`): the boxes at
+        every integration point are decision variables tied by one small RK4-step
+        function mapped over the horizon.  ``"single-shooting"``: the earlier
+        formulation with the whole tube inlined (kept for comparison).
+    smooth : float
+        Log-sum-exp temperature of the planning model's decomposition minima/maxima
+        (:func:`verimpc.backend.smooth_minmax`; 0 = exact, kinked functions).
+    smoothing : float
+        Temperature of the smooth disjunctions (obstacle avoidance, ``"any"`` target).
+    avoid_margin, terminal_margin : float
+        Required separation from the unsafe boxes and inset of the final box in the
+        target, in the NLP.
+    terminal_penalty : float or None
+        Weight of the elastic target constraint's slacks (None: hard constraint).
+    pinning : {"equality", "penalty"}
+        How the per-move disturbance box ``W_d`` of an implicit provider
+        (:class:`verimpc.mpc.GPSurrogate`) is tied to the GP bounds sampled on the hull of
+        the move's boxes.  ``"equality"`` (multiple shooting): ``W_d`` equals the smooth
+        tightest box (log-sum-exp min/max of the samples, conservative); ``"penalty"``:
+        ``W_d`` contains every sample, pinned by a quadratic penalty (single shooting).
+    w_pin, w_regularization : float
+        Penalty weight of ``pinning="penalty"`` and width regularisation of the
+        per-move disturbance boxes.
+    solver : {"ipopt", "sqp"}
+    qpsol : str
+        QP solver of ``solver="sqp"``.
+    hessian : {"exact", "limited-memory"}
+    max_iter : int
+        Iteration limit per attempt (Ipopt or SQP iterations).
+    max_wall_time : float or None
+        Wall-time limit per attempt (s).
+    monitor : bool
+        Ipopt only: a Python iteration callback keeps the best feasible iterate and
+        stops Ipopt once its objective stagnates for ``patience`` iterations (status
+        ``"Feasible_Stagnated"``).  Costs a Python call per iteration.
+    patience : int
+    warm_start : {"primal-dual", "primal", "none"}
+        Start each solve from the previous solution shifted by one move: inputs,
+        tube and disturbance boxes (``"primal"``) and also the multipliers
+        (``"primal-dual"``).
+    jit : bool
+        Compile the NLP functions to C (see the module docstring).
+    jit_flags : tuple of str
+        Compiler flags of ``jit``.
+    cache_dir : str or None
+        Directory of the compiled libraries (None: ``~/.cache/verimpc/casadi``).
+    expand : bool
+        Multiple shooting: expand the NLP into one ``SX`` graph (faster evaluation) instead
+        of keeping ``MX`` calls of the mapped step functions.
+    verbose : bool
+        Solver output.
+    solver_options : mapping
+        Extra options passed to the solver plugin (e.g. ``{"ipopt.mu_init": 1e-3}``).
+    """
+
+    formulation: str = "multiple-shooting"
+    smooth: float = 0.01
+    smoothing: float = 0.05
+    avoid_margin: float = 0.02
+    terminal_margin: float = 0.01
+    terminal_penalty: float | None = None
+    pinning: str = "equality"
+    w_pin: float = 1.0
+    w_regularization: float = 0.0
+    solver: str = "ipopt"
+    qpsol: str = "qrqp"
+    hessian: str = "exact"
+    max_iter: int = 100
+    max_wall_time: float | None = None
+    monitor: bool = False
+    patience: int = 10
+    warm_start: str = "primal-dual"
+    jit: bool = False
+    jit_flags: tuple = ("-O1",)
+    cache_dir: str | None = None
+    expand: bool = True
+    verbose: bool = False
+    solver_options: Mapping[str, Any] = field(default_factory=dict)
+
+    def __post_init__(self) -> None:
+        choices = {
+            "formulation": FORMULATIONS,
+            "solver": SOLVERS,
+            "hessian": ("exact", "limited-memory"),
+            "warm_start": WARM_STARTS,
+            "pinning": ("equality", "penalty"),
+        }
+        for label, allowed in choices.items():
+            if getattr(self, label) not in allowed:
+                raise ValueError(f"{label} must be one of {allowed}, got {getattr(self, label)!r}")
+        for label in ("smooth", "smoothing", "avoid_margin", "terminal_margin", "w_pin", "w_regularization"):
+            value = getattr(self, label)
+            if not (isinstance(value, (int, float)) and value >= 0):
+                raise ValueError(f"{label} must be a non-negative number, got {value!r}")
+        for label in ("max_iter", "patience"):
+            value = getattr(self, label)
+            if not isinstance(value, int) or isinstance(value, bool) or value < 1:
+                raise ValueError(f"{label} must be a positive integer, got {value!r}")
+        if self.terminal_penalty is not None and not self.terminal_penalty > 0:
+            raise ValueError(f"terminal_penalty must be positive or None, got {self.terminal_penalty!r}")
+        if self.max_wall_time is not None and not self.max_wall_time > 0:
+            raise ValueError(f"max_wall_time must be positive or None, got {self.max_wall_time!r}")
+        if not isinstance(self.solver_options, Mapping):
+            raise TypeError("solver_options must be a mapping of solver option names to values")
+        object.__setattr__(self, "solver_options", dict(self.solver_options))
+        object.__setattr__(self, "jit_flags", tuple(str(f) for f in self.jit_flags))
+
+    def replace(self, **changes: Any) -> MPCOptions:
+        """A copy with some fields changed (unknown names raise ``TypeError``)."""
+        return dataclasses.replace(self, **changes)
+
+    @classmethod
+    def from_any(cls, options: MPCOptions | Mapping[str, Any] | None = None, **changes: Any) -> MPCOptions:
+        """``options`` (an :class:`MPCOptions`, a dict of its fields, or None for the
+        defaults) with ``changes`` applied on top."""
+        if options is None:
+            base = cls()
+        elif isinstance(options, MPCOptions):
+            base = options
+        elif isinstance(options, Mapping):
+            unknown = sorted(set(options) - {f.name for f in dataclasses.fields(cls)})
+            if unknown:
+                raise TypeError(f"unknown MPC option(s) {unknown}")
+            base = cls(**dict(options))
+        else:
+            raise TypeError(f"options must be MPCOptions, a dict or None, got {type(options).__name__}")
+        return base.replace(**changes) if changes else base
+
+    @classmethod
+    def real_time(cls, iterations: int = 3, **changes: Any) -> MPCOptions:
+        """Real-time iterations: at most ``iterations`` SQP iterations per solve, warm
+        started from the shifted previous primal-dual solution."""
+        return cls(solver="sqp", max_iter=int(iterations), warm_start="primal-dual", **changes)
+
+    @classmethod
+    def legacy(cls, **changes: Any) -> MPCOptions:
+        """The single-shooting formulation with the settings the closed loops used before
+        multiple shooting (limited-memory Hessian, the stagnation monitor, penalty
+        pinning, primal warm starts, 60 Ipopt iterations): for comparisons."""
+        base = dict(
+            formulation="single-shooting",
+            hessian="limited-memory",
+            monitor=True,
+            pinning="penalty",
+            warm_start="primal",
+            max_iter=60,
+        )
+        return cls(**{**base, **changes})
+
+    def to_dict(self) -> dict:
+        """The fields as a plain dict (JSON-serialisable values)."""
+        out = dataclasses.asdict(self)
+        out["jit_flags"] = list(self.jit_flags)
+        return out

@@ -1,0 +1,279 @@
+"""NLP solver back ends of the reachable-set MPC: Ipopt (default) and SQP.
+
+Both take the functions of :meth:`verimpc.mpc.assembly.BlockNLP.build` (objective and
+constraints plus the block-assembled exact gradient, Jacobian and Hessian), so the
+solver never differentiates the NLP itself.  :class:`NLPSolver` runs one attempt from a
+given primal (and optionally dual) start and returns a :class:`SolverOutput`.
+
+What was measured (boat explore NLP, 290 variables, 518 constraints, this 2-core
+machine): Ipopt with the exact sparse Hessian converges where it converges in 20-50
+iterations; ``sqpmethod`` with ``qrqp`` took tens of seconds per solve (its active-set
+QP on the regularised, indefinite Hessian), and with ``osqp`` it diverged from two of
+five starts; ``fatrop`` needs a stage-wise OCP structure that the per-move disturbance
+boxes and hulls (coupling all integration points of a move) do not have.  Ipopt is the
+default; ``solver="sqp"`` (:meth:`verimpc.mpc.MPCOptions.real_time`: a bounded number of
+SQP iterations from the shifted previous solution) is kept as an option.  Whatever a
+solver returns, a plan is used only once :func:`verimpc.mpc.verify_plan` certifies it.
+"""
+
+from __future__ import annotations
+
+import logging
+import time
+from dataclasses import dataclass, field
+
+import casadi as ca
+import numpy as np
+
+from .options import MPCOptions
+
+__all__ = ["NLPSolver", "SolverOutput", "CONVERGED_STATUSES", "IterationMonitor"]
+
+log = logging.getLogger("verimpc.mpc")
+
+#: Statuses that count as converged (still subject to verification): Ipopt's two success
+#: statuses, sqpmethod's ``"Solve_Succeeded"``, and ``"Feasible_Stagnated"`` (the iteration
+#: monitor stopped Ipopt at a feasible iterate whose objective no longer improved).
+CONVERGED_STATUSES = ("Solve_Succeeded", "Solved_To_Acceptable_Level", "Feasible_Stagnated")
+
+
+@dataclass
+class SolverOutput:
+    """One solver attempt.
+
+    Attributes
+    ----------
+    x, lam_x, lam_g : ndarray
+        Primal point and multipliers returned (the best feasible iterate when the
+        monitor stopped the solver).
+    status : str
+    iterations : int
+    solve_time : float
+    stats : dict
+        Timings of the function evaluations (``t_wall_nlp_*``) and call counts.
+    """
+
+    x: np.ndarray
+    lam_x: np.ndarray
+    lam_g: np.ndarray
+    status: str
+    iterations: int
+    solve_time: float
+    stats: dict = field(default_factory=dict)
+
+    @property
+    def converged(self) -> bool:
+        return self.status in CONVERGED_STATUSES
+
+
+class IterationMonitor(ca.Callback):
+    """Ipopt iteration callback: remembers the best *feasible* iterate and asks Ipopt to
+    stop once the objective of feasible iterates has stagnated for ``patience``
+    iterations (a relative improvement below ``rel_tol``).
+
+    The tight decomposition functions are only piecewise smooth, so Ipopt often reaches
+    a feasible near-optimal point quickly and then chatters without meeting its dual
+    tolerance; since every plan is certified afterwards, the best feasible iterate is
+    what we want."""
+
+    def __init__(self, name: str, nx: int, ng: int, patience: int, rel_tol: float, feas_tol: float) -> None:
+        ca.Callback.__init__(self)
+        self.nx, self.ng = nx, ng
+        self.patience, self.rel_tol, self.feas_tol = int(patience), float(rel_tol), float(feas_tol)
+        self.bounds: tuple | None = None
+        self.reset()
+        self.construct(name, {})
+
+    def reset(self) -> None:
+        self.best_x: np.ndarray | None = None
+        self.best_f = np.inf
+        self.since = 0
+        self.stopped = False
+        self.iterations = 0
+
+    def get_n_in(self):
+        return ca.nlpsol_n_out()
+
+    def get_n_out(self):
+        return 1
+
+    def get_name_in(self, i):
+        return ca.nlpsol_out(i)
+
+    def get_name_out(self, i):
+        return "ret"
+
+    def get_sparsity_in(self, i):
+        name = ca.nlpsol_out(i)
+        if name == "f":
+            return ca.Sparsity.scalar()
+        if name in ("x", "lam_x"):
+            return ca.Sparsity.dense(self.nx)
+        if name in ("g", "lam_g"):
+            return ca.Sparsity.dense(self.ng)
+        return ca.Sparsity(0, 0)
+
+    def eval(self, arg):
+        self.iterations += 1
+        x = np.array(arg[0]).reshape(-1)
+        f = float(arg[1])
+        g = np.array(arg[2]).reshape(-1)
+        lbx, ubx, lbg, ubg = self.bounds
+        viol = max(
+            0.0,
+            float(np.max(lbx - x, initial=0.0)),
+            float(np.max(x - ubx, initial=0.0)),
+            float(np.max(lbg - g, initial=0.0)),
+            float(np.max(g - ubg, initial=0.0)),
+        )
+        if viol <= self.feas_tol and np.isfinite(f):  # only feasible iterates count
+            if f < self.best_f - self.rel_tol * (abs(self.best_f) + 1.0) or self.best_x is None:
+                self.since = 0
+            else:
+                self.since += 1
+            if f < self.best_f:
+                self.best_f, self.best_x = f, x.copy()
+        if self.best_x is not None and self.since >= self.patience:
+            self.stopped = True
+            return [1]
+        return [0]
+
+
+def ipopt_options(options: MPCOptions, max_iter: int | None = None) -> dict:
+    """The Ipopt settings of :class:`MPCOptions` (tolerances as in the first formulation:
+    every plan is certified afterwards, so an acceptable point is good enough)."""
+    opts = {
+        "print_time": False,
+        "error_on_fail": False,
+        "ipopt.print_level": 5 if options.verbose else 0,
+        "ipopt.sb": "yes",
+        "ipopt.max_iter": int(options.max_iter if max_iter is None else max_iter),
+        "ipopt.tol": 1e-6,
+        "ipopt.constr_viol_tol": 1e-6,
+        "ipopt.acceptable_tol": 1e-2,
+        "ipopt.acceptable_iter": 4,
+        "ipopt.acceptable_constr_viol_tol": 1e-4,
+        "ipopt.acceptable_dual_inf_tol": 1e2,
+        "ipopt.acceptable_compl_inf_tol": 1e-2,
+        "ipopt.acceptable_obj_change_tol": 1e-4,
+        "ipopt.bound_relax_factor": 0.0,
+        "ipopt.hessian_approximation": options.hessian,
+        "ipopt.mu_strategy": "adaptive",
+    }
+    if options.max_wall_time is not None:
+        opts["ipopt.max_wall_time"] = float(options.max_wall_time)
+    return opts
+
+
+class NLPSolver:
+    """A solver for the NLP functions of :meth:`BlockNLP.build` (or a plain CasADi NLP).
+
+    Parameters
+    ----------
+    functions : dict
+        ``"nlp"`` and, for the block-assembled NLP, ``"grad_f"``, ``"jac_g"``,
+        ``"hess_lag"``, ``"hess_lag_full"``, ``"jac_fg"``; or ``{"nlp": {"x", "p", "f",
+        "g"}}`` (CasADi differentiates it).
+    n_x, n_g : int
+    options : MPCOptions
+    name : str
+    """
+
+    def __init__(self, functions: dict, n_x: int, n_g: int, options: MPCOptions, name: str) -> None:
+        self.options, self.name = options, name
+        self.n_x, self.n_g = int(n_x), int(n_g)
+        nlp = functions["nlp"]
+        custom = isinstance(nlp, ca.Function)
+        self.monitor: IterationMonitor | None = None
+        if options.solver == "ipopt":
+            opts = ipopt_options(options)
+            if custom:
+                opts.update(grad_f=functions["grad_f"], jac_g=functions["jac_g"])
+                if options.hessian == "exact":
+                    opts["hess_lag"] = functions["hess_lag"]
+                opts.update(calc_lam_p=False)
+            if options.monitor:
+                self.monitor = IterationMonitor(f"{name}_monitor", self.n_x, self.n_g, options.patience, 1e-3, 1e-7)
+                opts["iteration_callback"] = self.monitor
+                opts["iteration_callback_ignore_errors"] = False
+            opts.update(options.solver_options)
+            self._cold = ca.nlpsol(name, "ipopt", nlp, opts)
+            warm = {
+                **opts,
+                "ipopt.warm_start_init_point": "yes",
+                "ipopt.warm_start_bound_push": 1e-6,
+                "ipopt.warm_start_mult_bound_push": 1e-6,
+                "ipopt.mu_init": 1e-3,
+            }
+            warm.update(options.solver_options)
+            self._warm = ca.nlpsol(f"{name}_warm", "ipopt", nlp, warm) if options.warm_start == "primal-dual" else None
+        else:
+            qp_opts: dict = {"error_on_fail": False}
+            if options.qpsol == "qrqp":
+                qp_opts.update(print_iter=False, print_header=False, print_info=False)
+            elif options.qpsol == "osqp":
+                qp_opts["osqp"] = {"verbose": False, "eps_abs": 1e-6, "eps_rel": 1e-6}
+            opts = {
+                "print_time": False,
+                "error_on_fail": False,
+                "print_header": False,
+                "print_iteration": options.verbose,
+                "print_status": False,
+                "max_iter": int(options.max_iter),
+                "qpsol": options.qpsol,
+                "qpsol_options": qp_opts,
+                "convexify_strategy": "regularize",
+                "tol_pr": 1e-6,
+                "tol_du": 1e-4,
+            }
+            if custom:
+                opts.update(hess_lag=functions["hess_lag_full"], jac_fg=functions["jac_fg"], calc_lam_p=False)
+            if options.hessian != "exact":
+                opts["hessian_approximation"] = "limited-memory"
+                opts.pop("hess_lag", None)
+            opts.update(options.solver_options)
+            self._cold = ca.nlpsol(name, "sqpmethod", nlp, opts)
+            self._warm = None
+
+    def solve(
+        self,
+        x0: np.ndarray,
+        p: np.ndarray,
+        lbx: np.ndarray,
+        ubx: np.ndarray,
+        lbg: np.ndarray,
+        ubg: np.ndarray,
+        lam_x0: np.ndarray | None = None,
+        lam_g0: np.ndarray | None = None,
+    ) -> SolverOutput:
+        """One attempt from ``x0`` (and the multipliers, if given and warm starts of the
+        duals are on)."""
+        start = time.perf_counter()
+        warm = self._warm is not None and lam_x0 is not None and lam_g0 is not None
+        solver = self._warm if warm else self._cold
+        args = dict(x0=x0, p=p, lbx=lbx, ubx=ubx, lbg=lbg, ubg=ubg)
+        if warm:
+            args.update(lam_x0=lam_x0, lam_g0=lam_g0)
+        if self.monitor is not None:
+            self.monitor.bounds = (lbx, ubx, lbg, ubg)
+            self.monitor.reset()
+        sol = solver(**args)
+        try:
+            stats = dict(solver.stats())
+        except RuntimeError:  # sqpmethod without a status string
+            stats = {}
+        status = str(stats.get("return_status", "unknown"))
+        x = np.array(sol["x"]).reshape(-1)
+        lam_x = np.array(sol["lam_x"]).reshape(-1)
+        lam_g = np.array(sol["lam_g"]).reshape(-1)
+        mon = self.monitor
+        if mon is not None and mon.best_x is not None and (mon.stopped or status not in CONVERGED_STATUSES):
+            # the best feasible iterate beats a final point that is not converged
+            if mon.stopped:
+                status = "Feasible_Stagnated"
+            x = mon.best_x
+        timings = {k: float(v) for k, v in stats.items() if k.startswith(("t_wall_", "n_call_"))}
+        timings["warm"] = bool(warm)
+        return SolverOutput(
+            x, lam_x, lam_g, status, int(stats.get("iter_count", 0)), time.perf_counter() - start, timings
+        )
