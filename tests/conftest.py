@@ -6,6 +6,9 @@ import matplotlib
 from hypothesis import HealthCheck, settings
 
 matplotlib.use("Agg")
+# the MPC NLPs are interpreted in tests (compiling a new model costs tens of seconds; only
+# speed differs) unless VERIMPC_JIT is set explicitly
+os.environ.setdefault("VERIMPC_JIT", "0")
 
 settings.register_profile(
     "dev", deadline=None, max_examples=40, suppress_health_check=[HealthCheck.too_slow, HealthCheck.data_too_large]

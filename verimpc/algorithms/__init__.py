@@ -19,6 +19,7 @@ from .invariance import (
     certify_invariance,
     closed_loop_of,
 )
+from .loop import ClosedLoopTrace, StepController, run_closed_loop
 from .plant import simulate_step
 from .safety import SafetyControllerReport, SafetyTailResult, closed_loop_system, safety_tail, verify_safety_controller
 from .strategies import (
@@ -40,6 +41,9 @@ __all__ = [
     "build_mpcs",
     "build_nominal_mpc",
     "simulate_step",
+    "run_closed_loop",
+    "ClosedLoopTrace",
+    "StepController",
     "closed_loop_system",
     "safety_tail",
     "verify_safety_controller",

@@ -29,7 +29,6 @@ from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
-from tqdm.auto import tqdm
 
 from .._threads import single_threaded_blas
 from ..boxes import Box
@@ -40,6 +39,7 @@ from ..mpc import (
     GoalDistanceCost,
     GPSurrogate,
     MeanDisturbance,
+    MPCOptions,
     MPCResult,
     PlanCertificate,
     ReachMPC,
@@ -49,7 +49,7 @@ from ..mpc.costs import MPCCost
 from ..mpc.providers import ExplicitProvider, ImplicitProvider
 from ..problem import SafeExplorationProblem
 from ..reach import Tube
-from .plant import simulate_step
+from .loop import run_closed_loop
 from .safety import safety_tail, verify_safety_controller
 
 __all__ = [
@@ -61,6 +61,7 @@ __all__ = [
     "build_nominal_mpc",
     "seeded_goal_solve",
     "SolveHook",
+    "GOAL_TERMINAL_PENALTY",
 ]
 
 log = logging.getLogger("verimpc.algorithms")
@@ -107,6 +108,11 @@ class StepRecord:
     tail_tube : Tube or None
         The certified closed-loop ``pi_safe`` tube that continues the plan's certified
         part (see ``tail_steps`` of :func:`run_algorithm1`).
+    control : ndarray (m,) or callable
+        What the plant receives: the held input, or ``pi_safe`` itself (feedback).
+    step_time : float
+        Wall time of :meth:`Algorithm1Controller.make_step` (solves, certificates and
+        bookkeeping).
     """
 
     k: int
@@ -129,6 +135,8 @@ class StepRecord:
     verify_time: float = 0.0
     reasons: list = field(default_factory=list)
     tail_tube: Tube | None = None
+    control: Any = field(default=None, repr=False)
+    step_time: float = 0.0
 
     @property
     def solve_time(self) -> float:
@@ -193,8 +201,27 @@ class Algorithm1Result:
         )
 
 
-def _common_options(problem: SafeExplorationProblem, options: dict) -> dict:
-    common = dict(
+#: The goal MPC's target constraint is elastic (exact l1 penalty with this weight), so that
+#: the solver does not stall on the (usually) infeasible goal problem before enough is known.
+GOAL_TERMINAL_PENALTY = 1e3
+#: The GP surrogate of the planning NLPs: the authors' sampled bound (no between-sample
+#: margin); plans are certified with the exact decomposition and sound GP bounds.
+DEFAULT_SURROGATE = {"gap_margin": 0.0}
+
+
+def _mpc_options(options: MPCOptions | dict | None) -> MPCOptions:
+    return MPCOptions.from_any(options)
+
+
+def _goal_options(options: MPCOptions, goal_max_iter: int | None) -> MPCOptions:
+    """The goal MPC: the explore MPC's options with an elastic target (and an optional
+    iteration budget of its own)."""
+    penalty = options.terminal_penalty if options.terminal_penalty is not None else GOAL_TERMINAL_PENALTY
+    return options.replace(terminal_penalty=penalty, max_iter=int(goal_max_iter or options.max_iter))
+
+
+def _problem_arguments(problem: SafeExplorationProblem) -> dict:
+    return dict(
         D=problem.D,
         h=problem.h,
         substeps=problem.substeps,
@@ -203,59 +230,66 @@ def _common_options(problem: SafeExplorationProblem, options: dict) -> dict:
         beta=problem.beta,
         initial_guesses=problem.initial_guesses,
     )
-    common.update(options)
-    return common
 
 
-def _goal_options(common: dict) -> dict:
-    """The goal MPC's options over the common ones (elastic target, larger budget)."""
-    return {
-        "terminal_penalty": GOAL_TERMINAL_PENALTY,
-        **common,
-        "max_iter": max(int(common.get("max_iter", 60)), GOAL_MAX_ITER),
-    }
+def explore_cost(problem: SafeExplorationProblem) -> MPCCost:
+    """The explore MPC's cost: ``problem.explore_cost`` is ``"paper"`` (eq. 49 with
+    ``problem.exploration_terms``), ``"authors"`` (eq. 48) or a scenario's own
+    :class:`~verimpc.mpc.MPCCost`."""
+    if isinstance(problem.explore_cost, MPCCost):
+        return problem.explore_cost
+    if problem.explore_cost == "paper":
+        return ExplorationCost(problem.exploration_terms, problem.goal_center)
+    return AuthorsExplorationCost(problem.goal_center)
 
 
 def build_mpcs(
-    problem: SafeExplorationProblem, provider: ExplicitProvider | ImplicitProvider, **options: Any
+    problem: SafeExplorationProblem,
+    provider: ExplicitProvider | ImplicitProvider,
+    options: MPCOptions | dict | None = None,
+    *,
+    goal_max_iter: int | None = None,
 ) -> tuple[ReachMPC, ReachMPC]:
-    """The goal MPC (24, obj = goal, cost 48) and the explore MPC (24, obj = safe, cost 49
-    or the authors' 48) of a problem, built once on a disturbance provider.
-
-    ``problem.explore_cost`` is ``"paper"`` (eq. 49 with ``problem.exploration_terms``),
-    ``"authors"`` (eq. 48) or a scenario's own :class:`~verimpc.mpc.MPCCost`."""
-    common = _common_options(problem, options)
+    """The goal MPC (24, obj = goal, cost 48, elastic target) and the explore MPC (24,
+    obj = safe, :func:`explore_cost`) of a problem, built once on a disturbance provider."""
+    opts = _mpc_options(options)
+    args = _problem_arguments(problem)
     goal = ReachMPC(
         problem.system,
         provider,
         target_set=problem.goal_set,
         cost=GoalDistanceCost(problem.goal_center),
         name="goal_mpc",
-        **_goal_options(common),
+        options=_goal_options(opts, goal_max_iter),
+        **args,
     )
-    if isinstance(problem.explore_cost, MPCCost):  # a problem-specific cost object
-        cost = problem.explore_cost
-    elif problem.explore_cost == "paper":
-        cost = ExplorationCost(problem.exploration_terms, problem.goal_center)
-    else:
-        cost = AuthorsExplorationCost(problem.goal_center)
     explore = ReachMPC(
-        problem.system, provider, target_set=problem.explore_target, cost=cost, name="explore_mpc", **common
+        problem.system,
+        provider,
+        target_set=problem.explore_target,
+        cost=explore_cost(problem),
+        name="explore_mpc",
+        options=opts,
+        **args,
     )
     return goal, explore
 
 
 def build_nominal_mpc(
-    problem: SafeExplorationProblem, provider: ExplicitProvider | ImplicitProvider, **options: Any
+    problem: SafeExplorationProblem,
+    provider: ExplicitProvider | ImplicitProvider,
+    options: MPCOptions | dict | None = None,
+    *,
+    max_iter: int | None = None,
 ) -> ReachMPC | None:
     """The goal MPC's nominal companion (None for an explicit provider): the same problem
     for a point with the GP *mean* as disturbance, aiming at the goal box shrunk by a
-    quarter of its finite widths (elastic).  Its plan seeds the goal MPC (see
-    :func:`seeded_goal_solve`): the tube NLP is strongly non-convex and local, and a
-    certainty-equivalent path is a good start.  ``options`` as for :func:`build_mpcs`."""
+    quarter of its finite widths (elastic), with half the integration points.  Its plan
+    seeds the goal MPC (see :func:`seeded_goal_solve`): the tube NLP is strongly
+    non-convex and local, and a certainty-equivalent path is a good start."""
     if not isinstance(provider, ImplicitProvider):
         return None
-    goal_options = _goal_options(_common_options(problem, options))
+    opts = _goal_options(_mpc_options(options), max_iter)
     g = problem.goal_set
     inset = np.where(np.isfinite(g.width), 0.25 * np.where(np.isfinite(g.width), g.width, 0.0), 0.0)
     shrunk = Box(
@@ -263,14 +297,15 @@ def build_nominal_mpc(
         np.where(np.isfinite(g.upper), g.upper - inset, g.upper),
         allow_inf=True,
     )
-    nominal_options = {**goal_options, "substeps": max(1, problem.substeps // 2), "max_iter": 100}
+    args = {**_problem_arguments(problem), "substeps": max(1, problem.substeps // 2)}
     return ReachMPC(
         problem.system,
         MeanDisturbance(provider),
         target_set=shrunk,
         cost=GoalDistanceCost(problem.goal_center),
         name="nominal_mpc",
-        **nominal_options,
+        options=opts,
+        **args,
     )
 
 
@@ -284,68 +319,12 @@ def seeded_goal_solve(goal_mpc: ReachMPC, box0: Box, nominal: ReachMPC | None = 
     seed = nominal.solve(Box(c, c), max_attempts=2)
     res = goal_mpc.solve(box0, warm_start=seed.inputs, max_attempts=1)
     if res.success and res.terminal_violation <= 1e-6:
+        res.solve_time += seed.solve_time
         return res
     other = goal_mpc.solve(box0, max_attempts=1)
     best = other if other.terminal_violation < res.terminal_violation else res
     best.solve_time = res.solve_time + other.solve_time + seed.solve_time
     return best
-
-
-#: Planning-model defaults of Algorithm 1: log-sum-exp smoothing of the decomposition
-#: functions (Ipopt stalls on the kinks of the tight functions otherwise) and the
-#: authors' sampled GP bound (no between-sample margin) — plans are certified with the
-#: exact decomposition and sound GP bounds afterwards.
-DEFAULT_MPC = {"smooth": 0.01, "max_iter": 60, "hessian": "limited-memory"}
-#: The goal MPC's target constraint is elastic (exact l1 penalty with this weight), so that
-#: Ipopt does not stall on the (usually) infeasible goal problem before enough is known.
-GOAL_TERMINAL_PENALTY = 1e3
-#: Iteration budget of the goal MPC (at least): finding the first feasible goal plan is the
-#: hard part of a run and happens once.
-GOAL_MAX_ITER = 100
-DEFAULT_SURROGATE = {"gap_margin": 0.0}
-
-
-class Algorithm1Controller:
-    """The NLPs of Algorithm 1 for one problem family, built once and reusable across
-    runs (problems that differ only in the true disturbance and the initial data, e.g.
-    other rivers): the GP surrogate, the goal MPC (with its nominal seed) and the explore
-    MPC.
-
-    Parameters
-    ----------
-    problem : SafeExplorationProblem
-    mpc_options, surrogate_options : dict, optional
-        Over :data:`DEFAULT_MPC` / :data:`DEFAULT_SURROGATE` (and, for the surrogate,
-        over ``problem.surrogate_options``).
-
-    Attributes
-    ----------
-    model : DisturbanceModel
-    provider : GPSurrogate
-    goal, explore : ReachMPC
-    nominal : ReachMPC or None
-        The goal MPC's certainty-equivalent seed (:func:`build_nominal_mpc`).
-    """
-
-    def __init__(
-        self, problem: SafeExplorationProblem, *, mpc_options: dict | None = None, surrogate_options: dict | None = None
-    ) -> None:
-        start = time.perf_counter()
-        self.model = problem.disturbance_model()
-        sur = {**DEFAULT_SURROGATE, **problem.surrogate_options, **(surrogate_options or {})}
-        self.provider = GPSurrogate(self.model, problem.gp_domain, **sur)
-        options = {**DEFAULT_MPC, **(mpc_options or {})}
-        self.goal, self.explore = build_mpcs(problem, self.provider, **options)
-        self.nominal = build_nominal_mpc(problem, self.provider, **options)
-        self.build_time = time.perf_counter() - start
-
-    def bind(self, model: Any) -> None:
-        """Use ``model``'s data from now on and forget the warm starts."""
-        self.provider.rebind(model)
-        self.model = model
-        for mpc in (self.goal, self.explore, self.nominal):
-            if mpc is not None:
-                mpc.reset()
 
 
 def _default_solver(rng: np.random.Generator, nominal: ReachMPC | None = None) -> SolveHook:
@@ -363,6 +342,254 @@ def _default_solver(rng: np.random.Generator, nominal: ReachMPC | None = None) -
         return res
 
     return solve
+
+
+@dataclass
+class _RunState:
+    """The part of Algorithm 1 that persists between steps of one run."""
+
+    problem: SafeExplorationProblem
+    model: Any
+    sound_bounds: Any
+    solve: SolveHook
+    verify_refine: int
+    verify_margin: float
+    n_tail: int
+    plan: list
+    plan_tube: Tube | None = None
+    plan_origin: int = -1
+    plan_kind: str = "initial"
+    plan_tail: Tube | None = None
+    goal_queue: list = field(default_factory=list)
+    k: int = 0
+
+
+class Algorithm1Controller:
+    """Algorithm 1 as a controller: the NLPs of one problem family, built once and
+    reusable across runs (problems that differ only in the true disturbance and the
+    initial data, e.g. other rivers), and the state of the current run.
+
+    ``start(problem)`` begins a run, ``make_step(x)`` decides one control period from the
+    measured state (lines 4-13 of Algorithm 1) and ``observe(x_next)`` adds the new
+    observation (line 14); :func:`run_algorithm1` is the loop around them
+    (:func:`verimpc.algorithms.loop.run_closed_loop`).
+
+    Parameters
+    ----------
+    problem : SafeExplorationProblem
+    mpc_options : MPCOptions or dict, optional
+        Options of the explore MPC (default ``MPCOptions()``); the goal MPC and its
+        nominal seed add an elastic target (:data:`GOAL_TERMINAL_PENALTY`).
+    surrogate_options : dict, optional
+        Over :data:`DEFAULT_SURROGATE` and ``problem.surrogate_options``.
+    goal_max_iter, nominal_max_iter : int, optional
+        Iteration budgets of the goal MPC and of its nominal seed (default: the explore
+        MPC's ``max_iter``).
+
+    Attributes
+    ----------
+    model : DisturbanceModel
+    provider : GPSurrogate
+    goal, explore : ReachMPC
+    nominal : ReachMPC or None
+        The goal MPC's certainty-equivalent seed (:func:`build_nominal_mpc`).
+    options : MPCOptions
+    """
+
+    def __init__(
+        self,
+        problem: SafeExplorationProblem,
+        *,
+        mpc_options: MPCOptions | dict | None = None,
+        surrogate_options: dict | None = None,
+        goal_max_iter: int | None = None,
+        nominal_max_iter: int | None = None,
+    ) -> None:
+        start = time.perf_counter()
+        self.options = _mpc_options(mpc_options)
+        self.model = problem.disturbance_model()
+        sur = {**DEFAULT_SURROGATE, **problem.surrogate_options, **(surrogate_options or {})}
+        self.provider = GPSurrogate(self.model, problem.gp_domain, **sur)
+        self.goal, self.explore = build_mpcs(problem, self.provider, self.options, goal_max_iter=goal_max_iter)
+        self.nominal = build_nominal_mpc(problem, self.provider, self.options, max_iter=nominal_max_iter)
+        self.build_time = time.perf_counter() - start
+        self._run: _RunState | None = None
+
+    def bind(self, model: Any) -> None:
+        """Use ``model``'s data from now on and forget the warm starts."""
+        self.provider.rebind(model)
+        self.model = model
+        for mpc in (self.goal, self.explore, self.nominal):
+            if mpc is not None:
+                mpc.reset()
+
+    # ------------------------------------------------------------------ a run
+    def start(
+        self,
+        problem: SafeExplorationProblem,
+        *,
+        seed: int = 0,
+        solve: SolveHook | None = None,
+        verify_refine: int = 4,
+        verify_margin: float = 1e-3,
+        tail_steps: int | None = None,
+    ) -> None:
+        """Begin a run of ``problem`` (fresh GP data, the initial all-``pi_safe`` plan).
+
+        Raises ``ValueError`` when that initial plan is not certified safe from the
+        initial box (Lemma 1's base case).  See :func:`run_algorithm1` for the options."""
+        model = problem.disturbance_model()
+        self.bind(model)
+        # sound GP bounds on tables over the problem's domain (rebuilt when data change)
+        sound = gp_sound_bounds(model, domain=problem.gp_domain, beta=problem.beta)
+        rng = np.random.default_rng(seed)
+        run = _RunState(
+            problem,
+            model,
+            sound,
+            solve or _default_solver(rng, self.nominal),
+            int(verify_refine),
+            float(verify_margin),
+            1 if tail_steps is None else int(tail_steps),
+            [None] * problem.D,
+        )
+        init_tail = safety_tail(problem, problem.state_box(problem.x0), problem.D, sound, margin=run.verify_margin)
+        if not init_tail.success:
+            raise ValueError(
+                f"{problem.name}: the initial all-pi_safe plan is not certified safe from the initial box "
+                f"({init_tail.message}); Algorithm 1 cannot start safely"
+            )
+        run.plan_tail = init_tail.tube
+        self._run = run
+
+    def _state(self) -> _RunState:
+        if self._run is None:
+            raise RuntimeError("call start(problem) before make_step / observe")
+        return self._run
+
+    def certify(self, inputs: np.ndarray, box0: Box, target: Box) -> PlanCertificate:
+        """:func:`verify_plan` with the run's sound bounds; an explore plan's ``pi_safe``
+        tail is certified too (the fallback appends it, and ``X_safe`` need not be
+        invariant under ``pi_safe``)."""
+        run = self._state()
+        problem = run.problem
+        cert = verify_plan(
+            problem.system,
+            box0,
+            inputs,
+            h=problem.h,
+            substeps=problem.substeps,
+            w_bounds=run.sound_bounds,
+            target_set=target,
+            unsafe_sets=problem.unsafe_sets,
+            input_box=problem.input_box,
+            refine=run.verify_refine,
+            margin=run.verify_margin,
+        )
+        if cert.success and target is problem.explore_target and run.n_tail > 0:
+            tail = safety_tail(problem, cert.tube.final_box, run.n_tail, run.sound_bounds, margin=run.verify_margin)
+            cert.details["tail"] = tail
+            if not tail.success:
+                cert.success, cert.status = False, "unsafe-tail"
+                cert.message = tail.message
+        return cert
+
+    def _attempt(self, kind: str, mpc: ReachMPC, box0: Box, target: Box):
+        """Solve (any failure is a status), then certify whatever came back."""
+        run = self._state()
+        problem = run.problem
+        t0 = time.perf_counter()
+        try:
+            res = run.solve(kind, mpc, box0, run.k)
+        except Exception as exc:  # a broken solver is a status, not a crash
+            log.warning("step %d: %s MPC raised %r", run.k, kind, exc)
+            res = None
+            status = f"Exception: {exc}"
+        solve_time = time.perf_counter() - t0
+        if res is not None:
+            status = res.status
+        t1 = time.perf_counter()
+        inputs = None if res is None else np.asarray(res.inputs, dtype=float)
+        if inputs is not None and inputs.shape == (problem.D, problem.system.m):
+            cert = self.certify(inputs, box0, target)
+        else:
+            cert = PlanCertificate(False, "invalid-inputs", f"{kind} MPC returned no usable inputs ({status})")
+        return res, status, cert, solve_time, time.perf_counter() - t1
+
+    def _try_goal(self, rec: StepRecord) -> bool:
+        """Lines 4-7: a certified goal plan is executed move by move."""
+        run = self._state()
+        res, st, cert, t_solve, t_ver = self._attempt("goal", self.goal, rec.box, run.problem.goal_set)
+        rec.goal_status, rec.goal_certificate, rec.goal_time = st, cert, t_solve
+        rec.verify_time += t_ver
+        if not cert.success:
+            rec.reasons.append(f"goal: {st}; {cert.status}: {cert.message}")
+            return False
+        rec.mode = "goal"
+        run.plan, run.plan_tube, run.plan_origin, run.plan_kind = list(res.inputs), cert.tube, run.k, "goal"
+        run.plan_tail = None
+        run.goal_queue = list(res.inputs[1:])
+        return True
+
+    def _try_explore(self, rec: StepRecord) -> bool:
+        """Lines 8-10: a certified explore plan replaces the stored one."""
+        run = self._state()
+        res, st, cert, t_solve, t_ver = self._attempt("explore", self.explore, rec.box, run.problem.explore_target)
+        rec.explore_status, rec.explore_certificate, rec.explore_time = st, cert, t_solve
+        rec.verify_time += t_ver
+        if not cert.success:
+            rec.reasons.append(f"explore: {st}; {cert.status}: {cert.message}")
+            return False
+        rec.mode = "explore"
+        run.plan, run.plan_tube, run.plan_origin, run.plan_kind = list(res.inputs), cert.tube, run.k, "explore"
+        run.plan_tail = cert.details["tail"].tube if "tail" in cert.details else None
+        return True
+
+    def _fallback(self, rec: StepRecord) -> None:
+        """Lines 11-12: no new certified plan; the stored plan is shifted and ``pi_safe``
+        appended.  (Rules about how long the fallback may run belong here.)"""
+        run = self._state()
+        rec.mode = "fallback"
+        run.plan = run.plan[1:] + [None]
+
+    def make_step(self, x: np.ndarray) -> StepRecord:
+        """Decide the control period that starts at the true state ``x`` (lines 4-13)."""
+        t0 = time.perf_counter()
+        run = self._state()
+        problem, D = run.problem, run.problem.D
+        box0 = problem.state_box(x)
+        rec = StepRecord(
+            run.k, run.k * problem.h, np.array(x, dtype=float), box0, "fallback", [], None, run.plan_origin, 0,
+            run.plan_kind, None,
+        )  # fmt: skip
+        if run.goal_queue:  # executing a certified goal plan move by move
+            rec.mode = "goal"
+            run.plan = run.goal_queue + [None] * (D - len(run.goal_queue))
+            run.goal_queue = run.goal_queue[1:]
+        elif not self._try_goal(rec) and not self._try_explore(rec):
+            self._fallback(rec)
+        rec.plan = list(run.plan)
+        rec.tail_tube = run.plan_tail
+        rec.plan_tube, rec.plan_origin, rec.plan_offset, rec.plan_kind = (
+            run.plan_tube,
+            run.plan_origin,
+            run.k - run.plan_origin,
+            run.plan_kind,
+        )
+        slot = run.plan[0]
+        if slot is None:
+            rec.control, rec.applied = problem.pi_safe, None
+        else:
+            rec.control = np.asarray(slot, dtype=float)
+            rec.applied = rec.control.copy()
+        rec.step_time = time.perf_counter() - t0
+        return rec
+
+    def observe(self, x_next: np.ndarray) -> None:
+        """Line 14: observe the disturbance at the state reached."""
+        run = self._state()
+        run.model.observe(*run.problem.observe(x_next))
+        run.k += 1
 
 
 def run_algorithm1(
@@ -383,7 +610,7 @@ def _run_algorithm1(
     *,
     solve: SolveHook | None = None,
     controller: Algorithm1Controller | None = None,
-    mpc_options: dict | None = None,
+    mpc_options: MPCOptions | dict | None = None,
     surrogate_options: dict | None = None,
     verify_refine: int = 4,
     verify_margin: float = 1e-3,
@@ -409,8 +636,8 @@ def _run_algorithm1(
     controller : Algorithm1Controller, optional
         Prebuilt NLPs of this problem family (built here otherwise; ``mpc_options`` and
         ``surrogate_options`` are then ignored).
-    mpc_options : dict, optional
-        Keyword arguments for :class:`ReachMPC` (over :data:`DEFAULT_MPC`).
+    mpc_options : MPCOptions or dict, optional
+        See :class:`Algorithm1Controller`.
     surrogate_options : dict, optional
         Keyword arguments of :class:`verimpc.mpc.GPSurrogate`, the NLP's GP model (over
         :data:`DEFAULT_SURROGATE`).
@@ -438,7 +665,7 @@ def _run_algorithm1(
     start = time.perf_counter()
     if not isinstance(problem, SafeExplorationProblem):
         raise TypeError("problem must be a SafeExplorationProblem")
-    if not isinstance(max_steps, (int, np.integer)) or max_steps < 1:
+    if not isinstance(max_steps, (int, np.integer)) or isinstance(max_steps, bool) or max_steps < 1:
         raise ValueError(f"max_steps must be a positive integer, got {max_steps!r}")
     if not assume_safe:
         report = verify_safety_controller(problem, horizon=problem.D, partition=problem.safety_partition)
@@ -447,158 +674,30 @@ def _run_algorithm1(
                 f"{problem.name}: the safety controller fails Assumption 1 ({report.message}); fix "
                 "pi_safe or the safe set, or pass assume_safe=True to run anyway"
             )
-    rng = np.random.default_rng(seed)
-    system, h, D = problem.system, problem.h, problem.D
     if controller is None:
         controller = Algorithm1Controller(problem, mpc_options=mpc_options, surrogate_options=surrogate_options)
-    solve = solve or _default_solver(rng, controller.nominal)
-    model = problem.disturbance_model()
-    controller.bind(model)
-    goal_mpc, explore_mpc = controller.goal, controller.explore
-
-    # sound GP bounds on tables over the problem's domain (rebuilt when data change)
-    sound_bounds = gp_sound_bounds(model, domain=problem.gp_domain, beta=problem.beta)
-
-    n_tail = 1 if tail_steps is None else int(tail_steps)
-
-    def certify(inputs: np.ndarray, box0: Box, target: Box) -> PlanCertificate:
-        cert = verify_plan(
-            system,
-            box0,
-            inputs,
-            h=h,
-            substeps=problem.substeps,
-            w_bounds=sound_bounds,
-            target_set=target,
-            unsafe_sets=problem.unsafe_sets,
-            input_box=problem.input_box,
-            refine=verify_refine,
-            margin=verify_margin,
-        )
-        if cert.success and target is problem.explore_target and n_tail > 0:
-            # the fallback appends pi_safe after this plan (line 12): certify that tail too,
-            # because X_safe need not be invariant under pi_safe (Assumption 1)
-            tail = safety_tail(problem, cert.tube.final_box, n_tail, sound_bounds, margin=verify_margin)
-            cert.details["tail"] = tail
-            if not tail.success:
-                cert.success, cert.status = False, "unsafe-tail"
-                cert.message = tail.message
-        return cert
-
-    def attempt(kind: str, mpc: ReachMPC, box0: Box, k: int, target: Box):
-        t0 = time.perf_counter()
-        try:
-            res = solve(kind, mpc, box0, k)
-        except Exception as exc:  # a broken solver is a status, not a crash
-            log.warning("step %d: %s MPC raised %r", k, kind, exc)
-            res = None
-            status = f"Exception: {exc}"
-        solve_time = time.perf_counter() - t0
-        if res is not None:
-            status = res.status
-        t1 = time.perf_counter()
-        inputs = None if res is None else np.asarray(res.inputs, dtype=float)
-        if inputs is not None and inputs.shape == (D, system.m):
-            cert = certify(inputs, box0, target)
-        else:
-            cert = PlanCertificate(False, "invalid-inputs", f"{kind} MPC returned no usable inputs ({status})")
-        return res, status, cert, solve_time, time.perf_counter() - t1
-
-    x = problem.x0.copy()
-    traj_t: list[np.ndarray] = [np.array([0.0])]
-    traj_x: list[np.ndarray] = [x[None, :]]
-    violations: list = []
-    records: list[StepRecord] = []
-    plan: list = [None] * D
-    plan_tube: Tube | None = None
-    plan_origin, plan_kind = -1, "initial"
-    # Lemma 1's base case: the initial all-pi_safe plan must be safe from the initial box
-    init_tail = safety_tail(problem, problem.state_box(problem.x0), problem.D, sound_bounds, margin=verify_margin)
-    if not init_tail.success:
-        raise ValueError(
-            f"{problem.name}: the initial all-pi_safe plan is not certified safe from the initial box "
-            f"({init_tail.message}); Algorithm 1 cannot start safely"
-        )
-    plan_tail: Tube | None = init_tail.tube
-    reached = problem.goal_set.contains(x)
-    goal_queue: list[np.ndarray] = []
+    controller.start(
+        problem, seed=seed, solve=solve, verify_refine=verify_refine, verify_margin=verify_margin, tail_steps=tail_steps
+    )
+    trace = run_closed_loop(controller, problem, max_steps, samples_per_step=samples_per_step, progress=progress)
+    k = trace.steps
     status, message = "max-steps", f"goal not reached within {max_steps} steps"
-    bar = tqdm(total=max_steps, disable=not progress, desc=problem.name, leave=False)
-    k = 0
-    while k < max_steps and not reached:
-        box0 = problem.state_box(x)
-        rec = StepRecord(k, k * h, x.copy(), box0, "fallback", [], None, plan_origin, 0, plan_kind, None)
-        if goal_queue:  # executing a certified goal plan move by move
-            rec.mode = "goal"
-            plan = goal_queue + [None] * (D - len(goal_queue))
-            goal_queue = goal_queue[1:]
-        else:
-            res, st, cert, t_solve, t_ver = attempt("goal", goal_mpc, box0, k, problem.goal_set)
-            rec.goal_status, rec.goal_certificate, rec.goal_time = st, cert, t_solve
-            rec.verify_time += t_ver
-            if cert.success:
-                rec.mode = "goal"
-                plan, plan_tube, plan_origin, plan_kind = list(res.inputs), cert.tube, k, "goal"
-                plan_tail = None
-                goal_queue = list(res.inputs[1:])
-            else:
-                rec.reasons.append(f"goal: {st}; {cert.status}: {cert.message}")
-                res, st, cert, t_solve, t_ver = attempt("explore", explore_mpc, box0, k, problem.explore_target)
-                rec.explore_status, rec.explore_certificate, rec.explore_time = st, cert, t_solve
-                rec.verify_time += t_ver
-                if cert.success:
-                    rec.mode = "explore"
-                    plan, plan_tube, plan_origin, plan_kind = list(res.inputs), cert.tube, k, "explore"
-                    plan_tail = cert.details["tail"].tube if "tail" in cert.details else None
-                else:
-                    rec.reasons.append(f"explore: {st}; {cert.status}: {cert.message}")
-                    rec.mode = "fallback"
-                    plan = plan[1:] + [None]
-        rec.plan = list(plan)
-        rec.tail_tube = plan_tail
-        rec.plan_tube, rec.plan_origin, rec.plan_offset, rec.plan_kind = (
-            plan_tube,
-            plan_origin,
-            k - plan_origin,
-            plan_kind,
-        )
-        slot = plan[0]
-        if slot is None:
-            control: Any = problem.pi_safe
-            rec.applied = None
-        else:
-            control = np.asarray(slot, dtype=float)
-            rec.applied = control.copy()
-        x_next, times, states = simulate_step(system, problem.true_disturbance, x, control, h, samples=samples_per_step)
-        for ti, si in zip(times[1:], states[1:], strict=True):
-            j = problem.in_unsafe(si)
-            if j is not None:
-                violations.append((k * h + float(ti), si.copy(), j))
-        traj_t.append(k * h + times[1:])
-        traj_x.append(states[1:])
-        model.observe(*problem.observe(x_next))
-        records.append(rec)
-        x = x_next
-        k += 1
-        bar.update(1)
-        if problem.goal_set.contains(x):
-            reached = True
-        if rec.mode == "goal" and not goal_queue and not reached:
-            log.info("step %d: certified goal plan ended outside the goal; continuing", k)
-    bar.close()
-    if reached:
+    if trace.reached:
         status, message = "reached-goal", f"true state in the goal set after {k} steps"
-    if violations:
-        status, message = "unsafe", f"{len(violations)} trajectory samples entered the unsafe set"
+    elif trace.records and trace.records[-1].mode == "goal":
+        log.info("step %d: certified goal plan ended outside the goal", k)
+    if trace.violations:
+        status, message = "unsafe", f"{len(trace.violations)} trajectory samples entered the unsafe set"
+    model = controller.model
     model_obs = [(gp.X, gp.y) for gp in getattr(model, "gps", [])]
     return Algorithm1Result(
-        records,
-        np.vstack(traj_x),
-        np.concatenate(traj_t),
-        bool(reached),
+        trace.records,
+        trace.trajectory,
+        trace.trajectory_times,
+        bool(trace.reached),
         k,
-        violations,
-        bool(reached and not violations),
+        trace.violations,
+        bool(trace.reached and not trace.violations),
         status,
         message,
         time.perf_counter() - start,

@@ -14,12 +14,14 @@ the goal box (checked once per control period, as the authors do) or after
 * **Best**: certainty-equivalent receding-horizon MPC on the true wind (point tubes).
 
 Pessimism and all Optimistic variants use the *same* NLP (the beta bounds and
-``1 - eta_o`` change per solve).  A plan is accepted only when the solver converged and
-an independent re-check of its tube (:func:`verimpc.mpc.verify_plan`, sound GP bounds with
-the plan's own betas) confirms the target constraint (a feasible iterate of an
-unconverged solve may be used once it passes that check); otherwise the stored plan is
-shifted; with no stored move left the run of *that* strategy ends as infeasible (the
-authors' code stopped all strategies and wrote 0.00).
+``1 - eta_o`` change per solve).  Whatever the solver returns (converged or not), a plan
+is accepted only when an independent re-check confirms it: its tube re-integrated with
+sound GP bounds at the plan's own betas (:func:`verimpc.mpc.verify_plan`) meets the
+target rule, and the betas satisfy their bounds and the chance constraint; otherwise the
+stored plan is shifted; with no stored move left the run of *that* strategy ends as
+infeasible (the authors' code stopped all strategies and wrote 0.00).  The NLP's own
+constraints are stricter than the certificate (margins, smoothing), so a certified plan
+may come from a solve that is not feasible for the NLP.
 """
 
 from __future__ import annotations
@@ -32,16 +34,17 @@ from typing import Any
 import numpy as np
 
 from .._threads import single_threaded_blas
-from ..gp import DisturbanceModel, TabulatedBounds
-from ..mpc import AnchorFieldDisturbance, GPSurrogate, InputForceCost, ReachMPC, verify_plan
+from ..gp import DisturbanceModel, TabulatedBounds, coverage_probability
+from ..mpc import AnchorFieldDisturbance, GPSurrogate, InputForceCost, MPCOptions, MPCResult, ReachMPC, verify_plan
 from ..problem import CostAwareProblem
 from ..wbounds import WBounds
-from .plant import simulate_step
+from .loop import run_closed_loop
 
 __all__ = [
     "Strategy",
     "STRATEGIES",
     "StrategyRun",
+    "StrategyStep",
     "CostAwareController",
     "run_strategy",
     "run_pessimistic",
@@ -176,6 +179,48 @@ class StrategyRun:
         }
 
 
+@dataclass
+class StrategyStep:
+    """What a strategy did at control step ``k``.
+
+    Attributes
+    ----------
+    k : int
+    rule : {"final", "any"}
+        Target rule of the NLP solved.
+    result : MPCResult
+    accepted : bool
+        Whether the new plan was accepted (certified), else the stored plan was used.
+    control : ndarray (m,) or None
+        The move applied (None: no stored move left, the run ends as infeasible).
+    cost : float
+        The move's cost (eq. 53).
+    step_time : float
+        Wall time of :meth:`CostAwareController.make_step` (solve, certificate, bookkeeping).
+    """
+
+    k: int
+    rule: str
+    result: MPCResult
+    accepted: bool
+    control: np.ndarray | None
+    cost: float = 0.0
+    step_time: float = 0.0
+
+
+@dataclass
+class _StrategyRunState:
+    problem: CostAwareProblem
+    strategy: Strategy
+    model: Any
+    verify: bool
+    keep_plans: bool
+    plan: list = field(default_factory=list)
+    plan_from: tuple | None = None  # (kind, rule) of the MPC whose last solution is the stored plan
+    plans: list = field(default_factory=list)
+    k: int = 0
+
+
 class CostAwareController:
     """The NLPs of the Monte Carlo strategies, built once and reused across runs.
 
@@ -190,25 +235,38 @@ class CostAwareController:
     ----------
     problem : CostAwareProblem
         A template (any seed).
-    mpc_options : dict, optional
-        Extra :class:`ReachMPC` options (defaults: :data:`DEFAULT_MPC`).
+    mpc_options : MPCOptions or dict, optional
+        :class:`~verimpc.mpc.MPCOptions` of the NLPs (a dict of fields is applied over
+        :data:`DEFAULT_MPC`, itself over ``MPCOptions()``).
     surrogate_options : dict, optional
         :class:`GPSurrogate` options (over :data:`DEFAULT_SURROGATE` and the problem's
         ``surrogate_options``).
 
     Notes
     -----
-    The NLPs of each kind are built lazily, on first use.
+    The NLPs of each kind are built lazily, on first use.  ``start(problem, strategy)``
+    begins a run, ``make_step(x)`` decides one control period and ``observe(x_next)``
+    learns (:func:`verimpc.algorithms.loop.run_closed_loop`).
     """
 
-    DEFAULT_MPC = {"smooth": 0.01, "max_iter": 100, "hessian": "limited-memory"}
+    #: Overrides of ``MPCOptions()`` for the Monte Carlo NLPs (none: ``MPCOptions`` is the
+    #: single source of defaults; the campaign records these in its configuration).
+    DEFAULT_MPC: dict = {}
     DEFAULT_SURROGATE = {"gap_margin": 0.0}
 
     def __init__(
-        self, problem: CostAwareProblem, *, mpc_options: dict | None = None, surrogate_options: dict | None = None
+        self,
+        problem: CostAwareProblem,
+        *,
+        mpc_options: MPCOptions | dict | None = None,
+        surrogate_options: dict | None = None,
     ) -> None:
         self.template = problem
-        self.mpc_options = {**self.DEFAULT_MPC, **(mpc_options or {})}
+        if isinstance(mpc_options, MPCOptions):
+            self.options = mpc_options
+        else:
+            self.options = MPCOptions.from_any({**self.DEFAULT_MPC, **(mpc_options or {})})
+        self.mpc_options = self.options.to_dict()
         self.surrogate_options = {**self.DEFAULT_SURROGATE, **problem.surrogate_options, **(surrogate_options or {})}
         self.cost = problem.mpc_cost if problem.mpc_cost is not None else InputForceCost(0.5)
         self._model = problem.disturbance_model()
@@ -217,6 +275,7 @@ class CostAwareController:
         self._anchor: AnchorFieldDisturbance | None = None
         self._mpcs: dict[tuple[str, str], ReachMPC] = {}
         self._table: TabulatedBounds | None = None
+        self._run: _StrategyRunState | None = None
         self.build_time = 0.0
 
     def _provider(self, kind: str) -> Any:
@@ -253,8 +312,7 @@ class CostAwareController:
                 options.update(beta=(0.0, float(prob.beta_max)), min_probability=0.0)
             else:
                 options.update(beta=0.0)
-            options.update(self.mpc_options)
-            self._mpcs[key] = ReachMPC(prob.system, self._provider(kind), **options)
+            self._mpcs[key] = ReachMPC(prob.system, self._provider(kind), options=self.options, **options)
             self.build_time += time.perf_counter() - t0
         return self._mpcs[key]
 
@@ -281,6 +339,65 @@ class CostAwareController:
         for mpc in self._mpcs.values():
             mpc.reset()
 
+    # ------------------------------------------------------------------ a run
+    def start(
+        self, problem: CostAwareProblem, strategy: Strategy, verify: bool = True, keep_plans: bool = False
+    ) -> None:
+        """Begin a run of ``strategy`` on ``problem`` (fresh GP data, no stored plan)."""
+        model = problem.disturbance_model()
+        self.refresh(problem, model)
+        self._run = _StrategyRunState(problem, strategy, model, bool(verify), bool(keep_plans))
+
+    def make_step(self, x: np.ndarray) -> StrategyStep:
+        """Solve (27) from the true state ``x``, certify, and pick the move to apply: the
+        first move of the new plan if accepted, else the next move of the stored plan
+        (``control`` None when none is left)."""
+        t0 = time.perf_counter()
+        run = self._run
+        if run is None:
+            raise RuntimeError("call start(problem, strategy) before make_step / observe")
+        problem, strat, k = run.problem, run.strategy, run.k
+        rule = "final" if (k == 0 or problem.goal_relaxation == "paper") else "any"
+        key = (strat.kind, rule)
+        mpc = self.mpc(*key)
+        box0 = problem.state_box(x)
+        warm = None
+        if run.plan and run.plan_from != key:
+            # the stored plan is not this NLP's last solution: start from its remaining moves
+            rest = np.asarray(run.plan, dtype=float)
+            warm = np.vstack([rest, np.repeat(rest[-1:], problem.D - len(rest), axis=0)])
+        elif not run.plan:
+            mpc.reset()
+        kwargs = {}
+        if strat.kind == "gp":
+            kwargs = dict(
+                beta_bounds=(strat.beta_min, strat.beta_max),
+                min_probability=0.0 if strat.min_probability is None else strat.min_probability,
+            )
+        res = mpc.solve(box0, warm_start=warm, **kwargs)
+        if run.verify:  # whatever the solver returned, only the independent check decides
+            ok = bool(np.all(np.isfinite(res.inputs))) and _certify(problem, strat, run.model, self, box0, res, rule)
+        else:
+            ok = res.success or res.feasible
+        if ok:
+            run.plan = [u.copy() for u in res.inputs]
+            # the NLP's own warm start (its last solution shifted, with multipliers) is
+            # the stored plan only when that solve converged
+            run.plan_from = key if res.success else None
+            if run.keep_plans:
+                run.plans.append({"step": k, "inputs": res.inputs.copy(), "tube": res.tube})
+        else:
+            run.plan_from = None
+        control = run.plan.pop(0) if run.plan else None
+        cost = float(problem.move_cost(control)) if control is not None else 0.0
+        return StrategyStep(k, rule, res, bool(ok), control, cost, time.perf_counter() - t0)
+
+    def observe(self, x_next: np.ndarray) -> None:
+        """Observe the disturbance at the state reached."""
+        run = self._run
+        run.model.observe(*run.problem.observe(x_next))
+        run.k += 1
+
 
 def _certify(
     problem: CostAwareProblem,
@@ -291,9 +408,26 @@ def _certify(
     res: Any,
     rule: str,
 ) -> bool:
+    """The independent acceptance test of a plan: its tube re-integrated with sound GP
+    bounds at the plan's own betas meets the target rule (:func:`verify_plan`), and those
+    betas satisfy the bounds and the chance constraint of (27) (checked here in numpy, not
+    trusted from the NLP)."""
     w_bounds: WBounds
     if strategy.kind == "gp":
-        w_bounds = controller.sound_table(model).w_bounds(beta_lo=max(res.beta_lo, 0.0), beta_hi=max(res.beta_hi, 0.0))
+        b_lo, b_hi = float(res.beta_lo), float(res.beta_hi)
+        tol = 1e-9
+        if not (
+            np.isfinite(b_lo)
+            and np.isfinite(b_hi)
+            and strategy.beta_min - tol <= b_lo <= strategy.beta_max + tol
+            and strategy.beta_min - tol <= b_hi <= strategy.beta_max + tol
+        ):
+            return False
+        if strategy.min_probability is not None and not (
+            float(coverage_probability(max(b_lo, 0.0), max(b_hi, 0.0))) >= strategy.min_probability - 1e-7
+        ):
+            return False
+        w_bounds = controller.sound_table(model).w_bounds(beta_lo=max(b_lo, 0.0), beta_hi=max(b_hi, 0.0))
     else:
         w_bounds = controller.true_field_bounds()
     cert = verify_plan(
@@ -347,91 +481,34 @@ def run_strategy(
         raise TypeError("strategy must be a Strategy or a name in STRATEGIES")
     if not isinstance(problem, CostAwareProblem):
         raise TypeError("problem must be a CostAwareProblem")
+    limit = problem.max_steps if max_steps is None else int(max_steps)
+    ctrl = controller or CostAwareController(problem)
     with single_threaded_blas():
-        return _run(
-            problem,
-            strat,
-            controller or CostAwareController(problem),
-            verify,
-            problem.max_steps if max_steps is None else int(max_steps),
-            samples_per_step,
-            keep_plans,
-        )
-
-
-def _run(problem, strat, controller, verify, max_steps, samples_per_step, keep_plans) -> StrategyRun:
-    start = time.perf_counter()
-    model = problem.disturbance_model()
-    controller.refresh(problem, model)
-    x = problem.x0.copy()
-    states = [x.copy()]
-    traj_t, traj_x = [np.array([0.0])], [x[None, :]]
-    plan: list[np.ndarray] = []
-    cost, reached, failure = 0.0, problem.goal_set.contains(x), None
-    solve_times, statuses, accepted, betas, step_costs, plans = [], [], [], [], [], []
-    k = 0
-    while not reached and k < max_steps:
-        rule = "final" if (k == 0 or problem.goal_relaxation == "paper") else "any"
-        mpc = controller.mpc(strat.kind, rule)
-        box0 = problem.state_box(x)
-        warm = None
-        if plan:
-            rest = np.asarray(plan, dtype=float)
-            warm = np.vstack([rest, np.repeat(rest[-1:], problem.D - len(rest), axis=0)])
-        kwargs = {}
-        if strat.kind == "gp":
-            kwargs = dict(
-                beta_bounds=(strat.beta_min, strat.beta_max),
-                min_probability=0.0 if strat.min_probability is None else strat.min_probability,
-            )
-        res = mpc.solve(box0, warm_start=warm, **kwargs)
-        solve_times.append(res.solve_time)
-        statuses.append(res.status)
-        # an unconverged but feasible iterate may be used, but only once certified
-        ok = (res.success or (verify and res.feasible)) and (
-            not verify or _certify(problem, strat, model, controller, box0, res, rule)
-        )
-        accepted.append(ok)
-        if ok:
-            plan = [u.copy() for u in res.inputs]
-            betas.append((res.beta_lo, res.beta_hi))
-            if keep_plans:
-                plans.append({"step": k, "inputs": res.inputs.copy(), "tube": res.tube})
-        if not plan:
-            failure = "infeasible"
-            break
-        u = plan.pop(0)
-        c = float(problem.move_cost(u))
-        cost += c
-        step_costs.append(c)
-        x, times, traj = simulate_step(
-            problem.system, problem.true_disturbance, x, u, problem.h, samples=samples_per_step
-        )
-        traj_t.append(k * problem.h + times[1:])
-        traj_x.append(traj[1:])
-        states.append(x.copy())
-        model.observe(*problem.observe(x))
-        k += 1
-        reached = problem.goal_set.contains(x)
-    if not reached and failure is None:
-        failure = "max-steps"
+        start = time.perf_counter()
+        ctrl.start(problem, strat, verify, keep_plans)
+        trace = run_closed_loop(ctrl, problem, limit, samples_per_step=samples_per_step)
+    steps = [r for r in trace.records if r.control is not None]
+    failure = None
+    if not trace.reached:
+        failure = "infeasible" if trace.stopped else "max-steps"
+    solved = trace.records
     return StrategyRun(
         strat.name,
         problem.seed,
-        cost,
-        k,
-        bool(reached),
+        float(sum(r.cost for r in steps)),
+        trace.steps,
+        bool(trace.reached),
         failure,
-        solve_times,
-        statuses,
-        accepted,
-        betas,
-        step_costs,
-        np.array(states),
-        np.vstack(traj_x),
-        np.concatenate(traj_t),
+        [r.result.solve_time for r in solved],
+        [r.result.status for r in solved],
+        [r.accepted for r in solved],
+        [(r.result.beta_lo, r.result.beta_hi) for r in solved if r.accepted],
+        [r.cost for r in steps],
+        trace.states,
+        trace.trajectory,
+        trace.trajectory_times,
         time.perf_counter() - start,
-        plans,
+        ctrl._run.plans,
     )
 
 

@@ -679,10 +679,10 @@ class MultipleShootingNLP:
         small block functions are compiled (:func:`verimpc.mpc.codegen.compile_functions`)."""
         if self._functions is None:
             compiled = None
-            if self.options.jit:
+            if self.options.compile:
                 from .codegen import compile_functions  # noqa: PLC0415
 
-                small = self.blocks.small_functions()
+                small = self.blocks.small_functions() + [self._rollout]
                 compiled, self.compile_report = compile_functions(
                     small,
                     name=self.spec.name,
@@ -690,22 +690,31 @@ class MultipleShootingNLP:
                     flags=self.options.jit_flags,
                     with_reverse=[b.fn for b in self.blocks.blocks],
                 )
+                self._rollout = compiled[self._rollout.name()]
             self._functions = self.blocks.build(compiled)
         return self._functions
 
-    def evaluate(self, xs: np.ndarray, pvec: np.ndarray) -> tuple[float, np.ndarray]:
-        """``(cost, g)`` at a point (the cost object's value, without penalties)."""
-        _f, g = self.functions()["nlp"](xs, pvec)
-        return float(self.cost_fn(xs, pvec)), np.array(g).reshape(-1)
+    def objective_and_constraints(self, xs: np.ndarray, pvec: np.ndarray) -> tuple[float, np.ndarray]:
+        """``(f, g)`` at a point (the NLP's objective, penalties included)."""
+        f, g = self.functions()["nlp"](xs, pvec)
+        return float(f), np.array(g).reshape(-1)
 
-    def consistent(self, xs: np.ndarray, pvec: np.ndarray) -> np.ndarray:
-        """``xs`` with the tube (and hulls) re-integrated from its inputs, disturbance boxes
-        and betas: the gap-closing constraints then hold exactly, and the remaining
-        violations are those of the plan itself."""
+    def consistent(self, xs: np.ndarray, pvec: np.ndarray, w_updates: int = 2) -> np.ndarray:
+        """``xs`` as a plan: its inputs and betas with the disturbance boxes moved
+        ``w_updates`` fixed-point steps towards consistency with the tube, the tube (and
+        hulls) re-integrated, and elastic target slacks raised to what that tube needs.
+        The gap-closing constraints then hold exactly; the remaining violations are those
+        of the plan itself (what single shooting would report for these inputs)."""
         spec = self.spec
-        z = xs[self.layout["z"]].reshape(spec.D, self.m).T
+        z = np.clip(xs[self.layout["z"]], self.lbx[self.layout["z"]], self.ubx[self.layout["z"]])
+        z = z.reshape(spec.D, self.m).T
         _u, W, b, aux, ts = self.split(xs)
-        rows, _wn, _tg = self.rollout(pvec, z, W, b)
+        if spec.implicit and w_updates:
+            W = self._fixed_point_w(pvec, z, b, W, iterations=w_updates)
+        rows, _wn, tg = self.rollout(pvec, z, W, b)
+        if self.n_tslack:
+            need = np.maximum(self.options.terminal_margin - tg, 0.0)
+            ts = np.maximum(ts, np.where(np.isfinite(need), need, ts))
         return self._assemble_x(z, W, b, aux, ts, rows)
 
     def split(self, xs: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:

@@ -20,12 +20,13 @@ See :mod:`verimpc.mpc.solvers` for what was measured.
 
 Code generation
 ---------------
-``jit=True`` compiles the NLP's functions (objective, constraints and their exact
-derivatives) to C with the system C compiler and loads them as a shared library;
-compiled libraries are cached on disk (``cache_dir``, default
-``~/.cache/verimpc/casadi``) under a hash of the NLP, so a second build of the same
-model costs no compilation.  Without a compiler the NLP is evaluated by CasADi's
-virtual machine (the default ``jit=False``); see :mod:`verimpc.mpc.codegen`.
+With ``jit`` (by default whenever a C compiler is found) the NLP's small block functions
+(one RK4 step, one obstacle check, one disturbance pinning, ... and their exact
+derivatives) are compiled to C and loaded as a shared library; compiled libraries are
+cached on disk (``cache_dir``, default ``~/.cache/verimpc/casadi``) under a hash of the
+functions, so a second build of the same model costs no compilation.  Without a
+compiler CasADi's virtual machine evaluates the same functions (same results, about
+four times slower); see :mod:`verimpc.mpc.codegen`.
 """
 
 from __future__ import annotations
@@ -85,12 +86,17 @@ class MPCOptions:
         stops Ipopt once its objective stagnates for ``patience`` iterations (status
         ``"Feasible_Stagnated"``).  Costs a Python call per iteration.
     patience : int
+    monitor_tol : float
+        Largest constraint violation of an iterate the monitor counts as feasible.
     warm_start : {"primal-dual", "primal", "none"}
         Start each solve from the previous solution shifted by one move: inputs,
         tube and disturbance boxes (``"primal"``) and also the multipliers
         (``"primal-dual"``).
-    jit : bool
-        Compile the NLP functions to C (see the module docstring).
+    jit : bool or None
+        Compile the NLP's small block functions to C (see the module docstring).  None
+        (default): compile when a C compiler is found, unless the environment variable
+        ``VERIMPC_JIT`` is ``0`` (the test suite sets it: compiling costs tens of seconds
+        per new model, interpreting only speed).
     jit_flags : tuple of str
         Compiler flags of ``jit``.
     cache_dir : str or None
@@ -120,8 +126,9 @@ class MPCOptions:
     max_wall_time: float | None = None
     monitor: bool = False
     patience: int = 10
+    monitor_tol: float = 1e-7
     warm_start: str = "primal-dual"
-    jit: bool = False
+    jit: bool | None = None
     jit_flags: tuple = ("-O1",)
     cache_dir: str | None = None
     expand: bool = True
@@ -139,7 +146,15 @@ class MPCOptions:
         for label, allowed in choices.items():
             if getattr(self, label) not in allowed:
                 raise ValueError(f"{label} must be one of {allowed}, got {getattr(self, label)!r}")
-        for label in ("smooth", "smoothing", "avoid_margin", "terminal_margin", "w_pin", "w_regularization"):
+        for label in (
+            "smooth",
+            "smoothing",
+            "avoid_margin",
+            "terminal_margin",
+            "w_pin",
+            "w_regularization",
+            "monitor_tol",
+        ):
             value = getattr(self, label)
             if not (isinstance(value, (int, float)) and value >= 0):
                 raise ValueError(f"{label} must be a non-negative number, got {value!r}")
@@ -155,6 +170,15 @@ class MPCOptions:
             raise TypeError("solver_options must be a mapping of solver option names to values")
         object.__setattr__(self, "solver_options", dict(self.solver_options))
         object.__setattr__(self, "jit_flags", tuple(str(f) for f in self.jit_flags))
+
+    @property
+    def compile(self) -> bool:
+        """Whether the NLP functions are compiled (``jit``, resolved for None)."""
+        if self.jit is not None:
+            return bool(self.jit)
+        import os  # noqa: PLC0415
+
+        return os.environ.get("VERIMPC_JIT", "1") != "0"
 
     def replace(self, **changes: Any) -> MPCOptions:
         """A copy with some fields changed (unknown names raise ``TypeError``)."""

@@ -381,21 +381,38 @@ class ReachMPC:
     def attempt(self, cand: Candidate, pvec: np.ndarray, lbx, ubx, lbg) -> _Attempt:
         """One solver run from ``cand``; the point is judged with its tube re-integrated."""
         form = self.formulation
+
+        def check(x: np.ndarray) -> tuple[float, float, np.ndarray]:
+            return self._judge(x, pvec, lbx, ubx, lbg)
+
         try:
-            out = self.solver.solve(cand.x0, pvec, lbx, ubx, lbg, form.ubg, cand.lam_x0, cand.lam_g0)
+            out = self.solver.solve(cand.x0, pvec, lbx, ubx, lbg, form.ubg, cand.lam_x0, cand.lam_g0, check)
         except RuntimeError as exc:  # evaluation errors inside the solver's callbacks
             log.warning("%s: solver raised %s", self.name, exc)
             return _Attempt(False, float("inf"), "Exception", cand.x0, float("nan"), None)
         xs = out.x
         if not np.all(np.isfinite(xs)):
             return _Attempt(False, float("inf"), out.status, xs, float("nan"), out)
-        point = form.consistent(xs, pvec)
-        cost, gv = form.evaluate(point, pvec)
-        viol = float(np.max(np.concatenate([[0.0], lbg - gv, gv - form.ubg]))) if gv.size else 0.0
-        if not np.isfinite(viol):
-            viol = float("inf")
+        viol, _f, point = self._judge(xs, pvec, lbx, ubx, lbg)
+        cost = float(self.formulation.cost_fn(point, pvec))
         ok = out.status in CONVERGED_STATUSES and viol <= FEASIBILITY_TOL
-        return _Attempt(ok, viol, out.status, xs, cost, out)
+        return _Attempt(ok, viol, out.status, point, cost, out)
+
+    def _judge(self, xs: np.ndarray, pvec: np.ndarray, lbx, ubx, lbg) -> tuple[float, float, np.ndarray]:
+        """``(violation, objective, point)`` of a solver point with its tube re-integrated
+        from its inputs (:meth:`consistent`): what its plan is worth."""
+        form = self.formulation
+        if not np.all(np.isfinite(xs)):
+            return float("inf"), float("inf"), xs
+        point = form.consistent(xs, pvec)
+        f, gv = form.objective_and_constraints(point, pvec)
+        parts = [[0.0], lbx - point, point - ubx]
+        if gv.size:
+            parts += [lbg - gv, gv - form.ubg]
+        viol = float(np.max(np.concatenate(parts)))
+        if not np.isfinite(viol) or not np.isfinite(f):
+            return float("inf"), float("inf"), point
+        return viol, f, point
 
     def solve(
         self,

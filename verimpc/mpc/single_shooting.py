@@ -238,6 +238,7 @@ class SingleShootingNLP:
         )
         # common subexpressions (e.g. the GP features of components sharing an input) once
         objective, G = ca.cse([objective, G])
+        self._f_fn = ca.Function(f"{name}_f", [x, P], [objective])
         self._nlp = {"x": x, "p": P, "f": objective, "g": G}
 
     # ------------------------------------------------------------------ interface
@@ -290,9 +291,9 @@ class SingleShootingNLP:
         """Single shooting: every point is consistent with its inputs."""
         return xs
 
-    def evaluate(self, xs: np.ndarray, pvec: np.ndarray) -> tuple[float, np.ndarray]:
-        """``(cost, g)`` at a point (the cost object's value, without penalties)."""
-        return float(self.cost_fn(xs, pvec)), np.array(self.g_fn(xs, pvec)).reshape(-1)
+    def objective_and_constraints(self, xs: np.ndarray, pvec: np.ndarray) -> tuple[float, np.ndarray]:
+        """``(f, g)`` at a point (the NLP's objective, penalties included)."""
+        return float(self._f_fn(xs, pvec)), np.array(self.g_fn(xs, pvec)).reshape(-1)
 
     def tube(self, xs: np.ndarray, pvec: np.ndarray, inputs: np.ndarray) -> Tube:
         spec = self.spec

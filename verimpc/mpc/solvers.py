@@ -81,6 +81,9 @@ class IterationMonitor(ca.Callback):
         self.nx, self.ng = nx, ng
         self.patience, self.rel_tol, self.feas_tol = int(patience), float(rel_tol), float(feas_tol)
         self.bounds: tuple | None = None
+        #: optional ``check(x) -> (violation, objective, point)`` replacing the iterate's own
+        #: violation and objective (multiple shooting: the iterate with its tube re-integrated)
+        self.check = None
         self.reset()
         self.construct(name, {})
 
@@ -116,16 +119,19 @@ class IterationMonitor(ca.Callback):
     def eval(self, arg):
         self.iterations += 1
         x = np.array(arg[0]).reshape(-1)
-        f = float(arg[1])
-        g = np.array(arg[2]).reshape(-1)
-        lbx, ubx, lbg, ubg = self.bounds
-        viol = max(
-            0.0,
-            float(np.max(lbx - x, initial=0.0)),
-            float(np.max(x - ubx, initial=0.0)),
-            float(np.max(lbg - g, initial=0.0)),
-            float(np.max(g - ubg, initial=0.0)),
-        )
+        if self.check is not None:
+            viol, f, x = self.check(x)
+        else:
+            f = float(arg[1])
+            g = np.array(arg[2]).reshape(-1)
+            lbx, ubx, lbg, ubg = self.bounds
+            viol = max(
+                0.0,
+                float(np.max(lbx - x, initial=0.0)),
+                float(np.max(x - ubx, initial=0.0)),
+                float(np.max(lbg - g, initial=0.0)),
+                float(np.max(g - ubg, initial=0.0)),
+            )
         if viol <= self.feas_tol and np.isfinite(f):  # only feasible iterates count
             if f < self.best_f - self.rel_tol * (abs(self.best_f) + 1.0) or self.best_x is None:
                 self.since = 0
@@ -193,7 +199,9 @@ class NLPSolver:
                     opts["hess_lag"] = functions["hess_lag"]
                 opts.update(calc_lam_p=False)
             if options.monitor:
-                self.monitor = IterationMonitor(f"{name}_monitor", self.n_x, self.n_g, options.patience, 1e-3, 1e-7)
+                self.monitor = IterationMonitor(
+                    f"{name}_monitor", self.n_x, self.n_g, options.patience, 1e-3, options.monitor_tol
+                )
                 opts["iteration_callback"] = self.monitor
                 opts["iteration_callback_ignore_errors"] = False
             opts.update(options.solver_options)
@@ -245,9 +253,11 @@ class NLPSolver:
         ubg: np.ndarray,
         lam_x0: np.ndarray | None = None,
         lam_g0: np.ndarray | None = None,
+        check=None,
     ) -> SolverOutput:
         """One attempt from ``x0`` (and the multipliers, if given and warm starts of the
-        duals are on)."""
+        duals are on); ``check`` is the monitor's feasibility test (see
+        :class:`IterationMonitor`)."""
         start = time.perf_counter()
         warm = self._warm is not None and lam_x0 is not None and lam_g0 is not None
         solver = self._warm if warm else self._cold
@@ -256,6 +266,7 @@ class NLPSolver:
             args.update(lam_x0=lam_x0, lam_g0=lam_g0)
         if self.monitor is not None:
             self.monitor.bounds = (lbx, ubx, lbg, ubg)
+            self.monitor.check = check
             self.monitor.reset()
         sol = solver(**args)
         try:
