@@ -1,66 +1,198 @@
-"""Benchmark of the reachable-set MPC of Algorithm 1 (issue 4; not a test).
+"""Benchmark of the reachable-set MPC: the single-shooting and the multiple-shooting
+formulation side by side in one run (not a test; timings depend on the machine's load).
 
-Prints, per problem: the time to build the NLPs (once per problem), the median and p95
-Ipopt wall time per goal and per explore solve over a short closed-loop run, and the
-real-time factor = median step time (goal + explore solves) / h.  Targets (boat): median
-step under h = 0.2 s, stretch 50 ms.
+Per case study of Algorithm 1 (boat, icy vehicle, wind multirotor) and per formulation:
 
-Run: ``python benchmarks/bench_mpc.py [--steps 12] [--problems boat,icy_vehicle,wind_multirotor]``.
+* the NLP build time of the controller (goal, explore and nominal NLPs; the first build
+  of the multiple-shooting NLPs also compiles their small functions, cached on disk
+  afterwards: the status column says ``compiled``/``cached``/``interpreted``);
+* the median and p95 wall time of a control step that solves (goal and explore solves
+  and the certificates of their plans, i.e. ``Algorithm1Controller.make_step``), and the
+  real-time factor ``median / h``;
+* where a step's time goes: NLP function evaluations (objective, constraints and their
+  derivatives, inside the solver), the rest of the solver (linear algebra, iteration
+  logic), starting points, certificates (:func:`verimpc.mpc.verify_plan`, ``pi_safe``
+  tails) and everything else (Python bookkeeping);
+* the outcome: steps, modes, reached goal, violations.
+
+Then the multirotor Monte Carlo (Algorithms 2-3) with both formulations: the campaign
+wall time over ``--campaign-seeds`` x ``--campaign-strategies`` on ``--workers``
+processes, the median solve time per step of each strategy, and the mean cost.
+
+Targets (new formulation): boat median step <= 50 ms and p95 <= 200 ms; wind multirotor
+<= 50 ms; icy vehicle <= 25 ms; multirotor median solve <= 20 ms; build <= 2 s.
+
+Run: ``nice -n 5 python benchmarks/bench_mpc.py [--steps 12] [--problems boat,icy_vehicle,wind_multirotor]
+[--formulations old,new] [--campaign-seeds 501-503] [--campaign-strategies Pessimism,Opt2] [--workers 2]``.
 """
 
 from __future__ import annotations
 
 import argparse
+import os
+import statistics
+import tempfile
 import time
+from pathlib import Path
 
 import numpy as np
 
 from verimpc.algorithms import Algorithm1Controller, run_algorithm1
+from verimpc.mpc import MPCOptions
+
+FORMULATIONS = {
+    # the closed loops' settings before multiple shooting (single shooting, L-BFGS, monitor)
+    "old": MPCOptions.legacy(),
+    "new": MPCOptions(),
+}
+#: iteration budgets of the goal MPC and its nominal seed with the old settings
+OLD_GOAL = {"goal_max_iter": 100, "nominal_max_iter": 100}
 
 
 def _problem(name: str):
     import verimpc.models as models  # noqa: PLC0415
 
-    factory = {
-        "boat": "boat_problem",
-        "icy_vehicle": "icy_vehicle_problem",
-        "wind_multirotor": "wind_multirotor_problem",
-    }[name]
-    return getattr(models, factory, None)
+    return {
+        "boat": models.boat_problem,
+        "icy_vehicle": models.icy_vehicle_problem,
+        "wind_multirotor": models.wind_multirotor_problem,
+    }[name]()
+
+
+def _instrument(ctrl: Algorithm1Controller) -> list:
+    """Record every MPC solve's timings (bench-only wrapper of the instances' ``solve``)."""
+    log: list = []
+    for mpc in (ctrl.goal, ctrl.explore, ctrl.nominal):
+        if mpc is None:
+            continue
+        original = mpc.solve
+
+        def solve(*args, _original=original, **kwargs):
+            res = _original(*args, **kwargs)
+            log.append(res)
+            return res
+
+        mpc.solve = solve
+    return log
+
+
+def _stat(values, q):
+    a = np.asarray(values, dtype=float)
+    return float(np.percentile(a, q)) if a.size else float("nan")
+
+
+def bench_problem(name: str, label: str, steps: int) -> dict:
+    problem = _problem(name)
+    options = FORMULATIONS[label]
+    kwargs = OLD_GOAL if label == "old" else {}
+    t0 = time.perf_counter()
+    ctrl = Algorithm1Controller(problem, mpc_options=options, **kwargs)
+    build = time.perf_counter() - t0
+    reports = [getattr(m.formulation, "compile_report", None) for m in (ctrl.goal, ctrl.explore, ctrl.nominal) if m]
+    status = ",".join(sorted({r.status for r in reports if r is not None})) or "interpreted"
+    solves = _instrument(ctrl)
+    per_step = []
+    original_make_step = ctrl.make_step
+
+    def make_step(x, _orig=original_make_step):
+        before = len(solves)
+        rec = _orig(x)
+        rec.bench_solves = solves[before:]
+        return rec
+
+    ctrl.make_step = make_step
+    res = run_algorithm1(problem, max_steps=steps, controller=ctrl, assume_safe=True)
+    split = {"functions": 0.0, "solver other": 0.0, "start points": 0.0, "certificates": 0.0, "other": 0.0}
+    for rec in res.records:
+        if not (rec.goal_status or rec.explore_status):
+            continue
+        per_step.append(rec.step_time)
+        fun = sum(v for r in rec.bench_solves for k, v in r.timings.items() if k.startswith("t_wall_nlp"))
+        solver = sum(r.timings.get("solver", 0.0) for r in rec.bench_solves)
+        setup = sum(r.solve_time - r.timings.get("solver", 0.0) for r in rec.bench_solves)
+        split["functions"] += fun
+        split["solver other"] += max(solver - fun, 0.0)
+        split["start points"] += setup
+        split["certificates"] += rec.verify_time
+        split["other"] += max(rec.step_time - solver - setup - rec.verify_time, 0.0)
+    total = sum(split.values()) or 1.0
+    iters = [r.iterations for rec in res.records for r in getattr(rec, "bench_solves", [])]
+    return {
+        "problem": name,
+        "formulation": label,
+        "build": build,
+        "status": status,
+        "median": _stat(per_step, 50),
+        "p95": _stat(per_step, 95),
+        "h": problem.h,
+        "solving_steps": len(per_step),
+        "split": {k: v / total for k, v in split.items()},
+        "iterations": float(np.median(iters)) if iters else float("nan"),
+        "summary": res.summary(),
+        "modes": "".join(m[0] for m in res.modes),
+    }
+
+
+def bench_campaign(label: str, seeds: str, strategies: str, workers: int) -> dict:
+    from verimpc.experiments import load_runs, multirotor_campaign  # noqa: PLC0415
+
+    options = FORMULATIONS[label].to_dict()
+    with tempfile.TemporaryDirectory(prefix=f"bench_mpc_{label}_") as tmp:
+        t0 = time.perf_counter()
+        multirotor_campaign(seeds, strategies, workers=workers, out=Path(tmp), progress=False, mpc_options=options)
+        wall = time.perf_counter() - t0
+        runs = load_runs(Path(tmp))
+    per = {}
+    for r in runs:
+        d = per.setdefault(r["strategy"], {"times": [], "costs": [], "reached": 0, "runs": 0})
+        d["times"] += r["solve_times"]
+        d["costs"].append(r["cost"])
+        d["reached"] += bool(r["reached"])
+        d["runs"] += 1
+    return {"formulation": label, "wall": wall, "runs": len(runs), "per": per}
 
 
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--steps", type=int, default=12)
     ap.add_argument("--problems", default="boat,icy_vehicle,wind_multirotor")
+    ap.add_argument("--formulations", default="old,new")
+    ap.add_argument("--campaign-seeds", default="501-503", help="'' to skip the campaign")
+    ap.add_argument("--campaign-strategies", default="Pessimism,Opt2")
+    ap.add_argument("--workers", type=int, default=2)
     args = ap.parse_args(argv)
-    print(
-        f"{'problem':16s} {'build s':>8s} {'goal med':>9s} {'goal p95':>9s} {'expl med':>9s} {'expl p95':>9s} "
-        f"{'step med':>9s} {'RTF':>6s} {'steps':>6s}"
+    labels = [s.strip() for s in args.formulations.split(",") if s.strip()]
+    print(f"load average {os.getloadavg()[0]:.2f} on {os.cpu_count()} CPUs")
+    head = (
+        f"{'problem':16s} {'form':4s} {'build s':>8s} {'build':>11s} {'step med':>9s} {'step p95':>9s} {'RTF':>6s} "
+        f"{'its':>4s}  time split (functions / solver other / start points / certificates / other)"
     )
-    for name in args.problems.split(","):
-        factory = _problem(name.strip())
-        if factory is None:
-            print(f"{name:16s} not available")
-            continue
-        problem = factory()
-        t0 = time.perf_counter()
-        ctrl = Algorithm1Controller(problem)
-        build = time.perf_counter() - t0
-        res = run_algorithm1(problem, max_steps=args.steps, controller=ctrl, assume_safe=True)
-        goal = np.array([r.goal_time for r in res.records if r.goal_status])
-        expl = np.array([r.explore_time for r in res.records if r.explore_status])
-        steps = np.array([r.solve_time for r in res.records if r.goal_status or r.explore_status])
-
-        def stat(a, q):
-            return float(np.percentile(a, q)) if a.size else float("nan")
-
-        med = stat(steps, 50)
-        print(
-            f"{name:16s} {build:8.2f} {stat(goal, 50):9.3f} {stat(goal, 95):9.3f} {stat(expl, 50):9.3f} "
-            f"{stat(expl, 95):9.3f} {med:9.3f} {med / problem.h:6.2f} {res.steps:6d}"
-        )
-        print(f"{'':16s} {res.summary()}")
+    print(head)
+    rows = []
+    for name in [p.strip() for p in args.problems.split(",") if p.strip()]:
+        for label in labels:
+            r = bench_problem(name, label, args.steps)
+            rows.append(r)
+            sp = r["split"]
+            print(
+                f"{name:16s} {label:4s} {r['build']:8.2f} {r['status']:>11s} {r['median']:9.3f} {r['p95']:9.3f} "
+                f"{r['median'] / r['h']:6.2f} {r['iterations']:4.0f}  "
+                + " / ".join(f"{100 * sp[k]:.0f}%" for k in sp),
+                flush=True,
+            )
+            print(f"{'':21s}{r['summary']}; modes {r['modes']}", flush=True)
+    if args.campaign_seeds:
+        print(f"multirotor campaign: seeds {args.campaign_seeds} x {args.campaign_strategies}, {args.workers} workers")
+        for label in labels:
+            c = bench_campaign(label, args.campaign_seeds, args.campaign_strategies, args.workers)
+            parts = []
+            for strat, d in c["per"].items():
+                parts.append(
+                    f"{strat} median solve {statistics.median(d['times']) * 1e3:.1f} ms, mean cost "
+                    f"{statistics.mean(d['costs']):.2f}, reached {d['reached']}/{d['runs']}"
+                )
+            print(f"  {label:4s} wall {c['wall']:7.1f} s for {c['runs']} runs; " + "; ".join(parts), flush=True)
+    print(f"load average {os.getloadavg()[0]:.2f}")
     return 0
 
 

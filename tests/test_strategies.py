@@ -13,6 +13,7 @@ import verimpc.gp
 from verimpc.algorithms.strategies import STRATEGIES, CostAwareController, run_strategy
 from verimpc.gp import coverage_probability
 from verimpc.models.multirotor_scenario import multirotor_problem
+from verimpc.mpc import MPCOptions
 
 TOL = 1e-6
 
@@ -23,10 +24,17 @@ def chance_ok(beta_lo: float, beta_hi: float, min_probability: float, tol: float
     return bool(in_box and stats.norm.cdf(beta_hi) - stats.norm.cdf(-beta_lo) >= min_probability - tol)
 
 
+#: NLP-level properties of (27) are checked with the quasi-Newton Hessian and Ipopt's best
+#: feasible iterate kept (the stagnation monitor): the closed loops accept only certified
+#: plans, whatever the solver returns, but these tests are about the NLP's constraints
+#: themselves (and the no-freedom case has no interior for the exact-Hessian barrier path)
+NLP_OPTIONS = MPCOptions(hessian="limited-memory", monitor=True, monitor_tol=1e-6, max_iter=150)
+
+
 @pytest.fixture(scope="module")
 def setup():
     problem = multirotor_problem(501)
-    controller = CostAwareController(problem)
+    controller = CostAwareController(problem, mpc_options=NLP_OPTIONS)
     controller.refresh(problem, problem.disturbance_model())
     mpc = controller.mpc("gp", "final")
     box0 = problem.state_box(problem.x0)
@@ -91,7 +99,7 @@ def test_a_broken_chance_constraint_is_caught(setup, monkeypatch):
         return coverage_probability(beta_lo, beta_hi) + 0.4
 
     monkeypatch.setattr(verimpc.gp, "coverage_probability", overstated)
-    broken_ctrl = CostAwareController(problem)
+    broken_ctrl = CostAwareController(problem, mpc_options=NLP_OPTIONS)
     broken_ctrl.refresh(problem, problem.disturbance_model())
     broken = broken_ctrl.mpc("gp", "final")
     res = broken.solve(box0, beta_bounds=(0.0, 3.0), min_probability=q)
