@@ -176,8 +176,7 @@ def main(argv=None) -> int:
             sp = r["split"]
             print(
                 f"{name:16s} {label:4s} {r['build']:8.2f} {r['status']:>11s} {r['median']:9.3f} {r['p95']:9.3f} "
-                f"{r['median'] / r['h']:6.2f} {r['iterations']:4.0f}  "
-                + " / ".join(f"{100 * sp[k]:.0f}%" for k in sp),
+                f"{r['median'] / r['h']:6.2f} {r['iterations']:4.0f}  " + " / ".join(f"{100 * sp[k]:.0f}%" for k in sp),
                 flush=True,
             )
             print(f"{'':21s}{r['summary']}; modes {r['modes']}", flush=True)

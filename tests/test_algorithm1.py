@@ -192,3 +192,22 @@ def test_nominal_seed_is_a_field_of_the_controller(controller):
     assert controller.nominal is not None and controller.nominal.name == "nominal_mpc"
     assert not hasattr(controller.goal, "nominal")
     assert build_nominal_mpc(boat_problem(), ConstantDisturbance(Box([-1.0, -1.0], [1.0, 1.0]))) is None
+
+
+def test_solver_out_of_iterations_never_applies_an_unverified_plan():
+    """One iteration per solve (the solver always runs out of iterations): every step that
+    follows a new plan has that plan's certificate, nothing enters a rock, and the
+    persistent-safety check (Theorem 1) passes."""
+    from verimpc.mpc import MPCOptions  # noqa: PLC0415
+
+    problem = boat_problem()
+    ctrl = Algorithm1Controller(problem, mpc_options=MPCOptions(max_iter=1))
+    res = run_algorithm1(problem, max_steps=4, controller=ctrl, assume_safe=True)
+    assert res.violations == []
+    for rec in res.records:
+        if rec.plan_origin == rec.k:  # a new plan was adopted at this step
+            cert = rec.goal_certificate if rec.mode == "goal" else rec.explore_certificate
+            assert cert is not None and cert.success
+        if rec.mode == "fallback":
+            assert rec.reasons
+    assert check_persistent_safety(res).passed

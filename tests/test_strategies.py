@@ -117,3 +117,36 @@ def test_sound_table_is_kept_for_the_run_model(setup):
     assert controller.sound_table(problem.disturbance_model()) is not table
     lo = hi = problem.x0
     np.testing.assert_array_equal(table.w_bounds(3.0)(lo, hi)[0], table.bounds(lo, hi, 3.0)[0])
+
+
+def test_faulty_solves_are_never_accepted(setup, monkeypatch):
+    """Whatever the solver returns, the closed loop accepts only certified plans whose
+    betas pass the independent chance check: NaN inputs, a 'converged' plan that misses
+    the goal, and a certifiable plan reported with betas that break the chance constraint
+    are all rejected (the stored plan, or none, is used instead)."""
+    problem, ctrl, mpc, box0, pes = setup
+    from verimpc.mpc import MPCResult  # noqa: PLC0415
+
+    def fake(inputs, betas):
+        def solve(*_args, **_kwargs):
+            return MPCResult(True, "Solve_Succeeded", "fake", np.asarray(inputs, float), None, 0.0, 0.0, 0, *betas)
+
+        return solve
+
+    hover = np.tile([9.81, 0.0], (problem.D, 1))
+    cases = {
+        "nan": fake(np.full((problem.D, 2), np.nan), (3.0, 3.0)),
+        "misses the goal": fake(hover, (3.0, 3.0)),
+        "chance broken": fake(pes.inputs, (0.0, 0.0)),
+    }
+    for label, solve in cases.items():
+        ctrl.start(problem, STRATEGIES["Opt2"])
+        monkeypatch.setattr(ctrl.mpc("gp", "final"), "solve", solve)
+        step = ctrl.make_step(problem.x0)
+        assert not step.accepted, label
+        assert step.control is None, label  # nothing stored yet: the run would stop
+    # the genuine certified plan is accepted (the check is not vacuous)
+    ctrl.start(problem, STRATEGIES["Pessimism"])
+    monkeypatch.setattr(ctrl.mpc("gp", "final"), "solve", fake(pes.inputs, (3.0, 3.0)))
+    step = ctrl.make_step(problem.x0)
+    assert step.accepted and np.allclose(step.control, pes.inputs[0])

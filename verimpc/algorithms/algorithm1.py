@@ -18,6 +18,14 @@ Reading of the paper adopted here (and where the authors' code differs):
   status (the authors accepted iteration-limit exits unverified).
 * the MPC's box is ``x_k ± box_radius`` around the measured state (the authors'
   ±0.1 in v and psi for the boat).
+
+Structure: :class:`Algorithm1Controller` holds the NLPs (built once per problem family)
+and the state of a run; ``start(problem)`` begins a run, ``make_step(x)`` decides one
+control period from the measured state (lines 4-13: ``_try_goal``, ``_try_explore``,
+``_fallback``) and returns a :class:`StepRecord` whose ``control`` the plant receives,
+and ``observe(x_next)`` adds the observation (line 14).  :func:`run_algorithm1` is the
+validation plus the loop of :func:`verimpc.algorithms.loop.run_closed_loop`, shared with
+the strategies of Algorithms 2-3.
 """
 
 from __future__ import annotations

@@ -25,20 +25,38 @@ Blocks (the named builders of :class:`MultipleShootingNLP`)
 * ``_avoidance``: for every consecutive pair of integration boxes, the smooth
   disjunction "the hull avoids the unsafe box" (see :mod:`verimpc.mpc.reach_mpc`);
 * ``_disturbance_pinning``: implicit providers (:class:`verimpc.mpc.GPSurrogate`): the
-  per-move disturbance box ``W_d`` contains the GP bounds sampled on the hull of the
-  move's boxes, with the quadratic pinning penalty (zero at the tightest such box);
+  hull of each move's boxes along the GP input coordinates is a decision variable (an
+  equality with the smooth hull of the move's ``substeps + 1`` boxes), and the per-move
+  disturbance box ``W_d`` equals the smooth tightest box of the GP bounds sampled on that
+  hull (``MPCOptions.pinning="equality"``: log-sum-exp minimum/maximum of the samples, so
+  it contains every sample; ``"penalty"``: containment inequalities plus the quadratic
+  pinning penalty of the single-shooting formulation).  Lifting the hull makes the GP
+  evaluations a function of four scalars per move, which keeps their exact Hessian
+  small (without it, it was the largest block); the equality makes ``W_d`` a square,
+  well-posed function of the tube instead of a variable held by a penalty among many
+  nearly active sample constraints;
 * ``_target``: the final (or some control-instant) box inside the target, optionally
   elastic;
 * ``_chance``: the chance constraint of (27);
 * ``_cost``: the cost object's expression (:mod:`verimpc.mpc.costs`), built on ``SX``
   symbols of the tube rows and called on the NLP's rows.
 
-The blocks are assembled in ``MX`` and, by default (``MPCOptions.expand``), expanded
-into one ``SX`` graph, which CasADi's virtual machine evaluates fastest for NLPs of
-this size (a few hundred variables).  Decision vector layout: normalised inputs
-``Z`` (``D*m``, per move), disturbance boxes ``W`` (``(D+T)*2p``, implicit providers),
-``beta_lo, beta_hi`` (Optimism), auxiliary cost variables, terminal slacks, then the
-tube ``S`` (``2n`` per integration point: lower then upper corner).
+Every block is a small ``SX`` function of a few entries of the decision vector and the
+parameters, mapped over its instances (integration points, segments, moves); the NLP's
+exact gradient, Jacobian and Hessian of the Lagrangian are assembled from the blocks'
+own small derivative functions (:mod:`verimpc.mpc.assembly`), which is what makes them
+cheap and what :mod:`verimpc.mpc.codegen` compiles in seconds (letting CasADi
+differentiate the whole expanded NLP gives derivative graphs 2-5 times larger, too large
+to compile).  Decision vector layout: normalised inputs ``Z`` (``D*m``, per move),
+disturbance boxes ``W`` (``(D+T)*2p``, implicit providers), ``beta_lo, beta_hi``
+(Optimism), auxiliary cost variables, terminal slacks, move hulls, then the tube ``S``
+(``2n`` per integration point after the initial box, which is a parameter: lower then
+upper corner).
+
+What the solver returns is judged as a *plan*: :meth:`MultipleShootingNLP.consistent`
+re-integrates the tube of the returned inputs (and moves the disturbance boxes to the
+fixed point), so ``MPCResult.constraint_violation`` is the violation of the plan itself,
+as single shooting would report it, not of the lifted iterate.
 
 Warm start
 ----------

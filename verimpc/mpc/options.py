@@ -101,9 +101,6 @@ class MPCOptions:
         Compiler flags of ``jit``.
     cache_dir : str or None
         Directory of the compiled libraries (None: ``~/.cache/verimpc/casadi``).
-    expand : bool
-        Multiple shooting: expand the NLP into one ``SX`` graph (faster evaluation) instead
-        of keeping ``MX`` calls of the mapped step functions.
     verbose : bool
         Solver output.
     solver_options : mapping
@@ -131,7 +128,6 @@ class MPCOptions:
     jit: bool | None = None
     jit_flags: tuple = ("-O1",)
     cache_dir: str | None = None
-    expand: bool = True
     verbose: bool = False
     solver_options: Mapping[str, Any] = field(default_factory=dict)
 

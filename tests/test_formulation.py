@@ -1,0 +1,273 @@
+"""The multiple-shooting MPC formulation: block-assembled derivatives, tube, warm start,
+code generation, options, and its equivalence with the single-shooting formulation."""
+
+from __future__ import annotations
+
+import math
+
+import casadi as ca
+import numpy as np
+import pytest
+
+from verimpc import Box, embedding_tube
+from verimpc.algorithms.strategies import CostAwareController, run_strategy
+from verimpc.models import BOAT_UNSAFE, boat, boat_problem
+from verimpc.models.multirotor_scenario import multirotor_problem
+from verimpc.mpc import (
+    ConstantDisturbance,
+    ExplorationCost,
+    GoalDistanceCost,
+    GPSurrogate,
+    MPCOptions,
+    ReachMPC,
+    verify_plan,
+)
+from verimpc.mpc.codegen import compile_functions
+from verimpc.mpc.formulation import MultipleShootingNLP
+
+W_BOX = Box([-0.3, -0.3], [0.3, 0.3])
+SAFE = Box([-5000, -6 * math.pi, -2, -5], [5000, 6 * math.pi, 1, 15])
+BOX0 = Box([-0.1, -0.1, -1.0, 14.0], [0.1, 0.1, -1.0, 14.0])
+
+
+def _boat_gp_mpc(**options) -> tuple[ReachMPC, np.ndarray]:
+    prob = boat_problem()
+    sur = GPSurrogate(prob.disturbance_model(), prob.gp_domain, gap_margin=0.0)
+    mpc = ReachMPC(
+        prob.system,
+        sur,
+        D=prob.D,
+        h=prob.h,
+        substeps=prob.substeps,
+        input_box=prob.input_box,
+        target_set=prob.explore_target,
+        unsafe_sets=prob.unsafe_sets,
+        cost=ExplorationCost(prob.exploration_terms, prob.goal_center),
+        initial_guesses=prob.initial_guesses,
+        **options,
+    )
+    return mpc, mpc.parameters(prob.state_box(prob.x0))
+
+
+def _reference_derivatives(form: MultipleShootingNLP):
+    """CasADi's own AD of the whole NLP (expanded), independent of the block assembly."""
+    nlp = form.functions()["nlp"].expand()
+    x, p = ca.SX.sym("x", form.n_x), ca.SX.sym("p", nlp.nnz_in(1))
+    f, g = nlp(x, p)
+    lf, lg = ca.SX.sym("lf"), ca.SX.sym("lg", g.shape[0])
+    jac = ca.Function("ref_jac", [x, p], [ca.jacobian(g, x)])
+    hess = ca.Function("ref_hess", [x, p, lf, lg], [ca.triu(ca.hessian(lf * f + ca.dot(lg, g), x)[0])])
+    grad = ca.Function("ref_grad", [x, p], [ca.gradient(f, x)])
+    return jac, hess, grad
+
+
+def _check_derivatives(mpc: ReachMPC, pvec: np.ndarray, betas=np.zeros(0), seed: int = 0) -> None:
+    form = mpc.formulation
+    fns = form.functions()
+    jac, hess, grad = _reference_derivatives(form)
+    rng = np.random.default_rng(seed)
+    x0 = form.initial_point(np.asarray(mpc._guesses[0]), pvec, betas)
+    for _ in range(3):
+        x = x0 + 0.01 * rng.normal(size=x0.size)
+        lam = rng.normal(size=form.lbg.size)
+        lf = float(rng.uniform(0.5, 2.0))
+        j1 = np.array(ca.densify(fns["jac_g"](x, pvec)[1]))
+        j2 = np.array(ca.densify(jac(x, pvec)))
+        h1 = np.array(ca.densify(fns["hess_lag"](x, pvec, lf, lam)))
+        h2 = np.array(ca.densify(hess(x, pvec, lf, lam)))
+        g1 = np.array(fns["grad_f"](x, pvec)[1]).reshape(-1)
+        g2 = np.array(grad(x, pvec)).reshape(-1)
+        scale = lambda a: 1e-9 * (1.0 + np.abs(a).max())  # noqa: E731
+        assert np.abs(j1 - j2).max() <= scale(j2)
+        assert np.abs(h1 - h2).max() <= scale(h2)
+        assert np.abs(g1 - g2).max() <= scale(g2)
+        full = np.array(ca.densify(fns["hess_lag_full"](x, pvec, lf, lam)))
+        np.testing.assert_allclose(np.triu(full), h1, atol=scale(h1))
+        np.testing.assert_allclose(full, full.T, atol=scale(h1))
+
+
+def test_block_derivatives_match_casadi_ad_implicit_provider():
+    """Boat explore NLP (GP surrogate: lifted hulls, disturbance boxes, eq. 49 cost)."""
+    mpc, pvec = _boat_gp_mpc()
+    _check_derivatives(mpc, pvec)
+
+
+def test_block_derivatives_match_casadi_ad_betas_chance_and_aux():
+    """Multirotor (27): beta decision variables, chance constraint, epigraph cost variables,
+    the 'any' target rule."""
+    prob = multirotor_problem(501)
+    ctrl = CostAwareController(prob)
+    ctrl.refresh(prob, prob.disturbance_model())
+    mpc = ctrl.mpc("gp", "any")
+    pvec = mpc.parameters(prob.state_box(prob.x0))
+    _check_derivatives(mpc, pvec, betas=np.array([1.0, 2.0]))
+
+
+def test_block_derivatives_match_casadi_ad_explicit_provider_with_tail():
+    from verimpc.algorithms import closed_loop_system  # noqa: PLC0415
+
+    prob = boat_problem()
+    mpc = ReachMPC(
+        boat(),
+        ConstantDisturbance(W_BOX),
+        D=3,
+        h=0.2,
+        substeps=3,
+        input_box=prob.input_box,
+        target_set=SAFE,
+        unsafe_sets=list(BOAT_UNSAFE),
+        cost=GoalDistanceCost(prob.goal_center),
+        tail_system=closed_loop_system(prob),
+        tail_moves=1,
+        terminal_penalty=100.0,
+        initial_guesses=[np.zeros((3, 2))],
+    )
+    _check_derivatives(mpc, mpc.parameters(BOX0))
+
+
+def test_tube_of_the_nlp_is_the_rk4_embedding_tube():
+    """Without smoothing, the NLP's tube (gap-closing constraints satisfied) is the numpy
+    RK4 embedding tube of the same inputs (eq. 23), integration point by integration point."""
+    prob = boat_problem()
+    mpc = ReachMPC(
+        boat(),
+        ConstantDisturbance(W_BOX),
+        D=5,
+        h=0.2,
+        substeps=6,
+        input_box=prob.input_box,
+        target_set=SAFE,
+        unsafe_sets=list(BOAT_UNSAFE),
+        cost=GoalDistanceCost(prob.goal_center),
+        smooth=0.0,
+    )
+    rng = np.random.default_rng(4)
+    u = rng.uniform(-1, 1, (5, 2)) * [40.0, 0.5]
+    tube = mpc.tube(BOX0, u)
+    ref = embedding_tube(boat(), BOX0, u, 0.2, W_BOX, substeps=6)
+    np.testing.assert_allclose(tube.lower, ref.lower, atol=1e-9)
+    np.testing.assert_allclose(tube.upper, ref.upper, atol=1e-9)
+    # and the decision vector built from those inputs closes every gap exactly
+    form = mpc.formulation
+    pvec = mpc.parameters(BOX0)
+    x0 = form.initial_point(u, pvec, np.zeros(0))
+    _f, g = form.objective_and_constraints(x0, pvec)
+    dyn = [i for i, lab in enumerate(form.labels) if lab.startswith("dyn")]
+    assert len(dyn) == 30 * 8 and np.abs(g[dyn]).max() < 1e-9
+
+
+def test_shifted_warm_start_moves_one_move_and_keeps_the_gaps_closed():
+    mpc, pvec = _boat_gp_mpc()
+    prob = boat_problem()
+    res = mpc.solve(prob.state_box(prob.x0))
+    form = mpc.formulation
+    xs, lam_x, lam_g = mpc._last
+    x1, lx, lg = form.shift(xs, pvec, lam_x, lam_g)
+    u0, u1 = form.split(xs)[0], form.split(x1)[0]
+    np.testing.assert_allclose(u1, np.vstack([u0[1:], u0[-1:]]))
+    np.testing.assert_allclose(res.inputs[1:], u1[:-1])
+    _f, g = form.objective_and_constraints(x1, pvec)
+    gaps = [i for i, lab in enumerate(form.labels) if lab.startswith(("dyn", "hull"))]
+    assert np.abs(g[gaps]).max() < 1e-9
+    # the multipliers of every per-move block move with it
+    dyn = [i for i, lab in enumerate(form.labels) if lab.startswith("dyn[")]
+    per_move = 2 * form.n * prob.substeps
+    np.testing.assert_allclose(lg[dyn][:-per_move], lam_g[dyn][per_move:])
+    assert lx.shape == lam_x.shape
+
+
+def test_compile_functions_matches_the_interpreter_and_caches(tmp_path):
+    x = ca.SX.sym("x", 3)
+    f = ca.Function("verimpc_test_fn", [x], [ca.vertcat(ca.sin(x[0]) * x[1], ca.exp(x[2]) - x[0] ** 2)])
+    compiled, report = compile_functions([f], name="test", cache_dir=tmp_path, with_reverse=[f])
+    if report.status == "interpreted":
+        pytest.skip(f"no working C compiler: {report.message}")
+    assert report.status == "compiled" and report.path.exists()
+    v = np.array([0.3, -1.2, 0.7])
+    np.testing.assert_allclose(np.array(compiled["verimpc_test_fn"](v)), np.array(f(v)), rtol=1e-14)
+    # reverse-mode derivatives come from the library too
+    xs = ca.MX.sym("x", 3)
+    jac = ca.Function("j", [xs], [ca.jacobian(compiled["verimpc_test_fn"](xs), xs)])
+    ref = ca.Function("r", [x], [ca.jacobian(f(x), x)])
+    np.testing.assert_allclose(np.array(jac(v)), np.array(ref(v)), rtol=1e-12)
+    _again, report2 = compile_functions([f], name="test", cache_dir=tmp_path, with_reverse=[f])
+    assert report2.status == "cached" and report2.path == report.path
+
+
+def test_compile_functions_falls_back_without_a_compiler(monkeypatch, tmp_path):
+    import verimpc.mpc.codegen as codegen  # noqa: PLC0415
+
+    monkeypatch.setattr(codegen, "find_compiler", lambda: None)
+    x = ca.SX.sym("x")
+    f = ca.Function("verimpc_test_fallback", [x], [x * x])
+    out, report = codegen.compile_functions([f], name="fallback", cache_dir=tmp_path)
+    assert report.status == "interpreted" and out["verimpc_test_fallback"] is f
+    assert not any(tmp_path.iterdir())
+
+
+def test_mpc_options_validate_and_merge():
+    with pytest.raises(ValueError, match="formulation"):
+        MPCOptions(formulation="collocation")
+    with pytest.raises(ValueError, match="max_iter"):
+        MPCOptions(max_iter=0)
+    with pytest.raises(ValueError, match="smooth"):
+        MPCOptions(smooth=-1.0)
+    with pytest.raises(TypeError, match="unknown MPC option"):
+        MPCOptions.from_any({"max_iters": 3})
+    merged = MPCOptions.from_any({"max_iter": 7}, smooth=0.02)
+    assert (merged.max_iter, merged.smooth, merged.formulation) == (7, 0.02, "multiple-shooting")
+    assert MPCOptions.from_any(merged.to_dict()) == merged
+    rti = MPCOptions.real_time(2)
+    assert (rti.solver, rti.max_iter, rti.warm_start) == ("sqp", 2, "primal-dual")
+    legacy = MPCOptions.legacy()
+    assert (legacy.formulation, legacy.hessian, legacy.monitor) == ("single-shooting", "limited-memory", True)
+
+
+def test_both_formulations_give_certified_plans_of_equal_cost():
+    """Old (single shooting) and new (multiple shooting) NLPs of the same explore problem
+    with a known disturbance box: both plans pass the independent certificate, and their
+    costs agree within 5%."""
+    prob = boat_problem()
+    results = {}
+    for label, options in (("new", MPCOptions(max_iter=150)), ("old", MPCOptions.legacy(max_iter=150))):
+        mpc = ReachMPC(
+            boat(),
+            ConstantDisturbance(W_BOX),
+            D=5,
+            h=0.2,
+            substeps=6,
+            input_box=prob.input_box,
+            target_set=SAFE,
+            unsafe_sets=list(BOAT_UNSAFE),
+            cost=GoalDistanceCost(prob.goal_center),
+            initial_guesses=[np.zeros((5, 2))],
+            options=options,
+        )
+        res = mpc.solve(BOX0)
+        assert res.feasible, (label, res.message)
+        cert = verify_plan(
+            boat(),
+            BOX0,
+            res.inputs,
+            h=0.2,
+            substeps=6,
+            w_bounds=W_BOX,
+            target_set=SAFE,
+            unsafe_sets=list(BOAT_UNSAFE),
+            input_box=prob.input_box,
+        )
+        assert cert.success, (label, cert.message)
+        results[label] = res
+    assert results["new"].cost == pytest.approx(results["old"].cost, rel=0.05)
+
+
+def test_closed_loop_costs_of_both_formulations_agree():
+    """Pessimism on a fixed seed: both formulations reach the goal with certified plans and
+    incurred costs within 5% (the same local solution of (27))."""
+    prob = multirotor_problem(503)
+    costs = {}
+    for label, options in (("new", MPCOptions()), ("old", MPCOptions.legacy(max_iter=100))):
+        run = run_strategy(prob, "Pessimism", controller=CostAwareController(prob, mpc_options=options))
+        assert run.reached and all(run.accepted), (label, run.failure)
+        costs[label] = run.cost
+    assert costs["new"] == pytest.approx(costs["old"], rel=0.05)
