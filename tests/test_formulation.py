@@ -61,12 +61,12 @@ def _reference_derivatives(form: MultipleShootingNLP):
     return jac, hess, grad
 
 
-def _check_derivatives(mpc: ReachMPC, pvec: np.ndarray, betas=np.zeros(0), seed: int = 0) -> None:
+def _check_derivatives(mpc: ReachMPC, pvec: np.ndarray, betas: tuple = (), seed: int = 0) -> None:
     form = mpc.formulation
     fns = form.functions()
     jac, hess, grad = _reference_derivatives(form)
     rng = np.random.default_rng(seed)
-    x0 = form.initial_point(np.asarray(mpc._guesses[0]), pvec, betas)
+    x0 = form.initial_point(np.asarray(mpc._guesses[0]), pvec, np.asarray(betas, dtype=float))
     for _ in range(3):
         x = x0 + 0.01 * rng.normal(size=x0.size)
         lam = rng.normal(size=form.lbg.size)
