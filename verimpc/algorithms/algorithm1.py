@@ -221,10 +221,10 @@ def _mpc_options(options: MPCOptions | dict | None) -> MPCOptions:
     return MPCOptions.from_any(options)
 
 
-def _goal_options(options: MPCOptions, goal_max_iter: int | None) -> MPCOptions:
-    """The goal MPC: the explore MPC's options with an elastic target (and an optional
-    iteration budget of its own)."""
-    penalty = options.terminal_penalty if options.terminal_penalty is not None else GOAL_TERMINAL_PENALTY
+def _goal_options(options: MPCOptions, goal_max_iter: int | None, penalty: float | None = None) -> MPCOptions:
+    """The goal MPC: the explore MPC's options with an elastic target (weight ``penalty``,
+    default :data:`GOAL_TERMINAL_PENALTY`) and an optional iteration budget of its own."""
+    penalty = GOAL_TERMINAL_PENALTY if penalty is None else float(penalty)
     return options.replace(terminal_penalty=penalty, max_iter=int(goal_max_iter or options.max_iter))
 
 
@@ -247,6 +247,8 @@ def explore_cost(problem: SafeExplorationProblem) -> MPCCost:
     if isinstance(problem.explore_cost, MPCCost):
         return problem.explore_cost
     if problem.explore_cost == "paper":
+        if problem.exploration_terms is None:
+            raise ValueError("explore_cost='paper' needs problem.exploration_terms")
         return ExplorationCost(problem.exploration_terms, problem.goal_center)
     return AuthorsExplorationCost(problem.goal_center)
 
@@ -257,6 +259,7 @@ def build_mpcs(
     options: MPCOptions | dict | None = None,
     *,
     goal_max_iter: int | None = None,
+    goal_penalty: float | None = None,
 ) -> tuple[ReachMPC, ReachMPC]:
     """The goal MPC (24, obj = goal, cost 48, elastic target) and the explore MPC (24,
     obj = safe, :func:`explore_cost`) of a problem, built once on a disturbance provider."""
@@ -268,7 +271,7 @@ def build_mpcs(
         target_set=problem.goal_set,
         cost=GoalDistanceCost(problem.goal_center),
         name="goal_mpc",
-        options=_goal_options(opts, goal_max_iter),
+        options=_goal_options(opts, goal_max_iter, goal_penalty),
         **args,
     )
     explore = ReachMPC(
@@ -289,6 +292,7 @@ def build_nominal_mpc(
     options: MPCOptions | dict | None = None,
     *,
     max_iter: int | None = None,
+    goal_penalty: float | None = None,
 ) -> ReachMPC | None:
     """The goal MPC's nominal companion (None for an explicit provider): the same problem
     for a point with the GP *mean* as disturbance, aiming at the goal box shrunk by a
@@ -297,7 +301,7 @@ def build_nominal_mpc(
     non-convex and local, and a certainty-equivalent path is a good start."""
     if not isinstance(provider, ImplicitProvider):
         return None
-    opts = _goal_options(_mpc_options(options), max_iter)
+    opts = _goal_options(_mpc_options(options), max_iter, goal_penalty)
     g = problem.goal_set
     inset = np.where(np.isfinite(g.width), 0.25 * np.where(np.isfinite(g.width), g.width, 0.0), 0.0)
     shrunk = Box(
@@ -393,6 +397,8 @@ class Algorithm1Controller:
     goal_max_iter, nominal_max_iter : int, optional
         Iteration budgets of the goal MPC and of its nominal seed (default: the explore
         MPC's ``max_iter``).
+    goal_penalty : float, optional
+        Weight of the goal MPC's elastic target (default :data:`GOAL_TERMINAL_PENALTY`).
 
     Attributes
     ----------
@@ -412,14 +418,22 @@ class Algorithm1Controller:
         surrogate_options: dict | None = None,
         goal_max_iter: int | None = None,
         nominal_max_iter: int | None = None,
+        goal_penalty: float | None = None,
     ) -> None:
         start = time.perf_counter()
         self.options = _mpc_options(mpc_options)
         self.model = problem.disturbance_model()
         sur = {**DEFAULT_SURROGATE, **problem.surrogate_options, **(surrogate_options or {})}
-        self.provider = GPSurrogate(self.model, problem.gp_domain, **sur)
-        self.goal, self.explore = build_mpcs(problem, self.provider, self.options, goal_max_iter=goal_max_iter)
-        self.nominal = build_nominal_mpc(problem, self.provider, self.options, max_iter=nominal_max_iter)
+        domain = problem.gp_domain
+        if domain is None:
+            raise ValueError("the problem has no gp_domain")
+        self.provider = GPSurrogate(self.model, domain, **sur)
+        self.goal, self.explore = build_mpcs(
+            problem, self.provider, self.options, goal_max_iter=goal_max_iter, goal_penalty=goal_penalty
+        )
+        self.nominal = build_nominal_mpc(
+            problem, self.provider, self.options, max_iter=nominal_max_iter, goal_penalty=goal_penalty
+        )
         self.build_time = time.perf_counter() - start
         self._run: _RunState | None = None
 
@@ -494,7 +508,7 @@ class Algorithm1Controller:
             refine=run.verify_refine,
             margin=run.verify_margin,
         )
-        if cert.success and target is problem.explore_target and run.n_tail > 0:
+        if cert.success and cert.tube is not None and target is problem.explore_target and run.n_tail > 0:
             tail = safety_tail(problem, cert.tube.final_box, run.n_tail, run.sound_bounds, margin=run.verify_margin)
             cert.details["tail"] = tail
             if not tail.success:
@@ -542,7 +556,9 @@ class Algorithm1Controller:
     def _try_explore(self, rec: StepRecord) -> bool:
         """Lines 8-10: a certified explore plan replaces the stored one."""
         run = self._state()
-        res, st, cert, t_solve, t_ver = self._attempt("explore", self.explore, rec.box, run.problem.explore_target)
+        target = run.problem.explore_target
+        assert target is not None  # the safe set by default (validated by the problem)
+        res, st, cert, t_solve, t_ver = self._attempt("explore", self.explore, rec.box, target)
         rec.explore_status, rec.explore_certificate, rec.explore_time = st, cert, t_solve
         rec.verify_time += t_ver
         if not cert.success:

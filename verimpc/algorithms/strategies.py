@@ -36,6 +36,7 @@ import numpy as np
 from .._threads import single_threaded_blas
 from ..gp import DisturbanceModel, TabulatedBounds, coverage_probability
 from ..mpc import AnchorFieldDisturbance, GPSurrogate, InputForceCost, MPCOptions, MPCResult, ReachMPC, verify_plan
+from ..boxes import Box
 from ..problem import CostAwareProblem
 from ..wbounds import WBounds
 from .loop import run_closed_loop
@@ -179,6 +180,14 @@ class StrategyRun:
         }
 
 
+def _gp_domain(problem: Any) -> Box | tuple[Box, ...]:
+    """The problem's GP domain (one Box per component after validation)."""
+    domain = problem.gp_domain
+    if domain is None:
+        raise ValueError("the problem has no gp_domain")
+    return domain if isinstance(domain, Box) else tuple(domain)
+
+
 @dataclass
 class StrategyStep:
     """What a strategy did at control step ``k``.
@@ -281,7 +290,7 @@ class CostAwareController:
     def _provider(self, kind: str) -> Any:
         if kind == "gp":
             if self._surrogate is None:
-                self._surrogate = GPSurrogate(self._model, self.template.gp_domain, **self.surrogate_options)
+                self._surrogate = GPSurrogate(self._model, _gp_domain(self.template), **self.surrogate_options)
             return self._surrogate
         if self._anchor is None:
             # the NLP is shared by all seeds of the family; the weights are the current run's
@@ -296,7 +305,7 @@ class CostAwareController:
             t0 = time.perf_counter()
             prob = self.template
             guesses = prob.initial_guesses or [np.tile(prob.input_box.center, (prob.D, 1))]
-            options = dict(
+            options: dict[str, Any] = dict(
                 D=prob.D,
                 h=prob.h,
                 substeps=prob.substeps,
@@ -320,7 +329,7 @@ class CostAwareController:
         """The tabulated sound bounds of ``model`` over the problem's ``gp_domain``, kept
         for the run (its tables follow the model's data; a new model gets new tables)."""
         if self._table is None or self._table.model is not model:
-            self._table = TabulatedBounds(model, self.template.gp_domain)
+            self._table = TabulatedBounds(model, _gp_domain(self.template))
         return self._table
 
     def true_field_bounds(self) -> WBounds:
@@ -368,7 +377,7 @@ class CostAwareController:
             warm = np.vstack([rest, np.repeat(rest[-1:], problem.D - len(rest), axis=0)])
         elif not run.plan:
             mpc.reset()
-        kwargs = {}
+        kwargs: dict[str, Any] = {}
         if strat.kind == "gp":
             kwargs = dict(
                 beta_bounds=(strat.beta_min, strat.beta_max),
@@ -395,6 +404,8 @@ class CostAwareController:
     def observe(self, x_next: np.ndarray) -> None:
         """Observe the disturbance at the state reached."""
         run = self._run
+        if run is None:
+            raise RuntimeError("call start(problem, strategy) before make_step / observe")
         run.model.observe(*run.problem.observe(x_next))
         run.k += 1
 
@@ -508,7 +519,7 @@ def run_strategy(
         trace.trajectory,
         trace.trajectory_times,
         time.perf_counter() - start,
-        ctrl._run.plans,
+        ctrl._run.plans if ctrl._run is not None else [],
     )
 
 

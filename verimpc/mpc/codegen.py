@@ -62,7 +62,7 @@ class CompileReport:
 
 def _content_hash(functions: Sequence[ca.Function], extra: str) -> str:
     h = hashlib.sha256()
-    h.update(ca.__version__.encode())
+    h.update(str(getattr(ca, "__version__", "")).encode())
     h.update(extra.encode())
     for f in functions:
         h.update(f.name().encode())

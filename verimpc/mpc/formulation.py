@@ -216,7 +216,7 @@ class MultipleShootingNLP:
         self._bounds()
         self._rollout = self._rollout_function()
         self._functions: dict | None = None
-        self.compile_report = None
+        self.compile_report: Any = None
 
     # ------------------------------------------------------------------- layout
     def _layout(self) -> None:
@@ -347,7 +347,10 @@ class MultipleShootingNLP:
         spec, s = self.spec, self.spec.substeps
         D, T = spec.D, spec.tail_moves
         self.f_step = self._step_function(spec.system, f"{spec.name}_step")
-        self.f_tail = self._step_function(spec.tail_system, f"{spec.name}_tail_step") if T else None
+        self.f_tail: ca.Function | None = None
+        if T:
+            assert spec.tail_system is not None  # validated by ReachMPC
+            self.f_tail = self._step_function(spec.tail_system, f"{spec.name}_tail_step")
         vp = None if spec.implicit else np.concatenate([self._p_gp(), self._p_beta()])[None, :]
 
         def index(i: int, d: int, with_input: bool) -> np.ndarray:
@@ -365,7 +368,7 @@ class MultipleShootingNLP:
         fn = self._gap_block(self.f_step, f"{spec.name}_gap", True)
         ix = np.stack([index(i, i // s, True) for i in range(self.N)])
         self.blocks.add("dynamics", fn, ix, vp, labels=lambda k, j: f"dyn[{k}][{j}]", per_move=two_n * s)
-        if T:
+        if self.f_tail is not None:
             fn_t = self._gap_block(self.f_tail, f"{spec.name}_gap_tail", False)
             ix_t = np.stack([index(i, D + (i - self.N) // s, False) for i in range(self.N, self.N + self.NT)])
             self.blocks.add("dynamics_tail", fn_t, ix_t, vp, labels=lambda k, j: f"dyn_tail[{k}][{j}]")
@@ -406,7 +409,7 @@ class MultipleShootingNLP:
                     ix,
                     lbg=margin,
                     ubg=np.inf,
-                    labels=lambda k, q, first=first: f"avoid[{which[q]}][{first + k}]",
+                    labels=[f"avoid[{which[q]}][{first + k}]" for k in range(last - first) for q in range(J)],
                     per_move=per_move,
                 )
 
@@ -497,7 +500,7 @@ class MultipleShootingNLP:
                 f"hull{suffix}",
                 hull_fn,
                 ix_h,
-                labels=lambda k, q, moves=moves: f"hull[{q}]@{moves[k]}",
+                labels=[f"hull[{q}]@{d}" for d in moves for q in range(self.n_hull)],
                 per_move=self.n_hull if plan else 0,
             )
             ix_p = np.stack([np.concatenate([self._ihull(d), self._iw(d), self._ib()]) for d in moves])
@@ -508,7 +511,7 @@ class MultipleShootingNLP:
                 vp_idx,
                 lbg=0.0,
                 ubg=0.0 if equality else np.inf,
-                labels=lambda k, q, moves=moves: f"{labels[q]}@{moves[k]}",
+                labels=[f"{lab}@{d}" for d in moves for lab in labels],
                 f_weight=0.0 if equality else self.options.w_pin,
                 per_move=len(labels) if plan else 0,
             )
@@ -527,6 +530,7 @@ class MultipleShootingNLP:
         """The target slacks (``>= terminal_margin`` when met) on the row matrix."""
         spec, n, s = self.spec, self.n, self.spec.substeps
         target = spec.target_set
+        assert target is not None
         tau = self.options.smoothing
         idx = [self.N] if spec.terminal == "final" else [d * s for d in range(1, spec.D + 1)]
         per_row = []
@@ -664,7 +668,7 @@ class MultipleShootingNLP:
         u_cols = U[:, [d for d in range(D) for _ in range(s)]]
         plan = self.f_step.mapaccum(self.N)(xx0, u_cols, w_cols(range(D)))
         rows = ca.horzcat(xx0, plan)
-        if T:
+        if self.f_tail is not None:
             tail = self.f_tail.mapaccum(self.NT)(plan[:, -1], ca.MX(0, self.NT), w_cols(range(D, D + T)))
             rows = ca.horzcat(rows, tail)
         if self.f_pin is not None:
@@ -679,7 +683,7 @@ class MultipleShootingNLP:
         return ca.Function(f"{spec.name}_rollout", [x0_lo, x0_hi, Z, W, gp, blo, bhi], [rows, w_next, tg])
 
     def _betas(self, pvec: np.ndarray, betas: np.ndarray | None) -> tuple[float, float]:
-        if self.spec.beta_fixed is not None:
+        if self.spec.beta_fixed is not None or betas is None:
             return float(pvec[-1]), float(pvec[-1])
         return float(betas[0]), float(betas[1])
 

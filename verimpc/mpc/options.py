@@ -88,10 +88,13 @@ class MPCOptions:
     patience : int
     monitor_tol : float
         Largest constraint violation of an iterate the monitor counts as feasible.
-    warm_start : {"primal-dual", "primal", "none"}
+    warm_start : {"primal", "primal-dual", "none"}
         Start each solve from the previous solution shifted by one move: inputs,
-        tube and disturbance boxes (``"primal"``) and also the multipliers
-        (``"primal-dual"``).
+        tube and disturbance boxes (``"primal"``, default) and also the multipliers
+        (``"primal-dual"``; for Ipopt a second instance with ``warm_start_init_point``).
+        Measured on the multirotor Monte Carlo (3 seeds x Pessimism/Opt2, 42 solves): 12.4
+        Ipopt iterations per solve with ``"primal"``, 13.0 with ``"primal-dual"``, 21.9
+        with ``"none"``.
     jit : bool or None
         Compile the NLP's small block functions to C (see the module docstring).  None
         (default): compile when a C compiler is found, unless the environment variable
@@ -124,7 +127,7 @@ class MPCOptions:
     monitor: bool = False
     patience: int = 10
     monitor_tol: float = 1e-7
-    warm_start: str = "primal-dual"
+    warm_start: str = "primal"
     jit: bool | None = None
     jit_flags: tuple = ("-O1",)
     cache_dir: str | None = None

@@ -305,7 +305,7 @@ class ReachMPC:
             raise ValueError(f"params must have {spec.n_params} entries, got {gp.size}")
         parts = [box0.lower, box0.upper, gp]
         if spec.beta_fixed is not None:
-            parts.append([spec.beta_fixed if beta is None else float(beta)])
+            parts.append(np.array([spec.beta_fixed if beta is None else float(beta)]))
         return np.concatenate(parts)
 
     def _betas(self, beta: Any, b_range: tuple[float, float]) -> np.ndarray:
@@ -466,6 +466,7 @@ class ReachMPC:
                 best = att
             if att.ok:
                 break
+        assert best is not None  # candidates() returns at least one start
         return self._result(best, attempts, pvec, time.perf_counter() - start, setup)
 
     def _result(self, best: _Attempt, attempts: list[_Attempt], pvec: np.ndarray, elapsed: float, setup: float):

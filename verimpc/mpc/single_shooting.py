@@ -64,14 +64,13 @@ class SingleShootingNLP:
         P = ca.vertcat(*p_list)
         W = ca.SX.sym("W", D + T, 2 * p) if spec.implicit else ca.SX(0, 2 * p)
         self._n_w = int(W.numel())
+        tail_system: Any = spec.tail_system
+        tail_fn: Any = None
         if spec.implicit:
             with smoothing_context:
                 move_fn = embedding_tube_function(system, 1, spec.h, None, substeps=s, name=f"{name}_move")
-                tail_fn = (
-                    embedding_tube_function(spec.tail_system, 1, spec.h, None, substeps=s, name=f"{name}_tail")
-                    if T
-                    else None
-                )
+                if T:
+                    tail_fn = embedding_tube_function(tail_system, 1, spec.h, None, substeps=s, name=f"{name}_tail")
             lo_k, hi_k = x0_lo, x0_hi
             rows_lo, rows_hi = [x0_lo.T], [x0_hi.T]
             for d in range(D + T):
@@ -92,13 +91,10 @@ class SingleShootingNLP:
                 tube_fn = embedding_tube_function(
                     system, D, spec.h, w_bounds, substeps=s, n_params=ngp + 2, name=f"{name}_tube"
                 )
-                tail_fn = (
-                    embedding_tube_function(
-                        spec.tail_system, T, spec.h, w_bounds, substeps=s, n_params=ngp + 2, name=f"{name}_tail"
+                if T:
+                    tail_fn = embedding_tube_function(
+                        tail_system, T, spec.h, w_bounds, substeps=s, n_params=ngp + 2, name=f"{name}_tail"
                     )
-                    if T
-                    else None
-                )
             prm = ca.vertcat(gp, beta_lo, beta_hi)
             lower, upper = tube_fn(x0_lo, x0_hi, U, prm)
             if T:
@@ -156,9 +152,9 @@ class SingleShootingNLP:
             )
         target_set = spec.target_set
         if target_set is not None:
-            rows = [N] if spec.terminal == "final" else [d * s for d in range(1, D + 1)]
+            target_rows_idx = [N] if spec.terminal == "final" else [d * s for d in range(1, D + 1)]
             per_row = []
-            for r in rows:
+            for r in target_rows_idx:
                 slacks = []
                 for c in range(n):
                     if np.isfinite(target_set.lower[c]):
@@ -188,7 +184,7 @@ class SingleShootingNLP:
         terms: CostTerms = spec.cost.build(ctx)
         objective = terms.value
         if t_slack.numel():
-            objective = objective + float(options.terminal_penalty) * ca.sum1(t_slack)
+            objective = objective + float(options.terminal_penalty or 0.0) * ca.sum1(t_slack)
         if spec.implicit:
             objective = objective + options.w_pin * w_slack
         if spec.implicit and options.w_regularization > 0:

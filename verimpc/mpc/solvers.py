@@ -191,6 +191,7 @@ class NLPSolver:
         nlp = functions["nlp"]
         custom = isinstance(nlp, ca.Function)
         self.monitor: IterationMonitor | None = None
+        self._warm: ca.Function | None = None
         if options.solver == "ipopt":
             opts = ipopt_options(options)
             if custom:
@@ -214,7 +215,8 @@ class NLPSolver:
                 "ipopt.mu_init": 1e-3,
             }
             warm.update(options.solver_options)
-            self._warm = ca.nlpsol(f"{name}_warm", "ipopt", nlp, warm) if options.warm_start == "primal-dual" else None
+            if options.warm_start == "primal-dual":
+                self._warm = ca.nlpsol(f"{name}_warm", "ipopt", nlp, warm)
         else:
             qp_opts: dict = {"error_on_fail": False}
             if options.qpsol == "qrqp":
@@ -241,7 +243,6 @@ class NLPSolver:
                 opts.pop("hess_lag", None)
             opts.update(options.solver_options)
             self._cold = ca.nlpsol(name, "sqpmethod", nlp, opts)
-            self._warm = None
 
     def solve(
         self,
@@ -260,8 +261,8 @@ class NLPSolver:
         :class:`IterationMonitor`)."""
         start = time.perf_counter()
         warm = self._warm is not None and lam_x0 is not None and lam_g0 is not None
-        solver = self._warm if warm else self._cold
-        args = dict(x0=x0, p=p, lbx=lbx, ubx=ubx, lbg=lbg, ubg=ubg)
+        solver: ca.Function = self._warm if (warm and self._warm is not None) else self._cold
+        args: dict = dict(x0=x0, p=p, lbx=lbx, ubx=ubx, lbg=lbg, ubg=ubg)
         if warm:
             args.update(lam_x0=lam_x0, lam_g0=lam_g0)
         if self.monitor is not None:

@@ -213,7 +213,7 @@ class GPSurrogate:
     def __init__(
         self,
         model: DisturbanceModel,
-        domain: Box,
+        domain: Box | Sequence[Box],
         *,
         spacing: float = 0.6,
         pad: float = 1.0,
