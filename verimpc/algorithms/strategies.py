@@ -34,9 +34,9 @@ from typing import Any
 import numpy as np
 
 from .._threads import single_threaded_blas
+from ..boxes import Box
 from ..gp import DisturbanceModel, TabulatedBounds, coverage_probability
 from ..mpc import AnchorFieldDisturbance, GPSurrogate, InputForceCost, MPCOptions, MPCResult, ReachMPC, verify_plan
-from ..boxes import Box
 from ..problem import CostAwareProblem
 from ..wbounds import WBounds
 from .loop import run_closed_loop
