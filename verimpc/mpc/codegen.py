@@ -77,6 +77,7 @@ def compile_functions(
     cache_dir: str | os.PathLike | None = None,
     flags: Sequence[str] = ("-O1",),
     with_reverse: Sequence[ca.Function] = (),
+    max_nodes: int | None = None,
 ) -> tuple[dict[str, ca.Function], CompileReport]:
     """Compiled versions of ``functions`` (by name), or the originals if compiling is not
     possible.
@@ -93,6 +94,11 @@ def compile_functions(
         Compiler flags (``-fPIC -shared`` are added).
     with_reverse : sequence of casadi.Function
         Functions among ``functions`` whose first-order reverse derivative is compiled too.
+    max_nodes : int, optional
+        Functions with more SX nodes than this are left to the interpreter (compile time
+        and compiler memory grow faster than linearly with the size of a function; a few
+        large derivative functions, e.g. the Hessian of a 2-D GP surrogate's samples,
+        would otherwise dominate the build).
 
     Returns
     -------
@@ -103,6 +109,12 @@ def compile_functions(
     originals = {f.name(): f for f in functions}
     if len(originals) != len(functions):
         raise ValueError("compile_functions needs functions with distinct names")
+
+    def small(f: ca.Function) -> bool:
+        return max_nodes is None or not f.is_a("SXFunction") or f.n_nodes() <= max_nodes
+
+    functions = [f for f in functions if small(f)]
+    with_reverse = [f for f in with_reverse if small(f) and f.name() in {g.name() for g in functions}]
     cc = find_compiler()
     if cc is None:
         log.warning("no C compiler found: the NLP functions are interpreted (slower, same results)")
@@ -137,10 +149,13 @@ def compile_functions(
             log.warning("compiling %s failed (%s): the NLP functions are interpreted", name, exc)
             return originals, CompileReport("interpreted", str(exc), None, time.perf_counter() - start)
     try:
-        compiled = {fname: ca.external(fname, str(library)) for fname in originals}
+        compiled = dict(originals)
+        compiled.update({f.name(): ca.external(f.name(), str(library)) for f in functions})
     except RuntimeError as exc:
         log.warning("loading %s failed (%s): the NLP functions are interpreted", library, exc)
         return originals, CompileReport("interpreted", str(exc), None, time.perf_counter() - start)
     seconds = time.perf_counter() - start
-    log.info("%s: %d functions %s (%s) in %.2f s", name, len(compiled), status, library.name, seconds)
+    log.info(
+        "%s: %d of %d functions %s (%s) in %.2f s", name, len(functions), len(originals), status, library.name, seconds
+    )
     return compiled, CompileReport(status, f"{status} {library}", library, seconds)

@@ -711,6 +711,7 @@ class MultipleShootingNLP:
                     cache_dir=self.options.cache_dir,
                     flags=self.options.jit_flags,
                     with_reverse=[b.fn for b in self.blocks.blocks],
+                    max_nodes=self.options.jit_max_nodes,
                 )
                 self._rollout = compiled[self._rollout.name()]
             self._functions = self.blocks.build(compiled)

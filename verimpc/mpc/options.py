@@ -102,6 +102,8 @@ class MPCOptions:
         per new model, interpreting only speed).
     jit_flags : tuple of str
         Compiler flags of ``jit``.
+    jit_max_nodes : int
+        Larger functions stay interpreted (see :func:`verimpc.mpc.codegen.compile_functions`).
     cache_dir : str or None
         Directory of the compiled libraries (None: ``~/.cache/verimpc/casadi``).
     verbose : bool
@@ -130,6 +132,7 @@ class MPCOptions:
     warm_start: str = "primal"
     jit: bool | None = None
     jit_flags: tuple = ("-O1",)
+    jit_max_nodes: int = 60_000
     cache_dir: str | None = None
     verbose: bool = False
     solver_options: Mapping[str, Any] = field(default_factory=dict)
@@ -157,7 +160,7 @@ class MPCOptions:
             value = getattr(self, label)
             if not (isinstance(value, (int, float)) and value >= 0):
                 raise ValueError(f"{label} must be a non-negative number, got {value!r}")
-        for label in ("max_iter", "patience"):
+        for label in ("max_iter", "patience", "jit_max_nodes"):
             value = getattr(self, label)
             if not isinstance(value, int) or isinstance(value, bool) or value < 1:
                 raise ValueError(f"{label} must be a positive integer, got {value!r}")
