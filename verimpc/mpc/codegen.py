@@ -51,10 +51,15 @@ def default_cache_dir() -> Path:
 
 class CompileReport:
     """What :func:`compile_functions` did: ``status`` is ``"compiled"``, ``"cached"`` or
-    ``"interpreted"`` (no compiler or a failure; see ``message``)."""
+    ``"interpreted"`` (no compiler or a failure; see ``message``); ``compiler_peak_mb`` is
+    the largest resident memory of a compiler process of this call (0 when nothing was
+    compiled)."""
 
-    def __init__(self, status: str, message: str, path: Path | None, seconds: float) -> None:
+    def __init__(
+        self, status: str, message: str, path: Path | None, seconds: float, compiler_peak_mb: float = 0.0
+    ) -> None:
         self.status, self.message, self.path, self.seconds = status, message, path, seconds
+        self.compiler_peak_mb = compiler_peak_mb
 
     def __repr__(self) -> str:
         return f"CompileReport({self.status!r}, {self.seconds:.2f} s, {self.path})"
@@ -126,6 +131,7 @@ def compile_functions(
     safe = "".join(ch if ch.isalnum() or ch in "_-" else "_" for ch in name)
     library = directory / f"{safe}_{key}.so"
     status = "cached"
+    peak_mb = 0.0
     if not library.exists():
         try:
             directory.mkdir(parents=True, exist_ok=True)
@@ -138,6 +144,7 @@ def compile_functions(
                 out = Path(tmp) / f"{safe}_{key}.so"
                 cmd = [cc, "-fPIC", "-shared", *flags, str(Path(tmp) / source), "-o", str(out), "-lm"]
                 proc = subprocess.run(cmd, capture_output=True, text=True, check=False)
+                peak_mb = _children_peak_mb()
                 if proc.returncode != 0:
                     raise RuntimeError(f"{' '.join(cmd)} failed: {proc.stderr.strip()[:500]}")
                 # atomic publish: concurrent builders of the same model never see a partial file
@@ -158,4 +165,14 @@ def compile_functions(
     log.info(
         "%s: %d of %d functions %s (%s) in %.2f s", name, len(functions), len(originals), status, library.name, seconds
     )
-    return compiled, CompileReport(status, f"{status} {library}", library, seconds)
+    return compiled, CompileReport(status, f"{status} {library}", library, seconds, peak_mb)
+
+
+def _children_peak_mb() -> float:
+    """Largest resident set of the waited-for child processes so far (MB; Linux reports KB)."""
+    try:
+        import resource  # noqa: PLC0415
+
+        return resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss / 1024.0
+    except (ImportError, OSError):  # not available on this platform
+        return 0.0

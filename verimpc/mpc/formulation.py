@@ -692,7 +692,7 @@ class MultipleShootingNLP:
         n, ngp = self.n, self.spec.n_params
         b = self._betas(pvec, betas)
         out = self._rollout(pvec[:n], pvec[n : 2 * n], z, W, pvec[2 * n : 2 * n + ngp], b[0], b[1])
-        rows, w_next, tg = (np.array(v) for v in out)
+        rows, w_next, tg = (v.full() for v in out)
         return rows, w_next, tg.reshape(-1)
 
     def functions(self) -> dict:
@@ -720,7 +720,7 @@ class MultipleShootingNLP:
     def objective_and_constraints(self, xs: np.ndarray, pvec: np.ndarray) -> tuple[float, np.ndarray]:
         """``(f, g)`` at a point (the NLP's objective, penalties included)."""
         f, g = self.functions()["nlp"](xs, pvec)
-        return float(f), np.array(g).reshape(-1)
+        return float(f), g.full().reshape(-1)
 
     def consistent(self, xs: np.ndarray, pvec: np.ndarray, w_updates: int = 2) -> np.ndarray:
         """``xs`` as a plan: its inputs and betas with the disturbance boxes moved

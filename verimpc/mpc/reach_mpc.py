@@ -46,7 +46,7 @@ from __future__ import annotations
 
 import logging
 import time
-from collections.abc import Mapping, Sequence
+from collections.abc import Iterator, Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -353,30 +353,35 @@ class ReachMPC:
         warm_start: Any = None,
         extra_guesses: Sequence[Any] = (),
         max_attempts: int | None = None,
-    ) -> list[Candidate]:
-        """Starting points in the order tried: the warm start (``warm_start`` inputs, or
-        the previous solution shifted by one move with its multipliers), the cold-start
-        guesses, then ``extra_guesses``."""
+    ) -> Iterator[Candidate]:
+        """Starting points in the order tried, built lazily (only the ones used cost
+        anything): the warm start (``warm_start`` inputs, or the previous solution shifted
+        by one move with its multipliers), the cold-start guesses, then ``extra_guesses``."""
         form, opts = self.formulation, self.options
         betas = self._betas(None, b_range)
-        out: list[Candidate] = []
-        if warm_start is not None:
-            out.append(Candidate(form.initial_point(np.asarray(warm_start, dtype=float), pvec, betas), "warm_start"))
-        elif self._last is not None and opts.warm_start != "none":
-            xs, lam_x, lam_g = self._last
-            x0, lx, lg = form.shift(xs, pvec, lam_x, lam_g)
-            if form.n_beta:
-                x0[form.layout["beta"]] = np.clip(x0[form.layout["beta"]], *b_range)
-            dual = opts.warm_start == "primal-dual"
-            out.append(Candidate(x0, "shifted", lx if dual else None, lg if dual else None))
-        out += [Candidate(form.initial_point(g, pvec, betas), f"guess[{k}]") for k, g in enumerate(self._guesses)]
-        out += [
-            Candidate(form.initial_point(np.asarray(g, dtype=float), pvec, betas), f"extra[{k}]")
-            for k, g in enumerate(extra_guesses)
-        ]
-        if max_attempts is not None:
-            out = out[: max(1, int(max_attempts))]
-        return out
+        limit = None if max_attempts is None else max(1, int(max_attempts))
+        count = 0
+
+        def starts() -> Iterator[Candidate]:
+            if warm_start is not None:
+                yield Candidate(form.initial_point(np.asarray(warm_start, dtype=float), pvec, betas), "warm_start")
+            elif self._last is not None and opts.warm_start != "none":
+                xs, lam_x, lam_g = self._last
+                x0, lx, lg = form.shift(xs, pvec, lam_x, lam_g)
+                if form.n_beta:
+                    x0[form.layout["beta"]] = np.clip(x0[form.layout["beta"]], *b_range)
+                dual = opts.warm_start == "primal-dual"
+                yield Candidate(x0, "shifted", lx if dual else None, lg if dual else None)
+            for k, g in enumerate(self._guesses):
+                yield Candidate(form.initial_point(g, pvec, betas), f"guess[{k}]")
+            for k, g in enumerate(extra_guesses):
+                yield Candidate(form.initial_point(np.asarray(g, dtype=float), pvec, betas), f"extra[{k}]")
+
+        for cand in starts():
+            if limit is not None and count >= limit:
+                return
+            count += 1
+            yield cand
 
     def attempt(self, cand: Candidate, pvec: np.ndarray, lbx, ubx, lbg) -> _Attempt:
         """One solver run from ``cand``; the point is judged with its tube re-integrated."""
@@ -455,21 +460,19 @@ class ReachMPC:
         start = time.perf_counter()
         pvec = self.parameters(box0, params, beta)
         lbx, ubx, lbg, b_range = self._bounds(beta_bounds, min_probability)
-        cands = self.candidates(pvec, b_range, warm_start, extra_guesses, max_attempts)
-        setup = time.perf_counter() - start
         best: _Attempt | None = None
         attempts: list[_Attempt] = []
-        for cand in cands:
+        for cand in self.candidates(pvec, b_range, warm_start, extra_guesses, max_attempts):
             att = self.attempt(cand, pvec, lbx, ubx, lbg)
             attempts.append(att)
             if best is None or att.key() > best.key():
                 best = att
             if att.ok:
                 break
-        assert best is not None  # candidates() returns at least one start
-        return self._result(best, attempts, pvec, time.perf_counter() - start, setup)
+        assert best is not None  # candidates() yields at least one start
+        return self._result(best, attempts, pvec, start)
 
-    def _result(self, best: _Attempt, attempts: list[_Attempt], pvec: np.ndarray, elapsed: float, setup: float):
+    def _result(self, best: _Attempt, attempts: list[_Attempt], pvec: np.ndarray, start: float) -> MPCResult:
         form, spec = self.formulation, self.spec
         xs = best.x
         u, _w, b, aux, ts = form.split(xs)
@@ -483,14 +486,17 @@ class ReachMPC:
         finite = bool(np.all(np.isfinite(xs)))
         tube = form.tube(xs, pvec, inputs) if finite else None
         iterations = sum(a.output.iterations for a in attempts if a.output is not None)
-        timings: dict = {"setup": setup}
+        timings: dict = {"solver": 0.0}
         for a in attempts:
             if a.output is None:
                 continue
-            timings["solver"] = timings.get("solver", 0.0) + a.output.solve_time
+            timings["solver"] += a.output.solve_time
             for k, v in a.output.stats.items():
                 if isinstance(v, float) and k.startswith("t_wall_"):
                     timings[k] = timings.get(k, 0.0) + v
+        elapsed = time.perf_counter() - start
+        # starting points, judging the returned points, the tube: everything outside the solver
+        timings["setup"] = elapsed - timings["solver"]
         message = f"{spec.name}: {best.status} after {iterations} iterations, max violation {best.viol:.3g}"
         all_aux = np.concatenate([aux, ts])
         return MPCResult(

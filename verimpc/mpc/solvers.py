@@ -5,11 +5,16 @@ constraints plus the block-assembled exact gradient, Jacobian and Hessian), so t
 solver never differentiates the NLP itself.  :class:`NLPSolver` runs one attempt from a
 given primal (and optionally dual) start and returns a :class:`SolverOutput`.
 
-What was measured (boat explore NLP, 290 variables, 518 constraints, this 2-core
-machine): Ipopt with the exact sparse Hessian converges where it converges in 20-50
-iterations; ``sqpmethod`` with ``qrqp`` took tens of seconds per solve (its active-set
+What was measured (this 2-core machine, shared; boat explore NLP with the GP surrogate,
+290 variables and 518 constraints): Ipopt with the exact sparse Hessian needs 20-50
+iterations from a good start, at about 3 ms of CPU per iteration with compiled
+functions (1 ms of function evaluations, 2 ms in MUMPS and the barrier update).
+``sqpmethod`` with ``qrqp`` took 35 s for 60 iterations from a cold start (its active-set
 QP on the regularised, indefinite Hessian), and with ``osqp`` it diverged from two of
-five starts; ``fatrop`` needs a stage-wise OCP structure that the per-move disturbance
+five starts; on the smaller constant-disturbance boat NLP, 20 SQP iterations took
+0.55 s (``osqp``), 1.1 s (``proxqp``) and 1.8 s (``daqp``) against 0.3 s for a full
+Ipopt solve, while 3 ``qrqp`` iterations (the real-time preset) gave a certified plan in
+0.13 s.  ``fatrop`` needs a stage-wise OCP structure, which the per-move disturbance
 boxes and hulls (coupling all integration points of a move) do not have.  Ipopt is the
 default; ``solver="sqp"`` (:meth:`verimpc.mpc.MPCOptions.real_time`: a bounded number of
 SQP iterations from the shifted previous solution) is kept as an option.  Whatever a
