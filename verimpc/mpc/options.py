@@ -82,9 +82,13 @@ class MPCOptions:
     max_wall_time : float or None
         Wall-time limit per attempt (s).
     monitor : bool
-        Ipopt only: a Python iteration callback keeps the best feasible iterate and
-        stops Ipopt once its objective stagnates for ``patience`` iterations (status
-        ``"Feasible_Stagnated"``).  Costs a Python call per iteration.
+        Ipopt only (default on): a Python iteration callback keeps the best *plan* seen
+        (multiple shooting: an iterate's inputs with the tube re-integrated, checked when
+        the iterate itself is nearly feasible) and stops Ipopt once the objective of
+        feasible plans stagnates for ``patience`` iterations (status
+        ``"Feasible_Stagnated"``).  Ipopt's last iterate of a non-converged solve is often
+        worse than a plan it passed on the way; on the boat the monitor made the
+        difference between reaching the goal in 7 steps and not within 14.
     patience : int
     monitor_tol : float
         Largest constraint violation of an iterate the monitor counts as feasible.
@@ -126,9 +130,9 @@ class MPCOptions:
     hessian: str = "exact"
     max_iter: int = 100
     max_wall_time: float | None = None
-    monitor: bool = False
+    monitor: bool = True
     patience: int = 10
-    monitor_tol: float = 1e-7
+    monitor_tol: float = 1e-6
     warm_start: str = "primal"
     jit: bool | None = None
     jit_flags: tuple = ("-O1",)
@@ -218,6 +222,7 @@ class MPCOptions:
             formulation="single-shooting",
             hessian="limited-memory",
             monitor=True,
+            monitor_tol=1e-7,
             pinning="penalty",
             warm_start="primal",
             max_iter=60,

@@ -87,8 +87,12 @@ class IterationMonitor(ca.Callback):
         self.patience, self.rel_tol, self.feas_tol = int(patience), float(rel_tol), float(feas_tol)
         self.bounds: tuple | None = None
         #: optional ``check(x) -> (violation, objective, point)`` replacing the iterate's own
-        #: violation and objective (multiple shooting: the iterate with its tube re-integrated)
+        #: violation and objective (multiple shooting: the iterate with its tube re-integrated);
+        #: it runs only on iterates whose own violation is at most ``prefilter`` (default: all
+        #: of them; on the boat, iterates far from the lifted constraints still carried the
+        #: plans that reached the goal, and a 1e-2 filter lost them)
         self.check = None
+        self.prefilter = np.inf
         self.reset()
         self.construct(name, {})
 
@@ -124,19 +128,18 @@ class IterationMonitor(ca.Callback):
     def eval(self, arg):
         self.iterations += 1
         x = np.array(arg[0]).reshape(-1)
-        if self.check is not None:
+        f = float(arg[1])
+        g = np.array(arg[2]).reshape(-1)
+        lbx, ubx, lbg, ubg = self.bounds
+        viol = max(
+            0.0,
+            float(np.max(lbx - x, initial=0.0)),
+            float(np.max(x - ubx, initial=0.0)),
+            float(np.max(lbg - g, initial=0.0)),
+            float(np.max(g - ubg, initial=0.0)),
+        )
+        if self.check is not None and viol <= self.prefilter:
             viol, f, x = self.check(x)
-        else:
-            f = float(arg[1])
-            g = np.array(arg[2]).reshape(-1)
-            lbx, ubx, lbg, ubg = self.bounds
-            viol = max(
-                0.0,
-                float(np.max(lbx - x, initial=0.0)),
-                float(np.max(x - ubx, initial=0.0)),
-                float(np.max(lbg - g, initial=0.0)),
-                float(np.max(g - ubg, initial=0.0)),
-            )
         if viol <= self.feas_tol and np.isfinite(f):  # only feasible iterates count
             if f < self.best_f - self.rel_tol * (abs(self.best_f) + 1.0) or self.best_x is None:
                 self.since = 0
