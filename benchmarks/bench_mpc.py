@@ -69,7 +69,8 @@ def _instrument(ctrl: Algorithm1Controller) -> list:
 
         def solve(*args, _original=original, **kwargs):
             res = _original(*args, **kwargs)
-            log.append(res)
+            # copies: the closed loop may add other solves' times to a result afterwards
+            log.append((res.solve_time, dict(res.timings), res.iterations))
             return res
 
         mpc.solve = solve
@@ -107,16 +108,16 @@ def bench_problem(name: str, label: str, steps: int) -> dict:
         if not (rec.goal_status or rec.explore_status):
             continue
         per_step.append(rec.step_time)
-        fun = sum(v for r in rec.bench_solves for k, v in r.timings.items() if k.startswith("t_wall_nlp"))
-        solver = sum(r.timings.get("solver", 0.0) for r in rec.bench_solves)
-        setup = sum(r.solve_time - r.timings.get("solver", 0.0) for r in rec.bench_solves)
+        fun = sum(v for _t, tm, _i in rec.bench_solves for k, v in tm.items() if k.startswith("t_wall_nlp"))
+        solver = sum(tm.get("solver", 0.0) for _t, tm, _i in rec.bench_solves)
+        setup = sum(t - tm.get("solver", 0.0) for t, tm, _i in rec.bench_solves)
         split["functions"] += fun
         split["solver other"] += max(solver - fun, 0.0)
         split["start points"] += setup
         split["certificates"] += rec.verify_time
         split["other"] += max(rec.step_time - solver - setup - rec.verify_time, 0.0)
     total = sum(split.values()) or 1.0
-    iters = [r.iterations for rec in res.records for r in getattr(rec, "bench_solves", [])]
+    iters = [i for rec in res.records for _t, _tm, i in getattr(rec, "bench_solves", [])]
     return {
         "problem": name,
         "formulation": label,
