@@ -10,8 +10,9 @@ Per case study of Algorithm 1 (boat, icy vehicle, wind multirotor) and per formu
   and the certificates of their plans, i.e. ``Algorithm1Controller.make_step``), and the
   real-time factor ``median / h``;
 * where a step's time goes: NLP function evaluations (objective, constraints and their
-  derivatives, inside the solver), the rest of the solver (linear algebra, iteration
-  logic), starting points, certificates (:func:`verimpc.mpc.verify_plan`, ``pi_safe``
+  derivatives, inside the solver), the iteration monitor (a Python callback judging each
+  iterate's plan), the rest of the solver (linear algebra, iteration logic), starting
+  points and result assembly, certificates (:func:`verimpc.mpc.verify_plan`, ``pi_safe``
   tails) and everything else (Python bookkeeping);
 * the outcome: steps, modes, reached goal, violations.
 
@@ -103,16 +104,25 @@ def bench_problem(name: str, label: str, steps: int) -> dict:
 
     ctrl.make_step = make_step
     res = run_algorithm1(problem, max_steps=steps, controller=ctrl, assume_safe=True)
-    split = {"functions": 0.0, "solver other": 0.0, "start points": 0.0, "certificates": 0.0, "other": 0.0}
+    split = {
+        "functions": 0.0,
+        "monitor": 0.0,
+        "solver other": 0.0,
+        "start points": 0.0,
+        "certificates": 0.0,
+        "other": 0.0,
+    }
     for rec in res.records:
         if not (rec.goal_status or rec.explore_status):
             continue
         per_step.append(rec.step_time)
         fun = sum(v for _t, tm, _i in rec.bench_solves for k, v in tm.items() if k.startswith("t_wall_nlp"))
         solver = sum(tm.get("solver", 0.0) for _t, tm, _i in rec.bench_solves)
+        monitor = sum(tm.get("t_wall_callback_fun", 0.0) for _t, tm, _i in rec.bench_solves)
         setup = sum(t - tm.get("solver", 0.0) for t, tm, _i in rec.bench_solves)
         split["functions"] += fun
-        split["solver other"] += max(solver - fun, 0.0)
+        split["monitor"] += monitor
+        split["solver other"] += max(solver - fun - monitor, 0.0)
         split["start points"] += setup
         split["certificates"] += rec.verify_time
         split["other"] += max(rec.step_time - solver - setup - rec.verify_time, 0.0)
@@ -166,7 +176,7 @@ def main(argv=None) -> int:
     print(f"load average {os.getloadavg()[0]:.2f} on {os.cpu_count()} CPUs")
     head = (
         f"{'problem':16s} {'form':4s} {'build s':>8s} {'build':>11s} {'step med':>9s} {'step p95':>9s} {'RTF':>6s} "
-        f"{'its':>4s}  time split (functions / solver other / start points / certificates / other)"
+        f"{'its':>4s}  time split (functions / monitor / solver other / start points / certificates / other)"
     )
     print(head)
     rows = []
