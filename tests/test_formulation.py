@@ -271,3 +271,36 @@ def test_closed_loop_costs_of_both_formulations_agree():
         assert run.reached and all(run.accepted), (label, run.failure)
         costs[label] = run.cost
     assert costs["new"] == pytest.approx(costs["old"], rel=0.05)
+
+
+def test_real_time_iterations_return_a_plan_that_is_then_certified():
+    """The real-time preset (3 SQP iterations from the start, qrqp): whatever its status, the
+    plan is judged by the certificate; on this known-disturbance problem it passes."""
+    prob = boat_problem()
+    mpc = ReachMPC(
+        boat(),
+        ConstantDisturbance(W_BOX),
+        D=5,
+        h=0.2,
+        substeps=6,
+        input_box=prob.input_box,
+        target_set=SAFE,
+        unsafe_sets=list(BOAT_UNSAFE),
+        cost=GoalDistanceCost(prob.goal_center),
+        initial_guesses=[np.zeros((5, 2))],
+        options=MPCOptions.real_time(3),
+    )
+    res = mpc.solve(BOX0)
+    assert res.iterations <= 3 and np.all(np.isfinite(res.inputs))
+    cert = verify_plan(
+        boat(),
+        BOX0,
+        res.inputs,
+        h=0.2,
+        substeps=6,
+        w_bounds=W_BOX,
+        target_set=SAFE,
+        unsafe_sets=list(BOAT_UNSAFE),
+        input_box=prob.input_box,
+    )
+    assert cert.success, cert.message
