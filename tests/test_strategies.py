@@ -150,3 +150,29 @@ def test_faulty_solves_are_never_accepted(setup, monkeypatch):
     monkeypatch.setattr(ctrl.mpc("gp", "final"), "solve", fake(pes.inputs, (3.0, 3.0)))
     step = ctrl.make_step(problem.x0)
     assert step.accepted and np.allclose(step.control, pes.inputs[0])
+
+
+def test_a_failed_first_solve_is_retried_with_the_quasi_newton_hessian(setup, monkeypatch):
+    """With nothing stored (the run would end), a solve that gives no acceptable plan is
+    retried once with the quasi-Newton Hessian, and that plan is accepted only once
+    certified like any other."""
+    problem = setup[0]
+    from verimpc.mpc import MPCResult  # noqa: PLC0415
+
+    ctrl = CostAwareController(problem)  # the default exact Hessian
+    mpc = ctrl.mpc("gp", "final")
+    real = type(mpc).solve
+    calls = []
+
+    def solve(self, *args, hessian=None, **kwargs):
+        calls.append(hessian)
+        if hessian is None:  # the first (exact-Hessian) solve fails
+            nan = np.full((problem.D, 2), np.nan)
+            return MPCResult(False, "Maximum_Iterations_Exceeded", "", nan, None, 0.0, 0.0, 0)
+        return real(self, *args, hessian=hessian, **kwargs)
+
+    ctrl.start(problem, STRATEGIES["Pessimism"])
+    monkeypatch.setattr(type(mpc), "solve", solve)
+    step = ctrl.make_step(problem.x0)
+    assert calls == [None, "limited-memory"]
+    assert step.accepted and step.control is not None

@@ -384,10 +384,14 @@ class CostAwareController:
                 min_probability=0.0 if strat.min_probability is None else strat.min_probability,
             )
         res = mpc.solve(box0, warm_start=warm, **kwargs)
-        if run.verify:  # whatever the solver returned, only the independent check decides
-            ok = bool(np.all(np.isfinite(res.inputs))) and _certify(problem, strat, run.model, self, box0, res, rule)
-        else:
-            ok = res.success or res.feasible
+        ok = self._acceptable(res, box0, rule)
+        if not ok and not run.plan and mpc.options.hessian != "limited-memory":
+            # nothing stored to fall back on (the run would end): one more try with the
+            # quasi-Newton Hessian, which finds plans from cold starts where the exact-Hessian
+            # path does not (the first step of 16 of 900 Monte Carlo runs)
+            retry = mpc.solve(box0, warm_start=warm, hessian="limited-memory", **kwargs)
+            retry.solve_time += res.solve_time
+            res, ok = retry, self._acceptable(retry, box0, rule)
         if ok:
             run.plan = [u.copy() for u in res.inputs]
             # the NLP's own warm start (its last solution shifted, with multipliers) is
@@ -400,6 +404,17 @@ class CostAwareController:
         control = run.plan.pop(0) if run.plan else None
         cost = float(problem.move_cost(control)) if control is not None else 0.0
         return StrategyStep(k, rule, res, bool(ok), control, cost, time.perf_counter() - t0)
+
+    def _acceptable(self, res: MPCResult, box0: Any, rule: str) -> bool:
+        """Whatever the solver returned, only the independent check decides (with
+        ``verify``); without it, a converged or feasible solve."""
+        run = self._run
+        assert run is not None
+        if run.verify:
+            return bool(np.all(np.isfinite(res.inputs))) and _certify(
+                run.problem, run.strategy, run.model, self, box0, res, rule
+            )
+        return bool(res.success or res.feasible)
 
     def observe(self, x_next: np.ndarray) -> None:
         """Observe the disturbance at the state reached."""

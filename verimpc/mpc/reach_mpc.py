@@ -243,6 +243,7 @@ class ReachMPC:
             self.formulation = SingleShootingNLP(spec, self.options)
         form = self.formulation
         self.solver = NLPSolver(form.functions(), form.n_x, int(form.lbg.size), self.options, name)
+        self._solvers: dict[str, NLPSolver] = {self.options.hessian: self.solver}
         self.constraint_labels = list(form.labels)
         self._guesses = [np.asarray(gu, dtype=float).reshape(spec.D, spec.system.m) for gu in (initial_guesses or [])]
         if not self._guesses:
@@ -383,7 +384,18 @@ class ReachMPC:
             count += 1
             yield cand
 
-    def attempt(self, cand: Candidate, pvec: np.ndarray, lbx, ubx, lbg) -> _Attempt:
+    def solver_for(self, hessian: str | None = None) -> NLPSolver:
+        """The solver with Hessian ``hessian`` ("exact" or "limited-memory"; None: the
+        options' own), built on first use from the same NLP functions."""
+        key = self.options.hessian if hessian is None else hessian
+        if key not in self._solvers:
+            form = self.formulation
+            opts = self.options.replace(hessian=key)
+            label = f"{self.name}_{key.replace('-', '_')}"
+            self._solvers[key] = NLPSolver(form.functions(), form.n_x, int(form.lbg.size), opts, label)
+        return self._solvers[key]
+
+    def attempt(self, cand: Candidate, pvec: np.ndarray, lbx, ubx, lbg, hessian: str | None = None) -> _Attempt:
         """One solver run from ``cand``; the point is judged with its tube re-integrated."""
         form = self.formulation
 
@@ -391,7 +403,8 @@ class ReachMPC:
             return self._judge(x, pvec, lbx, ubx, lbg)
 
         try:
-            out = self.solver.solve(cand.x0, pvec, lbx, ubx, lbg, form.ubg, cand.lam_x0, cand.lam_g0, check)
+            solver = self.solver_for(hessian)
+            out = solver.solve(cand.x0, pvec, lbx, ubx, lbg, form.ubg, cand.lam_x0, cand.lam_g0, check)
         except RuntimeError as exc:  # evaluation errors inside the solver's callbacks
             log.warning("%s: solver raised %s", self.name, exc)
             return _Attempt(False, float("inf"), "Exception", cand.x0, float("nan"), None)
@@ -429,6 +442,7 @@ class ReachMPC:
         extra_guesses: Sequence[Any] = (),
         beta_bounds: tuple[float, float] | None = None,
         min_probability: float | None = None,
+        hessian: str | None = None,
     ) -> MPCResult:
         """Solve the MPC from the initial box ``box0``.
 
@@ -452,6 +466,9 @@ class ReachMPC:
         min_probability : float, optional
             Override of ``1 - eta_o`` for this solve (needs an NLP built with a
             ``min_probability``).
+        hessian : {"exact", "limited-memory"}, optional
+            Override of ``options.hessian`` for this solve (a second solver on the same NLP
+            functions, built on first use).
 
         Returns
         -------
@@ -463,7 +480,7 @@ class ReachMPC:
         best: _Attempt | None = None
         attempts: list[_Attempt] = []
         for cand in self.candidates(pvec, b_range, warm_start, extra_guesses, max_attempts):
-            att = self.attempt(cand, pvec, lbx, ubx, lbg)
+            att = self.attempt(cand, pvec, lbx, ubx, lbg, hessian)
             attempts.append(att)
             if best is None or att.key() > best.key():
                 best = att
