@@ -110,7 +110,9 @@ class StepRecord:
         Ipopt statuses ("" when not solved).
     goal_certificate, explore_certificate : PlanCertificate or None
     goal_time, explore_time, verify_time : float
-        Wall times (s).
+        Wall times (s): the goal and explore attempts, and all certificates of the step (the
+        default goal attempt certifies its candidate plans to choose one, so ``goal_time``
+        includes those).
     reasons : list of str
         Why a candidate plan was rejected.
     tail_tube : Tube or None
@@ -321,28 +323,46 @@ def build_nominal_mpc(
     )
 
 
-def seeded_goal_solve(goal_mpc: ReachMPC, box0: Box, nominal: ReachMPC | None = None) -> MPCResult:
+def seeded_goal_solve(
+    goal_mpc: ReachMPC,
+    box0: Box,
+    nominal: ReachMPC | None = None,
+    accept: Callable[[MPCResult], bool] | None = None,
+) -> MPCResult:
     """The goal MPC started from the plan of its ``nominal`` companion (a point at the
     box centre, GP mean disturbance; :func:`build_nominal_mpc`), then from its own warm
-    start if that fails.  Without a companion: the goal MPC's own solve."""
+    start if that fails.  Without a companion: the goal MPC's own solve.
+
+    ``accept(result)`` (e.g. "its certificate passes") decides whether a solve succeeded
+    and which of the two plans to return; without it, a converged solve whose final box
+    is in the target succeeds and the plan with the smaller terminal violation is returned."""
     if nominal is None:
         return goal_mpc.solve(box0)
     c = box0.center
     seed = nominal.solve(Box(c, c), max_attempts=2)
     res = goal_mpc.solve(box0, warm_start=seed.inputs, max_attempts=1)
-    if res.success and res.terminal_violation <= 1e-6:
+    first_ok = accept(res) if accept is not None else (res.success and res.terminal_violation <= 1e-6)
+    if first_ok:
         res.solve_time += seed.solve_time
         return res
     other = goal_mpc.solve(box0, max_attempts=1)
-    best = other if other.terminal_violation < res.terminal_violation else res
+    if accept is not None:
+        best = other if accept(other) else res
+    else:
+        best = other if other.terminal_violation < res.terminal_violation else res
     best.solve_time = res.solve_time + other.solve_time + seed.solve_time
     return best
 
 
-def _default_solver(rng: np.random.Generator, nominal: ReachMPC | None = None) -> SolveHook:
+def _default_solver(
+    rng: np.random.Generator,
+    nominal: ReachMPC | None = None,
+    accept_goal: Callable[[MPCResult, Box], bool] | None = None,
+) -> SolveHook:
     def solve(kind: str, mpc: ReachMPC, box0: Box, step: int) -> MPCResult:
         if kind == "goal":
-            return seeded_goal_solve(mpc, box0, nominal)
+            accept = None if accept_goal is None else (lambda res: accept_goal(res, box0))
+            return seeded_goal_solve(mpc, box0, nominal, accept)
         res = mpc.solve(box0)
         if not res.success:  # one seeded random restart (gentle inputs around the box centre)
             c, half = mpc.input_box.center, 0.5 * mpc.input_box.width
@@ -374,6 +394,8 @@ class _RunState:
     plan_tail: Tube | None = None
     goal_queue: list = field(default_factory=list)
     k: int = 0
+    last_certificate: tuple | None = None
+    certificate_time: float = 0.0
 
 
 class Algorithm1Controller:
@@ -465,11 +487,18 @@ class Algorithm1Controller:
         # sound GP bounds on tables over the problem's domain (rebuilt when data change)
         sound = gp_sound_bounds(model, domain=problem.gp_domain, beta=problem.beta)
         rng = np.random.default_rng(seed)
+
+        def goal_certified(res: MPCResult, box0: Box) -> bool:
+            inputs = np.asarray(res.inputs, dtype=float)
+            if inputs.shape != (problem.D, problem.system.m) or not np.all(np.isfinite(inputs)):
+                return False
+            return self.certify(inputs, box0, problem.goal_set).success
+
         run = _RunState(
             problem,
             model,
             sound,
-            solve or _default_solver(rng, self.nominal),
+            solve or _default_solver(rng, self.nominal, goal_certified),
             int(verify_refine),
             float(verify_margin),
             1 if tail_steps is None else int(tail_steps),
@@ -495,6 +524,10 @@ class Algorithm1Controller:
         invariant under ``pi_safe``)."""
         run = self._state()
         problem = run.problem
+        key = (np.asarray(inputs, dtype=float).tobytes(), box0.lower.tobytes(), box0.upper.tobytes(), id(target))
+        if run.last_certificate is not None and run.last_certificate[0] == key:
+            return run.last_certificate[1]  # the goal solve already certified this plan
+        t0 = time.perf_counter()
         cert = verify_plan(
             problem.system,
             box0,
@@ -514,6 +547,8 @@ class Algorithm1Controller:
             if not tail.success:
                 cert.success, cert.status = False, "unsafe-tail"
                 cert.message = tail.message
+        run.last_certificate = (key, cert)
+        run.certificate_time += time.perf_counter() - t0
         return cert
 
     def _attempt(self, kind: str, mpc: ReachMPC, box0: Box, target: Box):
@@ -543,7 +578,6 @@ class Algorithm1Controller:
         run = self._state()
         res, st, cert, t_solve, t_ver = self._attempt("goal", self.goal, rec.box, run.problem.goal_set)
         rec.goal_status, rec.goal_certificate, rec.goal_time = st, cert, t_solve
-        rec.verify_time += t_ver
         if not cert.success:
             rec.reasons.append(f"goal: {st}; {cert.status}: {cert.message}")
             return False
@@ -560,7 +594,6 @@ class Algorithm1Controller:
         assert target is not None  # the safe set by default (validated by the problem)
         res, st, cert, t_solve, t_ver = self._attempt("explore", self.explore, rec.box, target)
         rec.explore_status, rec.explore_certificate, rec.explore_time = st, cert, t_solve
-        rec.verify_time += t_ver
         if not cert.success:
             rec.reasons.append(f"explore: {st}; {cert.status}: {cert.message}")
             return False
@@ -580,6 +613,7 @@ class Algorithm1Controller:
         """Decide the control period that starts at the true state ``x`` (lines 4-13)."""
         t0 = time.perf_counter()
         run = self._state()
+        cert_before = run.certificate_time
         problem, D = run.problem, run.problem.D
         box0 = problem.state_box(x)
         rec = StepRecord(
@@ -606,6 +640,7 @@ class Algorithm1Controller:
         else:
             rec.control = np.asarray(slot, dtype=float)
             rec.applied = rec.control.copy()
+        rec.verify_time = run.certificate_time - cert_before
         rec.step_time = time.perf_counter() - t0
         return rec
 
