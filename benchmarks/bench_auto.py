@@ -1,4 +1,4 @@
-"""Benchmarks of the automatic decomposition functions (verimpc.auto, issue 7).
+"""Benchmarks of the automatic decomposition functions (verimpc.auto).
 
 Run: ``.venv/bin/python benchmarks/bench_auto.py [--K 20] [--quick]``.
 
@@ -13,7 +13,7 @@ automatic (``mixed_monotone``; natural, jacobian, best):
 * width ratio of the automatic tube to the hand-derived one (max and min over the
   tube, componentwise; <= 1 means at least as tight).
 
-Targets (issue 7): build < 2 s; compiled tube within 1.5x of the hand version's time.
+Targets: build < 2 s; compiled tube within 1.5x of the hand version's time.
 """
 
 from __future__ import annotations

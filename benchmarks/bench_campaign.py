@@ -1,4 +1,4 @@
-"""Benchmark of the multirotor Monte Carlo campaign (issue 6).
+"""Benchmark of the multirotor Monte Carlo campaign.
 
 Measures, on a few seeds (default 501-503) x every strategy (27 runs):
 

@@ -51,7 +51,7 @@ OLD_GOAL = {"goal_max_iter": 100, "nominal_max_iter": 100}
 
 
 def _problem(name: str):
-    import verimpc.models as models  # noqa: PLC0415
+    import verimpc.models as models
 
     return {
         "boat": models.boat_problem,
@@ -145,7 +145,7 @@ def bench_problem(name: str, label: str, steps: int) -> dict:
 
 
 def bench_campaign(label: str, seeds: str, strategies: str, workers: int) -> dict:
-    from verimpc.experiments import load_runs, multirotor_campaign  # noqa: PLC0415
+    from verimpc.experiments import load_runs, multirotor_campaign
 
     options = FORMULATIONS[label].to_dict()
     with tempfile.TemporaryDirectory(prefix=f"bench_mpc_{label}_") as tmp:

@@ -1,7 +1,7 @@
-"""Benchmark of the boat reachable tube (issue 2).
+"""Benchmark of the boat reachable tube.
 
 Times one boat tube (K = 5 moves, substeps = 6, h = 0.2 s, constant disturbance box;
-the case study of Sec. 8.1 / case_studies.md §1) computed
+the case study of Sec. 8.1 / docs/reference/case_studies.md §1) computed
 
 * by :func:`verimpc.reach.embedding_tube` (Python floats, the float-list fast path);
 * by the compiled ``casadi.Function`` of :func:`verimpc.reach.embedding_tube_function`,

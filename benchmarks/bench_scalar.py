@@ -1,4 +1,4 @@
-"""Benchmark of the Theorem 2 planner (issue 5): instances of (31) solved per second.
+"""Benchmark of the Theorem 2 planner: instances of (31) solved per second.
 
 For each strategy, random instances (:func:`verimpc.scalar.random_problem`) are solved
 

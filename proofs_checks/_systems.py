@@ -16,11 +16,11 @@ def resolve_system(system: Any) -> MixedMonotoneSystem:
     if isinstance(system, MixedMonotoneSystem):
         return system
     if system == "boat":
-        from verimpc.models import boat  # noqa: PLC0415
+        from verimpc.models import boat
 
         return boat()
     if system in ("multirotor", "planar multirotor"):
-        from verimpc.models import planar_multirotor  # noqa: PLC0415
+        from verimpc.models import planar_multirotor
 
         return planar_multirotor()
     raise ValueError(f"system must be 'boat', 'multirotor' or a MixedMonotoneSystem, got {system!r}")

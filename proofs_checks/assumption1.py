@@ -58,8 +58,8 @@ def boat_certificate(
     method: str = "rk4", region: Any = None, controller: Any = None, max_cells: int = 4096, horizon: float = 4.0
 ) -> Any:
     """The invariance certificate of the boat's station-keeping controller (module docstring)."""
-    from verimpc.algorithms import ConfidenceBand, certify_invariance  # noqa: PLC0415
-    from verimpc.models import (  # noqa: PLC0415
+    from verimpc.algorithms import ConfidenceBand, certify_invariance
+    from verimpc.models import (
         BOAT_STATION_CORE,
         BOAT_STATION_SAFE,
         BoatErrorCoordinates,
@@ -88,8 +88,8 @@ def boat_certificate(
 
 def boat_authors_certificate(method: str = "rk4", max_cells: int = 64) -> Any:
     """The authors' braking controller from the same region (identity coordinates)."""
-    from verimpc.algorithms import ConfidenceBand, certify_invariance  # noqa: PLC0415
-    from verimpc.models import BOAT_STATION_SAFE, boat_pi_safe, boat_problem  # noqa: PLC0415
+    from verimpc.algorithms import ConfidenceBand, certify_invariance
+    from verimpc.models import BOAT_STATION_SAFE, boat_pi_safe, boat_problem
 
     problem = boat_problem()
     band = ConfidenceBand(problem.disturbance_model(), problem.beta, problem.gp_domain)
@@ -103,9 +103,9 @@ def wind_certificate(
 ) -> Any:
     """The hover controller's certificate: its core (``y`` unbounded) and ``region``
     (default: a small box around the hover point)."""
-    from verimpc import Box  # noqa: PLC0415
-    from verimpc.algorithms import ConfidenceBand, certify_invariance  # noqa: PLC0415
-    from verimpc.models import HoverErrorCoordinates, HoverHold, wind_multirotor_problem  # noqa: PLC0415
+    from verimpc import Box
+    from verimpc.algorithms import ConfidenceBand, certify_invariance
+    from verimpc.models import HoverErrorCoordinates, HoverHold, wind_multirotor_problem
 
     problem = wind_multirotor_problem()
     ctrl = controller if controller is not None else HoverHold.from_problem(problem)
@@ -133,9 +133,9 @@ def wind_certificate(
 def icy_certificate(method: str = "rk4", pi_safe: Any = None, max_cells: int = 64) -> Any:
     """The vehicle's braking controller from its safe set for every ice coefficient in
     the physical range (identity coordinates)."""
-    from verimpc import Box  # noqa: PLC0415
-    from verimpc.algorithms import certify_invariance  # noqa: PLC0415
-    from verimpc.models import ICY_SAFE, icy_vehicle_problem  # noqa: PLC0415
+    from verimpc import Box
+    from verimpc.algorithms import certify_invariance
+    from verimpc.models import ICY_SAFE, icy_vehicle_problem
 
     problem = icy_vehicle_problem()
     return certify_invariance(

@@ -221,19 +221,19 @@ def _run_one(
 
 # ----------------------------------------------------------------------------- the checks
 def _decomposition(obj, system, dom, quick, seed, progress) -> CheckResult:
-    from .monotonicity import check_decomposition  # noqa: PLC0415
+    from .monotonicity import check_decomposition
 
     return check_decomposition(system=system, quick=quick, seed=seed, domain=dom)
 
 
 def _embedding(obj, system, dom, quick, seed, progress) -> CheckResult:
-    from .monotonicity import check_embedding_monotone  # noqa: PLC0415
+    from .monotonicity import check_embedding_monotone
 
     return check_embedding_monotone(system=system, quick=quick, seed=seed, domain=dom)
 
 
 def _soundness(obj, system, dom, quick, seed, progress) -> CheckResult:
-    from .soundness import check_tube_soundness  # noqa: PLC0415
+    from .soundness import check_tube_soundness
 
     return check_tube_soundness(system=system, quick=quick, seed=seed, domain=dom, progress=progress)
 
@@ -243,7 +243,7 @@ ASSUMPTION1_BISECTIONS = 12
 
 
 def _assumption1(problem, system, dom, quick, seed, progress) -> CheckResult:
-    from verimpc.algorithms import safety_tail, verify_safety_controller  # noqa: PLC0415
+    from verimpc.algorithms import safety_tail, verify_safety_controller
 
     w_bounds = _initial_sound_bounds(problem)
     partition = problem.safety_partition
@@ -281,7 +281,7 @@ def _assumption1(problem, system, dom, quick, seed, progress) -> CheckResult:
 def _initial_sound_bounds(problem: Any) -> Any:
     """The sound GP bounds of the problem's initial data over its ``gp_domain`` (the bounds
     :func:`verimpc.algorithms.verify_safety_controller` uses by default)."""
-    from verimpc.gp import sound_bounds  # noqa: PLC0415
+    from verimpc.gp import sound_bounds
 
     return sound_bounds(problem.disturbance_model(), domain=problem.gp_domain, beta=problem.beta)
 
@@ -290,7 +290,7 @@ def _shrink_start_box(problem: Any, box: Box, w_bounds: Any, safety_tail: Callab
     """Bisect a failing start box of Assumption 1: keep a half whose closed-loop tube still
     reaches the unsafe set, halving the widest coordinate each time; then simulate
     ``pi_safe`` from the centre of the smallest failing box with the true disturbance."""
-    from verimpc.algorithms import simulate_step  # noqa: PLC0415
+    from verimpc.algorithms import simulate_step
 
     current = box
     res = safety_tail(problem, current, problem.D, w_bounds)
@@ -337,9 +337,9 @@ def _shrink_start_box(problem: Any, box: Box, w_bounds: Any, safety_tail: Callab
 
 
 def _theorem1(problem, system, dom, quick, seed, progress) -> CheckResult:
-    from verimpc.algorithms import Algorithm1Controller, verify_safety_controller  # noqa: PLC0415
+    from verimpc.algorithms import Algorithm1Controller, verify_safety_controller
 
-    from .theorem1 import check_theorem1  # noqa: PLC0415
+    from .theorem1 import check_theorem1
 
     steps = dom.sample_count("algorithm1_steps", 10, 100, quick)
     rep = verify_safety_controller(problem, horizon=problem.D, partition=problem.safety_partition)

@@ -440,7 +440,7 @@ def replay_tube_soundness(
 ) -> dict[str, Any]:
     """Recompute the tube and the true trajectory (``solve_ivp``) of an eq. (9)
     counterexample and the worst excess of the trajectory over the tube's boxes."""
-    from .soundness import simulate_zoh  # noqa: PLC0415
+    from .soundness import simulate_zoh
 
     box0, W = Box(*cex["box0"]), disturbance_box(*cex["W"])
     inputs = _inputs(cex["inputs"], system.m)

@@ -6,7 +6,7 @@ strategies reached the goal, the mean of ``cost(Opt2) - cost(Pessimism)`` with i
 standard error and a 99 % Student-t confidence interval.  The check passes iff the upper
 end of that interval is below 0 (Opt2 is cheaper at 99 % confidence).  The same numbers
 for the other Optimistic variants (Opt5 ... Opt01), and with the authors' filter
-(case_studies.md §3) when the campaign has Opt4 and Best, are in ``details``.  For
+(docs/reference/case_studies.md §3) when the campaign has Opt4 and Best, are in ``details``.  For
 reference, the authors' own data give -16.5 (SE 7.4) for Opt2 and |t| < 0.8 for the others,
 i.e. not significant at 99 % either; so this check is registered as non-gating: it is
 reported honestly, whatever it finds.
@@ -64,7 +64,7 @@ def _paired(table: dict, name: str, seeds: Collection[int] | None, level: float)
 
 def _matlab_reference(level: float) -> dict | str:
     """The same paired test on the authors' per-seed costs (seeds 501-600), when found."""
-    from verimpc.experiments.report import authors_filter, find_matlab_csv, load_matlab_costs  # noqa: PLC0415
+    from verimpc.experiments.report import authors_filter, find_matlab_csv, load_matlab_costs
 
     path = find_matlab_csv("auto")
     if path is None:
@@ -119,8 +119,8 @@ def check_optimism(
         ``statistic`` = mean paired difference Opt2 - Pessimism, ``ci`` its interval,
         ``n`` the number of pairs; ``details`` per variant and with the authors' filter.
     """
-    from verimpc.experiments import load_runs, multirotor_campaign  # noqa: PLC0415
-    from verimpc.experiments.report import authors_filter, outcomes_from_records  # noqa: PLC0415
+    from verimpc.experiments import load_runs, multirotor_campaign
+    from verimpc.experiments.report import authors_filter, outcomes_from_records
 
     start = time.perf_counter()
     source: str

@@ -181,7 +181,7 @@ def check_tube_soundness(
         On failure, shrink the first escaping trajectory into ``details["counterexample"]``
         (:func:`proofs_checks.counterexample.shrink_tube_soundness`).
     """
-    from tqdm import tqdm  # noqa: PLC0415
+    from tqdm import tqdm
 
     start = time.perf_counter()
     sysm = resolve_system(system)
@@ -287,7 +287,7 @@ def check_tube_soundness(
 # =============================================================================== eq. (22)
 def _integrator_system() -> MixedMonotoneSystem:
     """``x' = u + w`` (n = m = p = 1), written for every backend; ``delta = f`` (it is monotone)."""
-    from verimpc.backend import backend_of  # noqa: PLC0415
+    from verimpc.backend import backend_of
 
     def f(x, u, w):
         return backend_of(x, u, w).axpy(1.0, u, w)
@@ -304,7 +304,7 @@ def derivative_tail_constants(signal_variance: float, lengthscale: float, r: flo
     ``m = E sup g' <= 12 int_0^{2 s1} sqrt(log(1 + r s2 / (2 e))) de``; Borell-TIS gives
     ``P(sup |g'| > m + u) <= 2 exp(-u^2 / (2 s1^2))``, and ``(L - m)^2 >= L^2 / 2 - m^2`` turns
     it into (16) with ``b = 2 s1`` and ``a = 2 exp(m^2 / (2 s1^2))``."""
-    from scipy.integrate import quad  # noqa: PLC0415
+    from scipy.integrate import quad
 
     s1 = math.sqrt(signal_variance) / lengthscale
     s2 = math.sqrt(3.0 * signal_variance) / lengthscale**2
@@ -361,14 +361,14 @@ def check_gp_soundness(
     """
     start = time.perf_counter()
     try:
-        from verimpc.gp import GaussianProcess  # noqa: PLC0415
+        from verimpc.gp import GaussianProcess
 
         if bounds is None:
-            from verimpc.gp import interval_bounds as bounds  # noqa: PLC0415
+            from verimpc.gp import interval_bounds as bounds
         if beta_fn is None:
-            from verimpc.gp import beta_t as beta_fn  # noqa: PLC0415
+            from verimpc.gp import beta_t as beta_fn
         if tau_fn is None:
-            from verimpc.gp import tau_t as tau_fn  # noqa: PLC0415
+            from verimpc.gp import tau_t as tau_fn
     except ImportError as exc:
         return CheckResult.not_available(
             "gp_soundness",
@@ -416,8 +416,8 @@ def _gp_soundness(
     GaussianProcess,
     start,
 ) -> CheckResult:
-    from scipy.interpolate import CubicSpline  # noqa: PLC0415
-    from tqdm import tqdm  # noqa: PLC0415
+    from scipy.interpolate import CubicSpline
+    from tqdm import tqdm
 
     ell, sf2, noise = (float(v) for v in hyper)
     dlo, dhi = (float(v) for v in domain)

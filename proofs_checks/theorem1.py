@@ -199,7 +199,7 @@ def check_theorem1(
     problem: Any, *, max_steps: int = 100, seed: int = 0, name: str = "theorem1", run: Any = None, **run_options: Any
 ) -> CheckResult:
     """Run Algorithm 1 on ``problem`` (or audit a given ``run``) and check Theorem 1."""
-    from verimpc.algorithms import run_algorithm1  # noqa: PLC0415
+    from verimpc.algorithms import run_algorithm1
 
     start = time.perf_counter()
     result = run if run is not None else run_algorithm1(problem, max_steps=max_steps, seed=seed, **run_options)
@@ -214,7 +214,7 @@ def check_theorem1(
 def check_theorem1_boat(quick: bool = True, seed: int = 0) -> CheckResult:
     """Theorem 1 on the boat of Sec. 8.1 (``quick``: at most 15 steps; else up to 100; the
     run stops when the goal is reached)."""
-    from verimpc.models import boat_problem  # noqa: PLC0415
+    from verimpc.models import boat_problem
 
     # the authors' pi_safe fails Assumption 1 from their safe set, so the run is made with
     # assume_safe=True and this check audits every step instead

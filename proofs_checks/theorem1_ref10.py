@@ -1,5 +1,5 @@
 """Theorem 1 on the two further case studies of the paper's ref. [10]: the vehicle on an
-icy road and the planar multirotor in a wind field (conference_case_studies.md).
+icy road and the planar multirotor in a wind field (docs/reference/ref10_case_studies.md).
 
 Both runs are made WITHOUT ``assume_safe``: :func:`verimpc.algorithms.run_algorithm1` first
 verifies Assumption 1 (the closed-loop tube of ``pi_safe`` from the whole safe set avoids the
@@ -22,7 +22,7 @@ __all__ = ["check_theorem1_icy_vehicle", "check_theorem1_wind_multirotor"]
 
 
 def _check(problem: Any, name: str, max_steps: int, seed: int) -> CheckResult:
-    from verimpc.algorithms import Algorithm1Controller  # noqa: PLC0415
+    from verimpc.algorithms import Algorithm1Controller
 
     check = check_theorem1(problem, max_steps=max_steps, seed=seed, name=name, controller=Algorithm1Controller(problem))
     check.details["assumption1"] = "verified by run_algorithm1 (assume_safe=False)"
@@ -32,7 +32,7 @@ def _check(problem: Any, name: str, max_steps: int, seed: int) -> CheckResult:
 def check_theorem1_icy_vehicle(quick: bool = True, seed: int = 0) -> CheckResult:
     """Theorem 1 on the icy-road vehicle (:func:`verimpc.models.icy_vehicle_problem`):
     up to 12 steps when ``quick`` (the seeded run reaches the goal in 6), else 100."""
-    from verimpc.models import icy_vehicle_problem  # noqa: PLC0415
+    from verimpc.models import icy_vehicle_problem
 
     return _check(icy_vehicle_problem(), "theorem1_icy_vehicle", 12 if quick else 100, seed)
 
@@ -40,6 +40,6 @@ def check_theorem1_icy_vehicle(quick: bool = True, seed: int = 0) -> CheckResult
 def check_theorem1_wind_multirotor(quick: bool = True, seed: int = 0) -> CheckResult:
     """Theorem 1 on the planar multirotor in the wind (:func:`verimpc.models.wind_multirotor_problem`):
     up to 30 steps when ``quick`` (the seeded run reaches the goal in 26), else 100."""
-    from verimpc.models import wind_multirotor_problem  # noqa: PLC0415
+    from verimpc.models import wind_multirotor_problem
 
     return _check(wind_multirotor_problem(), "theorem1_wind_multirotor", 30 if quick else 100, seed)

@@ -37,7 +37,7 @@ CLAIM_STEPS = "per-instance steps (33), (35), (38), (40)-(43) of the proof of Th
 
 
 def _plan_both(problems: list[ScalarProblem], planner: Callable, progress: bool, chunk: int = 250) -> tuple[list, list]:
-    from tqdm import tqdm  # noqa: PLC0415
+    from tqdm import tqdm
 
     P: list[ScalarPlan] = []
     Opt: list[ScalarPlan] = []

@@ -183,7 +183,7 @@ def interval(d: Callable[..., Any], lower: Any, upper: Any) -> tuple[Any, Any]:
 
 
 # =============================================================================
-# Primitives added for the automatic construction (verimpc.auto, issue 7).
+# Primitives added for the automatic construction (verimpc.auto).
 #
 # Same convention as above: ``d(a, ah)`` is the exact minimum over ``[a, ah]`` when
 # ``a <= ah`` and the exact maximum over ``[ah, a]`` when ``ah <= a``; two-argument

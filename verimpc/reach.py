@@ -423,7 +423,7 @@ def embedding_tube(
             raise ValueError(f"w_bounds has dimension {w_bounds.n}, the system has p = {system.p}")
         if not (isinstance(w_bounds, Box) or callable(w_bounds)):
             raise TypeError("w_bounds must be a Box or a callable (lower, upper) -> (w_lo, w_hi)")
-        from .validated import validated_tube  # noqa: PLC0415  (validated imports Tube from here)
+        from .validated import validated_tube  # validated imports Tube from here
 
         return validated_tube(
             system,

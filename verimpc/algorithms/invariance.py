@@ -205,7 +205,7 @@ def closed_loop_of(system: MixedMonotoneSystem, pi_safe: Callable[[Any], Any]) -
     cached = _CLOSED.get(key)
     if cached is not None and getattr(cached, "_pair", (None, None)) == (system, pi_safe):
         return cached
-    from ..auto import mixed_monotone  # noqa: PLC0415
+    from ..auto import mixed_monotone
 
     def f_cl(x, u, w):
         B = backend_of(x, w)
@@ -299,7 +299,7 @@ class ConfidenceBand:
     """
 
     def __init__(self, model: Any, beta: float, domain: Any, probability: str | None = None) -> None:
-        from ..gp import DisturbanceModel, GaussianProcess, sound_bounds  # noqa: PLC0415
+        from ..gp import DisturbanceModel, GaussianProcess, sound_bounds
 
         if not isinstance(model, DisturbanceModel):
             raise TypeError(f"model must be a DisturbanceModel, got {type(model).__name__}")
@@ -1198,7 +1198,7 @@ def _check_controller(system: MixedMonotoneSystem, pi_safe: Callable, regions: S
                 raise ValueError(f"pi_safe returns {u.tolist()} at {x.tolist()}: expected {system.m} finite inputs")
     if input_box is None:
         return
-    from ..auto import mixed_monotone  # noqa: PLC0415
+    from ..auto import mixed_monotone
 
     def as_field(x, u, w):
         B = backend_of(w)

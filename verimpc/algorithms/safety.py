@@ -70,7 +70,7 @@ def closed_loop_system(problem: Any) -> MixedMonotoneSystem:
 
 @functools.lru_cache(maxsize=32)
 def _closed_loop(system_key: _Identity, pi_key: _Identity) -> MixedMonotoneSystem:
-    from ..auto import mixed_monotone  # noqa: PLC0415
+    from ..auto import mixed_monotone
 
     system = system_key.obj
     pi = pi_key.obj

@@ -90,7 +90,7 @@ def _optimistic(name: str, prob: float) -> Strategy:
     return Strategy(name, "gp", 0.0, 3.0, prob)
 
 
-#: The strategies of Table 1 plus "Best" (case_studies.md §2).
+#: The strategies of Table 1 plus "Best" (docs/reference/case_studies.md §2).
 STRATEGIES: dict[str, Strategy] = {
     "Pessimism": Strategy("Pessimism", "gp", 3.0, 3.0, None),
     "Opt5": _optimistic("Opt5", 0.5),

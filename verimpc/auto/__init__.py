@@ -1,4 +1,4 @@
-"""Automatic decomposition functions for vector fields written with CasADi (issue 7).
+"""Automatic decomposition functions for vector fields written with CasADi.
 
 ``mixed_monotone(f, n, m, p, method="natural")`` traces ``f(x, u, w)`` to an SX graph
 and builds the decomposition function of Sec. 5.1 by interval evaluation of that

@@ -384,7 +384,7 @@ def record_content(record: dict) -> dict:
 @contextlib.contextmanager
 def _locked(out: Path) -> Iterator[None]:
     """An exclusive lock on ``out`` so two campaigns never write the same file."""
-    import fcntl  # noqa: PLC0415 - POSIX only
+    import fcntl  # POSIX only
 
     out.mkdir(parents=True, exist_ok=True)
     with open(out / LOCK_FILE, "a+") as fh:
@@ -474,7 +474,7 @@ def _merge_config(
     if code not in versions:
         versions.append(code)
     config["code_versions"] = versions
-    from .. import __version__  # noqa: PLC0415
+    from .. import __version__
 
     config["verimpc_version"] = __version__
     config["python"] = sys.version.split()[0]
@@ -488,7 +488,7 @@ def _execute_local(tasks: list[tuple]) -> Iterator[dict]:
 
 
 def _execute_loky(tasks: list[tuple], workers: int) -> Iterator[dict]:
-    from joblib import Parallel, delayed  # noqa: PLC0415
+    from joblib import Parallel, delayed
 
     try:
         parallel = Parallel(n_jobs=workers, backend="loky", return_as="generator_unordered", batch_size=1)
@@ -499,7 +499,7 @@ def _execute_loky(tasks: list[tuple], workers: int) -> Iterator[dict]:
 
 def _execute_dask(tasks: list[tuple], workers: int, address: str | None) -> Iterator[dict]:
     try:
-        from distributed import Client, LocalCluster, as_completed  # noqa: PLC0415
+        from distributed import Client, LocalCluster, as_completed
     except ImportError as exc:  # pragma: no cover - optional dependency
         raise ImportError("backend='dask' needs dask.distributed (pip install 'dask[distributed]')") from exc
     cluster = None
@@ -627,7 +627,7 @@ def multirotor_campaign(
                 results = _execute_loky(todo, min(workers, len(todo)))
             else:
                 results = _execute_local(todo)
-            from tqdm.auto import tqdm  # noqa: PLC0415
+            from tqdm.auto import tqdm
 
             bar = tqdm(
                 total=len(all_tasks),

@@ -24,12 +24,12 @@ costs of failed runs (how the authors' script treated them).
 
 In the MATLAB file a cost of 0.00 marks a strategy that was infeasible at its first step;
 its ``break`` also ended the other two strategies of the same script in that run, whose
-costs are then partial (case_studies.md §6 item 9).  So a MATLAB entry counts as failed
+costs are then partial (docs/reference/case_studies.md §6 item 9).  So a MATLAB entry counts as failed
 when it or another strategy of its script is 0.00 in that row (scripts: (Pes, Opt4, Best),
 (Opt3, Opt2, Opt5), (Opt05, Opt1, Opt01)); non-reached runs at the 100-step limit cannot
 be recognised there.
 
-The authors' filter (case_studies.md §3)
+The authors' filter (docs/reference/case_studies.md §3)
 ----------------------------------------
 A seed is dropped when any of (Opt4, Pessimism, Best) cost < 0.001 or Best is not the
 smallest of the three (ties keep the seed); it is applied to the raw costs (partial costs
@@ -315,7 +315,7 @@ _TREATMENT = (
     "seeds where both reached the goal (`pairs`). std is the sample standard deviation (N - 1)."
 )
 _FILTER = (
-    "Authors' filter (case_studies.md §3, not mentioned in the paper): a seed is dropped when any of (Opt4, "
+    "Authors' filter (their MATLAB code, not mentioned in the paper): a seed is dropped when any of (Opt4, "
     "Pessimism, Best) cost < 0.001 or Best is not the smallest of the three (raw costs, partial costs "
     "included; a seed lacking one of the three runs is dropped as incomplete)."
 )
@@ -323,14 +323,14 @@ _FILTER = (
 
 def _figure(width: float, height: float, rows: int, cols: int) -> tuple[Any, Any]:
     """A matplotlib Figure not managed by pyplot (works headless, never shown)."""
-    from matplotlib.figure import Figure  # noqa: PLC0415
+    from matplotlib.figure import Figure
 
     fig = Figure(figsize=(width, height))
     return fig, fig.subplots(rows, cols, squeeze=False)
 
 
 def _cdf_figure(table: Table, kept: Sequence[int], path: Path, title: str) -> None:
-    from ..plotting.montecarlo import plot_cost_cdf  # noqa: PLC0415
+    from ..plotting.montecarlo import plot_cost_cdf
 
     panels: list[tuple[str, set[int] | None]] = [("all runs", None)]
     if kept:
@@ -347,7 +347,7 @@ def _cdf_figure(table: Table, kept: Sequence[int], path: Path, title: str) -> No
 
 
 def _scatter_figure(ours: Table, matlab: Table, path: Path) -> None:
-    from ..plotting.montecarlo import plot_cost_scatter  # noqa: PLC0415
+    from ..plotting.montecarlo import plot_cost_scatter
 
     names = [s for s in ours if s in matlab]
     cols = 3

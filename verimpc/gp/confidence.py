@@ -10,7 +10,7 @@
   the probability that ONE Gaussian variable ``N(mu, sigma^2)`` lies in
   ``[mu - beta_lo sigma, mu + beta_hi sigma]`` -- a per-point z-score.  It is **not** a
   joint guarantee over the ``p`` disturbance components, the points of a box, or the
-  stages of a horizon (and it does not involve eq. (17)); see case_studies.md §2 and §6.3.
+  stages of a horizon (and it does not involve eq. (17)); see docs/reference/case_studies.md §2 and §6.3.
 """
 
 from __future__ import annotations

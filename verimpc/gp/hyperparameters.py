@@ -1,6 +1,6 @@
 """Maximum-marginal-likelihood hyperparameters through scikit-learn.
 
-The authors' code fixes the hyperparameters (case_studies.md §0); this is offered for
+The authors' code fixes the hyperparameters (docs/reference/case_studies.md §0); this is offered for
 users whose disturbance scale is unknown.  The kernel is
 ``ConstantKernel(sf) * RBF(l per dimension) + WhiteKernel(noise)``, i.e. exactly the
 model of :class:`~verimpc.gp.posterior.GaussianProcess` (zero prior mean, no

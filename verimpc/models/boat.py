@@ -83,7 +83,7 @@ def boat(mean_flow: float = MEAN_FLOW, auto: bool = False) -> MixedMonotoneSyste
 
     names = dict(state_names=("v", "psi", "x", "y"), input_names=("u1", "u2"), disturbance_names=("w_x", "w_y"))
     if auto:
-        from ..auto import mixed_monotone  # noqa: PLC0415  (optional construction, issue 7)
+        from ..auto import mixed_monotone  # optional construction
 
         return mixed_monotone(f, 4, 2, 2, name="boat (automatic)", **names)
     return MixedMonotoneSystem(4, 2, 2, f, delta, name="boat", embedding=embedding, **names)

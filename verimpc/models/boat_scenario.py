@@ -1,6 +1,6 @@
 """The boat-on-a-river scenario of Sec. 8.1 as a :class:`SafeExplorationProblem`.
 
-Every number comes from the authors' code (case_studies.md §1): state order
+Every number comes from the authors' code (docs/reference/case_studies.md §1): state order
 (v, psi, x, y); safe set v ∈ [-5000, 5000], psi ∈ [-6π, 6π], x ∈ [-2, 1],
 y ∈ [-5, 15]; goal v ∈ [-5000, 5000], psi ∈ [-π, π], x ∈ [9, 12], y ∈ [-5, 15]
 (the paper's printed goal set is garbled); three rocks and the two river banks as

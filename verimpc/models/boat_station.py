@@ -213,7 +213,7 @@ class BoatStationKeeping:
 def boat_station_keeping(problem: Any = None, **gains: Any) -> BoatStationKeeping:
     """The station-keeping controller for ``problem`` (default: the boat of Sec. 8.1)."""
     if problem is None:
-        from .boat_scenario import boat_problem  # noqa: PLC0415
+        from .boat_scenario import boat_problem
 
         problem = boat_problem()
     return BoatStationKeeping.from_problem(problem, **gains)
@@ -276,7 +276,7 @@ def _demands(ctrl: BoatStationKeeping):
 def _mode_embedding(ctrl: BoatStationKeeping) -> ModeEmbedding:
     """The linear field on boxes where the demands provably do not saturate (and
     ``v >= v_min``), intersected with the two exact saturated forms everywhere."""
-    from ..auto import mixed_monotone  # noqa: PLC0415
+    from ..auto import mixed_monotone
 
     def admissible(dl: np.ndarray, dh: np.ndarray) -> np.ndarray:
         return (

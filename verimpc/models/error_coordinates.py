@@ -307,7 +307,7 @@ class MapEnclosure:
     """
 
     def __init__(self, fn: Callable[[Any], Any], n_in: int, n_out: int, name: str = "map") -> None:
-        from ..auto import mixed_monotone  # noqa: PLC0415
+        from ..auto import mixed_monotone
 
         self.n_in, self.n_out = int(n_in), int(n_out)
         self._sys = mixed_monotone(lambda x, u, w: fn(w), self.n_out, 0, self.n_in, name=name)

@@ -2,7 +2,7 @@
 
 In the authors' code every true disturbance is itself a GP posterior mean through
 fixed anchor points, computed with the same squared-exponential kernel and
-hyperparameters as the learner of that case study (case_studies.md, section 0).
+hyperparameters as the learner of that case study (docs/reference/case_studies.md, section 0).
 """
 
 from __future__ import annotations
@@ -58,13 +58,13 @@ class AnchorField:
 
 
 def boat_river() -> tuple[AnchorField, AnchorField]:
-    """The river flow ``(g_x(x), g_y(y))`` of Sec. 8.1 (anchors of case_studies.md §1)."""
+    """The river flow ``(g_x(x), g_y(y))`` of Sec. 8.1 (anchors of docs/reference/case_studies.md §1)."""
     gx = AnchorField([10, 5, 2, 0, -2, -7, -10], [-3, -1, 2, 3, 0, 1, -2], *BOAT_GP, name="g_x")
     gy = AnchorField([-3, 0, 2, 5, -5, 7, 9, 11, 13], [2, 1, -2, -2, -3, -1, 1, 3, 2], *BOAT_GP, name="g_y")
     return gx, gy
 
 
-#: Altitudes of the Monte Carlo wind anchors (case_studies.md §2).
+#: Altitudes of the Monte Carlo wind anchors (docs/reference/case_studies.md §2).
 WIND_ANCHOR_Z = np.array([-2.0, 0.0, 2.0, 4.0, 6.0, 8.0, 10.0, 12.0])
 
 

@@ -1,4 +1,4 @@
-"""The autonomous vehicle on an icy road (ref. [10] of the paper; conference_case_studies.md §1).
+"""The autonomous vehicle on an icy road (ref. [10] of the paper; docs/reference/ref10_case_studies.md §1).
 
 Kinematic bicycle with state ``x = (X, Y, psi, v)``, input ``u = (a, delta)`` (acceleration,
 front steering angle) and one disturbance ``w = gamma(X, Y)``, the ice coefficient
@@ -161,7 +161,7 @@ def icy_vehicle(gamma_range: tuple[float, float] | None = GAMMA_RANGE, auto: boo
 
     names = dict(state_names=("X", "Y", "psi", "v"), input_names=("a", "delta"), disturbance_names=("gamma",))
     if auto:
-        from ..auto import mixed_monotone  # noqa: PLC0415
+        from ..auto import mixed_monotone
 
         return mixed_monotone(f, 4, 2, 1, name="icy vehicle (automatic)", **names)
     return MixedMonotoneSystem(4, 2, 1, f, delta_fn, name="icy vehicle", embedding=embedding, **names)
@@ -209,7 +209,7 @@ class IcyField:
 def icy_road(anchors: Any = ICY_ANCHORS) -> IcyField:
     """The 2-D ice field of the authors' ``state_based_ice_dist.m`` (2-D mode) — the ONE
     field that drives both the plant and the observations here (the authors' plant used
-    the 1-D field of X, their learner the 2-D one; conference_case_studies.md §1)."""
+    the 1-D field of X, their learner the 2-D one; docs/reference/ref10_case_studies.md §1)."""
     return IcyField(anchors)
 
 
@@ -346,7 +346,7 @@ def icy_vehicle_problem(
 ) -> SafeExplorationProblem:
     """The icy-road vehicle of ref. [10] as a :class:`SafeExplorationProblem`.
 
-    From the authors' code (conference_case_studies.md §1): l_r = 3.3, l_f = 2.2; goal
+    From the authors' code (docs/reference/ref10_case_studies.md §1): l_r = 3.3, l_f = 2.2; goal
     X ∈ [5, 7] (v ∈ [-15, 15]); the five unsafe boxes (three obstacles, two road edges);
     a ∈ [-600, 600], delta ∈ [-π/3, π/3]; h = 0.05 s, D = 4 moves with 7 integration
     points each; x0 = (-1.5, 0, 0, 0) with a zero-width box; GP with sf = 0.01, l = 1.5,

@@ -3,7 +3,7 @@
 State ``x = (y, v_y, z, v_z, theta, omega)`` (the authors' order), input
 ``u = (u1 thrust, u2 roll angular acceleration)``, disturbance ``w = (g_1(z), g_2(z))``.
 As in eq. (51) and the authors' code, ``theta' = omega`` and ``omega' = u2`` (eq. (50)
-writes ``theta' = u2``; case_studies.md §2 explains the difference).
+writes ``theta' = u2``; docs/reference/case_studies.md §2 explains the difference).
 """
 
 from __future__ import annotations
@@ -78,7 +78,7 @@ def planar_multirotor(gravity: float = GRAVITY, auto: bool = False) -> MixedMono
         disturbance_names=("g_1", "g_2"),
     )
     if auto:
-        from ..auto import mixed_monotone  # noqa: PLC0415  (optional construction, issue 7)
+        from ..auto import mixed_monotone  # optional construction
 
         return mixed_monotone(f, 6, 2, 2, name="planar multirotor (automatic)", **names)
     return MixedMonotoneSystem(6, 2, 2, f, delta, name="planar multirotor", embedding=embedding, **names)

@@ -1,6 +1,6 @@
 """The planar-multirotor Monte Carlo of Sec. 8.2 as a :class:`CostAwareProblem`.
 
-Every number is from the authors' code (case_studies.md §2): state (y, v_y, z, v_z,
+Every number is from the authors' code (docs/reference/case_studies.md §2): state (y, v_y, z, v_z,
 theta, omega); x0 = (-4.5, 0, 3, 0, 0, 0) with a zero-width box; goal y ∈ [-1, 1],
 v_y ∈ [-8, 8], z ∈ [0, 10], v_z ∈ [-8, 8], theta, omega ∈ [-π, π]; u1 ∈ [-100, 100]
 (negative thrust allowed), u2 ∈ [-6π, 6π]; h = 0.2 s, D = 7 moves with 2 integration

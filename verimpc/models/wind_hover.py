@@ -21,7 +21,7 @@ posterior means of the initial observations) and the unknown residual ``w~``.
 The position ``y`` is not held: the residual lets the multirotor drift sideways at a
 bounded speed.  That is safe because it hovers at ``z_ref = -1.5``, below the lower end
 (``z = -1``) of the walls, where the scenario has nothing unsafe (the walls and the
-obstacle are finite bands, conference_case_studies.md §2).
+obstacle are finite bands, docs/reference/ref10_case_studies.md §2).
 
 Error coordinates (:class:`HoverErrorCoordinates`)
 --------------------------------------------------
@@ -233,7 +233,7 @@ _CASADI = backend_of(ca.SX.sym("s"))
 def hover_hold(problem: Any = None, **gains: Any) -> HoverHold:
     """The forever hover controller for ``problem`` (default: the wind multirotor)."""
     if problem is None:
-        from .wind_multirotor import wind_multirotor_problem  # noqa: PLC0415
+        from .wind_multirotor import wind_multirotor_problem
 
         problem = wind_multirotor_problem()
     return HoverHold.from_problem(problem, **gains)
@@ -267,7 +267,7 @@ class HoverErrorCoordinates:
             demand_splits = {1: 3, 4: 3, 5: 3}
         if not isinstance(controller, HoverHold):
             raise TypeError(f"controller must be a HoverHold, got {type(controller).__name__}")
-        from ..auto import mixed_monotone  # noqa: PLC0415
+        from ..auto import mixed_monotone
 
         self.ctrl = controller
         self._tables = [

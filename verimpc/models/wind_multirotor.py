@@ -1,5 +1,5 @@
 """The planar multirotor in a wind field, safe exploration (ref. [10] of the paper;
-conference_case_studies.md §2) as a :class:`~verimpc.problem.SafeExplorationProblem`.
+docs/reference/ref10_case_studies.md §2) as a :class:`~verimpc.problem.SafeExplorationProblem`.
 
 The model is :func:`verimpc.models.planar_multirotor` (state ``(y, v_y, z, v_z, theta,
 omega)``, input ``(u1 thrust, u2 roll acceleration)``, eqs. (50)-(51) with
@@ -166,7 +166,7 @@ def wind_multirotor_problem(
 ) -> SafeExplorationProblem:
     """The planar multirotor of ref. [10] as a :class:`SafeExplorationProblem`.
 
-    From the authors' code (conference_case_studies.md §2): the walls y ∈ [-6, -5] and
+    From the authors' code (docs/reference/ref10_case_studies.md §2): the walls y ∈ [-6, -5] and
     [5, 6] for z ∈ [-1, 10] and the mid-air obstacle y ∈ [-1, 1], z ∈ [4, 7]; the safe
     altitude band z ∈ [-2, 0]; the goal z ∈ [9, 11] (y ∈ [-5, 5], v_y, v_z ∈ [-8, 8],
     theta, omega ∈ [-π, π]); u1 ∈ [-40, 40], u2 ∈ [-2π, 2π]; h = 0.2 s, D = 5 moves of 8
@@ -226,7 +226,7 @@ def wind_multirotor_problem(
         (z_obs[:, None], np.asarray(g2(z_obs), dtype=float).reshape(-1)),
     ]
     if safety == "hover":
-        from ..gp import GaussianProcess  # noqa: PLC0415
+        from ..gp import GaussianProcess
 
         gains = dict(hover_gains or {})
         z_ref = float(gains.get("z_ref", -1.0))

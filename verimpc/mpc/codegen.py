@@ -171,7 +171,7 @@ def compile_functions(
 def _children_peak_mb() -> float:
     """Largest resident set of the waited-for child processes so far (MB; Linux reports KB)."""
     try:
-        import resource  # noqa: PLC0415
+        import resource
 
         return resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss / 1024.0
     except (ImportError, OSError):  # not available on this platform

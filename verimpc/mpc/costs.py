@@ -172,7 +172,7 @@ class ExplorationCost:
 
 class AuthorsExplorationCost(GoalDistanceCost):
     """The authors' exploration cost: their code minimises eq. (48) (``dist.m``) in the
-    explore problem too (case_studies.md §1: the paper's (49) is not used)."""
+    explore problem too (docs/reference/case_studies.md §1: the paper's (49) is not used)."""
 
     name = "explore-authors"
 

@@ -575,7 +575,7 @@ class MultipleShootingNLP:
     def _chance(self) -> None:
         if self.spec.min_probability is None:
             return
-        from ..gp import coverage_probability  # noqa: PLC0415
+        from ..gp import coverage_probability
 
         def build(v):
             return coverage_probability(v["beta_lo"], v["beta_hi"]), ca.SX(0.0)
@@ -702,7 +702,7 @@ class MultipleShootingNLP:
         if self._functions is None:
             compiled = None
             if self.options.compile:
-                from .codegen import compile_functions  # noqa: PLC0415
+                from .codegen import compile_functions
 
                 small = self.blocks.small_functions() + [self._rollout]
                 compiled, self.compile_report = compile_functions(

@@ -182,7 +182,7 @@ class MPCOptions:
         """Whether the NLP functions are compiled (``jit``, resolved for None)."""
         if self.jit is not None:
             return bool(self.jit)
-        import os  # noqa: PLC0415
+        import os
 
         return os.environ.get("VERIMPC_JIT", "1") != "0"
 

@@ -176,7 +176,7 @@ class SingleShootingNLP:
                     expr, options.terminal_margin, np.inf, f"target[{k}]" if spec.terminal == "final" else "target[any]"
                 )
         if spec.min_probability is not None:
-            from ..gp import coverage_probability  # noqa: PLC0415
+            from ..gp import coverage_probability
 
             add(coverage_probability(beta_lo, beta_hi), spec.min_probability, 1.0, "chance")
 

@@ -8,7 +8,7 @@ from typing import Any
 def axes_or_new(ax: Any) -> Any:
     """``ax``, or the axes of a new figure when ``ax`` is None."""
     if ax is None:
-        import matplotlib.pyplot as plt  # noqa: PLC0415
+        import matplotlib.pyplot as plt
 
         _fig, ax = plt.subplots()
     return ax

@@ -128,7 +128,7 @@ def plot_multirotor_paths(
     coords : (int, int)
         State coordinates on the horizontal and vertical axes ((y, z)).
     """
-    from matplotlib.patches import Rectangle  # noqa: PLC0415
+    from matplotlib.patches import Rectangle
 
     ax = axes_or_new(ax)
     cx, cy = coords

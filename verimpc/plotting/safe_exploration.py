@@ -38,7 +38,7 @@ def plot_boxes(
     **style: Any,
 ) -> Any:
     """Draw boxes ``[lower[i], upper[i]]`` (arrays (k, n)) projected on ``coords``."""
-    from matplotlib.patches import Rectangle  # noqa: PLC0415
+    from matplotlib.patches import Rectangle
 
     ax = axes_or_new(ax)
     lo = np.atleast_2d(np.asarray(lower, dtype=float))

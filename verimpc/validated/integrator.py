@@ -524,7 +524,7 @@ def validated_tube(
         Rows at the substep points and ``enclosures`` — one box per interval between two
         rows (or ``enclosure_splits`` per interval) containing every true state over it.
     """
-    from ..reach import StepEnclosures, Tube  # noqa: PLC0415  (reach dispatches to this module)
+    from ..reach import StepEnclosures, Tube  # reach dispatches to this module
 
     start = time.perf_counter()
     n = system.n

@@ -171,7 +171,7 @@ class Arith:
     def _lift(self, v: float) -> Any:
         """A constant as a backend value (``SX`` constants fold in binary64 like the VM)."""
         if self.B.name == "casadi":
-            import casadi as ca  # noqa: PLC0415
+            import casadi as ca
 
             return ca.SX(v)
         return np.float64(v)
