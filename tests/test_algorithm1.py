@@ -7,7 +7,7 @@ import dataclasses
 
 import numpy as np
 import pytest
-from hypothesis import HealthCheck, given, settings
+from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from proofs_checks.theorem1 import check_persistent_safety
@@ -18,32 +18,8 @@ from verimpc.models.fields import BOAT_GP
 from verimpc.mpc import ConstantDisturbance, MPCResult
 
 
-def _known_river(problem, x_obs=None, y_obs=None):
-    """The problem with extra exact initial observations of the river (a well-explored bank)."""
-    x_obs = np.arange(-1.0, 3.01, 0.5) if x_obs is None else x_obs
-    y_obs = np.arange(6.0, 15.01, 0.5) if y_obs is None else y_obs
-    gx, gy = problem.true_fields
-    (Xx, yx), (Xy, yy) = problem.initial_observations
-    obs = [
-        (np.vstack([Xx, x_obs[:, None]]), np.concatenate([yx, np.asarray(gx(x_obs), dtype=float)])),
-        (np.vstack([Xy, y_obs[:, None]]), np.concatenate([yy, np.asarray(gy(y_obs), dtype=float)])),
-    ]
-    return dataclasses.replace(problem, initial_observations=obs)
-
-
-@pytest.fixture(scope="module")
-def controller():
-    return Algorithm1Controller(boat_problem())
-
-
-@pytest.fixture(scope="module")
-def known_run(controller):
-    problem = _known_river(boat_problem())
-    return run_algorithm1(problem, max_steps=12, controller=controller, assume_safe=True)
-
-
-def test_reaches_the_goal_safely_when_the_bank_is_explored(known_run):
-    res = known_run
+def test_reaches_the_goal_safely_when_the_bank_is_explored(boat_known_run):
+    res = boat_known_run
     assert res.reached_goal, res.summary()
     assert res.violations == []
     assert res.modes[-1] == "goal"
@@ -55,9 +31,9 @@ def test_reaches_the_goal_safely_when_the_bank_is_explored(known_run):
     assert np.all(np.diff(res.trajectory_times) > 0)
 
 
-def test_theorem1_check_fails_on_corrupted_results(known_run):
+def test_theorem1_check_fails_on_corrupted_results(boat_known_run):
     # a stored certified tube moved onto a rock
-    bad = copy.deepcopy(known_run)
+    bad = copy.deepcopy(boat_known_run)
     rec = next(r for r in bad.records if r.plan_origin == r.k)
     rock = bad.problem.unsafe_sets[1]  # x in [7, 8], y in [2, 4]
     rec.plan_tube.lower[3, 2:] = [7.2, 2.5]
@@ -67,12 +43,12 @@ def test_theorem1_check_fails_on_corrupted_results(known_run):
     assert any("intersects unsafe set 1" in f for f in check.details["failures"])
     assert rock.contains([0.0, 0.0, 7.4, 3.0])
     # a fallback step that does not shift the previous plan
-    bad2 = copy.deepcopy(known_run)
+    bad2 = copy.deepcopy(boat_known_run)
     r1 = bad2.records[1]
     r1.mode, r1.plan_origin, r1.plan = "fallback", bad2.records[0].plan_origin, [np.array([1.0, 0.0])] * 5
     assert not check_persistent_safety(bad2).passed
     # a true trajectory that enters a rock
-    bad3 = copy.deepcopy(known_run)
+    bad3 = copy.deepcopy(boat_known_run)
     bad3.trajectory[5] = [0.0, 0.0, 7.5, 3.0]
     assert not check_persistent_safety(bad3).passed
 
@@ -101,10 +77,10 @@ class _Faulty:
 
 
 @pytest.mark.parametrize("seed", [0, 1])
-def test_fault_injection_never_leads_to_an_unsafe_state(controller, seed):
+def test_fault_injection_never_leads_to_an_unsafe_state(boat_controller, seed):
     problem = boat_problem()
     faulty = _Faulty(seed)
-    res = run_algorithm1(problem, max_steps=6, controller=controller, solve=faulty, assume_safe=True)
+    res = run_algorithm1(problem, max_steps=6, controller=boat_controller, solve=faulty, assume_safe=True)
     assert res.violations == []
     assert any(kind != "real" for _s, _k, kind in faulty.log)
     # every step whose plans were all faulty fell back and says why
@@ -117,25 +93,25 @@ def test_fault_injection_never_leads_to_an_unsafe_state(controller, seed):
     assert check.passed, check.details["failures"]
 
 
-@settings(max_examples=3, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
+@settings(max_examples=3, deadline=None)
 @given(
     st.lists(st.floats(-3.0, 3.0), min_size=7, max_size=7),
     st.lists(st.floats(-3.0, 3.0), min_size=9, max_size=9),
     st.floats(-1.5, 0.5),
     st.floats(-1.0, 13.0),
 )
-def test_random_rivers_stay_safe(controller, gx_vals, gy_vals, x_start, y_start):
+def test_random_rivers_stay_safe(boat_controller, gx_vals, gy_vals, x_start, y_start):
     """Random rivers (GP-mean fields through random anchors) and random starts in the
     safe set: no unsafe state, every stored plan certified (Theorem 1 check)."""
     gx = AnchorField([10, 5, 2, 0, -2, -7, -10], gx_vals, *BOAT_GP, name="g_x")
     gy = AnchorField([-3, 0, 2, 5, -5, 7, 9, 11, 13], gy_vals, *BOAT_GP, name="g_y")
     problem = boat_problem(river=(gx, gy), x0=(0.0, 0.0, x_start, y_start))
     try:
-        res = run_algorithm1(problem, max_steps=3, controller=controller, assume_safe=True)
+        res = run_algorithm1(problem, max_steps=3, controller=boat_controller, assume_safe=True)
     except ValueError as exc:  # pi_safe drifts into a bank from x0: refusing to start is correct
         assert "cannot start safely" in str(exc)
-        from verimpc.algorithms import safety_tail  # noqa: PLC0415
-        from verimpc.gp import sound_bounds  # noqa: PLC0415
+        from verimpc.algorithms import safety_tail
+        from verimpc.gp import sound_bounds
 
         model = problem.disturbance_model()
         tail = safety_tail(
@@ -176,9 +152,9 @@ def test_bad_problems_are_rejected():
     assert BOAT_SAFE.contains(base.x0)
 
 
-def test_boat_run_reaches_the_goal_after_exploring():
+def test_boat_run_reaches_the_goal_after_exploring(boat_controller):
     """Fig. 3: explore first, then a certified goal plan, no violation (full run)."""
-    res = run_algorithm1(boat_problem(), max_steps=100, seed=0, assume_safe=True)
+    res = run_algorithm1(boat_problem(), max_steps=100, seed=0, controller=boat_controller, assume_safe=True)
     assert res.violations == []
     assert res.reached_goal, res.summary()
     modes = res.modes
@@ -186,11 +162,11 @@ def test_boat_run_reaches_the_goal_after_exploring():
     assert check_persistent_safety(res).passed
 
 
-def test_nominal_seed_is_a_field_of_the_controller(controller):
+def test_nominal_seed_is_a_field_of_the_controller(boat_controller):
     """The goal MPC's certainty-equivalent companion belongs to the controller (built for
     the implicit GP provider), not to an attribute patched onto the goal MPC."""
-    assert controller.nominal is not None and controller.nominal.name == "nominal_mpc"
-    assert not hasattr(controller.goal, "nominal")
+    assert boat_controller.nominal is not None and boat_controller.nominal.name == "nominal_mpc"
+    assert not hasattr(boat_controller.goal, "nominal")
     assert build_nominal_mpc(boat_problem(), ConstantDisturbance(Box([-1.0, -1.0], [1.0, 1.0]))) is None
 
 
@@ -198,7 +174,7 @@ def test_solver_out_of_iterations_never_applies_an_unverified_plan():
     """One iteration per solve (the solver always runs out of iterations): every step that
     follows a new plan has that plan's certificate, nothing enters a rock, and the
     persistent-safety check (Theorem 1) passes."""
-    from verimpc.mpc import MPCOptions  # noqa: PLC0415
+    from verimpc.mpc import MPCOptions
 
     problem = boat_problem()
     ctrl = Algorithm1Controller(problem, mpc_options=MPCOptions(max_iter=1))

@@ -4,7 +4,9 @@ A hypothesis strategy composes random expression trees (bounded depth) from the
 supported operations over ``x`` (n = 2), ``u`` (m = 1) and ``w`` (p = 1); operations
 with a restricted domain get arguments that stay inside it for every box
 (``sqrt(0.1 + e**2)``, ``log(exp(e))``, ``e / (1.5 + tanh(e))``, ``tan(1.4 tanh(e))``...).
-The system is ``x_i' = -x_i + tree_i(x, u, w)``.  For the three methods:
+The system is ``x_i' = -x_i + tree_i(x, u, w)`` (:func:`verimpc.testing.tame_fields`: tame
+by construction, a tree too steep on the sample region is replaced by its first operand,
+so no example is discarded).  For the three methods:
 
 * condition (1): ``delta(x, u, w, x, w) = f(x, u, w)``;
 * conditions (2)-(4) (natural method, every pair, comparable or not): raising
@@ -20,179 +22,26 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from hypothesis import HealthCheck, assume, given, settings
+from hypothesis import given, settings
 from hypothesis import strategies as st
 from scipy.integrate import solve_ivp
 
 from verimpc.auto import mixed_monotone
-from verimpc.backend import backend_of
-from verimpc.boxes import Box
 from verimpc.reach import embedding_tube
+from verimpc.testing import boxes, tame_fields
 
 N, M, P = 2, 1, 1
 METHODS = ("natural", "jacobian", "best")
-
-UNARY = (
-    "neg",
-    "sin",
-    "cos",
-    "atan",
-    "tanh",
-    "abs",
-    "sq",
-    "cube",
-    "pow4",
-    "exp",
-    "sqrt",
-    "log",
-    "inv",
-    "inv_neg",
-    "pow_m2",
-    "rpow",
-    "tan",
-    "sinh",
-    "erf",
-    "scale",
-)
-BINARY = ("add", "sub", "mul", "div", "fmin", "fmax", "pow")
-
-
-def _pos(e, B, kind):
-    """A positive expression (>= 0.1 on every box) built from ``e``."""
-    if kind == 0:
-        return 0.1 + e * e
-    if kind == 1:
-        return 1.0 + 0.9 * B.tanh(e)
-    if kind == 2:
-        return B.abs(e) + 0.1
-    return B.exp(0.5 * B.sin(e))
-
-
-def build(tree, x, u, w, B):
-    """Evaluate a tree on backend ``B`` (numpy arrays or casadi SX)."""
-    op = tree[0]
-    if op == "x":
-        return x[tree[1]]
-    if op == "u":
-        return u[0]
-    if op == "w":
-        return w[0]
-    if op == "c":
-        return tree[1]
-    a = build(tree[2], x, u, w, B)
-    k = tree[1]  # an integer parameter of the node (positivity wrapper, exponent...)
-    if op in BINARY:
-        b = build(tree[3], x, u, w, B)
-        if op == "add":
-            return a + b
-        if op == "sub":
-            return a - b
-        if op == "mul":
-            return a * b
-        if op == "div":
-            return a / _pos(b, B, k % 4)
-        if op == "fmin":
-            return B.minimum(a, b)
-        if op == "fmax":
-            return B.maximum(a, b)
-        return _pos(a, B, k % 4) ** (0.8 * B.tanh(b))  # interval exponent
-    if op == "neg":
-        return -a
-    if op == "scale":
-        return (k % 5 - 2.5) * a
-    fn = {"sin": B.sin, "cos": B.cos, "atan": B.arctan, "tanh": B.tanh, "abs": B.abs, "erf": B.erf}
-    if op in fn:
-        return fn[op](a)
-    if op == "sq":
-        return a**2
-    if op == "cube":
-        return a**3
-    if op == "pow4":
-        return a**4
-    if op == "exp":
-        return B.exp(B.sin(a) + 0.3 * a) if k % 2 else B.exp(B.tanh(a))
-    if op == "sqrt":
-        return B.sqrt(_pos(a, B, k % 4))
-    if op == "log":
-        return B.log(_pos(a, B, k % 4))
-    if op == "inv":
-        return 1.0 / _pos(a, B, k % 4)
-    if op == "inv_neg":
-        return 1.0 / (-_pos(a, B, k % 4))
-    if op == "pow_m2":
-        return (-_pos(a, B, k % 4)) ** -2
-    if op == "rpow":
-        return _pos(a, B, k % 4) ** (0.5, 1.5, -0.5, 1.0 / 3.0, 2.5)[k % 5]
-    if op == "tan":
-        return B.tan(1.4 * B.tanh(a))
-    if op == "sinh":
-        return B.sinh(0.5 * a)
-    raise AssertionError(op)
-
-
-def _ops_backend(B):
-    """numpy/casadi namespaces with ``sinh`` (not in verimpc.backend)."""
-    import types
-
-    import casadi as ca
-
-    extra = {"sinh": np.sinh if B.name == "numpy" else ca.sinh}
-    return types.SimpleNamespace(**vars(B), **extra)
-
-
-def field_of(trees):
-    def f(x, u, w):
-        B = _ops_backend(backend_of(x, u, w))
-        xs, us, ws = B.split(x, N), B.split(u, M), B.split(w, P)
-        return B.stack([-xs[i] + build(trees[i], xs, us, ws, B) for i in range(N)])
-
-    return f
-
-
-leaf = st.one_of(
-    st.tuples(st.just("x"), st.integers(0, N - 1)),
-    st.just(("u", 0)),
-    st.just(("w", 0)),
-    st.tuples(st.just("c"), st.floats(-2.0, 2.0, allow_nan=False).map(lambda v: round(v, 3))),
-)
-
-
-def trees(depth):
-    """An operation node whose arguments are leaves or (depth - 1)-trees."""
-    sub = leaf if depth <= 1 else st.one_of(trees(depth - 1), leaf)
-    return st.one_of(
-        st.tuples(st.sampled_from(UNARY), st.integers(0, 9), sub),
-        st.tuples(st.sampled_from(BINARY), st.integers(0, 9), sub, sub),
-    )
-
-
-def _uses_interval_leaf(tree):
-    if tree[0] in ("x", "w"):
-        return True
-    return any(_uses_interval_leaf(t) for t in tree[2:] if isinstance(t, tuple))
+FIELDS = tame_fields(N, M, P, limit=40.0)
 
 
 @st.composite
 def random_systems(draw):
-    ts = [draw(trees(3)) for _ in range(N)]
-    assume(any(_uses_interval_leaf(t) for t in ts))
-    lower = np.array([draw(st.floats(-1.0, 1.0)) for _ in range(N)])
-    width = np.array([draw(st.floats(0.0, 0.6)) for _ in range(N)])
-    w_lo = draw(st.floats(-1.0, 1.0))
-    w_width = draw(st.floats(0.0, 0.6))
+    f = draw(tame_fields(N, M, P, limit=40.0, require_interval_leaf=True))
+    box0 = draw(boxes(lower=([-1.0] * N, [1.0] * N), max_width=0.6))
+    wbox = draw(boxes(lower=([-1.0], [1.0]), max_width=0.6))
     inputs = np.array([[draw(st.floats(-1.0, 1.0))] for _ in range(2)])
-    return ts, Box(lower, lower + width), Box([w_lo], [w_lo + w_width]), inputs
-
-
-def _tame(f):
-    """Reject fields that are too steep for a meaningful short-horizon test."""
-    rng = np.random.default_rng(0)
-    x = rng.uniform(-3, 3, (400, N))
-    u = rng.uniform(-1, 1, (400, M))
-    w = rng.uniform(-1.5, 1.5, (400, P))
-    with np.errstate(all="ignore"):
-        v = f(x, u, w)
-    return bool(np.all(np.isfinite(v)) and np.max(np.abs(v)) < 40.0)
+    return f, box0, wbox, inputs
 
 
 H, SUBSTEPS, STEPS_PER = 0.25, 5, 4
@@ -228,15 +77,10 @@ def true_trajectories(f, box0, wbox, inputs, seed):
     return np.stack(out)  # (K*SUBSTEPS + 1, TRAJ, N)
 
 
-@settings(
-    max_examples=150,
-    suppress_health_check=[HealthCheck.too_slow, HealthCheck.filter_too_much, HealthCheck.data_too_large],
-)
+@settings(max_examples=150)
 @given(random_systems())
 def test_random_systems_condition_one_and_soundness(case):
-    ts, box0, wbox, inputs = case
-    f = field_of(ts)
-    assume(_tame(f))
+    f, box0, wbox, inputs = case
     systems = {m: mixed_monotone(f, N, M, P, method=m) for m in METHODS}
     rng = np.random.default_rng(1)
     x = rng.uniform(-2, 2, (300, N))
@@ -255,9 +99,13 @@ def test_random_systems_condition_one_and_soundness(case):
         coarse = embedding_tube(system, box0, inputs, H, wbox, substeps=SUBSTEPS, steps_per_substep=STEPS_PER)
         err_lo = np.abs(tube.lower - coarse.lower)[:, None, :]
         err_hi = np.abs(tube.upper - coarse.upper)[:, None, :]
-        # a tube that blows up (non-finite, or RK4 no longer resolving it) is a valid but
-        # useless enclosure: not a soundness question, so the example is discarded
-        assume(tube.success and coarse.success and max(np.max(err_lo), np.max(err_hi)) < 1e-3)
+        # a tube that blows up is reported (status, never a claimed box); one that RK4 no
+        # longer resolves (error estimate >= 1e-3) is a valid but useless enclosure whose
+        # error estimate is not trustworthy: no soundness question for that method
+        for t in (tube, coarse):
+            assert t.success or t.status in ("non-finite", "unordered"), (method, t.status)
+        if not (tube.success and coarse.success and max(np.max(err_lo), np.max(err_hi)) < 1e-3):
+            continue
         tol = 1e-7 * (1.0 + np.abs(trajectories))
         assert np.all(trajectories >= tube.lower[:, None, :] - tol - err_lo), method
         assert np.all(trajectories <= tube.upper[:, None, :] + tol + err_hi), method
@@ -292,13 +140,11 @@ def _check_monotone(system, x, u, w, xh, wh, rng):
         yield base[:, i], moved[:, i], (x + dx, xh - dxh, w + dw, wh - dwh)
 
 
-@settings(max_examples=100, suppress_health_check=[HealthCheck.too_slow, HealthCheck.filter_too_much])
-@given(ts=st.lists(trees(3), min_size=N, max_size=N))
-def test_random_systems_monotone(ts):
+@settings(max_examples=100)
+@given(FIELDS)
+def test_random_systems_monotone(f):
     """Conditions (2)-(4): the natural method on arbitrary pairs (comparable or not),
     the Jacobian-based methods on moves that keep the pairs ordered."""
-    f = field_of(ts)
-    assume(_tame(f))
     rng = np.random.default_rng(4)
     k = 300
     x = rng.uniform(-2, 2, (k, N))

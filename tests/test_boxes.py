@@ -7,21 +7,15 @@ import pytest
 from hypothesis import given
 from hypothesis import strategies as st
 
-from verimpc import Box, se_leq
+from verimpc import Box, se_leq, testing
 from verimpc.boxes import as_vector
 
+
 # ----------------------------------------------------------------------------- strategies
-coord = st.floats(-100.0, 100.0, allow_nan=False, allow_infinity=False)
-width = st.one_of(st.just(0.0), st.floats(0.0, 1e-6), st.floats(0.0, 50.0))
-
-
-@st.composite
-def boxes(draw, n=None):
-    """A whole box: random lower corner AND random widths (zero widths included)."""
-    n = draw(st.integers(1, 5)) if n is None else n
-    lo = np.array(draw(st.lists(coord, min_size=n, max_size=n)))
-    w = np.array(draw(st.lists(width, min_size=n, max_size=n)))
-    return Box(lo, lo + w)
+def boxes(n=None):
+    """A whole box: random lower corner in [-100, 100]^n AND random widths up to 50 (zero
+    and sub-1e-6 widths included)."""
+    return testing.boxes(n, max_dim=5, bound=100.0, max_width=50.0)
 
 
 @st.composite

@@ -1,4 +1,4 @@
-"""The resumable multirotor Monte Carlo campaign (issue 6) and its report.
+"""The resumable multirotor Monte Carlo campaign and its report.
 
 Fast settings throughout (max_steps = 2, two seeds); the full campaign is run by
 ``verimpc montecarlo multirotor`` (see benchmarks/bench_campaign.py for its timing)."""

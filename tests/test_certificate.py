@@ -95,9 +95,9 @@ def test_enclosure_separation_matches_brute_force():
 def test_algorithm1_plans_on_the_boat_are_accepted():
     """Algorithm 1 on the boat (well-explored bank, as in tests/test_algorithm1.py) finds
     plans that the validated certificate accepts, and reaches the goal with them."""
-    import dataclasses  # noqa: PLC0415
+    import dataclasses
 
-    from verimpc.algorithms import run_algorithm1  # noqa: PLC0415
+    from verimpc.algorithms import run_algorithm1
 
     problem = boat_problem()
     gx, gy = problem.true_fields

@@ -104,7 +104,7 @@ def test_block_derivatives_match_casadi_ad_betas_chance_and_aux():
 
 
 def test_block_derivatives_match_casadi_ad_explicit_provider_with_tail():
-    from verimpc.algorithms import closed_loop_system  # noqa: PLC0415
+    from verimpc.algorithms import closed_loop_system
 
     prob = boat_problem()
     mpc = ReachMPC(
@@ -195,7 +195,7 @@ def test_compile_functions_matches_the_interpreter_and_caches(tmp_path):
 
 
 def test_compile_functions_falls_back_without_a_compiler(monkeypatch, tmp_path):
-    import verimpc.mpc.codegen as codegen  # noqa: PLC0415
+    import verimpc.mpc.codegen as codegen
 
     monkeypatch.setattr(codegen, "find_compiler", lambda: None)
     x = ca.SX.sym("x")

@@ -11,6 +11,7 @@ from scipy import stats
 from scipy.special import erf
 
 from verimpc.gp import GaussianProcess, beta_t, coverage_probability, interval_bounds, symmetric_beta, tau_t
+from verimpc.testing import gp_posteriors
 
 
 def _random_gp(seed, d=1, t=12, ls=None, sf=None, noise=None):
@@ -34,18 +35,36 @@ def _dense_extrema(gp, lo, hi, beta, rng, k=600):
 
 
 # --------------------------------------------------------------------------- soundness
+#: 12 observations in [-4, 4]^d, lengthscales 0.3-2.5 per dimension, signal variance
+#: 0.5-5, noise variance 1e-6-1e-1 (as :func:`_random_gp`, but drawn, so hypothesis shrinks it)
+POSTERIORS = {
+    d: gp_posteriors(
+        d,
+        min_points=12,
+        max_points=12,
+        bound=4.0,
+        value_bound=3.0,
+        lengthscale=(0.3, 2.5),
+        signal_variance=(0.5, 5.0),
+        noise_variance=(1e-6, 1e-1),
+        anisotropic=True,
+    )
+    for d in (1, 2)
+}
+
+
 @settings(max_examples=40)
 @given(
     seed=st.integers(0, 10_000),
-    d=st.sampled_from([1, 1, 2]),
+    d_gp=st.sampled_from([1, 1, 2]).flatmap(lambda d: st.tuples(st.just(d), POSTERIORS[d])),
     beta=st.floats(0.0, 4.0),
     lo_frac=st.lists(st.floats(-1.0, 1.0), min_size=2, max_size=2),
     width=st.lists(st.floats(0.0, 1.0), min_size=2, max_size=2),
     n_points=st.sampled_from([None, 2, 5, 11]),
 )
-def test_sound_bounds_contain_every_point(seed, d, beta, lo_frac, width, n_points):
+def test_sound_bounds_contain_every_point(seed, d_gp, beta, lo_frac, width, n_points):
     """>= 40 boxes x 600 random points (+ corners): never a violation, not even by rounding."""
-    gp = _random_gp(seed, d)
+    d, gp = d_gp
     rng = np.random.default_rng(seed + 1)
     lo = 6.0 * np.asarray(lo_frac[:d])
     hi = lo + 6.0 * np.asarray(width[:d]) ** 2

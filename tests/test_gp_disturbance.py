@@ -17,7 +17,7 @@ from verimpc.models.fields import BOAT_GP, boat_river
 
 
 def _boat_model(n_extra=0, seed=0):
-    """The boat's learner: g_x(x) -> state 2, g_y(y) -> state 3, initial data of case_studies.md §1."""
+    """The boat's learner: g_x(x) -> state 2, g_y(y) -> state 3, initial data of docs/reference/case_studies.md §1."""
     gx, gy = boat_river()
     m = DisturbanceModel([GaussianProcess(*BOAT_GP), GaussianProcess(*BOAT_GP)], [2, 3], ["g_x", "g_y"])
     pts = [(-1.0, 13.0), (0.0, 14.0), (1.0, 15.0)]

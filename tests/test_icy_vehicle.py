@@ -1,4 +1,4 @@
-"""The icy-road vehicle of ref. [10] (conference_case_studies.md §1).
+"""The icy-road vehicle of ref. [10] (docs/reference/ref10_case_studies.md §1).
 
 * the vector field is the kinematic bicycle written out independently here (numpy, floats,
   CasADi); the ice field is the clipped GP mean through the sheet's 2-D anchors (closed
@@ -22,7 +22,7 @@ import casadi as ca
 import numpy as np
 import pytest
 from decomposition_conditions import assert_sign_conditions  # tests/decomposition_conditions.py
-from hypothesis import Phase, given, settings
+from hypothesis import given, settings
 from hypothesis import strategies as st
 from scipy.integrate import solve_ivp
 
@@ -41,6 +41,7 @@ from verimpc.models import (
 )
 from verimpc.models.icy_vehicle import ICY_ANCHORS, ICY_GP, L_R, slip_angle
 from verimpc.mpc import CostContext
+from verimpc.testing import boxes
 
 SYS = icy_vehicle()
 RAW = icy_vehicle(gamma_range=None)
@@ -249,7 +250,6 @@ def test_hand_decomposition_is_never_wider_than_the_automatic_one():
 
 # ------------------------------------------------------------------- soundness (9)
 K, H, S = 4, 0.05, 7
-NO_SHRINK = (Phase.explicit, Phase.reuse, Phase.generate)
 
 
 def simulate(X0, inputs, wfun, pieces=2):
@@ -303,12 +303,10 @@ def disturbances(rng, wbox, M, n_pieces):
 @st.composite
 def scenario(draw):
     vec = lambda lo, hi: np.array([draw(st.floats(a, b)) for a, b in zip(lo, hi, strict=True)])  # noqa: E731
-    lower = vec([-3, -3, -math.pi, -30], [3, 3, math.pi, 30])
-    widths = np.array([draw(st.one_of(st.just(0.0), st.floats(0.0, m))) for m in (0.5, 0.5, 0.6, 5.0)])
+    box0 = draw(boxes(lower=([-3, -3, -math.pi, -30], [3, 3, math.pi, 30]), max_width=(0.5, 0.5, 0.6, 5.0)))
     inputs = np.array([vec([-600, -1.0], [600, 1.0]) for _ in range(K)])
-    w_lo = draw(st.floats(-0.3, 1.0))
-    w_w = draw(st.one_of(st.just(0.0), st.floats(0.0, 0.6)))
-    return Box(lower, lower + widths), inputs, Box([w_lo], [w_lo + w_w]), draw(st.integers(0, 2**32 - 1))
+    wbox = draw(boxes(lower=([-0.3], [1.0]), max_width=0.6))
+    return box0, inputs, wbox, draw(st.integers(0, 2**32 - 1))
 
 
 def _soundness(box0, inputs, wbox, seed):
@@ -326,7 +324,7 @@ def _soundness(box0, inputs, wbox, seed):
     assert viol <= 1e-6 * (1 + np.abs(traj).max()), f"a true trajectory leaves the tube by {viol:.3g}"
 
 
-@settings(max_examples=12, phases=NO_SHRINK)
+@settings(max_examples=12)
 @given(scenario())
 def test_tube_soundness_property(sc):
     _soundness(*sc)

@@ -162,9 +162,9 @@ def test_bad_input_is_rejected_clearly():
 
 
 def _has_validated():
-    import inspect  # noqa: PLC0415
+    import inspect
 
-    from verimpc.reach import embedding_tube  # noqa: PLC0415
+    from verimpc.reach import embedding_tube
 
     return "method" in inspect.signature(embedding_tube).parameters
 
@@ -196,7 +196,7 @@ def test_boxes_in_union_agrees_with_sampling(boxes, q):
 @given(a=st.floats(-6, 6), w=st.floats(0, 4))
 def test_range_tables_enclose_the_gp_mean_and_its_derivatives(a, w):
     g = GaussianSum.from_gp(boat_problem().disturbance_model().gps[0])
-    from verimpc.models.error_coordinates import gaussian_sum_tables  # noqa: PLC0415
+    from verimpc.models.error_coordinates import gaussian_sum_tables
 
     tables = gaussian_sum_tables(g, -8.0, 8.0, 1e-2, second=True)
     B = backend_of(np.zeros(1))
@@ -367,7 +367,7 @@ def test_station_keeping_maps_into_the_input_box_and_batches():
 # ----------------------------------------------------------------- the boat certificate
 @pytest.fixture(scope="module")
 def boat_cert():  # about 30-60 s on two shared cores
-    from proofs_checks.assumption1 import boat_certificate  # noqa: PLC0415
+    from proofs_checks.assumption1 import boat_certificate
 
     return boat_certificate()
 
@@ -392,7 +392,7 @@ def test_boat_station_keeping_is_certified_forever(boat_cert):
 
 
 def test_authors_boat_controller_is_refused():
-    from proofs_checks.assumption1 import boat_authors_certificate  # noqa: PLC0415
+    from proofs_checks.assumption1 import boat_authors_certificate
 
     cert = boat_authors_certificate(max_cells=8)
     assert not cert.holds_forever and cert.status in ("unsafe", "no-return", "tube-failed", "cell-budget")
@@ -435,7 +435,7 @@ def test_boat_true_trajectories_stay_safe_for_60_s(boat_cert, u, seed):
 def test_boat_certificate_is_reproducible():
     """Two runs give the same certificate (a small region next to the station: its cell
     maps into the core, so the run certifies the core's cells)."""
-    from proofs_checks.assumption1 import boat_certificate  # noqa: PLC0415
+    from proofs_checks.assumption1 import boat_certificate
 
     small = Box([5.6, -math.pi / 2 - 0.42, -0.65, 14.4], [5.9, -math.pi / 2 - 0.38, -0.55, 14.6])
     a, b = boat_certificate(region=small), boat_certificate(region=small)
@@ -447,7 +447,7 @@ def test_boat_certificate_is_reproducible():
 @pytest.mark.timeout(600)
 def test_weak_station_keeping_gains_are_refused():
     """The tracking gain scaled down 10x: the tube from the core does not close."""
-    from proofs_checks.assumption1 import boat_certificate  # noqa: PLC0415
+    from proofs_checks.assumption1 import boat_certificate
 
     problem = boat_problem()
     weak = BoatStationKeeping.from_problem(problem, k_e=0.25, k_x=0.1, k_y=0.06)
@@ -457,7 +457,7 @@ def test_weak_station_keeping_gains_are_refused():
 
 # ----------------------------------------------------------------- the check building block
 def test_assumption1_check_grades_certificates_and_needs_a_proof():
-    from proofs_checks.assumption1 import check_assumption1  # noqa: PLC0415
+    from proofs_checks.assumption1 import check_assumption1
 
     good = check_assumption1("a1", "claim", lambda m: certify_scalar(2.0, method=m), require_proof=False)
     assert good.passed and good.status == "passed" and good.details["holds_forever"]

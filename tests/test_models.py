@@ -273,7 +273,7 @@ def test_models_metadata():
 
 # --------------------------------------------------------------------- true fields
 def _gp_mean_closed_form(X, y, hyper, s):
-    """Independent GP posterior mean: K_*^T (K + sn^2 I)^{-1} y (case_studies.md §0)."""
+    """Independent GP posterior mean: K_*^T (K + sn^2 I)^{-1} y (docs/reference/case_studies.md §0)."""
     ell, sf, sn2 = hyper
     k = lambda a, b: sf * np.exp(-((a[:, None] - b[None, :]) ** 2) / (2 * ell**2))  # noqa: E731
     alpha = np.linalg.solve(k(X, X) + sn2 * np.eye(X.size), y)
@@ -281,7 +281,7 @@ def _gp_mean_closed_form(X, y, hyper, s):
 
 
 def test_boat_river_reference_values():
-    """case_studies.md §1: g_x on [-2, 12] in [-3.00 (x≈9.9), 3.22 (x≈0.55)], g_y on
+    """docs/reference/case_studies.md §1: g_x on [-2, 12] in [-3.00 (x≈9.9), 3.22 (x≈0.55)], g_y on
     [-5, 15] in [-3.00 (y=-5), 3.23 (y≈-1.85)]; the initial observations."""
     gx, gy = boat_river()
     xs = np.linspace(-2, 12, 140001)
@@ -317,7 +317,7 @@ def test_boat_river_anchors_and_closed_form():
 
 
 def test_multirotor_wind_seed_501():
-    """case_studies.md §2: seed 501 anchors and g_1(3) ≈ -5.05; MATLAB's rng(seed) is
+    """docs/reference/case_studies.md §2: seed 501 anchors and g_1(3) ≈ -5.05; MATLAB's rng(seed) is
     numpy's RandomState(seed) (RandomState(5489) = MATLAB default: 0.8147, 0.9058, 0.1270)."""
     np.testing.assert_allclose(np.random.RandomState(5489).rand(3), [0.8147, 0.9058, 0.1270], atol=5e-5)
     g1, g2 = multirotor_wind(501)

@@ -145,8 +145,8 @@ def test_smoothed_embeddings_enclose_the_exact_ones(model):
     """Under smooth_minmax the models' joint embeddings (what the MPC integrates) give lower
     ends <= and upper ends >= the exact ones on ordered boxes, degenerate ones included,
     within a few tau*log(2)."""
-    from verimpc.models import planar_multirotor  # noqa: PLC0415
-    from verimpc.system import embedding_rhs  # noqa: PLC0415
+    from verimpc.models import planar_multirotor
+    from verimpc.system import embedding_rhs
 
     system = boat() if model == "boat" else planar_multirotor()
     n, m, p = system.n, system.m, system.p
@@ -197,7 +197,7 @@ def test_gp_surrogate_tracks_the_posterior_and_rebinds():
 
 
 def test_beta_bounds_and_chance_constraint_overrides():
-    from verimpc.models.multirotor_scenario import multirotor_problem  # noqa: PLC0415
+    from verimpc.models.multirotor_scenario import multirotor_problem
 
     prob = multirotor_problem(501, max_steps=3)
     model = prob.disturbance_model()

@@ -12,7 +12,6 @@
 from __future__ import annotations
 
 import copy
-import dataclasses
 import math
 from types import SimpleNamespace
 
@@ -23,9 +22,10 @@ from scipy import stats
 import verimpc.algorithms.algorithm1 as alg1
 from proofs_checks.theorem1 import check_persistent_safety
 from verimpc import Box, MixedMonotoneSystem
-from verimpc.algorithms import Algorithm1Controller, run_algorithm1, safety_tail, verify_safety_controller
+from verimpc.algorithms import run_algorithm1, safety_tail, verify_safety_controller
 from verimpc.algorithms.safety import SafetyTailResult
 from verimpc.models import boat_problem
+from verimpc.mpc import MPCResult
 
 # ============================================================================ pi_safe checks
 W = 0.1  # |w| <= W
@@ -98,40 +98,19 @@ def test_verify_safety_controller_rejects_bad_arguments():
 
 
 # ============================================================================ Algorithm 1 + Theorem 1 audit
-def _known_river(problem):
-    gx, gy = problem.true_fields
-    (Xx, yx), (Xy, yy) = problem.initial_observations
-    xo, yo = np.arange(-1.0, 3.01, 0.5), np.arange(6.0, 15.01, 0.5)
-    obs = [
-        (np.vstack([Xx, xo[:, None]]), np.concatenate([yx, np.asarray(gx(xo), dtype=float)])),
-        (np.vstack([Xy, yo[:, None]]), np.concatenate([yy, np.asarray(gy(yo), dtype=float)])),
-    ]
-    return dataclasses.replace(problem, initial_observations=obs)
-
-
-@pytest.fixture(scope="module")
-def boat_controller():
-    return Algorithm1Controller(boat_problem())
-
-
-@pytest.fixture(scope="module")
-def run(boat_controller):
-    return run_algorithm1(_known_river(boat_problem()), max_steps=12, controller=boat_controller, assume_safe=True)
-
-
 def _failures(result):
     check = check_persistent_safety(result)
     return check.passed, " | ".join(check.details["failures"])
 
 
-def test_audit_passes_the_genuine_run_and_it_has_goal_and_explore_plans(run):
-    passed, why = _failures(run)
+def test_audit_passes_the_genuine_run_and_it_has_goal_and_explore_plans(boat_known_run):
+    passed, why = _failures(boat_known_run)
     assert passed, why
-    assert "goal" in run.modes and run.reached_goal
+    assert "goal" in boat_known_run.modes and boat_known_run.reached_goal
 
 
-def test_audit_catches_a_goal_plan_whose_final_box_misses_the_goal(run):
-    bad = copy.deepcopy(run)
+def test_audit_catches_a_goal_plan_whose_final_box_misses_the_goal(boat_known_run):
+    bad = copy.deepcopy(boat_known_run)
     rec = next(r for r in bad.records if r.plan_origin == r.k and r.plan_kind == "goal")
     goal = bad.problem.goal_set
     i = int(np.flatnonzero(np.isfinite(goal.lower))[0])
@@ -140,8 +119,8 @@ def test_audit_catches_a_goal_plan_whose_final_box_misses_the_goal(run):
     assert not passed and "goal plan's final box is not in its objective set" in why
 
 
-def test_audit_catches_goal_steps_that_do_not_execute_the_stored_goal_plan(run):
-    bad = copy.deepcopy(run)
+def test_audit_catches_goal_steps_that_do_not_execute_the_stored_goal_plan(boat_known_run):
+    bad = copy.deepcopy(boat_known_run)
     goal_steps = [r for r in bad.records if r.mode == "goal" and r.plan_origin != r.k]
     if not goal_steps:
         pytest.skip("the goal plan was reached in one step")
@@ -151,18 +130,18 @@ def test_audit_catches_goal_steps_that_do_not_execute_the_stored_goal_plan(run):
     assert not passed and "not the previous plan shifted" in why
 
 
-def test_audit_catches_a_goal_step_carrying_an_explore_plan(run):
-    bad = copy.deepcopy(run)
+def test_audit_catches_a_goal_step_carrying_an_explore_plan(boat_known_run):
+    bad = copy.deepcopy(boat_known_run)
     rec = next(r for r in bad.records if r.plan_origin == r.k and r.plan_kind == "goal")
     rec.plan_kind = "explore"
     passed, _why = _failures(bad)
     assert not passed
 
 
-def test_audit_rechecks_the_separation_of_the_pi_safe_tail(run):
+def test_audit_rechecks_the_separation_of_the_pi_safe_tail(boat_known_run):
     """A stored explore plan's certified pi_safe tail moved onto a rock must fail the audit
     (the tail is what makes the fallback safe)."""
-    bad = copy.deepcopy(run)
+    bad = copy.deepcopy(boat_known_run)
     rec = next((r for r in bad.records if r.tail_tube is not None and r.plan_kind == "explore"), None)
     if rec is None:
         rec = next(r for r in bad.records if r.tail_tube is not None)
@@ -189,31 +168,41 @@ def test_an_explore_plan_whose_tail_fails_is_never_stored(boat_controller, monke
             return res
         return SafetyTailResult(False, "unsafe", "injected: tail reaches the rock", res.tube, -1.0, 0.0)
 
+    # two steps from the start cannot reach the goal: the goal NLP is answered "infeasible"
+    # at once (what it concludes there anyway), the explore NLP is solved as by default
+    default = alg1._default_solver(np.random.default_rng(0))
+
+    def solve(kind, mpc, box0, step):
+        if kind == "goal":
+            nan = np.full((mpc.D, mpc.system.m), np.nan)
+            return MPCResult(
+                success=False,
+                status="Infeasible_Problem_Detected",
+                message="goal NLP skipped",
+                inputs=nan,
+                tube=None,
+                cost=float("inf"),
+                solve_time=0.0,
+                iterations=0,
+            )
+        return default(kind, mpc, box0, step)
+
     monkeypatch.setattr(alg1, "safety_tail", tails_fail)
-    res = run_algorithm1(boat_problem(), max_steps=2, controller=boat_controller, assume_safe=True)
+    res = run_algorithm1(boat_problem(), max_steps=2, controller=boat_controller, solve=solve, assume_safe=True)
     assert calls["n"] > 1  # explore plans were certified and their tails checked
     assert "explore" not in res.modes
     assert all(r.plan_kind != "explore" for r in res.records)
 
 
 # ============================================================================ Algorithms 2 and 3
-@pytest.fixture(scope="module")
-def multirotor():
-    from verimpc.algorithms.strategies import CostAwareController
-    from verimpc.models.multirotor_scenario import multirotor_problem
-
-    problem = multirotor_problem(501)
-    return problem, CostAwareController(problem)
-
-
 def _coverage(b_lo, b_hi):
     return stats.norm.cdf(b_hi) - stats.norm.cdf(-b_lo)
 
 
-def test_run_pessimistic_uses_exactly_beta_max(multirotor):
+def test_run_pessimistic_uses_exactly_beta_max(multirotor_controller):
     from verimpc.algorithms.strategies import run_pessimistic
 
-    problem, ctrl = multirotor
+    problem, ctrl = multirotor_controller
     run = run_pessimistic(problem, controller=ctrl, max_steps=2)
     assert run.strategy == "Pessimism" and run.steps == 2 and len(run.step_costs) == 2
     assert run.betas and all(b == (problem.beta_max, problem.beta_max) for b in run.betas)
@@ -221,10 +210,12 @@ def test_run_pessimistic_uses_exactly_beta_max(multirotor):
 
 
 @pytest.mark.parametrize(("min_probability", "beta_min"), [(0.2, 0.0), (0.5, 1.0)])
-def test_run_optimistic_keeps_betas_in_range_with_the_chance_constraint_active(multirotor, min_probability, beta_min):
+def test_run_optimistic_keeps_betas_in_range_with_the_chance_constraint_active(
+    multirotor_controller, min_probability, beta_min
+):
     from verimpc.algorithms.strategies import run_optimistic
 
-    problem, ctrl = multirotor
+    problem, ctrl = multirotor_controller
     run = run_optimistic(problem, min_probability, beta_min=beta_min, controller=ctrl, max_steps=2)
     assert run.betas
     for b_lo, b_hi in run.betas:

@@ -120,20 +120,49 @@ def test_write_results(tmp_path):
     assert "| check |" in md and "NOT AVAILABLE" in md and "always true" in md
 
 
-def test_cli_check_command(tmp_path, capsys):
+def _theorem1_stub(*, quick=True, seed=0):
+    """Stands in for ``check_theorem1_boat`` (same signature: no ``n``): records its arguments."""
+    _theorem1_stub.calls.append({"quick": quick, "seed": seed})
+    return CheckResult("theorem1_boat", "stub", "Thm. 1", True, statistic=0.0, n=1, seed=seed)
+
+
+_theorem1_stub.calls = []
+
+
+def test_cli_check_command(tmp_path, capsys, monkeypatch):
+    """``verimpc check`` end to end on a real check (order) and a stub in place of the
+    Theorem 1 run (the real one runs under ``slow``, below): options reach the checks
+    (``--n`` only where accepted), results are written and printed, bad names give 2."""
     from verimpc.cli import main
 
+    order = registry.get("order")
+    stub = CheckSpec("theorem1_boat", f"{__name__}:_theorem1_stub", "Thm. 1", registry.get("theorem1_boat").claim)
+    monkeypatch.setattr(registry, "REGISTRY", (order, stub))
+    monkeypatch.setattr(_theorem1_stub, "calls", [])
     out = tmp_path / "res"
     assert main(["check", "--quick", "--only", "order,theorem1_boat", "--n", "300", "--out", str(out)]) == 0
+    assert _theorem1_stub.calls == [{"quick": True, "seed": 0}]
     data = json.loads((out / "checks.json").read_text())
     status = {c["name"]: c["status"] for c in data["checks"]}
-    assert status == {"order": "passed", "theorem1_boat": status["theorem1_boat"]}
-    assert status["theorem1_boat"] in ("not available", "passed", "failed")
+    assert status == {"order": "passed", "theorem1_boat": "passed"}
     assert data["checks"][0]["n"] == 300 and (out / "checks.md").exists()
     printed = capsys.readouterr().out
     assert "order" in printed and "claim" in printed and "wrote" in printed
     assert main(["check", "--only", "no_such_check", "--out", str(out)]) == 2
     assert main(["check", "--list"]) == 0
+
+
+@pytest.mark.slow
+def test_cli_check_command_with_the_real_theorem1_run(tmp_path):
+    """The same command with the real Theorem 1 check of the boat: a real run's result
+    (its details) is written as JSON and Markdown, and it passes."""
+    from verimpc.cli import main
+
+    out = tmp_path / "res"
+    assert main(["check", "--quick", "--only", "order,theorem1_boat", "--n", "300", "--out", str(out)]) == 0
+    data = json.loads((out / "checks.json").read_text())
+    assert {c["name"]: c["status"] for c in data["checks"]} == {"order": "passed", "theorem1_boat": "passed"}
+    assert "theorem1_boat" in (out / "checks.md").read_text()
 
 
 def test_cli_exit_code_on_failure(tmp_path, monkeypatch):
@@ -239,7 +268,7 @@ def _narrow_validated_tube(system, box0, inputs, h, w_bounds):
 def _sampled_only_tube(system, box0, inputs, h, w_bounds):
     """A broken validated tube whose enclosures are only the hulls of the two end boxes of
     each step (the former intersample heuristic)."""
-    from verimpc.reach import StepEnclosures  # noqa: PLC0415
+    from verimpc.reach import StepEnclosures
 
     t = embedding_tube(system, box0, inputs, h, w_bounds, method="validated")
     t.enclosures = StepEnclosures(

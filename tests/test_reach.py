@@ -28,7 +28,7 @@ import math
 import casadi as ca
 import numpy as np
 import pytest
-from hypothesis import Phase, given, settings
+from hypothesis import given, settings
 from hypothesis import strategies as st
 from scipy.integrate import solve_ivp
 
@@ -36,13 +36,13 @@ from verimpc import Box, MixedMonotoneSystem, Tube, embedding_tube, embedding_tu
 from verimpc.backend import backend_of
 from verimpc.models import boat, boat_river, planar_multirotor
 from verimpc.reach import check_inputs, rk4_embedding_step
+from verimpc.testing import boxes
 from verimpc.wbounds import ParamBounds
 
 BOAT = boat()
 QUAD = planar_multirotor()
 SOUND_TOL = 1e-6
 # expensive properties: no shrinking (a failure is reported as drawn, with its seed)
-NO_SHRINK = (Phase.explicit, Phase.reuse, Phase.generate)
 
 # (system, K, h, substeps, steps_per_substep) with dt = 1/30
 CONFIGS = {"boat": (BOAT, 5, 0.2, 6, 1), "multirotor": (QUAD, 7, 0.2, 2, 3)}
@@ -152,14 +152,13 @@ def scenario(draw, name):
     """Whole random initial box (lower corner and widths, some zero), inputs, w box."""
     lo_r, hi_r, wmax = STATE_RANGE[name]
     system, K = CONFIGS[name][0], CONFIGS[name][1]
-    lower = draw(vec(lo_r, hi_r))
-    widths = draw(st.tuples(*[st.one_of(st.just(0.0), st.floats(0.0, wmax))] * system.n).map(np.array))
+    box0 = draw(boxes(lower=(lo_r, hi_r), max_width=wmax))
+    assert box0.n == system.n
     u_lo, u_hi = INPUT_RANGE[name]
     inputs = np.array([draw(vec(u_lo, u_hi)) for _ in range(K)])
-    w_lo = draw(vec([-3.0, -3.0], [3.0, 3.0]))
-    w_w = draw(st.tuples(*[st.one_of(st.just(0.0), st.floats(0.0, 2.0))] * 2).map(np.array))
+    wbox = draw(boxes(lower=([-3.0, -3.0], [3.0, 3.0]), max_width=2.0))
     seed = draw(st.integers(0, 2**32 - 1))
-    return Box(lower, lower + widths), inputs, Box(w_lo, w_lo + w_w), seed
+    return box0, inputs, wbox, seed
 
 
 # ------------------------------------------------------------------------ soundness (9)
@@ -181,7 +180,7 @@ def _soundness(name, box0, inputs, wbox, seed, tol=SOUND_TOL, steps_per_substep=
 
 @pytest.mark.parametrize("name", ["boat", "multirotor"])
 def test_soundness_property(name):
-    @settings(max_examples=30, phases=NO_SHRINK)
+    @settings(max_examples=30)
     @given(scenario(name))
     def check(sc):
         _soundness(name, *sc)
@@ -192,7 +191,7 @@ def test_soundness_property(name):
 @pytest.mark.slow
 @pytest.mark.parametrize("name", ["boat", "multirotor"])
 def test_soundness_property_long(name):
-    @settings(max_examples=100, phases=NO_SHRINK)
+    @settings(max_examples=100)
     @given(scenario(name))
     def check(sc):
         _soundness(name, *sc)
@@ -201,7 +200,7 @@ def test_soundness_property_long(name):
 
 
 def test_soundness_case_study_boxes():
-    """The case-study initial boxes (case_studies.md §1-2) with the disturbance box of
+    """The case-study initial boxes (docs/reference/case_studies.md §1-2) with the disturbance box of
     the true fields' range; the multirotor also at its own step dt = h/2, and the
     u = (7, 10) case hypothesis found (RK4 error 1.07e-6 at dt = 1/30)."""
     rng = np.random.default_rng(7)
@@ -278,7 +277,7 @@ def test_river_bounds_enclose_field():
         assert lo[1] <= GY(s).min() and GY(s).max() <= hi[1]
 
 
-@settings(max_examples=15, phases=NO_SHRINK)
+@settings(max_examples=15)
 @given(scenario("boat"))
 def test_soundness_state_dependent_bounds(sc):
     """Eq. (11): the boat in the true river, bounds from the current box; the true

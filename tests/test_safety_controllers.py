@@ -2,7 +2,7 @@
 
 :func:`verimpc.algorithms.verify_safety_controller` (closed-loop embedding tube of
 ``pi_safe`` from the whole safe set) must FAIL for the authors' safety controllers with
-their safe sets (conference_case_studies.md §1-2: not invariant, Assumption 1 fails) and
+their safe sets (docs/reference/ref10_case_studies.md §1-2: not invariant, Assumption 1 fails) and
 PASS for the replacements of :mod:`verimpc.models` (a braking controller within the input
 box for the vehicle, an attitude-stabilising hover controller with omega damping for the
 multirotor, on smaller honest safe sets); ``run_algorithm1`` refuses the authors' problems.
@@ -171,7 +171,7 @@ def test_multirotor_hover_controller_passes_assumption_1():
     report = verify_safety_controller(problem, horizon=problem.D)
     assert report.success and report.min_separation > 0.1
     # the hover thrust compensates the learned vertical wind: a_g - mean g_2 at z_ref = -1
-    gp_mean = 5.2406  # g_2(-1) of the authors' wind (conference_case_studies.md §2: 5.241)
+    gp_mean = 5.2406  # g_2(-1) of the authors' wind (docs/reference/ref10_case_studies.md §2: 5.241)
     assert abs(problem.pi_safe.T0 - (9.81 - gp_mean)) < 0.05
     # the authors' controller on the same smaller set passes too (it drops below the walls,
     # which end at z = -1, as the sheet notes) but it never hovers: it falls for ever

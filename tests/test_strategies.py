@@ -1,7 +1,7 @@
-"""The Pessimistic/Optimistic MPC (27) of the multirotor at the NLP level (issue 6).
+"""The Pessimistic/Optimistic MPC (27) of the multirotor at the NLP level.
 
 The chance constraint is checked independently with scipy's normal CDF:
-``Phi(beta_hi) - Phi(-beta_lo) >= 1 - eta_o`` (case_studies.md §2, ``likely_to_happen``)."""
+``Phi(beta_hi) - Phi(-beta_lo) >= 1 - eta_o`` (docs/reference/case_studies.md §2, ``likely_to_happen``)."""
 
 from __future__ import annotations
 
@@ -125,7 +125,7 @@ def test_faulty_solves_are_never_accepted(setup, monkeypatch):
     the goal, and a certifiable plan reported with betas that break the chance constraint
     are all rejected (the stored plan, or none, is used instead)."""
     problem, ctrl, mpc, box0, pes = setup
-    from verimpc.mpc import MPCResult  # noqa: PLC0415
+    from verimpc.mpc import MPCResult
 
     def fake(inputs, betas):
         def solve(*_args, **_kwargs):
@@ -152,14 +152,13 @@ def test_faulty_solves_are_never_accepted(setup, monkeypatch):
     assert step.accepted and np.allclose(step.control, pes.inputs[0])
 
 
-def test_a_failed_first_solve_is_retried_with_the_quasi_newton_hessian(setup, monkeypatch):
+def test_a_failed_first_solve_is_retried_with_the_quasi_newton_hessian(multirotor_controller, monkeypatch):
     """With nothing stored (the run would end), a solve that gives no acceptable plan is
     retried once with the quasi-Newton Hessian, and that plan is accepted only once
     certified like any other."""
-    problem = setup[0]
-    from verimpc.mpc import MPCResult  # noqa: PLC0415
+    from verimpc.mpc import MPCResult
 
-    ctrl = CostAwareController(problem)  # the default exact Hessian
+    problem, ctrl = multirotor_controller  # the default exact Hessian
     mpc = ctrl.mpc("gp", "final")
     real = type(mpc).solve
     calls = []

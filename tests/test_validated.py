@@ -33,7 +33,7 @@ from fractions import Fraction
 import casadi as ca
 import numpy as np
 import pytest
-from hypothesis import HealthCheck, Phase, assume, given, settings
+from hypothesis import given, settings
 from hypothesis import strategies as st
 from scipy.integrate import solve_ivp
 
@@ -51,11 +51,11 @@ from verimpc.models import (
     wind_multirotor_problem,
 )
 from verimpc.reach import StepEnclosures, Tube
+from verimpc.testing import boxes, tame_fields
 from verimpc.validated import interval as interval_module
 from verimpc.validated.graph import deterministic_coordinates, trace_embedding
 from verimpc.validated.interval import Arith, Iv
 
-NO_SHRINK = (Phase.explicit, Phase.reuse, Phase.generate)
 REF_RTOL = 1e-12
 getcontext().prec = 60
 
@@ -389,96 +389,40 @@ def test_poison_flags_overflow_and_domain_violations():
 
 
 # =============================================================== random systems
-def _pos(e, B, kind):
-    """An expression >= 0.1 on every box (a divisor bounded away from zero)."""
-    if kind == 0:
-        return 0.1 + e * e
-    if kind == 1:
-        return 1.0 + 0.9 * B.tanh(e)
-    return B.exp(0.5 * B.sin(e))
-
-
-def build(tree, x, u, w, B):
-    op = tree[0]
-    if op == "x":
-        return x[tree[1]]
-    if op == "u":
-        return u[0]
-    if op == "w":
-        return w[tree[1]]
-    if op == "c":
-        return tree[1]
-    a = build(tree[2], x, u, w, B)
-    k = tree[1]
-    if op in ("add", "sub", "mul", "div"):
-        b = build(tree[3], x, u, w, B)
-        return {"add": a + b, "sub": a - b, "mul": a * b}[op] if op != "div" else a / _pos(b, B, k % 3)
-    if op == "sin":
-        return B.sin(a)
-    if op == "cos":
-        return B.cos(a)
-    if op == "sq":
-        return a * a if k % 2 else a**2
-    if op == "exp":
-        return B.exp(B.tanh(a))
-    if op == "scale":
-        return (k % 5 - 2.0) * a
-    raise AssertionError(op)
-
-
 N2, P2 = 2, 2
-LEAF = st.one_of(
-    st.tuples(st.just("x"), st.integers(0, N2 - 1)),
-    st.just(("u", 0)),
-    st.tuples(st.just("w"), st.integers(0, P2 - 1)),
-    st.tuples(st.just("c"), st.floats(-2.0, 2.0).map(lambda v: round(v, 3))),
+#: the operations of the random fields: sin, cos, products, squares, exp and divisions by
+#: terms bounded away from zero (``0.1 + e**2``, ``1 + 0.9 tanh(e)``, ``exp(0.5 sin(e))``)
+RANDOM_FIELDS = tame_fields(
+    N2,
+    1,
+    P2,
+    unary=("sin", "cos", "sq", "exp", "scale"),
+    binary=("add", "sub", "mul", "div"),
+    positive_kinds=3,
+    limit=30.0,
 )
-
-
-def trees(depth):
-    sub = LEAF if depth <= 1 else st.one_of(trees(depth - 1), LEAF)
-    return st.one_of(
-        st.tuples(st.sampled_from(("sin", "cos", "sq", "exp", "scale")), st.integers(0, 9), sub),
-        st.tuples(st.sampled_from(("add", "sub", "mul", "div")), st.integers(0, 9), sub, sub),
-    )
-
-
-def field_of(ts):
-    def f(x, u, w):
-        B = backend_of(x, u, w)
-        xs, us, ws = B.split(x, N2), B.split(u, 1), B.split(w, P2)
-        return B.stack([-xs[i] + build(ts[i], xs, us, ws, B) for i in range(N2)])
-
-    return f
-
-
-def _tame(f) -> bool:
-    rng = np.random.default_rng(0)
-    with np.errstate(all="ignore"):
-        v = f(rng.uniform(-3, 3, (400, N2)), rng.uniform(-1, 1, (400, 1)), rng.uniform(-1.5, 1.5, (400, P2)))
-    return bool(np.all(np.isfinite(v)) and np.max(np.abs(v)) < 30.0)
 
 
 @st.composite
 def random_case(draw):
-    ts = [draw(trees(3)) for _ in range(N2)]
-    lower = np.array([draw(st.floats(-1.0, 1.0)) for _ in range(N2)])
-    width = np.array([draw(st.one_of(st.just(0.0), st.floats(0.0, 0.5))) for _ in range(N2)])
-    w_lo = np.array([draw(st.floats(-1.0, 1.0)) for _ in range(P2)])
-    w_w = np.array([draw(st.one_of(st.just(0.0), st.floats(0.0, 0.6))) for _ in range(P2)])
+    f = draw(RANDOM_FIELDS)
+    box0 = draw(boxes(lower=([-1.0] * N2, [1.0] * N2), max_width=0.5))
+    wbox = draw(boxes(lower=([-1.0] * P2, [1.0] * P2), max_width=0.6))
     inputs = np.array([[draw(st.floats(-1.0, 1.0))] for _ in range(2)])
-    return ts, Box(lower, lower + width), Box(w_lo, w_lo + w_w), inputs, draw(st.integers(0, 2**31))
+    return f, box0, wbox, inputs, draw(st.integers(0, 2**31))
 
 
-@settings(max_examples=25, phases=NO_SHRINK, suppress_health_check=[HealthCheck.too_slow, HealthCheck.filter_too_much])
+@settings(max_examples=25)
 @given(random_case())
 def test_random_systems_soundness(case):
-    ts, box0, wbox, inputs, seed = case
-    f = field_of(ts)
-    assume(_tame(f))
+    f, box0, wbox, inputs, seed = case
     system = mixed_monotone(f, N2, 1, P2)
     tube = embedding_tube(system, box0, inputs, 0.25, wbox, substeps=5, method="validated")
-    assume(tube.success)  # a field that leaves every bounded box in 0.5 s is not a soundness case
+    if not tube.success:
+        # a field that leaves every bounded box in 0.5 s is not a soundness case, but the
+        # tube must say so (status), never claim a box
+        assert tube.status in ("no-enclosure", "non-finite"), tube.status
+        return
     check_soundness(system, box0, inputs, wbox, 0.25, 5, seed, M=48)
 
 
@@ -531,20 +475,18 @@ MODELS = {
 @st.composite
 def model_case(draw, name):
     system, K, _h, _s, (lo, hi), wmax, (ulo, uhi), (wl, wh) = MODELS[name]
-    lower = np.array([draw(st.floats(a, b)) for a, b in zip(lo, hi, strict=True)])
-    widths = np.array([draw(st.one_of(st.just(0.0), st.floats(0.0, m))) for m in wmax])
+    box0 = draw(boxes(lower=(lo, hi), max_width=wmax))
     inputs = np.array([[draw(st.floats(a, b)) for a, b in zip(ulo, uhi, strict=True)] for _ in range(K)])
     p = system.p
-    w_lo = np.array([draw(st.floats(wl[k], wh[k])) for k in range(p)])
-    w_w = np.array([draw(st.one_of(st.just(0.0), st.floats(0.0, 0.3 * (wh[k] - wl[k])))) for k in range(p)])
-    return Box(lower, lower + widths), inputs, Box(w_lo, w_lo + w_w), draw(st.integers(0, 2**31))
+    wbox = draw(boxes(lower=(wl[:p], wh[:p]), max_width=[0.3 * (wh[k] - wl[k]) for k in range(p)]))
+    return box0, inputs, wbox, draw(st.integers(0, 2**31))
 
 
 @pytest.mark.parametrize("name", list(MODELS))
 def test_case_study_models_soundness(name):
     system, _K, h, substeps = MODELS[name][:4]
 
-    @settings(max_examples=6, phases=NO_SHRINK, suppress_health_check=[HealthCheck.too_slow])
+    @settings(max_examples=6)
     @given(model_case(name))
     def check(case):
         box0, inputs, wbox, seed = case
@@ -597,7 +539,7 @@ def RIVER_BOUNDS(lower, upper):
     return np.array([lx, ly]), np.array([hx, hy])
 
 
-@settings(max_examples=6, phases=NO_SHRINK, suppress_health_check=[HealthCheck.too_slow])
+@settings(max_examples=6)
 @given(model_case("boat"))
 def test_state_dependent_bounds_soundness(case):
     """Eq. (11): the boat in the true river, bounds evaluated on the state enclosure of
@@ -612,7 +554,7 @@ def test_safety_controller_tails_soundness(make):
     """The closed loops of the safety controllers (automatic decompositions), with the
     sound GP bounds of the initial data (eq. 11) and the GP mean as the disturbance
     (inside those bounds)."""
-    from verimpc.algorithms.safety import closed_loop_system  # noqa: PLC0415
+    from verimpc.algorithms.safety import closed_loop_system
 
     prob = make()
     cl = closed_loop_system(prob)

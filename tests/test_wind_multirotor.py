@@ -1,4 +1,4 @@
-"""The planar multirotor in a wind field of ref. [10] (conference_case_studies.md §2).
+"""The planar multirotor in a wind field of ref. [10] (docs/reference/ref10_case_studies.md §2).
 
 * the wind is the GP mean through the sheet's anchors (closed form and the sheet's values);
 * the problem carries the sheet's sets, timing, inputs, start and data;
