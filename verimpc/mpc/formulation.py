@@ -216,6 +216,7 @@ class MultipleShootingNLP:
         self._bounds()
         self._rollout = self._rollout_function()
         self._functions: dict | None = None
+        self._judge_fn: ca.Function | None = None
         self.compile_report: Any = None
 
     # ------------------------------------------------------------------- layout
@@ -721,6 +722,53 @@ class MultipleShootingNLP:
         """``(f, g)`` at a point (the NLP's objective, penalties included)."""
         f, g = self.functions()["nlp"](xs, pvec)
         return float(f), g.full().reshape(-1)
+
+    def judged(self, xs: np.ndarray, pvec: np.ndarray) -> tuple[np.ndarray, float, np.ndarray]:
+        """``(point, f, g)``: :meth:`consistent` of ``xs`` and the NLP's objective and
+        constraints there, in one call of one ``casadi.Function`` (the iteration monitor
+        judges every iterate this way; the same arithmetic as :meth:`consistent` followed
+        by :meth:`objective_and_constraints`, without a dozen Python round trips)."""
+        if self._judge_fn is None:
+            self._judge_fn = self._judge_function()
+        point, f, g = self._judge_fn(xs, pvec)
+        return point.full().reshape(-1), float(f), g.full().reshape(-1)
+
+    def _judge_function(self, w_updates: int = 2) -> ca.Function:
+        """``(x, p) -> (consistent(x), f, g)`` as one MX function (see :meth:`judged`)."""
+        spec, L, n, p_ = self.spec, self.layout, self.n, self.p
+        D, T = spec.D, spec.tail_moves
+        nlp = self.functions()["nlp"]  # also swaps in the compiled rollout
+        x, p = ca.MX.sym("x", self.n_x), ca.MX.sym("p", self.n_p)
+        z = ca.fmin(ca.fmax(x[L["z"]], ca.DM(self.lbx[L["z"]])), ca.DM(self.ubx[L["z"]]))
+        z = ca.reshape(z, self.m, D)
+        if self.n_beta:
+            blo, bhi = x[L["beta"]][0], x[L["beta"]][1]
+        else:
+            blo = bhi = p[self.n_p - 1]
+        x0_lo, x0_hi, gp = p[:n], p[n : 2 * n], p[2 * n : 2 * n + spec.n_params]
+        W = ca.reshape(x[L["w"]], 2 * p_, D + T) if spec.implicit else ca.MX(2 * p_, 0)
+        if spec.implicit:
+            for _ in range(w_updates):  # fixed-point steps; a non-finite update is ignored
+                _rows, w_new, _tg = self._rollout(x0_lo, x0_hi, z, W, gp, blo, bhi)
+                finite = ca.mmin(ca.vec(w_new - w_new == 0))
+                W = ca.if_else(finite, w_new, W)
+        rows, _wn, tg = self._rollout(x0_lo, x0_hi, z, W, gp, blo, bhi)
+        ts = x[L["tslack"]]
+        if self.n_tslack:
+            need = ca.fmax(self.options.terminal_margin - tg, 0.0)
+            # (if_else without short-circuit is NaN-safe: the branch not taken is never read)
+            ts = ca.fmax(ts, ca.if_else(need - need == 0, need, ts))
+        parts = [ca.vec(z), ca.vec(W), x[L["beta"]], x[L["aux"]], ts]
+        if self.n_hull:
+            s = spec.substeps
+            blocks = ca.horzcat(*[rows[:, d * s : (d + 1) * s + 1] for d in range(D + T)])
+            parts.append(ca.vec(self._hull_map(blocks)))
+        else:
+            parts.append(ca.MX(0, 1))
+        parts.append(ca.vec(rows[:, 1:]))
+        point = ca.vertcat(*parts)
+        f, g = nlp(point, p)
+        return ca.Function(f"{spec.name}_judge", [x, p], [point, f, g])
 
     def consistent(self, xs: np.ndarray, pvec: np.ndarray, w_updates: int = 2) -> np.ndarray:
         """``xs`` as a plan: its inputs and betas with the disturbance boxes moved

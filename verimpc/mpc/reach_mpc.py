@@ -422,8 +422,7 @@ class ReachMPC:
         form = self.formulation
         if not np.all(np.isfinite(xs)):
             return float("inf"), float("inf"), xs
-        point = form.consistent(xs, pvec)
-        f, gv = form.objective_and_constraints(point, pvec)
+        point, f, gv = form.judged(xs, pvec)
         parts = [[0.0], lbx - point, point - ubx]
         if gv.size:
             parts += [lbg - gv, gv - form.ubg]

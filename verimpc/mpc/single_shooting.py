@@ -291,6 +291,11 @@ class SingleShootingNLP:
         """``(f, g)`` at a point (the NLP's objective, penalties included)."""
         return float(self._f_fn(xs, pvec)), np.array(self.g_fn(xs, pvec)).reshape(-1)
 
+    def judged(self, xs: np.ndarray, pvec: np.ndarray) -> tuple[np.ndarray, float, np.ndarray]:
+        """``(point, f, g)`` of a point (it is its own plan)."""
+        f, g = self.objective_and_constraints(xs, pvec)
+        return xs, f, g
+
     def tube(self, xs: np.ndarray, pvec: np.ndarray, inputs: np.ndarray) -> Tube:
         spec = self.spec
         head = xs[: self.layout["beta"].stop]
