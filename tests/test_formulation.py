@@ -176,6 +176,30 @@ def test_shifted_warm_start_moves_one_move_and_keeps_the_gaps_closed():
     assert lx.shape == lam_x.shape
 
 
+def test_judged_is_consistent_then_objective_and_constraints():
+    # the monitor's one-call judgement equals the step-by-step numpy path, elastic target
+    # slacks raised and inputs clipped included (points far outside the input box)
+    mpc, pvec = _boat_gp_mpc(terminal_penalty=1e3)
+    form = mpc.formulation
+    assert form.n_tslack > 0
+    x0 = form.initial_point(np.asarray(mpc._guesses[0]), pvec, np.zeros(0))
+    rng = np.random.default_rng(3)
+    for scale in (0.01, 0.3, 3.0):
+        xs = x0 + scale * rng.normal(size=x0.size)
+        xs[form.layout["tslack"]] = 0.0
+        point, f, g = form.judged(xs, pvec)
+        ref = form.consistent(xs, pvec)
+        f_ref, g_ref = form.objective_and_constraints(ref, pvec)
+        np.testing.assert_allclose(point, ref, rtol=1e-12, atol=1e-12)
+        np.testing.assert_allclose(g, g_ref, rtol=1e-12, atol=1e-12)
+        assert f == pytest.approx(f_ref, rel=1e-12)
+    # a non-finite point gives a non-finite judgement, never a feasible-looking one
+    bad = x0.copy()
+    bad[form.layout["z"].start] = np.nan
+    _point, f_bad, g_bad = form.judged(bad, pvec)
+    assert not (np.isfinite(f_bad) and np.all(np.isfinite(g_bad)))
+
+
 def test_compile_functions_matches_the_interpreter_and_caches(tmp_path):
     x = ca.SX.sym("x", 3)
     f = ca.Function("verimpc_test_fn", [x], [ca.vertcat(ca.sin(x[0]) * x[1], ca.exp(x[2]) - x[0] ** 2)])

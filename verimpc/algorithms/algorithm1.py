@@ -512,6 +512,11 @@ class Algorithm1Controller:
             )
         run.plan_tail = init_tail.tube
         self._run = run
+        # a throw-away certificate from the initial box builds the validated integrator of
+        # the plan system (seconds of symbolic Taylor-model construction, cached per system)
+        # before the first control period instead of inside it
+        self.certify(np.tile(problem.input_box.center, (problem.D, 1)), problem.state_box(problem.x0), problem.goal_set)
+        run.last_certificate, run.certificate_time = None, 0.0
 
     def _state(self) -> _RunState:
         if self._run is None:

@@ -69,6 +69,7 @@ constraints exactly), and the multipliers of every per-move block move with them
 from __future__ import annotations
 
 import logging
+import weakref
 from collections.abc import Sequence
 from contextlib import nullcontext
 from dataclasses import dataclass
@@ -93,6 +94,9 @@ log = logging.getLogger("verimpc.mpc")
 
 #: Start value of elastic target slacks above the violation of the initial guess.
 INITIAL_SLACK = 0.1
+
+#: The symbolic disturbance pinning of each implicit provider (see ``_pin_core``).
+_PIN_CORES: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
 
 
 @dataclass(frozen=True)
@@ -426,12 +430,28 @@ class MultipleShootingNLP:
             out.append(softmax([blk[n + c, r] for r in range(s + 1)], tau_h))
         return out
 
-    def _pin_core(self, hull: Any, w: Any, gp: Any, blo: Any, bhi: Any) -> tuple[list, Any, list, list]:
-        """``W_d`` contains the sampled GP bounds over the hull of the move's boxes: the
-        constraints, the pinning penalty, the tightest such box and the labels."""
+    def _pin_core(self) -> tuple[ca.Function, list]:
+        """``(hull, W_d, gp, beta_lo, beta_hi) -> (g, penalty, W_tight)``: ``W_d`` contains
+        the sampled GP bounds over the hull of the move's boxes (constraints ``g >= 0``),
+        the pinning penalty and the tightest such box; and the labels of ``g``.
+
+        Built once per provider and smoothing and shared by the NLPs built on it (goal,
+        explore): its symbolic GP evaluations are the slowest part of a build, and they
+        depend only on the provider's structure (its data are parameters)."""
         p = self.p
         provider = self.spec.disturbance
         tau_w = 0.2 * self.options.smoothing
+        key = (tau_w, tuple(self.hull_coords))
+        try:
+            per = _PIN_CORES.setdefault(provider, {})
+        except TypeError:  # a provider that cannot be weakly referenced: no sharing
+            per = {}
+        if key in per:
+            return per[key]
+        hull = ca.SX.sym("hull", self.n_hull)
+        w = ca.SX.sym("w", 2 * p)
+        gp = ca.SX.sym("gp", self.spec.n_params)
+        blo, bhi = ca.SX.sym("beta_lo"), ca.SX.sym("beta_hi")
         g, pen, labels = [], 0.0, []
         w_next = [None] * (2 * p)
         k = 0
@@ -448,7 +468,14 @@ class MultipleShootingNLP:
             lo_t, hi_t = softmin(lows, tau_w), softmax(highs, tau_w)
             pen = pen + (lo_t - w[i]) ** 2 + (w[p + i] - hi_t) ** 2
             w_next[i], w_next[p + i] = lo_t, hi_t
-        return g, pen, w_next, labels
+        fn = ca.Function(
+            "pin_core",
+            [hull, w, gp, blo, bhi],
+            [ca.vertcat(*g), pen, ca.vertcat(*w_next)],
+            {"cse": True},
+        )
+        per[key] = (fn, labels)
+        return fn, labels
 
     def _disturbance_pinning(self) -> None:
         """Implicit providers: the hull of every move's boxes is a decision variable
@@ -475,18 +502,19 @@ class MultipleShootingNLP:
         vp = ca.SX.sym("vp", spec.n_params + (1 if spec.beta_fixed is not None else 0))
         hull, w = vx2[: self.n_hull], vx2[self.n_hull : self.n_hull + 2 * self.p]
         blo, bhi = (vx2[-2], vx2[-1]) if self.n_beta else (vp[-1], vp[-1])
-        g, pen, wn_h, labels = self._pin_core(hull, w, _take(vp, 0, spec.n_params), blo, bhi)
+        core, labels = self._pin_core()
+        g, pen, wn_h = core(hull, w, _take(vp, 0, spec.n_params), blo, bhi)
         equality = self.options.pinning == "equality"
         if equality:  # W_d is the (smooth) tightest box: a square, well-posed system
             labels = [f"w_lo[{i}]" for i in range(self.p)] + [f"w_hi[{i}]" for i in range(self.p)]
-            pin_fn = ca.Function(f"{spec.name}_pin", [vx2, vp], [ca.vertcat(*wn_h) - w, ca.SX(0.0)], {"cse": True})
+            pin_fn = ca.Function(f"{spec.name}_pin", [vx2, vp], [wn_h - w, ca.SX(0.0)], {"cse": True})
         else:
-            pin_fn = ca.Function(f"{spec.name}_pin", [vx2, vp], [ca.vertcat(*g), pen], {"cse": True})
+            pin_fn = ca.Function(f"{spec.name}_pin", [vx2, vp], [g, pen], {"cse": True})
         # the same map for numeric fixed-point iterations: (rows, W_d, gp, betas) -> W_d'
         b_sx = [ca.SX.sym("beta_lo"), ca.SX.sym("beta_hi")]
         blk2, w2, gp2 = ca.SX.sym("rows", 2 * n, s + 1), ca.SX.sym("w", 2 * self.p), ca.SX.sym("gp", spec.n_params)
-        _g, _pen, wn, _lab = self._pin_core(self._hull_exprs(blk2), w2, gp2, *b_sx)
-        self.f_pin = ca.Function(f"{spec.name}_w_update", [blk2, w2, gp2, *b_sx], [ca.vertcat(*wn)], {"cse": True})
+        _g, _pen, wn = core(ca.vertcat(*self._hull_exprs(blk2)), w2, gp2, *b_sx)
+        self.f_pin = ca.Function(f"{spec.name}_w_update", [blk2, w2, gp2, *b_sx], [wn], {"cse": True})
         vp_idx = np.concatenate([self._p_gp(), self._p_beta()])[None, :]
         for suffix, moves, plan in (("", range(D), True), ("_tail", range(D, D + T), False)):
             if not len(moves):
@@ -728,6 +756,8 @@ class MultipleShootingNLP:
         constraints there, in one call of one ``casadi.Function`` (the iteration monitor
         judges every iterate this way; the same arithmetic as :meth:`consistent` followed
         by :meth:`objective_and_constraints`, without a dozen Python round trips)."""
+        if not np.all(np.isfinite(xs)):  # (CasADi's fmin/fmax would clip a NaN input away)
+            return np.asarray(xs, dtype=float), float("nan"), np.full(self.lbg.size, np.nan)
         if self._judge_fn is None:
             self._judge_fn = self._judge_function()
         point, f, g = self._judge_fn(xs, pvec)
