@@ -6,6 +6,9 @@ Per case study of Algorithm 1 (boat, icy vehicle, wind multirotor) and per formu
 * the NLP build time of the controller (goal, explore and nominal NLPs; the first build
   of the multiple-shooting NLPs also compiles their small functions, cached on disk
   afterwards: the status column says ``compiled``/``cached``/``interpreted``);
+* the start of the run (``start s``: the sound GP bound tables, the certificate of the
+  initial all-``pi_safe`` plan, and the validated integrator of the plan system, built
+  before the first control period);
 * the median and p95 wall time of a control step that solves (goal and explore solves
   and the certificates of their plans, i.e. ``Algorithm1Controller.make_step``), and the
   real-time factor ``median / h``;
@@ -103,6 +106,15 @@ def bench_problem(name: str, label: str, steps: int) -> dict:
         return rec
 
     ctrl.make_step = make_step
+    started: list = []
+    original_start = ctrl.start
+
+    def start(*args, _orig=original_start, **kwargs):
+        t_start = time.perf_counter()
+        _orig(*args, **kwargs)
+        started.append(time.perf_counter() - t_start)
+
+    ctrl.start = start
     res = run_algorithm1(problem, max_steps=steps, controller=ctrl, assume_safe=True)
     split = {
         "functions": 0.0,
@@ -132,6 +144,7 @@ def bench_problem(name: str, label: str, steps: int) -> dict:
         "problem": name,
         "formulation": label,
         "build": build,
+        "start": sum(started),
         "status": status,
         "median": _stat(per_step, 50),
         "p95": _stat(per_step, 95),
@@ -175,8 +188,9 @@ def main(argv=None) -> int:
     labels = [s.strip() for s in args.formulations.split(",") if s.strip()]
     print(f"load average {os.getloadavg()[0]:.2f} on {os.cpu_count()} CPUs")
     head = (
-        f"{'problem':16s} {'form':4s} {'build s':>8s} {'build':>11s} {'step med':>9s} {'step p95':>9s} {'RTF':>6s} "
-        f"{'its':>4s}  time split (functions / monitor / solver other / start points / certificates / other)"
+        f"{'problem':16s} {'form':4s} {'build s':>8s} {'build':>11s} {'start s':>8s} {'step med':>9s} "
+        f"{'step p95':>9s} {'RTF':>6s} {'its':>4s}  "
+        "time split (functions / monitor / solver other / start points / certificates / other)"
     )
     print(head)
     rows = []
@@ -186,8 +200,9 @@ def main(argv=None) -> int:
             rows.append(r)
             sp = r["split"]
             print(
-                f"{name:16s} {label:4s} {r['build']:8.2f} {r['status']:>11s} {r['median']:9.3f} {r['p95']:9.3f} "
-                f"{r['median'] / r['h']:6.2f} {r['iterations']:4.0f}  " + " / ".join(f"{100 * sp[k]:.0f}%" for k in sp),
+                f"{name:16s} {label:4s} {r['build']:8.2f} {r['status']:>11s} {r['start']:8.2f} {r['median']:9.3f} "
+                f"{r['p95']:9.3f} {r['median'] / r['h']:6.2f} {r['iterations']:4.0f}  "
+                + " / ".join(f"{100 * sp[k]:.0f}%" for k in sp),
                 flush=True,
             )
             print(f"{'':21s}{r['summary']}; modes {r['modes']}", flush=True)

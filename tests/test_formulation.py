@@ -200,6 +200,27 @@ def test_judged_is_consistent_then_objective_and_constraints():
     assert not (np.isfinite(f_bad) and np.all(np.isfinite(g_bad)))
 
 
+def test_an_accepted_plan_ends_the_search_for_starting_points():
+    # two iterations cannot converge: without ``accept`` every start is tried, with an
+    # ``accept`` that passes the first plan the search ends there (the plan it saw is the
+    # one returned, and success still reports that the solver did not converge)
+    mpc, _pvec = _boat_gp_mpc(max_iter=2, monitor=False)
+    prob = boat_problem()
+    box0 = prob.state_box(prob.x0)
+    assert len(mpc._guesses) >= 2
+    seen: list = []
+
+    def accept(inputs):
+        seen.append(np.array(inputs))
+        return True
+
+    res = mpc.solve(box0, accept=accept)
+    assert not res.success and res.attempts == 1 and len(seen) == 1
+    np.testing.assert_array_equal(res.inputs, seen[0])
+    refused = mpc.solve(box0, accept=lambda inputs: False)
+    assert not refused.success and refused.attempts == len(mpc._guesses)
+
+
 def test_compile_functions_matches_the_interpreter_and_caches(tmp_path):
     x = ca.SX.sym("x", 3)
     f = ca.Function("verimpc_test_fn", [x], [ca.vertcat(ca.sin(x[0]) * x[1], ca.exp(x[2]) - x[0] ** 2)])

@@ -358,13 +358,18 @@ def _default_solver(
     rng: np.random.Generator,
     nominal: ReachMPC | None = None,
     accept_goal: Callable[[MPCResult, Box], bool] | None = None,
+    accept_explore: Callable[[np.ndarray, Box], bool] | None = None,
 ) -> SolveHook:
     def solve(kind: str, mpc: ReachMPC, box0: Box, step: int) -> MPCResult:
         if kind == "goal":
             accept = None if accept_goal is None else (lambda res: accept_goal(res, box0))
             return seeded_goal_solve(mpc, box0, nominal, accept)
-        res = mpc.solve(box0)
-        if not res.success:  # one seeded random restart (gentle inputs around the box centre)
+        # with ``accept_explore`` (the certificate), the first start whose plan is certified
+        # ends the search, converged or not (the plan is certified again, from the memo)
+        certified = None if accept_explore is None else (lambda inputs: accept_explore(inputs, box0))
+        res = mpc.solve(box0, accept=certified)
+        if not res.success and not (certified is not None and certified(res.inputs)):
+            # one seeded random restart (gentle inputs around the box centre)
             c, half = mpc.input_box.center, 0.5 * mpc.input_box.width
             guess = c + 0.2 * half * rng.uniform(-1.0, 1.0, size=(mpc.D, mpc.system.m))
             other = mpc.solve(box0, warm_start=guess, max_attempts=1)
@@ -494,11 +499,18 @@ class Algorithm1Controller:
                 return False
             return self.certify(inputs, box0, problem.goal_set).success
 
+        def explore_certified(inputs: np.ndarray, box0: Box) -> bool:
+            inputs = np.asarray(inputs, dtype=float)
+            target = problem.explore_target
+            if target is None or inputs.shape != (problem.D, problem.system.m) or not np.all(np.isfinite(inputs)):
+                return False
+            return self.certify(inputs, box0, target).success
+
         run = _RunState(
             problem,
             model,
             sound,
-            solve or _default_solver(rng, self.nominal, goal_certified),
+            solve or _default_solver(rng, self.nominal, goal_certified, explore_certified),
             int(verify_refine),
             float(verify_margin),
             1 if tail_steps is None else int(tail_steps),

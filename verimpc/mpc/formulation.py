@@ -452,8 +452,10 @@ class MultipleShootingNLP:
         w = ca.SX.sym("w", 2 * p)
         gp = ca.SX.sym("gp", self.spec.n_params)
         blo, bhi = ca.SX.sym("beta_lo"), ca.SX.sym("beta_hi")
-        g, pen, labels = [], 0.0, []
-        w_next = [None] * (2 * p)
+        g: list = []
+        pen: Any = 0.0
+        labels: list = []
+        w_next: list = [None] * (2 * p)
         k = 0
         for i, idx in enumerate(provider.inputs):
             lo_s = [hull[k + 2 * j] for j in range(len(idx))]

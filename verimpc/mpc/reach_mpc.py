@@ -46,7 +46,7 @@ from __future__ import annotations
 
 import logging
 import time
-from collections.abc import Iterator, Mapping, Sequence
+from collections.abc import Callable, Iterator, Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -442,6 +442,7 @@ class ReachMPC:
         beta_bounds: tuple[float, float] | None = None,
         min_probability: float | None = None,
         hessian: str | None = None,
+        accept: Callable[[np.ndarray], bool] | None = None,
     ) -> MPCResult:
         """Solve the MPC from the initial box ``box0``.
 
@@ -468,6 +469,11 @@ class ReachMPC:
         hessian : {"exact", "limited-memory"}, optional
             Override of ``options.hessian`` for this solve (a second solver on the same NLP
             functions, built on first use).
+        accept : callable ``inputs (D, m) -> bool``, optional
+            A test of an attempt's plan (e.g. "its certificate passes"): an attempt whose
+            plan passes ends the search even when the solver did not converge, and is the
+            one returned (``success`` still says whether the solver converged).  Without
+            it, the search ends at the first converged, feasible attempt.
 
         Returns
         -------
@@ -485,14 +491,23 @@ class ReachMPC:
                 best = att
             if att.ok:
                 break
+            if accept is not None and att.output is not None and np.all(np.isfinite(att.x)):
+                if accept(self._inputs(att.x)):
+                    best = att
+                    break
         assert best is not None  # candidates() yields at least one start
         return self._result(best, attempts, pvec, start)
+
+    def _inputs(self, xs: np.ndarray) -> np.ndarray:
+        """The plan ``(D, m)`` of a decision vector (clipped to the input box)."""
+        u = self.formulation.split(xs)[0]
+        return np.clip(u, self.spec.input_box.lower, self.spec.input_box.upper)
 
     def _result(self, best: _Attempt, attempts: list[_Attempt], pvec: np.ndarray, start: float) -> MPCResult:
         form, spec = self.formulation, self.spec
         xs = best.x
-        u, _w, b, aux, ts = form.split(xs)
-        inputs = np.clip(u, spec.input_box.lower, spec.input_box.upper)
+        _u, _w, b, aux, ts = form.split(xs)
+        inputs = self._inputs(xs)
         if spec.beta_fixed is None:
             b_lo, b_hi = float(b[0]), float(b[1])
         else:
