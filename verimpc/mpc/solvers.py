@@ -17,7 +17,15 @@ Ipopt solve, while 3 ``qrqp`` iterations (the real-time preset) gave a certified
 0.13 s.  ``fatrop`` needs a stage-wise OCP structure, which the per-move disturbance
 boxes and hulls (coupling all integration points of a move) do not have.  Ipopt is the
 default; ``solver="sqp"`` (:meth:`verimpc.mpc.MPCOptions.real_time`: a bounded number of
-SQP iterations from the shifted previous solution) is kept as an option.  Whatever a
+SQP iterations from the shifted previous solution) is kept as an option.  In closed loop
+(the boat's Algorithm 1, 12 steps, ``real_time(3)``) it took 21 SQP iterations per control
+step, but 3-10 s per step on the loaded machine (each ``qrqp`` QP on the 290-variable
+explore NLP takes 0.1-0.5 s), and the boat never reached its goal (Ipopt: 7 steps).
+Ipopt's own options were tried on the closed loops too: ``mu_strategy="monotone"``
+(``mu_init=1e-2``) lost the boat its goal within 12 steps; a 30-iteration budget too, and
+40 for the explore MPC reached it after 10 steps instead of 7; on the multirotor Monte
+Carlo, ``tol=1e-4``, the monotone barrier and primal-dual warm starts changed the 6-11
+iterations of a warm solve by less than the noise.  Whatever a
 solver returns, a plan is used only once :func:`verimpc.mpc.verify_plan` certifies it.
 """
 
