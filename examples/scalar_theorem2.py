@@ -37,7 +37,7 @@ def main(argv=None) -> int:
     for _ in range(200):
         shown = random_problem(rng)
         plans = {s: plan(shown.problem, s) for s in STRATEGIES}
-        if plans["optimistic"].reaches_at == 2 and abs(plans["optimistic"].cost - plans["pessimistic"].cost) > 0.2:
+        if plans["Optimism"].reaches_at == 2 and abs(plans["Optimism"].cost - plans["Pessimism"].cost) > 0.2:
             break
     instances = [random_problem(rng) for _ in range(args.n)]
     problems = [inst.problem for inst in instances]
@@ -46,15 +46,15 @@ def main(argv=None) -> int:
         pls = plan_many(problems, s)
         triples = zip(problems, pls, instances, strict=True)
         costs[s] = np.array([realized_cost(p, pl, inst.g_true) for p, pl, inst in triples])
-    d = costs["optimistic"] - costs["pessimistic"]
+    d = costs["Optimism"] - costs["Pessimism"]
     se = d.std(ddof=1) / np.sqrt(d.size)
 
     fig, (ax1, ax2) = plt.subplots(1, 2, figsize=(12, 4.5))
     plot_scalar_instance(
-        shown.problem, {"Pessimism": plans["pessimistic"], "Optimism": plans["optimistic"]}, ax=ax1, g_true=shown.g_true
+        shown.problem, {"Pessimism": plans["Pessimism"], "Optimism": plans["Optimism"]}, ax=ax1, g_true=shown.g_true
     )
     ax1.set_title("one instance of (31)")
-    plot_cost_cdf({"Optimism": costs["optimistic"], "Pessimism": costs["pessimistic"]}, ax=ax2)
+    plot_cost_cdf({"Optimism": costs["Optimism"], "Pessimism": costs["Pessimism"]}, ax=ax2)
     ax2.set_title(f"incurred costs, {args.n} instances\nE[J_O - J_P] = {d.mean():.3f} ± {2.576 * se:.3f} (99% CI)")
     fig.tight_layout()
     out = Path(args.out)
@@ -62,7 +62,7 @@ def main(argv=None) -> int:
     fig.savefig(out, dpi=130)
     plt.close(fig)
     print(
-        f"E[J_O] = {costs['optimistic'].mean():.4f}, E[J_P] = {costs['pessimistic'].mean():.4f}, "
+        f"E[J_O] = {costs['Optimism'].mean():.4f}, E[J_P] = {costs['Pessimism'].mean():.4f}, "
         f"mean difference {d.mean():.4f} (standard error {se:.4f}, n = {d.size})"
     )
     print(f"wrote {out}")

@@ -44,9 +44,9 @@ def _plan_both(problems: list[ScalarProblem], planner: Callable, progress: bool,
     with tqdm(total=2 * len(problems), desc="theorem 2 plans", disable=not progress, leave=False) as bar:
         for i in range(0, len(problems), chunk):
             part = problems[i : i + chunk]
-            P.extend(planner(part, "pessimistic"))
+            P.extend(planner(part, "Pessimism"))
             bar.update(len(part))
-            Opt.extend(planner(part, "optimistic"))
+            Opt.extend(planner(part, "Optimism"))
             bar.update(len(part))
     return P, Opt
 

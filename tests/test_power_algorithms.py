@@ -166,7 +166,14 @@ def test_an_explore_plan_whose_tail_fails_is_never_stored(boat_controller, monke
         res = real(problem, box, steps, w_bounds, **kw)
         if calls["n"] == 1:  # Lemma 1's base case: the initial all-pi_safe plan
             return res
-        return SafetyTailResult(False, "unsafe", "injected: tail reaches the rock", res.tube, -1.0, 0.0)
+        return SafetyTailResult(
+            success=False,
+            status="unsafe",
+            message="injected: tail reaches the rock",
+            tube=res.tube,
+            min_separation=-1.0,
+            wall_time=0.0,
+        )
 
     # two steps from the start cannot reach the goal: the goal NLP is answered "infeasible"
     # at once (what it concludes there anyway), the explore NLP is solved as by default

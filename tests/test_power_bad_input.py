@@ -130,7 +130,7 @@ ENTRY_POINTS = {
     ),
     "plan": (
         plan,
-        lambda: {"problem": PROBLEM, "strategy": "optimistic"},
+        lambda: {"problem": PROBLEM, "strategy": "Optimism"},
         {
             "problem": ("wrong_type", "string", "nan"),
             "strategy": ("wrong_type", "string", "nan"),
@@ -141,7 +141,7 @@ ENTRY_POINTS = {
     ),
     "plan_many": (
         plan_many,
-        lambda: {"problems": [PROBLEM], "strategy": "pessimistic"},
+        lambda: {"problems": [PROBLEM], "strategy": "Pessimism"},
         {"problems": ("wrong_type", "nan"), "batch": COUNT},
     ),
     "mixed_monotone": (

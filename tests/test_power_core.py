@@ -224,7 +224,7 @@ def test_tube_rows_boxes_and_status():
     from verimpc import Tube
 
     lo = np.array([[0.0, 0.0], [1.0, 0.5], [2.0, 1.0], [3.0, 1.5], [4.0, 2.0]])
-    tube = Tube(lo, lo + 1.0, np.arange(5) * 0.1, 0.2, 2, np.zeros((2, 1)))
+    tube = Tube(lower=lo, upper=lo + 1.0, times=np.arange(5) * 0.1, h=0.2, substeps=2, inputs=np.zeros((2, 1)))
     assert tube.success and tube.status == "ok" and tube.n == 2 and len(tube) == 5
     assert tube.box(2) == Box([2.0, 1.0], [3.0, 2.0]) and tube.final_box == Box([4.0, 2.0], [5.0, 3.0])
     assert [b.lower[0] for b in tube.boxes()] == [0.0, 1.0, 2.0, 3.0, 4.0]
@@ -240,15 +240,22 @@ def test_tube_rows_boxes_and_status():
     below[1] = [0.95, 0.5]  # leaves row 1 by 0.05 below its lower corner
     assert tube.contains_states(below).tolist() == [True, False, True, True, True]
     assert tube.contains_states(below, tol=0.06).all() and not tube.contains_states(below, tol=0.04).all()
-    bad = Tube(lo, lo - 0.1, np.arange(5) * 0.1, 0.2, 2, np.zeros((2, 1)))
+    bad = Tube(lower=lo, upper=lo - 0.1, times=np.arange(5) * 0.1, h=0.2, substeps=2, inputs=np.zeros((2, 1)))
     assert not bad.success and bad.status == "unordered" and "row 0, component 0" in bad.message
     assert bad.box(1) == Box([0.9, 0.4], [1.0, 0.5])  # a swapped row is still read as a box
-    nan = Tube(np.where(lo == 2.0, np.nan, lo), lo + 1, np.arange(5) * 0.1, 0.2, 2, np.zeros((2, 1)))
+    nan = Tube(
+        lower=np.where(lo == 2.0, np.nan, lo),
+        upper=lo + 1,
+        times=np.arange(5) * 0.1,
+        h=0.2,
+        substeps=2,
+        inputs=np.zeros((2, 1)),
+    )
     assert not nan.success and nan.status == "non-finite"
     with pytest.raises(ValueError, match="one entry per tube row"):
-        Tube(lo, lo, np.arange(4), 0.2, 2, np.zeros((2, 1)))
+        Tube(lower=lo, upper=lo, times=np.arange(4), h=0.2, substeps=2, inputs=np.zeros((2, 1)))
     with pytest.raises(ValueError, match="one shape"):
-        Tube(lo, lo[:, :1], np.arange(5), 0.2, 2, np.zeros((2, 1)))
+        Tube(lower=lo, upper=lo[:, :1], times=np.arange(5), h=0.2, substeps=2, inputs=np.zeros((2, 1)))
 
 
 def test_steps_per_substep_refines_the_integration_only():
@@ -335,7 +342,7 @@ def test_tube_defaults():
     box0, w = Box([0.0, 0.2], [0.5, 0.4]), Box([-0.1], [0.2])
     # defaults: 5 recorded points per move, one RK4 step between them
     tube = embedding_tube(sysm, box0, [[1.0], [0.0]], 0.5, w)
-    assert len(tube) == 11 and tube.substeps == 5 and 0.0 <= tube.compute_time < 60.0
+    assert len(tube) == 11 and tube.substeps == 5 and 0.0 <= tube.wall_time < 60.0
     fine = embedding_tube(sysm, box0, [[1.0], [0.0]], 0.5, w, substeps=5, steps_per_substep=1)
     np.testing.assert_array_equal(tube.lower, fine.lower)
     fn = embedding_tube_function(sysm, 2, 0.5, w)
@@ -369,13 +376,27 @@ def test_tube_messages_point_at_the_first_bad_row_and_infinite_rows_still_give_b
 
     lo = np.zeros((3, 1))
     hi = np.array([[0.0], [-0.5], [1.0]])  # row 0 a point, row 1 inverted
-    t = Tube(lo, hi, np.arange(3.0), 1.0, 1, np.zeros((2, 1)))
+    t = Tube(lower=lo, upper=hi, times=np.arange(3.0), h=1.0, substeps=1, inputs=np.zeros((2, 1)))
     assert t.status == "unordered" and t.message == "lower > upper at row 1, component 0"
-    assert Tube(lo, lo - 5e-10, np.arange(3.0), 1.0, 1, np.zeros((2, 1))).success  # within the 1e-9 slack
-    inf = Tube(lo, np.array([[0.0], [np.inf], [1.0]]), np.arange(3.0), 1.0, 1, np.zeros((2, 1)))
+    assert Tube(
+        lower=lo, upper=lo - 5e-10, times=np.arange(3.0), h=1.0, substeps=1, inputs=np.zeros((2, 1))
+    ).success  # within the 1e-9 slack
+    inf = Tube(
+        lower=lo,
+        upper=np.array([[0.0], [np.inf], [1.0]]),
+        times=np.arange(3.0),
+        h=1.0,
+        substeps=1,
+        inputs=np.zeros((2, 1)),
+    )
     assert inf.status == "non-finite" and inf.message == "the tube contains NaN or inf"
     assert inf.box(1).upper[0] == np.inf
-    assert Tube(lo, hi, np.arange(3.0), 1.0, 1, np.zeros((2, 1)), message="custom").message == "custom"
+    assert (
+        Tube(
+            lower=lo, upper=hi, times=np.arange(3.0), h=1.0, substeps=1, inputs=np.zeros((2, 1)), message="custom"
+        ).message
+        == "custom"
+    )
 
 
 def test_casadi_tube_function_with_extra_parameters_and_finer_steps():

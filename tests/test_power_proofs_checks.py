@@ -53,11 +53,11 @@ def _scripted(differences: np.ndarray):
         return _PROBLEM, next(counter)
 
     def planner(problems, strategy):
-        return [ScalarPlan(strategy, "optimal", u0=1.0, u1=0.0, cost=1.0, reaches_at=1, x1=1.0, mu1=0.0, sigma1=0.0,
+        return [ScalarPlan(strategy=strategy, status="optimal", u0=1.0, u1=0.0, cost=1.0, reaches_at=1, x1=1.0, mu1=0.0, sigma1=0.0,
                            gap_bound=0.0) for _ in problems]  # fmt: skip
 
     def realize(problem, plan, i):
-        return 5.0 + (differences[i] if plan.strategy == "optimistic" else 0.0)
+        return 5.0 + (differences[i] if plan.strategy == "Optimism" else 0.0)
 
     return dict(sampler=sampler, planner=planner, realize=realize)
 
@@ -89,14 +89,14 @@ def test_theorem2_fails_on_a_non_finite_cost():
     assert not r.passed and r.details["non_finite_costs"] == 1
 
 
-def _scaled_beta(factor, strategies=("optimistic",)):
+def _scaled_beta(factor, strategies=("Optimism",)):
     """A planner whose given strategies plan with beta_max scaled by ``factor`` (slightly wrong)."""
 
     def planner(problems, strategy):
         if strategy not in strategies:
             return plan_many(problems, strategy)
         scaled = [dataclasses.replace(p, beta_max=factor * p.beta_max) for p in problems]
-        base = "pessimistic" if strategy == "optimistic" else strategy
+        base = "Pessimism" if strategy == "Optimism" else strategy
         return [dataclasses.replace(pl, strategy=strategy) for pl in plan_many(scaled, base)]
 
     return planner
@@ -110,7 +110,7 @@ def test_theorem2_fails_for_an_optimist_only_ten_percent_more_cautious_than_the_
 def test_theorem2_steps_catch_a_pessimist_with_a_slightly_wrong_multiplier():
     """(35) pins u_P^0[1] = x_G - (x + mu - sigma beta_MAX): a Pessimist planning with
     0.9 beta_MAX violates it wherever the premise (34) holds."""
-    r = check_theorem2_steps(n=120, seed=7, planner=_scaled_beta(0.9, strategies=("pessimistic",)))
+    r = check_theorem2_steps(n=120, seed=7, planner=_scaled_beta(0.9, strategies=("Pessimism",)))
     (k35,) = [k for k in r.details["steps"] if k.startswith("(35)")]
     assert r.details["steps"][k35]["instances_with_premise"] > 0
     assert r.details["steps"][k35]["violations"] == r.details["steps"][k35]["instances_with_premise"]

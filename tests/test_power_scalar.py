@@ -63,7 +63,7 @@ def _instances(k, seed=7, **kw):
     return [random_problem(rng, **kw).problem for _ in range(k)]
 
 
-@pytest.mark.parametrize("strategy", ["pessimistic", "optimistic"])
+@pytest.mark.parametrize("strategy", ["Pessimism", "Optimism"])
 @pytest.mark.parametrize("max_passes", [1, 2, 12])
 def test_plan_cost_and_certified_gap_bracket_the_brute_force_optimum(strategy, max_passes):
     problems = _instances(10)
@@ -80,10 +80,10 @@ def test_plan_cost_and_certified_gap_bracket_the_brute_force_optimum(strategy, m
         if max_passes == 12:
             # the documented search effort: the gap closes in a few passes (at most ~7)
             assert pl.status == "optimal" and pl.n_solves <= 8 and pl.n_candidates >= 31
-            assert 0.0 <= pl.solve_time < 60.0
+            assert 0.0 <= pl.wall_time < 60.0
 
 
-@pytest.mark.parametrize("strategy", ["pessimistic", "optimistic"])
+@pytest.mark.parametrize("strategy", ["Pessimism", "Optimism"])
 def test_returned_plans_satisfy_31_with_the_largest_multipliers(strategy):
     for p in _instances(8, seed=3):
         pl = plan(p, strategy)
@@ -108,7 +108,7 @@ def test_returned_plans_satisfy_31_with_the_largest_multipliers(strategy):
         assert pl.beta_hi == pytest.approx(beta_max) or pl.x2_hi == pytest.approx(p.goal_hi, abs=1e-7)
 
 
-@pytest.mark.parametrize("strategy", ["pessimistic", "optimistic"])
+@pytest.mark.parametrize("strategy", ["Pessimism", "Optimism"])
 def test_every_cell_lower_bound_is_below_the_brute_force_cell_minimum(strategy):
     """Drive the branch and bound with exact inner solutions (closed form, no LP) and check
     every cell's certified lower bound against the sampled minimum of J on the cell, and
@@ -147,16 +147,16 @@ def test_every_cell_lower_bound_is_below_the_brute_force_cell_minimum(strategy):
 def test_infeasible_instances_with_an_input_bound():
     gp = GaussianProcess(1.0, 1.0, 1e-4).fit([0.0], [0.0])
     far = ScalarProblem(0.0, (5.0, 6.0), gp, 3.0, u_max=1.0)  # two moves of at most 1 reach 2 < 5
-    for strategy in ("pessimistic", "optimistic"):
+    for strategy in ("Pessimism", "Optimism"):
         pl = plan(far, strategy)
         assert pl.status == "infeasible" and not pl.feasible and pl.cost == math.inf
         # infeasibility is certified (every cell pruned): gap 0 and the message says so
         assert pl.gap_bound == 0.0 and pl.message == "no input pair reaches X_G"
         assert realized_cost(far, pl, lambda x: 0.0) == math.inf
     near = ScalarProblem(0.0, (1.5, 1.8), gp, 3.0, u_max=1.0)  # one move too short, two can do it
-    pl = plan(near, "optimistic")
+    pl = plan(near, "Optimism")
     assert pl.feasible and pl.reaches_at == 2 and abs(pl.u0) <= 1.0 + 1e-9 and abs(pl.u1) <= 1.0 + 1e-9
-    assert pl.cost == pytest.approx(brute_optimum(near, "optimistic"), abs=2e-3)
+    assert pl.cost == pytest.approx(brute_optimum(near, "Optimism"), abs=2e-3)
 
 
 def test_realized_u1_and_cost_closed_forms():
@@ -167,10 +167,10 @@ def test_realized_u1_and_cost_closed_forms():
     assert realized_u1(p, 1.0, 2.5) == pytest.approx(-0.5)  # 1 + 2.5 + u = 3
     assert realized_u1(p, 1.0, 1.5) == 0.0  # lands inside without input
     # one-step plan: x1 = 0 + u0 + 0.5 in the goal, nothing more to pay
-    pl = plan(p, "pessimistic")
+    pl = plan(p, "Pessimism")
     assert pl.reaches_at == 1 and pl.u0 == pytest.approx(1.5, abs=1e-6)
     assert realized_cost(p, pl, lambda x: 100.0) == pytest.approx(1.5, abs=1e-6)
-    two = plan(p, "optimistic")
+    two = plan(p, "Optimism")
     x1 = p.x0 + two.u0 + p.g0
     if two.reaches_at == 2:
         g1 = -0.3

@@ -335,7 +335,7 @@ def test_expected_u1_closed_form_matches_monte_carlo():
 
 def _ignores_observations(problems, strategy):
     """A broken planner: the Optimist forgets every observation (GP without data, g0 := 0)."""
-    if strategy != "optimistic":
+    if strategy != "Optimism":
         return plan_many(problems, strategy)
     blind = [dataclasses.replace(p, gp=GaussianProcess(1.0, 1.0, 1e-4).fit([p.x0], [0.0]), g0=0.0) for p in problems]
     return plan_many(blind, strategy)  # its predicted x[1] assumes g(x0) = 0
@@ -343,11 +343,11 @@ def _ignores_observations(problems, strategy):
 
 def _over_cautious(problems, strategy):
     """A broken 'Optimist' that doubles beta instead of relaxing it."""
-    if strategy != "optimistic":
+    if strategy != "Optimism":
         return plan_many(problems, strategy)
     return [
-        dataclasses.replace(pl, strategy="optimistic")
-        for pl in plan_many([dataclasses.replace(p, beta_max=2 * p.beta_max) for p in problems], "pessimistic")
+        dataclasses.replace(pl, strategy="Optimism")
+        for pl in plan_many([dataclasses.replace(p, beta_max=2 * p.beta_max) for p in problems], "Pessimism")
     ]
 
 

@@ -458,7 +458,7 @@ def test_tube_api():
     np.testing.assert_array_equal(ctl.upper, tube.upper[::S])
     np.testing.assert_allclose(ctl.times, np.arange(K + 1) * h)
     np.testing.assert_array_equal(tube.inputs, inputs)
-    assert tube.compute_time > 0
+    assert tube.wall_time > 0
     inside = tube.contains_states(0.5 * (tube.lower + tube.upper))
     assert inside.shape == (N,) and inside.all()
     assert not tube.contains_states(tube.upper + 1.0).any()
@@ -478,17 +478,45 @@ def test_tube_status_unordered_and_non_finite():
     tube = embedding_tube(blowup, Box([5.0], [6.0]), [[0.0]], 50.0, Box([0.0], [0.0]), substeps=5)
     assert not tube.success and tube.status == "non-finite"
     # constructed directly
-    t = Tube(np.array([[0.0], [np.inf]]), np.array([[1.0], [2.0]]), np.array([0.0, 1.0]), 1.0, 1, np.zeros((1, 1)))
+    t = Tube(
+        lower=np.array([[0.0], [np.inf]]),
+        upper=np.array([[1.0], [2.0]]),
+        times=np.array([0.0, 1.0]),
+        h=1.0,
+        substeps=1,
+        inputs=np.zeros((1, 1)),
+    )
     assert t.status == "non-finite" and not t.success
-    t = Tube(np.array([[0.0], [3.0]]), np.array([[1.0], [2.0]]), np.array([0.0, 1.0]), 1.0, 1, np.zeros((1, 1)))
+    t = Tube(
+        lower=np.array([[0.0], [3.0]]),
+        upper=np.array([[1.0], [2.0]]),
+        times=np.array([0.0, 1.0]),
+        h=1.0,
+        substeps=1,
+        inputs=np.zeros((1, 1)),
+    )
     assert t.status == "unordered" and "row 1" in t.message
 
 
 def test_tube_constructor_bad_input():
     with pytest.raises(ValueError, match="lower and upper must be"):
-        Tube(np.zeros((3, 2)), np.zeros((3, 3)), np.zeros(3), 1.0, 1, np.zeros((2, 1)))
+        Tube(
+            lower=np.zeros((3, 2)),
+            upper=np.zeros((3, 3)),
+            times=np.zeros(3),
+            h=1.0,
+            substeps=1,
+            inputs=np.zeros((2, 1)),
+        )
     with pytest.raises(ValueError, match="times must have one entry per tube row"):
-        Tube(np.zeros((3, 2)), np.zeros((3, 2)), np.zeros(4), 1.0, 1, np.zeros((2, 1)))
+        Tube(
+            lower=np.zeros((3, 2)),
+            upper=np.zeros((3, 2)),
+            times=np.zeros(4),
+            h=1.0,
+            substeps=1,
+            inputs=np.zeros((2, 1)),
+        )
 
 
 # ------------------------------------------------------------------------- bad input

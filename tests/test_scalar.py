@@ -100,7 +100,7 @@ def test_problem_validation():
     with pytest.raises(ValueError, match="strategy"):
         plan(p, "cautious")
     with pytest.raises(ValueError, match="grid"):
-        plan(p, "optimistic", grid=1)
+        plan(p, "Optimism", grid=1)
 
 
 # ----------------------------------------------------------------------------- optimality
@@ -140,13 +140,13 @@ def test_plan_property_vs_brute_force(x0, goal_lo, goal_w, obs, g0, beta, ell):
         ref, err = brute_force(problem, s, n=50_001)
         assert ref - err - 1e-7 <= pl.cost <= ref + pl.gap_bound + 1e-7
     # the Optimist's feasible set contains the Pessimist's
-    assert plans["optimistic"].cost <= plans["pessimistic"].cost + plans["optimistic"].gap_bound + 1e-6
+    assert plans["Optimism"].cost <= plans["Pessimism"].cost + plans["Optimism"].gap_bound + 1e-6
 
 
 def test_beta_zero_makes_the_strategies_equal():
     inst = random_problem(3)
     p0 = dataclasses.replace(inst.problem, beta_max=0.0)
-    a, b = plan(p0, "pessimistic"), plan(p0, "optimistic")
+    a, b = plan(p0, "Pessimism"), plan(p0, "Optimism")
     assert a.cost == pytest.approx(b.cost, abs=max(a.gap_bound, b.gap_bound) + 1e-7)
 
 
@@ -162,7 +162,7 @@ def test_pessimist_cannot_use_a_wide_band():
     # sigma >> goal width away from the data: the Pessimist must reach the goal in one step
     gp = _gp([0.0], [0.0], sf2=4.0)
     p = ScalarProblem(0.0, (5.0, 5.1), gp, 3.0, g0=0.0)
-    pes, opt = plan(p, "pessimistic"), plan(p, "optimistic")
+    pes, opt = plan(p, "Pessimism"), plan(p, "Optimism")
     assert pes.reaches_at == 1 and pes.cost == pytest.approx(5.0, abs=1e-6)
     assert opt.cost <= pes.cost + 1e-6
 
@@ -195,21 +195,21 @@ def test_input_bound_vs_brute_force(seed):
 
 def test_solver_failure_is_a_status(monkeypatch):
     monkeypatch.setattr(scalar._BlockLP, "solve", lambda self, values: False)
-    pl = plan(random_problem(0).problem, "optimistic")
-    assert pl.status == "solver_error" and not pl.feasible and math.isinf(pl.cost)
+    pl = plan(random_problem(0).problem, "Optimism")
+    assert pl.status == "solver-error" and pl.solver_status and not pl.feasible and math.isinf(pl.cost)
 
 
 # ----------------------------------------------------------------------------- DPP and batching
 def test_lp_is_dpp_and_not_recompiled():
     p1, p2 = random_problem(10).problem, random_problem(11).problem
-    plan(p1, "optimistic")
+    plan(p1, "Optimism")
     lp = scalar._block_lp(32, False)
     assert lp.problem.is_dpp()
     compiled = lp.problem._cache.param_prog
     misses = scalar._block_lp.cache_info().misses
     solves = lp.n_solves
-    plan(p2, "pessimistic")
-    plan(p1, "optimistic")
+    plan(p2, "Pessimism")
+    plan(p1, "Optimism")
     assert lp.n_solves > solves
     assert lp.problem._cache.param_prog is compiled  # re-solved, not re-compiled
     assert scalar._block_lp.cache_info().misses == misses
@@ -229,17 +229,17 @@ def test_plan_many_equals_plan():
 def test_realized_cost_protocol():
     gp = _gp([0.0, 1.0, 2.0], [1.0, 0.8, 0.2])
     p = ScalarProblem(0.0, (4.0, 5.0), gp, 3.0, g0=1.0)
-    pl = plan(p, "optimistic")
+    pl = plan(p, "Optimism")
     x1 = p.x0 + pl.u0 + p.g0
     assert not 4.0 <= x1 <= 5.0  # the Optimist plans two steps here
     for c in (-1.0, 0.0, 0.5, 3.0):  # a constant true g(x1) = c
         u1 = float(np.clip(0.0, 4.0 - x1 - c, 5.0 - x1 - c))  # smallest |u| with x1 + u + c in [4, 5]
         assert realized_cost(p, pl, lambda x, c=c: c) == pytest.approx(abs(pl.u0) + abs(u1))
     # a strategy name plans first
-    assert realized_cost(p, "optimistic", lambda x: 0.0) == pytest.approx(realized_cost(p, pl, lambda x: 0.0))
+    assert realized_cost(p, "Optimism", lambda x: 0.0) == pytest.approx(realized_cost(p, pl, lambda x: 0.0))
     # reaching the goal at k = 1 costs |u0| only, whatever g(x1) is
     one = ScalarProblem(0.0, (0.5, 1.5), gp, 3.0, g0=1.0)
-    assert realized_cost(one, "pessimistic", lambda x: 100.0) == pytest.approx(0.0, abs=1e-7)
+    assert realized_cost(one, "Pessimism", lambda x: 100.0) == pytest.approx(0.0, abs=1e-7)
     assert realized_u1(p, 4.5, 7.0) == 0.0
     assert realized_u1(p, 1.0, 0.5) == pytest.approx(2.5)
     assert realized_u1(p, 1.0, 6.0) == pytest.approx(-2.0)
@@ -249,7 +249,7 @@ def test_realized_cost_with_the_mean_equals_the_optimists_plan():
     # (40) with g(x1) = mu(x1): the Optimist's proposed u1 is exactly what it applies
     for seed in range(5):
         inst = random_problem(seed)
-        pl = plan(inst.problem, "optimistic")
+        pl = plan(inst.problem, "Optimism")
         got = realized_cost(inst.problem, pl, lambda x: float(inst.problem.gp.predict([x])[0][0]))
         assert got == pytest.approx(pl.cost, abs=1e-6)
 

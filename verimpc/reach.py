@@ -42,11 +42,13 @@ import numpy as np
 
 from .backend import CASADI, NUMPY, SCALAR, backend_of
 from .boxes import Box
+from .results import ResultStatus
 from .system import MixedMonotoneSystem, embedding_rhs
 from .wbounds import ConstantBounds, ParamBounds, WBounds
 
 __all__ = [
     "Tube",
+    "TubeStatus",
     "StepEnclosures",
     "embedding_tube",
     "embedding_tube_function",
@@ -146,7 +148,22 @@ class StepEnclosures:
         return (self.box(i) for i in range(len(self)))
 
 
-@dataclass
+class TubeStatus(ResultStatus):
+    """Outcome of an embedding tube (:attr:`Tube.status`)."""
+
+    #: every entry finite and ordered (and, validated, every step enclosed)
+    OK = "ok"
+    #: a NaN or inf entry: the embedding diverged (reduce ``h`` or the initial box)
+    NON_FINITE = "non-finite"
+    #: ``lower > upper`` somewhere beyond round-off
+    UNORDERED = "unordered"
+    #: validated only: no a-priori enclosure of a step even after halving it
+    NO_ENCLOSURE = "no-enclosure"
+    #: validated only: the disturbance bounds returned non-finite or unordered values
+    BAD_BOUNDS = "bad-bounds"
+
+
+@dataclass(kw_only=True)
 class Tube:
     """A sampled reachable tube: boxes ``[lower[i], upper[i]]`` at ``times[i]``.
 
@@ -164,12 +181,13 @@ class Tube:
     success : bool
         True when every entry is finite and ``lower <= upper`` (up to 1e-9) — and, for a
         validated tube, every step was enclosed.
-    status : str
+    status : TubeStatus
         ``"ok"``, ``"non-finite"`` or ``"unordered"``; a validated tube can also report
         ``"no-enclosure"`` (no a-priori enclosure of a step even after halving it, e.g.
         a field that blows up) or ``"bad-bounds"``.
     message : str
-    compute_time : float
+        What went wrong and what to try (empty on success).
+    wall_time : float
         Wall time in seconds.
     extra : dict
         Diagnostics (``method``; for validated tubes the number of step evaluations,
@@ -186,9 +204,9 @@ class Tube:
     substeps: int
     inputs: np.ndarray
     success: bool = True
-    status: str = "ok"
+    status: TubeStatus = TubeStatus.OK
     message: str = ""
-    compute_time: float = 0.0
+    wall_time: float = 0.0
     extra: dict = field(default_factory=dict)
     enclosures: StepEnclosures | None = None
 
@@ -196,6 +214,7 @@ class Tube:
         self.lower = np.asarray(self.lower, dtype=float)
         self.upper = np.asarray(self.upper, dtype=float)
         self.times = np.asarray(self.times, dtype=float)
+        self.status = TubeStatus(self.status)
         if self.lower.shape != self.upper.shape or self.lower.ndim != 2:
             raise ValueError(
                 f"lower and upper must be (N+1, n) arrays of one shape, got {self.lower.shape}, {self.upper.shape}"
@@ -205,12 +224,14 @@ class Tube:
         if not self.success:  # the producer reported a failure (and its status)
             return
         if not (np.all(np.isfinite(self.lower)) and np.all(np.isfinite(self.upper))):
-            self.success, self.status = False, "non-finite"
-            self.message = self.message or "the tube contains NaN or inf"
+            self.success, self.status = False, TubeStatus.NON_FINITE
+            self.message = (
+                self.message or "the tube contains NaN or inf: the embedding diverged; reduce h or the initial box"
+            )
         elif np.any(self.lower > self.upper + 1e-9):
-            self.success, self.status = False, "unordered"
+            self.success, self.status = False, TubeStatus.UNORDERED
             i, j = np.argwhere(self.lower > self.upper + 1e-9)[0]
-            self.message = self.message or f"lower > upper at row {i}, component {j}"
+            self.message = self.message or f"lower > upper at row {i}, component {j}; check the decomposition function"
 
     @property
     def n(self) -> int:
@@ -234,18 +255,18 @@ class Tube:
         if self.enclosures is not None and len(self.enclosures) and self.success:
             enc = self.enclosures.merged(self.times[idx])
         return Tube(
-            self.lower[idx],
-            self.upper[idx],
-            self.times[idx],
-            self.h,
-            1,
-            self.inputs,
-            self.success,
-            self.status,
-            self.message,
-            self.compute_time,
-            dict(self.extra),
-            enc,
+            lower=self.lower[idx],
+            upper=self.upper[idx],
+            times=self.times[idx],
+            h=self.h,
+            substeps=1,
+            inputs=self.inputs,
+            success=self.success,
+            status=self.status,
+            message=self.message,
+            wall_time=self.wall_time,
+            extra=dict(self.extra),
+            enclosures=enc,
         )
 
     @property
@@ -457,13 +478,13 @@ def embedding_tube(
             rows_hi.append(hi)
     times = np.arange(K * substeps + 1) * (h / substeps)
     return Tube(
-        np.array(rows_lo),
-        np.array(rows_hi),
-        times,
-        float(h),
-        int(substeps),
-        u_seq,
-        compute_time=time.perf_counter() - start,
+        lower=np.array(rows_lo),
+        upper=np.array(rows_hi),
+        times=times,
+        h=float(h),
+        substeps=int(substeps),
+        inputs=u_seq,
+        wall_time=time.perf_counter() - start,
         extra={"method": "rk4"},
     )
 

@@ -82,6 +82,7 @@ import numpy as np
 
 from ._threads import limit_threads
 from ._validation import finite_float
+from .results import ResultStatus
 from .gp.posterior import GaussianProcess, se_kernel
 from .gp.smoothness import smoothness_constants
 
@@ -89,6 +90,7 @@ __all__ = [
     "STRATEGIES",
     "ScalarProblem",
     "ScalarPlan",
+    "ScalarPlanStatus",
     "ScalarInstance",
     "GPPriorDraw",
     "beta_range",
@@ -102,7 +104,15 @@ __all__ = [
 logger = logging.getLogger("verimpc.scalar")
 
 #: Strategy names of Theorem 2.
-STRATEGIES = ("pessimistic", "optimistic")
+STRATEGIES = ("Pessimism", "Optimism")
+
+
+def _check_strategy(strategy: object) -> str:
+    if strategy not in STRATEGIES:
+        raise ValueError(f"strategy must be one of {STRATEGIES} (the names of Algorithms 2 and 3), got {strategy!r}")
+    return str(strategy)
+
+
 #: Weight of the elastic goal/input slacks (any value > 1 is an exact penalty).
 _PENALTY = 10.0
 #: Default candidates per LP solve (odd: ``x0 + g0`` is a first-pass candidate).
@@ -204,23 +214,37 @@ def _proj0(lo: Any, hi: Any) -> Any:
 def beta_range(problem: ScalarProblem, strategy: str) -> tuple[float, float]:
     """``(beta_min, beta_max)`` of a strategy: ``(beta_max, beta_max)`` for the Pessimist,
     ``(0, beta_max)`` for the Optimist (Theorem 2)."""
-    if strategy == "pessimistic":
+    if _check_strategy(strategy) == "Pessimism":
         return problem.beta_max, problem.beta_max
-    if strategy == "optimistic":
-        return 0.0, problem.beta_max
-    raise ValueError(f"strategy must be one of {STRATEGIES}, got {strategy!r}")
+    return 0.0, problem.beta_max
 
 
-@dataclass
+class ScalarPlanStatus(ResultStatus):
+    """Outcome of :func:`plan` (:attr:`ScalarPlan.status`)."""
+
+    #: certified optimality gap at most ``tol``
+    OPTIMAL = "optimal"
+    #: a feasible plan, but ``max_passes`` was reached first (``gap_bound`` says how far)
+    SUBOPTIMAL = "suboptimal"
+    #: no input pair reaches ``X_G`` (or none was found; the message says which)
+    INFEASIBLE = "infeasible"
+    #: the LP solver failed (its own status is in ``solver_status``)
+    SOLVER_ERROR = "solver-error"
+
+
+@dataclass(kw_only=True)
 class ScalarPlan:
     """The solution of (31) for one strategy.
 
     Attributes
     ----------
     strategy : str
-    status : str
+        ``"Pessimism"`` or ``"Optimism"``.
+    success : bool
+        A plan satisfying (31) was found (status optimal or suboptimal).
+    status : ScalarPlanStatus
         ``"optimal"`` (gap closed), ``"suboptimal"`` (``max_passes`` reached; ``gap_bound`` says
-        how far), ``"infeasible"`` or ``"solver_error"``.
+        how far), ``"infeasible"`` or ``"solver-error"``.
     u0, u1 : float
         ``u^0[0]`` and the proposed ``u^0[1]`` (0 for a one-step plan); NaN if infeasible.
     beta_lo, beta_hi : float
@@ -239,13 +263,16 @@ class ScalarPlan:
         Certified bound on ``cost - optimum of (31)`` (see the module docstring).
     n_solves, n_candidates : int
         LP solves and candidates ``x1`` evaluated.
-    solve_time : float
+    wall_time : float
         Wall time in seconds.
     message : str
+    solver_status : str
+        Clarabel's status of the failing LP (``"solver-error"`` only; else empty).
     """
 
     strategy: str
-    status: str
+    status: ScalarPlanStatus
+    success: bool = False
     u0: float = math.nan
     u1: float = math.nan
     beta_lo: float = math.nan
@@ -260,13 +287,18 @@ class ScalarPlan:
     gap_bound: float = math.inf
     n_solves: int = 0
     n_candidates: int = 0
-    solve_time: float = 0.0
+    wall_time: float = 0.0
     message: str = ""
+    solver_status: str = ""
+
+    def __post_init__(self) -> None:
+        self.status = ScalarPlanStatus(self.status)
+        self.success = self.status in (ScalarPlanStatus.OPTIMAL, ScalarPlanStatus.SUBOPTIMAL)
 
     @property
     def feasible(self) -> bool:
-        """True when the plan satisfies (31) (status optimal or suboptimal)."""
-        return self.status in ("optimal", "suboptimal")
+        """The same as :attr:`success` (the plan satisfies (31))."""
+        return self.success
 
 
 # ============================================================================ the LP family
@@ -590,7 +622,7 @@ class _Search:
         p = self.problem
         gap = self.gap()
         common: dict[str, Any] = dict(
-            n_solves=self.n_solves, n_candidates=self.n_candidates, solve_time=time.perf_counter() - self.t_start
+            n_solves=self.n_solves, n_candidates=self.n_candidates, wall_time=time.perf_counter() - self.t_start
         )
         one = self.J1 if (self.one_step_ok and self.one_step_feasible) else math.inf
         two = self.best_two[0] if self.best_two is not None else math.inf
@@ -600,15 +632,19 @@ class _Search:
                 if gap == 0.0
                 else "no feasible candidate found (infeasibility not certified)"
             )
-            return ScalarPlan(self.strategy, "infeasible", gap_bound=gap, message=msg, **common)
-        status = "optimal" if gap <= self.tol else "suboptimal"
-        msg = "" if status == "optimal" else f"gap {gap:.3g} > tol after {self.n_solves} solves"
+            return ScalarPlan(
+                strategy=self.strategy, status=ScalarPlanStatus.INFEASIBLE, gap_bound=gap, message=msg, **common
+            )
+        status = ScalarPlanStatus.OPTIMAL if gap <= self.tol else ScalarPlanStatus.SUBOPTIMAL
+        msg = (
+            "" if status == "optimal" else f"gap {gap:.3g} > tol after {self.n_solves} solves; raise max_passes or tol"
+        )
         if self.best_two is None or one <= two:
             x1 = self.a + self.one_step_u0
             mu1, sd1 = (float(v[0]) for v in p.gp.predict([x1]))
             return ScalarPlan(
-                self.strategy,
-                status,
+                strategy=self.strategy,
+                status=status,
                 u0=self.one_step_u0,
                 u1=0.0,
                 beta_lo=self.beta_max,
@@ -630,8 +666,8 @@ class _Search:
         else:
             blo = bhi = self.beta_max
         return ScalarPlan(
-            self.strategy,
-            status,
+            strategy=self.strategy,
+            status=status,
             u0=x1 - self.a,
             u1=u1,
             beta_lo=blo,
@@ -718,7 +754,7 @@ def plan_many(
     Parameters
     ----------
     problems : sequence of ScalarProblem
-    strategy : {"pessimistic", "optimistic"}
+    strategy : {"Pessimism", "Optimism"}
     grid : int, default 31
         Candidates ``x1`` per instance and LP solve (>= 3).
     tol : float, default 1e-3
@@ -733,8 +769,7 @@ def plan_many(
     -------
     list of ScalarPlan, one per problem (same order).
     """
-    if strategy not in STRATEGIES:
-        raise ValueError(f"strategy must be one of {STRATEGIES}, got {strategy!r}")
+    _check_strategy(strategy)
     if not isinstance(grid, (int, np.integer)) or grid < 3:
         raise ValueError(f"grid must be an integer >= 3, got {grid!r}")
     if not (isinstance(tol, (int, float)) and math.isfinite(tol) and tol > 0):
@@ -764,7 +799,14 @@ def plan_many(
                 if slots > 1:  # isolate the failing instance(s)
                     res = [plan_many([q], strategy, grid=grid, tol=tol, max_passes=max_passes, batch=1)[0] for q in sub]
                 else:
-                    res = [ScalarPlan(strategy, "solver_error", message=f"Clarabel status {exc}")]
+                    res = [
+                        ScalarPlan(
+                            strategy=strategy,
+                            status=ScalarPlanStatus.SOLVER_ERROR,
+                            message=f"Clarabel returned {exc}; try a larger grid or report the instance",
+                            solver_status=str(exc),
+                        )
+                    ]
             for i, pl in zip(idx, res, strict=True):
                 out[i] = pl
     return out  # type: ignore[return-value]
@@ -778,7 +820,7 @@ def plan(
     Parameters
     ----------
     problem : ScalarProblem
-    strategy : {"pessimistic", "optimistic"}
+    strategy : {"Pessimism", "Optimism"}
         ``beta_lo = beta_hi = beta_max`` or ``beta_lo, beta_hi in [0, beta_max]``.
     grid, tol, max_passes : see :func:`plan_many`.
 

@@ -34,14 +34,17 @@ from ..boxes import Box
 from ..gp import sound_bounds
 from ..mpc.certificate import default_certificate_method, tube_separation
 from ..reach import Tube, embedding_tube
+from ..results import ResultStatus
 from ..system import MixedMonotoneSystem
 
 __all__ = [
     "closed_loop_system",
     "safety_tail",
     "SafetyTailResult",
+    "SafetyTailStatus",
     "verify_safety_controller",
     "SafetyControllerReport",
+    "SafetyControllerStatus",
 ]
 
 
@@ -93,16 +96,38 @@ def _closed_loop(system_key: _Identity, pi_key: _Identity) -> MixedMonotoneSyste
     )
 
 
-@dataclass
+class SafetyTailStatus(ResultStatus):
+    """Outcome of :func:`safety_tail` (:attr:`SafetyTailResult.status`)."""
+
+    #: the ``pi_safe`` tube avoids every unsafe set by the margin
+    SAFE = "safe"
+    #: the tube comes closer to an unsafe set than the margin
+    UNSAFE = "unsafe"
+    #: the closed-loop tube could not be computed (see its message)
+    TUBE_FAILED = "tube-failed"
+
+
+@dataclass(kw_only=True)
 class SafetyTailResult:
-    """A closed-loop ``pi_safe`` tube and whether it avoids the unsafe set."""
+    """A closed-loop ``pi_safe`` tube and whether it avoids the unsafe set.
+
+    Attributes
+    ----------
+    success : bool
+    status : SafetyTailStatus
+    message : str
+    tube : Tube or None
+    min_separation : float
+        Smallest separation from an unsafe set (``-inf`` when the tube failed).
+    wall_time : float
+    """
 
     success: bool
-    status: str
+    status: SafetyTailStatus
     message: str
     tube: Tube | None
     min_separation: float
-    compute_time: float
+    wall_time: float
 
 
 def safety_tail(
@@ -140,43 +165,76 @@ def safety_tail(
     sub = int(substeps) if substeps is not None else 4 * int(problem.substeps)
     tube = embedding_tube(cl, box, np.zeros((int(steps), 0)), problem.h, w_bounds, substeps=sub, method=method)
     if not tube.success:
-        return SafetyTailResult(False, "tube-failed", tube.message, tube, -np.inf, time.perf_counter() - start)
+        return SafetyTailResult(
+            success=False,
+            status=SafetyTailStatus.TUBE_FAILED,
+            message=tube.message,
+            tube=tube,
+            min_separation=-np.inf,
+            wall_time=time.perf_counter() - start,
+        )
     worst = np.inf
     for j, unsafe in enumerate(problem.unsafe_sets):
         sep = float(tube_separation(tube, unsafe)[0].min())
         worst = min(worst, sep)
         if sep < margin:
             return SafetyTailResult(
-                False,
-                "unsafe",
-                f"the pi_safe tail reaches unsafe set {j} (separation {sep:.4g})",
-                tube,
-                worst,
-                time.perf_counter() - start,
+                success=False,
+                status=SafetyTailStatus.UNSAFE,
+                message=f"the pi_safe tail reaches unsafe set {j} (separation {sep:.4g})",
+                tube=tube,
+                min_separation=worst,
+                wall_time=time.perf_counter() - start,
             )
     return SafetyTailResult(
-        True,
-        "safe",
-        f"the pi_safe tail avoids the unsafe set for {steps} periods",
-        tube,
-        worst,
-        time.perf_counter() - start,
+        success=True,
+        status=SafetyTailStatus.SAFE,
+        message=f"the pi_safe tail avoids the unsafe set for {steps} periods",
+        tube=tube,
+        min_separation=worst,
+        wall_time=time.perf_counter() - start,
     )
 
 
-@dataclass
+class SafetyControllerStatus(ResultStatus):
+    """Outcome of :func:`verify_safety_controller`."""
+
+    #: every start box stays safe (and returns, when asked) over the horizon
+    VERIFIED = "verified"
+    #: at least one start box fails (see ``failures``)
+    FAILED = "failed"
+
+
+@dataclass(kw_only=True)
 class SafetyControllerReport:
-    """Outcome of :func:`verify_safety_controller` (Assumption 1 over a horizon)."""
+    """Outcome of :func:`verify_safety_controller` (Assumption 1 over a horizon).
+
+    Attributes
+    ----------
+    success : bool
+    status : SafetyControllerStatus
+    message : str
+    horizon : int
+    boxes_checked, boxes_failed : int
+    min_separation : float
+    returns_to_safe : bool or None
+        None unless ``require_return``.
+    wall_time : float
+    failures : list of (Box, str)
+        The failing start boxes with the reason.
+    tubes : list of Tube
+        With ``keep_tubes`` only.
+    """
 
     success: bool
-    status: str
+    status: SafetyControllerStatus
     message: str
     horizon: int
     boxes_checked: int
     boxes_failed: int
     min_separation: float
     returns_to_safe: bool | None
-    compute_time: float
+    wall_time: float
     failures: list = field(default_factory=list)
     tubes: list = field(default_factory=list)
 
@@ -255,7 +313,7 @@ def verify_safety_controller(
         res = safety_tail(problem, cell, horizon, w_bounds, margin=margin, method=method)
         worst = min(worst, res.min_separation)
         ok = res.success
-        if ok and require_return:
+        if ok and require_return and res.tube is not None:
             final = res.tube.final_box
             back = problem.safe_set.contains_box(final)
             returns = returns and back
@@ -273,15 +331,15 @@ def verify_safety_controller(
         else f"{len(failures)} of {len(cells)} start boxes fail: {failures[0][1]}"
     )
     return SafetyControllerReport(
-        success,
-        "verified" if success else "failed",
-        message,
-        int(horizon),
-        len(cells),
-        len(failures),
-        float(worst),
-        returns,
-        time.perf_counter() - start,
-        failures,
-        tubes,
+        success=success,
+        status=SafetyControllerStatus.VERIFIED if success else SafetyControllerStatus.FAILED,
+        message=message,
+        horizon=int(horizon),
+        boxes_checked=len(cells),
+        boxes_failed=len(failures),
+        min_separation=float(worst),
+        returns_to_safe=returns,
+        wall_time=time.perf_counter() - start,
+        failures=failures,
+        tubes=tubes,
     )

@@ -32,10 +32,12 @@ import numpy as np
 
 from ..boxes import Box, checked_coordinates
 from ..reach import METHODS, StepEnclosures, Tube, embedding_tube
+from ..results import ResultStatus
 from ..system import MixedMonotoneSystem
 
 __all__ = [
     "PlanCertificate",
+    "CertificateStatus",
     "verify_plan",
     "certificate_method",
     "default_certificate_method",
@@ -69,7 +71,24 @@ def certificate_method(method: str) -> Iterator[None]:
         _METHOD.reset(token)
 
 
-@dataclass
+class CertificateStatus(ResultStatus):
+    """Outcome of a plan certificate (:attr:`PlanCertificate.status`)."""
+
+    #: every constraint holds on the refined tube
+    VERIFIED = "verified"
+    #: the inputs have the wrong shape, are not finite or leave the input box
+    INVALID_INPUTS = "invalid-inputs"
+    #: the refined tube could not be computed (see its message)
+    TUBE_FAILED = "tube-failed"
+    #: a step enclosure (or hull) comes closer to an unsafe set than the margin
+    UNSAFE = "unsafe"
+    #: the final box is not inside the target set
+    TARGET_MISSED = "target-missed"
+    #: Algorithm 1 only: the plan is certified but the ``pi_safe`` tail after it is not
+    UNSAFE_TAIL = "unsafe-tail"
+
+
+@dataclass(kw_only=True)
 class PlanCertificate:
     """Outcome of :func:`verify_plan`.
 
@@ -77,10 +96,12 @@ class PlanCertificate:
     ----------
     success : bool
         True iff every check passed.
-    status : str
+    status : CertificateStatus
         ``"verified"``, ``"invalid-inputs"``, ``"tube-failed"``, ``"unsafe"`` or
-        ``"target-missed"``.
+        ``"target-missed"``; Algorithm 1 marks a certified plan whose ``pi_safe`` tail
+        fails ``"unsafe-tail"``.
     message : str
+        What failed and where (time, set index, margin).
     tube : Tube or None
         The fine re-integrated tube.
     min_separation : float
@@ -89,16 +110,19 @@ class PlanCertificate:
     terminal_slack : float
         Smallest distance of the final box to the target boundary (negative when it
         sticks out; ``inf`` without a target).
-    compute_time : float
+    wall_time : float
+        Seconds spent on the certificate.
+    details : dict
+        ``method`` (the integrator used).
     """
 
     success: bool
-    status: str
+    status: CertificateStatus
     message: str
     tube: Tube | None = None
     min_separation: float = float("inf")
     terminal_slack: float = float("inf")
-    compute_time: float = 0.0
+    wall_time: float = 0.0
     details: dict = field(default_factory=dict)
 
 
@@ -199,17 +223,19 @@ def verify_plan(
     if not isinstance(substeps, (int, np.integer)) or isinstance(substeps, bool) or substeps < 1:
         raise ValueError(f"substeps must be a positive integer, got {substeps!r}")
 
-    def done(success: bool, status: str, message: str, **kw: Any) -> PlanCertificate:
-        return PlanCertificate(success, status, message, compute_time=time.perf_counter() - start, **kw)
+    def done(success: bool, status: CertificateStatus, message: str, **kw: Any) -> PlanCertificate:
+        return PlanCertificate(
+            success=success, status=status, message=message, wall_time=time.perf_counter() - start, **kw
+        )
 
     u = np.asarray(inputs, dtype=float)
     if u.ndim != 2 or u.shape[1] != system.m or u.shape[0] < 1:
-        return done(False, "invalid-inputs", f"inputs must have shape (D, {system.m}), got {u.shape}")
+        return done(False, CertificateStatus.INVALID_INPUTS, f"inputs must have shape (D, {system.m}), got {u.shape}")
     if not np.all(np.isfinite(u)):
-        return done(False, "invalid-inputs", "inputs contain NaN or inf")
+        return done(False, CertificateStatus.INVALID_INPUTS, "inputs contain NaN or inf")
     if input_box is not None and not np.all(input_box.contains(u, tol=1e-9)):
         bad = int(np.flatnonzero(~input_box.contains(u, tol=1e-9))[0])
-        return done(False, "invalid-inputs", f"move {bad} = {u[bad].tolist()} is outside the input box")
+        return done(False, CertificateStatus.INVALID_INPUTS, f"move {bad} = {u[bad].tolist()} is outside the input box")
     if target_rule not in ("final", "any"):
         raise ValueError(f"target_rule must be 'final' or 'any', got {target_rule!r}")
     if not isinstance(refine, (int, np.integer)) or refine < 1:
@@ -219,7 +245,7 @@ def verify_plan(
         raise ValueError(f"method must be one of {METHODS}, got {method!r}")
     tube = embedding_tube(system, box0, u, h, w_bounds, substeps=substeps * int(refine), method=method)
     if not tube.success:
-        return done(False, "tube-failed", tube.message, tube=tube)
+        return done(False, CertificateStatus.TUBE_FAILED, tube.message, tube=tube)
     min_sep = float("inf")
     for j, unsafe in enumerate(unsafe_sets):
         sep, t0 = tube_separation(tube, unsafe)
@@ -229,7 +255,7 @@ def verify_plan(
             i = int(np.argmin(sep))
             return done(
                 False,
-                "unsafe",
+                CertificateStatus.UNSAFE,
                 f"tube segment {i} (t = {t0[i]:.4f} s) is within {worst:.4g} of unsafe set {j} (margin {margin})",
                 tube=tube,
                 min_separation=min_sep,
@@ -244,7 +270,7 @@ def verify_plan(
         if slack < terminal_margin:
             return done(
                 False,
-                "target-missed",
+                CertificateStatus.TARGET_MISSED,
                 f"final box leaves the target set by {-slack:.4g} (required inset {terminal_margin})",
                 tube=tube,
                 min_separation=min_sep,
@@ -252,7 +278,7 @@ def verify_plan(
             )
     return done(
         True,
-        "verified",
+        CertificateStatus.VERIFIED,
         "every constraint holds on the refined tube"
         + (" (validated enclosures)" if method == "validated" else " (RK4 tube, hulls between points)"),
         tube=tube,

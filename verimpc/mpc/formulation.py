@@ -912,9 +912,14 @@ class MultipleShootingNLP:
         lo, hi = rows[:n].T, rows[n:].T
         times = np.arange(lo.shape[0]) * (spec.h / s)
         k = self.N + 1
-        tube = Tube(lo[:k], hi[:k], times[:k], spec.h, s, inputs)
+        tube = Tube(lower=lo[:k], upper=hi[:k], times=times[:k], h=spec.h, substeps=s, inputs=inputs)
         if spec.tail_moves:
             tube.extra["tail"] = Tube(
-                lo[k - 1 :], hi[k - 1 :], times[k - 1 :], spec.h, s, np.zeros((spec.tail_moves, 0))
+                lower=lo[k - 1 :],
+                upper=hi[k - 1 :],
+                times=times[k - 1 :],
+                h=spec.h,
+                substeps=s,
+                inputs=np.zeros((spec.tail_moves, 0)),
             )
         return tube

@@ -302,14 +302,16 @@ class SingleShootingNLP:
         lo, hi = (np.array(v) for v in self._all_tube(head, pvec))
         rows = spec.D * spec.substeps + 1  # the plan's rows (a tail, if any, follows)
         times = np.arange(len(lo)) * (spec.h / spec.substeps)
-        tube = Tube(lo[:rows], hi[:rows], times[:rows], spec.h, spec.substeps, inputs)
+        tube = Tube(
+            lower=lo[:rows], upper=hi[:rows], times=times[:rows], h=spec.h, substeps=spec.substeps, inputs=inputs
+        )
         if spec.tail_moves:
             tube.extra["tail"] = Tube(
-                lo[rows - 1 :],
-                hi[rows - 1 :],
-                times[rows - 1 :],
-                spec.h,
-                spec.substeps,
-                np.zeros((spec.tail_moves, 0)),
+                lower=lo[rows - 1 :],
+                upper=hi[rows - 1 :],
+                times=times[rows - 1 :],
+                h=spec.h,
+                substeps=spec.substeps,
+                inputs=np.zeros((spec.tail_moves, 0)),
             )
         return tube

@@ -12,7 +12,7 @@ from ._axes import axes_or_new
 
 __all__ = ["plot_scalar_instance", "plot_cost_cdf"]
 
-_COLORS = {"pessimistic": "tab:red", "optimistic": "tab:blue", "pessimism": "tab:red", "optimism": "tab:blue"}
+_COLORS = {"pessimism": "tab:red", "optimism": "tab:blue"}
 
 
 def plot_scalar_instance(
@@ -70,7 +70,7 @@ def plot_scalar_instance(
     for j, (label, p) in enumerate(items):
         if not p.feasible:
             continue
-        color = _COLORS.get(p.strategy, f"C{j + 2}")
+        color = _COLORS.get(p.strategy.lower(), f"C{j + 2}")
         ax.axvline(p.x1, color=color, lw=1.2, ls=":")
         ax.plot([p.x1], [p.mu1], "s", color=color, ms=5)
         y = ymin + (0.06 + 0.07 * j) * (ymax - ymin)

@@ -524,7 +524,7 @@ def validated_tube(
         Rows at the substep points and ``enclosures`` — one box per interval between two
         rows (or ``enclosure_splits`` per interval) containing every true state over it.
     """
-    from ..reach import StepEnclosures, Tube  # reach dispatches to this module
+    from ..reach import StepEnclosures, Tube, TubeStatus  # reach dispatches to this module
 
     start = time.perf_counter()
     n = system.n
@@ -583,16 +583,16 @@ def validated_tube(
         "halvings": 0 if integ is None else integ.halvings,
     }
     return Tube(
-        np.array(rows_lo),
-        np.array(rows_hi),
-        times,
-        float(h),
-        int(substeps),
-        u_seq,
+        lower=np.array(rows_lo),
+        upper=np.array(rows_hi),
+        times=times,
+        h=float(h),
+        substeps=int(substeps),
+        inputs=u_seq,
         success=success,
-        status=status,
+        status=TubeStatus(status),
         message=message,
-        compute_time=time.perf_counter() - start,
+        wall_time=time.perf_counter() - start,
         extra=extra,
         enclosures=enclosures,
     )
