@@ -53,8 +53,12 @@ def _scripted(differences: np.ndarray):
         return _PROBLEM, next(counter)
 
     def planner(problems, strategy):
-        return [ScalarPlan(strategy=strategy, status="optimal", u0=1.0, u1=0.0, cost=1.0, reaches_at=1, x1=1.0, mu1=0.0, sigma1=0.0,
-                           gap_bound=0.0) for _ in problems]  # fmt: skip
+        return [
+            ScalarPlan(
+                strategy=strategy, status="optimal", u0=1.0, u1=0.0, cost=1.0, reaches_at=1, x1=1.0, gap_bound=0.0
+            )
+            for _ in problems
+        ]
 
     def realize(problem, plan, i):
         return 5.0 + (differences[i] if plan.strategy == "Optimism" else 0.0)

@@ -82,9 +82,9 @@ import numpy as np
 
 from ._threads import limit_threads
 from ._validation import finite_float
-from .results import ResultStatus
 from .gp.posterior import GaussianProcess, se_kernel
 from .gp.smoothness import smoothness_constants
+from .results import ResultStatus
 
 __all__ = [
     "STRATEGIES",
