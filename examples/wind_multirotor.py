@@ -114,10 +114,10 @@ def main(argv=None) -> int:
     print(result.summary())
     print(
         f"modes: {' '.join(m[0] for m in result.modes)}; NLP build {build:.1f} s; run {result.wall_time:.1f} s; "
-        f"Theorem 1 audit: {'passed' if check.passed else 'FAILED'}"
+        f"Theorem 1 audit: {'passed' if check.success else 'FAILED'}"
     )
     print(f"figure written to {out}")
-    return 0 if (result.reached_goal or args.quick) and not result.violations and check.passed else 1
+    return 0 if (result.reached_goal or args.quick) and not result.violations and check.success else 1
 
 
 if __name__ == "__main__":

@@ -225,7 +225,7 @@ def main(argv=None) -> int:
         domain = replace(domain, samples={"decomposition": 5000, "embedding_pairs": 20, "tubes": 6, "trajectories": 4})
     results = check_system(system, domain=domain, quick=True, seed=args.seed)
     print(format_table(results))
-    checks_ok = all(r.status in ("passed", "not applicable") for r in results)
+    checks_ok = all(r.status in ("passed", "not-applicable") for r in results)
 
     # 6. the wrong decomposition: rejected, with the smallest counterexample found
     wrong = wrong_unicycle()

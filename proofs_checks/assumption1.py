@@ -15,7 +15,7 @@ controllers (:func:`verimpc.algorithms.certify_invariance`).
 
 :func:`check_assumption1` turns a certificate into a :class:`~proofs_checks.result.CheckResult`.
 A PASS needs a proof: the certificate of the validated integrator.  While only the
-RK4 tube is available the check reports ``"not available"`` and, in its details, what
+RK4 tube is available the check reports ``"not-available"`` and, in its details, what
 the RK4 certificate found (an RK4 certificate is not a proof).
 
 Which disturbance bounds Assumption 1 is proved for, and why: the paper's guarantee
@@ -151,7 +151,7 @@ def icy_certificate(method: str = "rk4", pi_safe: Any = None, max_cells: int = 6
 
 def check_assumption1(name: str, claim: str, make: Any, gating: bool = True, require_proof: bool = True) -> CheckResult:
     """Run ``make(method)`` with the validated integrator (a proof) -- or, while it is not
-    available, with RK4 and report ``"not available"`` with the RK4 outcome.
+    available, with RK4 and report ``"not-available"`` with the RK4 outcome.
 
     ``require_proof=False`` grades the RK4 certificate itself (passed / failed; for tests
     of the check and for exploring, never for a gating row)."""
@@ -182,14 +182,14 @@ def check_assumption1(name: str, claim: str, make: Any, gating: bool = True, req
         "probability": cert.disturbance.get("probability", "none (a known bound)"),
         "certificate_time": cert.compute_time,
     }
-    status = ("passed" if cert.holds_forever else "failed") if proof else "not available"
+    status = ("passed" if cert.holds_forever else "failed") if proof else "not-available"
     if not proof:
         details["note"] = "no validated integrator yet: the RK4 certificate above is not a proof"
     return CheckResult(
-        name,
-        claim,
-        "Assumption 1",
-        cert.holds_forever and proof,
+        name=name,
+        claim=claim,
+        equation="Assumption 1",
+        success=cert.holds_forever and proof,
         statistic=float(cert.min_separation) if np.isfinite(cert.min_separation) else math.nan,
         statistic_name="smallest separation of the certified tubes from X_unsafe",
         n=cert.n_cells,

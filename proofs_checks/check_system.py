@@ -13,7 +13,7 @@
   Theorem 1 (:func:`~proofs_checks.theorem1.check_theorem1`).
 
 A check that does not apply (Assumption 1 of a bare system) is a result with status
-``"not applicable"``, never a pass.  The sampling ranges, ``h``, ``K`` and sample counts
+``"not-applicable"``, never a pass.  The sampling ranges, ``h``, ``K`` and sample counts
 come from a :class:`~proofs_checks.domain.SamplingDomain` (or a TOML file); without one
 the defaults are used and every result says so in ``details["domain"]``.  A failing
 property carries the smallest failing input found in ``details["counterexample"]``
@@ -203,10 +203,10 @@ def _run_one(
             res = _RUNNERS[spec.name](obj, system, dom, quick, seed, progress)
     except Exception as exc:  # noqa: BLE001 - a crash of the user's model is reported, counts as a failure
         return CheckResult(
-            spec.name,
-            claim,
-            spec.equation,
-            False,
+            name=spec.name,
+            claim=claim,
+            equation=spec.equation,
+            success=False,
             seed=seed,
             status="error",
             wall_time=time.perf_counter() - start,
@@ -252,10 +252,10 @@ def _assumption1(problem, system, dom, quick, seed, progress) -> CheckResult:
     if not rep.success and rep.failures:
         counterexample = _shrink_start_box(problem, rep.failures[0][0], w_bounds, safety_tail)
     return CheckResult(
-        "assumption1",
-        "",
-        "Assumption 1",
-        passed=rep.success,
+        name="assumption1",
+        claim="",
+        equation="Assumption 1",
+        success=rep.success,
         statistic=float(rep.min_separation),
         statistic_name="min separation of the closed-loop pi_safe tube from X_unsafe (>= 0: avoids)",
         n=rep.boxes_checked,
@@ -356,10 +356,10 @@ def _theorem1(problem, system, dom, quick, seed, progress) -> CheckResult:
         )
     except ValueError as exc:  # Algorithm 1 refuses to start (the initial pi_safe plan is not certified)
         return CheckResult(
-            "theorem1",
-            "",
-            "Theorem 1",
-            False,
+            name="theorem1",
+            claim="",
+            equation="Theorem 1",
+            success=False,
             seed=seed,
             details={"message": f"Algorithm 1 cannot start: {exc}", "max_steps": steps},
         )

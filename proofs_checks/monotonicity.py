@@ -145,10 +145,10 @@ def check_decomposition(
             point.update(xh=xh[s], wh=wh[s])
         counterexample = shrink_decomposition(sysm, label, point, i, dom, step=stp)
     return CheckResult(
-        "decomposition",
-        f"delta of the {sysm.name} satisfies conditions (1)-(4) of Sec. 5.1",
-        "Sec. 5.1 (1)-(4)",
-        passed=(bad == 0),
+        name="decomposition",
+        claim=f"delta of the {sysm.name} satisfies conditions (1)-(4) of Sec. 5.1",
+        equation="Sec. 5.1 (1)-(4)",
+        success=(bad == 0),
         statistic=bad / total,
         statistic_name="fraction of sampled pairs violating a condition",
         ci=clopper_pearson(bad, total),
@@ -260,10 +260,10 @@ def check_embedding_monotone(
     if failing is not None and shrink:
         counterexample = shrink_embedding(sysm, tube_fn, *failing, h, tol, dom)
     return CheckResult(
-        "embedding_order",
-        f"the embedding system (7) of the {sysm.name} is monotone in the SE order (eq. 8)",
-        "(8)",
-        passed=(bad_rows == 0 and rows > 0),
+        name="embedding_order",
+        claim=f"the embedding system (7) of the {sysm.name} is monotone in the SE order (eq. 8)",
+        equation="(8)",
+        success=(bad_rows == 0 and rows > 0),
         statistic=bad_rows / total,
         statistic_name="fraction of tube rows where the nested tube leaves the outer one",
         ci=clopper_pearson(bad_rows, total),

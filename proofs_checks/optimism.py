@@ -171,10 +171,10 @@ def check_optimism(
     if main is None or main["n"] < 2:
         details["reason"] = "fewer than 2 seeds where both Opt2 and Pessimism reached the goal"
         return CheckResult(
-            "optimism",
-            CLAIM,
-            EQUATION,
-            False,
+            name="optimism",
+            claim=CLAIM,
+            equation=EQUATION,
+            success=False,
             statistic=main["mean"] if main else math.nan,
             statistic_name="mean paired cost difference Opt2 - Pessimism",
             n=main["n"] if main else 0,
@@ -196,10 +196,10 @@ def check_optimism(
         )
     )
     return CheckResult(
-        "optimism",
-        CLAIM,
-        EQUATION,
-        passed,
+        name="optimism",
+        claim=CLAIM,
+        equation=EQUATION,
+        success=passed,
         statistic=main["mean"],
         statistic_name="mean paired cost difference Opt2 - Pessimism",
         ci=tuple(main["ci"]),

@@ -111,10 +111,10 @@ def check_order(
             examples.append({"outer": [lo, hi], "inner": [ilo, ihi], "se_leq": got, "contains": inc, "reference": ref})
     ci = clopper_pearson(bad_pairs, count)
     return CheckResult(
-        "order",
-        CLAIM,
-        "(1)",
-        passed=(bad_pairs == 0),
+        name="order",
+        claim=CLAIM,
+        equation="(1)",
+        success=(bad_pairs == 0),
         statistic=bad_pairs / count,
         statistic_name="fraction of pairs where se_leq or box inclusion disagrees with the corner test",
         ci=ci,

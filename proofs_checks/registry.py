@@ -2,7 +2,7 @@
 
 Every entry names a function ``"module:function"`` returning a :class:`CheckResult`.  The
 function is imported only when the check runs, so a check whose module (or a library part it
-needs) does not exist yet is reported as ``"not available"`` — never as passed, and not as
+needs) does not exist yet is reported as ``"not-available"`` — never as passed, and not as
 a failure of the run.  Check functions take keyword arguments ``quick`` and ``seed`` and,
 optionally, ``n`` (sample count) and ``progress`` (show a tqdm bar); the runner passes only
 the ones a function accepts.  Adding a check = adding one :class:`CheckSpec` line below.

@@ -9,17 +9,32 @@ from typing import Any
 import numpy as np
 from scipy import stats
 
-__all__ = ["CheckResult", "STATUSES", "clopper_pearson", "mean_ci", "jsonable"]
+from verimpc.results import ResultStatus
 
-#: ``passed`` / ``failed`` (the claim was tested), ``not available`` (the implementation the
-#: check needs is not importable yet: never a pass and not a failure of the run), ``not
-#: applicable`` (the check does not apply to the object under test, e.g. Assumption 1 for a
-#: system without a safety controller: never a pass and not a failure), ``error`` (the check
-#: crashed: counts as a failure).
-STATUSES = ("passed", "failed", "not available", "not applicable", "error")
+__all__ = ["CheckResult", "CheckStatus", "STATUSES", "clopper_pearson", "mean_ci", "jsonable"]
 
 
-@dataclass
+class CheckStatus(ResultStatus):
+    """Outcome of a check (:attr:`CheckResult.status`)."""
+
+    #: the claim was tested and holds
+    PASSED = "passed"
+    #: the claim was tested and does not hold
+    FAILED = "failed"
+    #: the implementation the check needs is not importable yet: never a pass, not a failure of the run
+    NOT_AVAILABLE = "not-available"
+    #: the check does not apply to the object under test (e.g. Assumption 1 for a system without a
+    #: safety controller): never a pass, not a failure
+    NOT_APPLICABLE = "not-applicable"
+    #: the check crashed: counts as a failure
+    ERROR = "error"
+
+
+#: The values of :class:`CheckStatus`, in report order.
+STATUSES = tuple(s.value for s in CheckStatus)
+
+
+@dataclass(kw_only=True)
 class CheckResult:
     """Result of one check.
 
@@ -31,7 +46,7 @@ class CheckResult:
         The claim in words, with its equation number.
     equation : str
         The equation(s) checked, e.g. ``"(44)"``.
-    passed : bool
+    success : bool
         True only when the claim was tested and holds (``status == "passed"``).
     statistic : float
         The headline number (its meaning is in ``statistic_name``).
@@ -47,8 +62,10 @@ class CheckResult:
     details : dict
         Anything else (per-part statistics, worst cases, settings); JSON-serialisable after
         :func:`jsonable`.
-    status : str
-        One of :data:`STATUSES`; derived from ``passed`` unless given.
+    status : CheckStatus
+        Derived from ``success`` unless given.
+    message : str
+        One line for the report (default: the status with the claim, or ``details["reason"]``).
     gating : bool
         Whether a failure makes ``verimpc check`` exit non-zero (set by the registry).
     """
@@ -56,7 +73,7 @@ class CheckResult:
     name: str
     claim: str
     equation: str
-    passed: bool
+    success: bool
     statistic: float = math.nan
     statistic_name: str = ""
     ci: tuple[float, float] | None = None
@@ -65,17 +82,20 @@ class CheckResult:
     seed: int | None = None
     wall_time: float = 0.0
     details: dict[str, Any] = field(default_factory=dict)
-    status: str = ""
+    status: CheckStatus | str = ""
+    message: str = ""
     gating: bool = True
 
     def __post_init__(self) -> None:
-        self.passed = bool(self.passed)
+        self.success = bool(self.success)
         if not self.status:
-            self.status = "passed" if self.passed else "failed"
-        if self.status not in STATUSES:
-            raise ValueError(f"status must be one of {STATUSES}, got {self.status!r}")
-        if self.status != "passed":
-            self.passed = False
+            self.status = CheckStatus.PASSED if self.success else CheckStatus.FAILED
+        self.status = CheckStatus(self.status)
+        if self.status != CheckStatus.PASSED:
+            self.success = False
+        if not self.message:
+            reason = self.details.get("reason") if isinstance(self.details, dict) else None
+            self.message = str(reason) if reason else f"{self.status}: {self.claim}"
 
     @property
     def counts_as_failure(self) -> bool:
@@ -89,8 +109,9 @@ class CheckResult:
                 "name": self.name,
                 "claim": self.claim,
                 "equation": self.equation,
-                "status": self.status,
-                "passed": self.passed,
+                "status": str(self.status),
+                "success": self.success,
+                "message": self.message,
                 "gating": self.gating,
                 "statistic": self.statistic,
                 "statistic_name": self.statistic_name,
@@ -106,12 +127,28 @@ class CheckResult:
     @classmethod
     def not_available(cls, name: str, claim: str, equation: str, reason: str, seed: int | None = None) -> CheckResult:
         """A result for a check whose implementation cannot be imported yet."""
-        return cls(name, claim, equation, False, seed=seed, status="not available", details={"reason": reason})
+        return cls(
+            name=name,
+            claim=claim,
+            equation=equation,
+            success=False,
+            seed=seed,
+            status=CheckStatus.NOT_AVAILABLE,
+            details={"reason": reason},
+        )
 
     @classmethod
     def not_applicable(cls, name: str, claim: str, equation: str, reason: str, seed: int | None = None) -> CheckResult:
         """A result for a check that does not apply to the object under test."""
-        return cls(name, claim, equation, False, seed=seed, status="not applicable", details={"reason": reason})
+        return cls(
+            name=name,
+            claim=claim,
+            equation=equation,
+            success=False,
+            seed=seed,
+            status=CheckStatus.NOT_APPLICABLE,
+            details={"reason": reason},
+        )
 
 
 def jsonable(value: Any) -> Any:

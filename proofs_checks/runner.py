@@ -66,12 +66,12 @@ def run_check(
     start = time.perf_counter()
     try:
         fn, reason = load_check(spec)
-    except Exception as exc:  # noqa: BLE001 - a broken module is an error, not "not available"
+    except Exception as exc:  # noqa: BLE001 - a broken module is an error, not "not-available"
         return CheckResult(
-            spec.name,
-            spec.claim,
-            spec.equation,
-            False,
+            name=spec.name,
+            claim=spec.claim,
+            equation=spec.equation,
+            success=False,
             seed=seed,
             status="error",
             gating=spec.gating,
@@ -94,10 +94,10 @@ def run_check(
     except Exception as exc:  # noqa: BLE001 - reported, counts as a failure
         logger.exception("check %s crashed", spec.name)
         return CheckResult(
-            spec.name,
-            spec.claim,
-            spec.equation,
-            False,
+            name=spec.name,
+            claim=spec.claim,
+            equation=spec.equation,
+            success=False,
             seed=seed,
             status="error",
             gating=spec.gating,
@@ -106,10 +106,10 @@ def run_check(
         )
     if not isinstance(res, CheckResult):
         return CheckResult(
-            spec.name,
-            spec.claim,
-            spec.equation,
-            False,
+            name=spec.name,
+            claim=spec.claim,
+            equation=spec.equation,
+            success=False,
             seed=seed,
             status="error",
             gating=spec.gating,
@@ -175,9 +175,9 @@ def status_label(r: CheckResult) -> str:
         return "PASS"
     if r.status == "failed":
         return "FAIL" if r.gating else "FAIL (non-gating)"
-    if r.status == "not available":
+    if r.status == "not-available":
         return "NOT AVAILABLE"
-    if r.status == "not applicable":
+    if r.status == "not-applicable":
         return "NOT APPLICABLE"
     return "ERROR"
 
@@ -216,9 +216,9 @@ def _summary(results: Sequence[CheckResult]) -> str:
     parts = [f"{by['passed']} passed", f"{by['failed'] - ng} failed"]
     if ng:
         parts.append(f"{ng} failed (non-gating: reported, does not change the exit code)")
-    parts.append(f"{by['not available']} not available (implementation not built yet: neither passed nor failed)")
-    if by["not applicable"]:
-        parts.append(f"{by['not applicable']} not applicable (the check does not apply: neither passed nor failed)")
+    parts.append(f"{by['not-available']} not available (implementation not built yet: neither passed nor failed)")
+    if by["not-applicable"]:
+        parts.append(f"{by['not-applicable']} not applicable (the check does not apply: neither passed nor failed)")
     if by["error"]:
         parts.append(f"{by['error']} crashed")
     verdict = "FAILED" if exit_code(results) else "OK"

@@ -254,11 +254,11 @@ def check_tube_soundness(
         if tube_fn is None:  # replays of the counterexample use the same integrator
             counterexample["method"] = method
     return CheckResult(
-        "tube_soundness",
-        f"embedding tubes of the {sysm.name} contain the true reachable set (eq. 9)"
+        name="tube_soundness",
+        claim=f"embedding tubes of the {sysm.name} contain the true reachable set (eq. 9)"
         + (" at every time (validated enclosures)" if method == "validated" else " (RK4 tube, sample times)"),
-        "(9)",
-        passed=(escaped == 0 and total > 0),
+        equation="(9)",
+        success=(escaped == 0 and total > 0),
         statistic=escaped / max(total, 1),
         statistic_name="fraction of true trajectories leaving the tube",
         ci=clopper_pearson(escaped, total),
@@ -485,11 +485,11 @@ def _gp_soundness(
         failed += bad
     ci = clopper_pearson(failed, draws)
     return CheckResult(
-        "gp_soundness",
-        f"the gamma bounds (20)-(21) with beta_t of (17) contain g, and the tubes (11) the true "
+        name="gp_soundness",
+        claim=f"the gamma bounds (20)-(21) with beta_t of (17) contain g, and the tubes (11) the true "
         f"trajectory, for all boxes and t <= {t_max}, with probability >= 1 - eta = {1 - eta} (eq. 22)",
-        "(17), (20)-(22)",
-        passed=(ci[0] <= eta),
+        equation="(17), (20)-(22)",
+        success=(ci[0] <= eta),
         statistic=failed / draws,
         statistic_name="fraction of prior draws for which some bound or tube fails (claim: <= eta)",
         ci=ci,

@@ -183,10 +183,10 @@ def check_persistent_safety(
         "n_failures": len(failures),
     }
     return CheckResult(
-        name,
-        CLAIM,
-        "Theorem 1",
-        not failures,
+        name=name,
+        claim=CLAIM,
+        equation="Theorem 1",
+        success=not failures,
         statistic=float(min_sep),
         statistic_name="min separation of certified tubes from X_unsafe",
         n=len(records),

@@ -139,10 +139,10 @@ def check_theorem2(
         mean_ci(D_model, level) if np.all(np.isfinite(D_model)) else (math.nan, math.nan, (math.nan, math.nan))
     )
     return CheckResult(
-        "theorem2",
-        CLAIM_44,
-        "(44)",
-        passed=passed,
+        name="theorem2",
+        claim=CLAIM_44,
+        equation="(44)",
+        success=passed,
         statistic=mean,
         statistic_name="mean paired difference J_O - J_P of realised costs",
         ci=ci,
@@ -286,10 +286,10 @@ def check_theorem2_steps(
         }
 
     return CheckResult(
-        "theorem2_proof",
-        CLAIM_STEPS,
-        "(33)-(43)",
-        passed=passed,
+        name="theorem2_proof",
+        claim=CLAIM_STEPS,
+        equation="(33)-(43)",
+        success=passed,
         statistic=worst_frac,
         statistic_name=f"smallest fraction of premise instances in which a step holds: {worst_name}",
         ci=worst_ci,

@@ -26,7 +26,7 @@ def test_reaches_the_goal_safely_when_the_bank_is_explored(boat_known_run):
     assert BOAT_GOAL.contains(res.trajectory[-1])
     # the executed goal plan stayed inside its certified tube and the check agrees
     check = check_persistent_safety(res)
-    assert check.passed, check.details["failures"]
+    assert check.success, check.details["failures"]
     assert res.trajectory.shape[1] == 4 and res.trajectory_times.shape == (res.trajectory.shape[0],)
     assert np.all(np.diff(res.trajectory_times) > 0)
 
@@ -39,18 +39,18 @@ def test_theorem1_check_fails_on_corrupted_results(boat_known_run):
     rec.plan_tube.lower[3, 2:] = [7.2, 2.5]
     rec.plan_tube.upper[3, 2:] = [7.6, 3.5]
     check = check_persistent_safety(bad)
-    assert not check.passed
+    assert not check.success
     assert any("intersects unsafe set 1" in f for f in check.details["failures"])
     assert rock.contains([0.0, 0.0, 7.4, 3.0])
     # a fallback step that does not shift the previous plan
     bad2 = copy.deepcopy(boat_known_run)
     r1 = bad2.records[1]
     r1.mode, r1.plan_origin, r1.plan = "fallback", bad2.records[0].plan_origin, [np.array([1.0, 0.0])] * 5
-    assert not check_persistent_safety(bad2).passed
+    assert not check_persistent_safety(bad2).success
     # a true trajectory that enters a rock
     bad3 = copy.deepcopy(boat_known_run)
     bad3.trajectory[5] = [0.0, 0.0, 7.5, 3.0]
-    assert not check_persistent_safety(bad3).passed
+    assert not check_persistent_safety(bad3).success
 
 
 class _Faulty:
@@ -90,7 +90,7 @@ def test_fault_injection_never_leads_to_an_unsafe_state(boat_controller, seed):
     reasons = " ".join(" ".join(r.reasons) for r in res.records)
     assert "Exception" in reasons or "invalid-inputs" in reasons or "outside the input box" in reasons
     check = check_persistent_safety(res)
-    assert check.passed, check.details["failures"]
+    assert check.success, check.details["failures"]
 
 
 @settings(max_examples=3, deadline=None)
@@ -125,7 +125,7 @@ def test_random_rivers_stay_safe(boat_controller, gx_vals, gy_vals, x_start, y_s
         return
     assert res.violations == []
     check = check_persistent_safety(res)
-    assert check.passed, check.details["failures"]
+    assert check.success, check.details["failures"]
 
 
 def test_bad_problems_are_rejected():
@@ -159,7 +159,7 @@ def test_boat_run_reaches_the_goal_after_exploring(boat_controller):
     assert res.reached_goal, res.summary()
     modes = res.modes
     assert "explore" in modes and modes.index("explore") < modes.index("goal")
-    assert check_persistent_safety(res).passed
+    assert check_persistent_safety(res).success
 
 
 def test_nominal_seed_is_a_field_of_the_controller(boat_controller):
@@ -186,4 +186,4 @@ def test_solver_out_of_iterations_never_applies_an_unverified_plan():
             assert cert is not None and cert.success
         if rec.mode == "fallback":
             assert rec.reasons
-    assert check_persistent_safety(res).passed
+    assert check_persistent_safety(res).success

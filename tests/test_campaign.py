@@ -339,15 +339,15 @@ def test_check_optimism_on_given_runs():
     res = check_optimism(runs=cheaper)
     d = np.array([r["cost"] for r in cheaper[30:]]) - pes
     t = stats.ttest_rel(d + pes, pes)
-    assert res.passed and res.n == 30 and math.isclose(res.statistic, d.mean())
+    assert res.success and res.n == 30 and math.isclose(res.statistic, d.mean())
     assert math.isclose(res.details["paired_vs_pessimism"]["Opt2"]["t"], t.statistic)
     half = stats.t.ppf(0.995, 29) * np.std(d, ddof=1) / math.sqrt(30)
     assert np.allclose(res.ci, (d.mean() - half, d.mean() + half))
     # no real difference (noise only): the 99 % interval covers 0 and the check does not pass
     same = cheaper[:30] + [_fake(501 + i, "Opt2", pes[i] + rng.normal(0, 5)) for i in range(30)]
     res = check_optimism(runs=same)
-    assert not res.passed and res.ci[0] < 0 < res.ci[1]
+    assert not res.success and res.ci[0] < 0 < res.ci[1]
     # failed runs are excluded from the pairs
     failed = cheaper[:30] + [_fake(501 + i, "Opt2", 1.0, False, "max-steps") for i in range(30)]
     res = check_optimism(runs=failed)
-    assert not res.passed and res.n == 0 and "fewer than 2" in res.details["reason"]
+    assert not res.success and res.n == 0 and "fewer than 2" in res.details["reason"]

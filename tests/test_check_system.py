@@ -126,8 +126,8 @@ def test_cli_check_system_passes_on_the_example_unicycle(tmp_path, capsys):
         "decomposition": "passed",
         "embedding_order": "passed",
         "tube_soundness": "passed",
-        "assumption1": "not applicable",
-        "theorem1": "not applicable",
+        "assumption1": "not-applicable",
+        "theorem1": "not-applicable",
     }
     assert "NOT APPLICABLE" in printed and "unicycle_domain.toml" in printed
     dom = data["checks"][0]["details"]["domain"]
@@ -208,7 +208,7 @@ def test_cli_swapped_min_max_fails_with_counterexamples_that_violate(pendulum_mo
 
 def test_correct_pendulum_passes(pendulum_module, domain_file):
     results = check_system(load_object(f"{pendulum_module(swap=False)}:pendulum"), domain=domain_file)
-    assert [r.status for r in results] == ["passed"] * 3 + ["not applicable"] * 2
+    assert [r.status for r in results] == ["passed"] * 3 + ["not-applicable"] * 2
     assert all(r.details["counterexample"] is None for r in results[:3])
 
 
@@ -282,7 +282,7 @@ def test_only_a_problem_check_on_a_system(pendulum_module, tmp_path, capsys):
     code, _out, err = _cli(["check", "--system", f"{module}:pendulum", "--only", "assumption1"], capsys)
     assert code == 2 and "does not apply" in err and "SafeExplorationProblem" in err and "Traceback" not in err
     (res,) = check_system(load_object(f"{module}:pendulum"), only=["theorem1"])
-    assert res.status == "not applicable" and not res.passed and not res.counts_as_failure
+    assert res.status == "not-applicable" and not res.success and not res.counts_as_failure
     with pytest.raises(ValueError, match="unknown system check"):
         check_system(load_object(f"{module}:pendulum"), only=["nope"])
     code, _out, err = _cli(["check", "--system", f"{module}:pendulum", "--only", "nope"], capsys)

@@ -377,7 +377,7 @@ def test_algorithm1_reaches_the_goal_safely(run):
             np.all((run.trajectory[:, :2] >= box.lower[:2]) & (run.trajectory[:, :2] <= box.upper[:2]), axis=1)
         )
     check = check_persistent_safety(run)
-    assert check.passed, check.details["failures"]
+    assert check.success, check.details["failures"]
     assert check.statistic > 0.0
 
 

@@ -460,14 +460,14 @@ def test_assumption1_check_grades_certificates_and_needs_a_proof():
     from proofs_checks.assumption1 import check_assumption1
 
     good = check_assumption1("a1", "claim", lambda m: certify_scalar(2.0, method=m), require_proof=False)
-    assert good.passed and good.status == "passed" and good.details["holds_forever"]
+    assert good.success and good.status == "passed" and good.details["holds_forever"]
     assert good.statistic == pytest.approx(1.1, abs=1e-9)
     assert good.details["integrator"] == ("validated" if _has_validated() else "rk4")
     bad = check_assumption1("a1", "claim", lambda m: certify_scalar(0.4, method=m, max_cells=8), require_proof=False)
-    assert not bad.passed and bad.status == "failed" and "unsafe set 0" in bad.details["message"]
+    assert not bad.success and bad.status == "failed" and "unsafe set 0" in bad.details["message"]
     graded = check_assumption1("a1", "claim", lambda m: certify_scalar(2.0, method=m))
     if _has_validated():
-        assert graded.passed and graded.details["is_proof"]
+        assert graded.success and graded.details["is_proof"]
     else:  # an RK4 certificate is never a pass
-        assert graded.status == "not available" and not graded.passed
+        assert graded.status == "not-available" and not graded.success
         assert "not a proof" in graded.details["note"]

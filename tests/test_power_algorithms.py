@@ -100,7 +100,7 @@ def test_verify_safety_controller_rejects_bad_arguments():
 # ============================================================================ Algorithm 1 + Theorem 1 audit
 def _failures(result):
     check = check_persistent_safety(result)
-    return check.passed, " | ".join(check.details["failures"])
+    return check.success, " | ".join(check.details["failures"])
 
 
 def test_audit_passes_the_genuine_run_and_it_has_goal_and_explore_plans(boat_known_run):

@@ -82,7 +82,7 @@ def test_theorem2_passes_iff_the_upper_end_of_the_99_percent_interval_is_below_z
     half = stats.t.ppf(0.995, N - 1) / math.sqrt(N)
     assert r.statistic == pytest.approx(shift, abs=1e-12)
     assert r.ci == pytest.approx((shift - half, shift + half), abs=1e-12)
-    assert r.passed is passes
+    assert r.success is passes
     assert r.details["fraction_J_O_lt_J_P"] == pytest.approx(np.mean(D < -1e-9))
 
 
@@ -90,7 +90,7 @@ def test_theorem2_fails_on_a_non_finite_cost():
     D = -1.0 + _standardised(30)
     D[7] = math.inf
     r = check_theorem2(n=30, **_scripted(D))
-    assert not r.passed and r.details["non_finite_costs"] == 1
+    assert not r.success and r.details["non_finite_costs"] == 1
 
 
 def _scaled_beta(factor, strategies=("Optimism",)):
@@ -108,7 +108,7 @@ def _scaled_beta(factor, strategies=("Optimism",)):
 
 def test_theorem2_fails_for_an_optimist_only_ten_percent_more_cautious_than_the_pessimist():
     r = check_theorem2(n=200, seed=6, planner=_scaled_beta(1.1))
-    assert not r.passed and r.statistic > 0
+    assert not r.success and r.statistic > 0
 
 
 def test_theorem2_steps_catch_a_pessimist_with_a_slightly_wrong_multiplier():
@@ -139,8 +139,8 @@ def test_order_check_fails_for_a_strict_inequality_in_one_half():
         return bool(np.all(a[:n] <= b[:n]) and np.all(b[n:] < a[n:]))
 
     r = check_order(n=600, se_leq=strict_upper)
-    assert not r.passed and r.details["se_leq_disagreements"] > 0
-    assert check_order(n=600, se_leq=se_leq).passed
+    assert not r.success and r.details["se_leq_disagreements"] > 0
+    assert check_order(n=600, se_leq=se_leq).success
 
 
 # ============================================================================ Sec. 5.1 and (8)
@@ -169,13 +169,13 @@ def _offset(system, eps=1e-4, i=2):
 
 def test_decomposition_check_fails_for_slightly_wrong_deltas():
     r = check_decomposition(system=_cross_coupled(boat()), n=3000, seed=2)
-    assert not r.passed and r.details["conditions"]["(2) d delta_i / d x_j >= 0 (j != i)"]["violations"] > 0
+    assert not r.success and r.details["conditions"]["(2) d delta_i / d x_j >= 0 (j != i)"]["violations"] > 0
     r = check_decomposition(system=_offset(boat()), n=3000, seed=2)
-    assert not r.passed and r.details["conditions"]["(1) delta(x,u,w,x,w) = f(x,u,w)"]["violations"] > 0
+    assert not r.success and r.details["conditions"]["(1) delta(x,u,w,x,w) = f(x,u,w)"]["violations"] > 0
 
 
 def test_embedding_monotone_check_fails_for_a_small_negative_cross_coupling():
-    assert not check_embedding_monotone(system=_cross_coupled(boat(), eps=0.05), n=12, seed=3).passed
+    assert not check_embedding_monotone(system=_cross_coupled(boat(), eps=0.05), n=12, seed=3).success
 
 
 # ============================================================================ (9)
@@ -187,7 +187,7 @@ def _shrunk_disturbance_tube(system, box0, inputs, h, w_bounds):
 
 def test_tube_soundness_check_fails_for_a_disturbance_box_shrunk_by_20_percent():
     r = check_tube_soundness(system="boat", n=3, trajectories=6, seed=4, tube_fn=_shrunk_disturbance_tube)
-    assert not r.passed and 0 < r.statistic
+    assert not r.success and 0 < r.statistic
 
 
 # ============================================================================ (22)
@@ -199,9 +199,9 @@ def test_gp_soundness_check_fails_for_a_multiplier_too_small():
 
     smaller = lambda gp, lo, hi, beta, **kw: interval_bounds(gp, lo, hi, 0.3 * beta, **kw)  # noqa: E731
     r = check_gp_soundness(n=30, seed=5, boxes=6, t_max=3, bounds=smaller)
-    assert not r.passed and r.ci[0] > 0.05
+    assert not r.success and r.ci[0] > 0.05
     r = check_gp_soundness(n=12, seed=5, boxes=6, t_max=3, beta_fn=lambda *a: beta_t(*a) ** 0.25)
-    assert not r.passed
+    assert not r.success
 
 
 def test_multirotor_checks_fail_for_the_same_slight_errors():
@@ -209,9 +209,9 @@ def test_multirotor_checks_fail_for_the_same_slight_errors():
 
     quad = planar_multirotor()
     r = check_decomposition(system=_cross_coupled(quad), n=3000, seed=2)
-    assert not r.passed and sum(c["violations"] for c in r.details["conditions"].values()) > 0
+    assert not r.success and sum(c["violations"] for c in r.details["conditions"].values()) > 0
     r = check_tube_soundness(system="multirotor", n=3, trajectories=6, seed=4, tube_fn=_shrunk_disturbance_tube)
-    assert not r.passed
+    assert not r.success
 
 
 def test_expected_u1_with_zero_sigma_is_the_deterministic_move():

@@ -45,10 +45,10 @@ def test_mean_ci_matches_scipy():
 
 def test_check_result_json_and_status():
     r = CheckResult(
-        "x",
-        "claim (1)",
-        "(1)",
-        True,
+        name="x",
+        claim="claim (1)",
+        equation="(1)",
+        success=True,
         statistic=math.inf,
         ci=(0.0, math.nan),
         n=3,
@@ -59,19 +59,19 @@ def test_check_result_json_and_status():
     assert d["status"] == "passed" and d["statistic"] == "inf" and d["ci"] == [0.0, "nan"]
     assert d["details"] == {"a": 2.0, "b": [1, 2], "c": ["inf", "-inf"]}
     na = CheckResult.not_available("y", "c", "(2)", "missing")
-    assert na.status == "not available" and not na.passed and not na.counts_as_failure
+    assert na.status == "not-available" and not na.success and not na.counts_as_failure
     with pytest.raises(ValueError):
-        CheckResult("z", "c", "(3)", False, status="maybe")
-    assert CheckResult("z", "c", "(3)", True, status="error").passed is False
+        CheckResult(name="z", claim="c", equation="(3)", success=False, status="maybe")
+    assert CheckResult(name="z", claim="c", equation="(3)", success=True, status="error").success is False
 
 
 # ============================================================================ registry / runner
 def _failing_check(*, quick=False, seed=0):
-    return CheckResult("f", "always false", "(0)", False, statistic=1.0, n=1, seed=seed)
+    return CheckResult(name="f", claim="always false", equation="(0)", success=False, statistic=1.0, n=1, seed=seed)
 
 
 def _passing_check(*, quick=False, seed=0, n=None):
-    return CheckResult("p", "always true", "(0)", True, statistic=0.0, n=n or 5, seed=seed)
+    return CheckResult(name="p", claim="always true", equation="(0)", success=True, statistic=0.0, n=n or 5, seed=seed)
 
 
 def _crashing_check(*, quick=False, seed=0):
@@ -99,7 +99,7 @@ def test_runner_statuses_and_exit_code(monkeypatch):
     )
     monkeypatch.setattr(registry, "REGISTRY", table)
     res = run_checks(quick=True, seed=3, n=7)
-    assert [r.status for r in res] == ["passed", "not available", "not available", "failed"]
+    assert [r.status for r in res] == ["passed", "not-available", "not-available", "failed"]
     assert res[0].n == 7 and res[0].seed == 3 and res[0].name == "p"
     assert "does_not_exist" in res[1].details["reason"]
     assert exit_code(res) == 0  # not available and non-gating failures do not fail the run
@@ -115,7 +115,7 @@ def test_write_results(tmp_path):
     res = [_passing_check(), CheckResult.not_available("na", "later", "(5)", "no module")]
     jpath, mpath = write_results(res, tmp_path / "out", {"quick": True})
     data = json.loads(jpath.read_text())
-    assert data["exit_code"] == 0 and [c["status"] for c in data["checks"]] == ["passed", "not available"]
+    assert data["exit_code"] == 0 and [c["status"] for c in data["checks"]] == ["passed", "not-available"]
     md = mpath.read_text()
     assert "| check |" in md and "NOT AVAILABLE" in md and "always true" in md
 
@@ -123,7 +123,7 @@ def test_write_results(tmp_path):
 def _theorem1_stub(*, quick=True, seed=0):
     """Stands in for ``check_theorem1_boat`` (same signature: no ``n``): records its arguments."""
     _theorem1_stub.calls.append({"quick": quick, "seed": seed})
-    return CheckResult("theorem1_boat", "stub", "Thm. 1", True, statistic=0.0, n=1, seed=seed)
+    return CheckResult(name="theorem1_boat", claim="stub", equation="Thm. 1", success=True, statistic=0.0, n=1, seed=seed)
 
 
 _theorem1_stub.calls = []
@@ -176,16 +176,16 @@ def test_cli_exit_code_on_failure(tmp_path, monkeypatch):
 # ============================================================================ eq. (1)
 def test_order_check_passes():
     r = check_order(n=600, seed=1)
-    assert r.passed and r.statistic == 0.0 and r.n == 600
+    assert r.success and r.statistic == 0.0 and r.n == 600
     assert 100 < r.details["pairs_nested"] < 500  # both cases are sampled
 
 
 def test_order_check_fails_for_a_wrong_order():
     plain = lambda a, b: bool(np.all(np.asarray(a) <= np.asarray(b)))  # componentwise, not SE  # noqa: E731
-    assert not check_order(n=600, se_leq=plain).passed
+    assert not check_order(n=600, se_leq=plain).success
     strict = lambda lo, hi, ilo, ihi: bool(np.all(ilo > lo) and np.all(ihi < hi))  # misses shared faces  # noqa: E731
     r = check_order(n=600, contains=strict)
-    assert not r.passed and r.details["inclusion_disagreements"] > 0 and r.details["se_leq_disagreements"] == 0
+    assert not r.success and r.details["inclusion_disagreements"] > 0 and r.details["se_leq_disagreements"] == 0
 
 
 # ============================================================================ Sec. 5.1 and eq. (8)
@@ -215,27 +215,27 @@ def _cos_sign(system: MixedMonotoneSystem) -> MixedMonotoneSystem:
 @pytest.mark.parametrize("name", ["boat", "multirotor"])
 def test_decomposition_check_passes(name):
     r = check_decomposition(system=name, n=3000, seed=2)
-    assert r.passed and r.statistic == 0.0
+    assert r.success and r.statistic == 0.0
     assert set(r.details["conditions"]) >= {"(1) delta(x,u,w,x,w) = f(x,u,w)", "(3) d delta_i / d xh_j <= 0"}
 
 
 def test_decomposition_check_fails_for_broken_deltas():
     r = check_decomposition(system=_flipped(boat()), n=3000)
-    assert not r.passed and r.details["conditions"]["(4) d delta_i / d wh_k <= 0"]["violations"] > 0
+    assert not r.success and r.details["conditions"]["(4) d delta_i / d wh_k <= 0"]["violations"] > 0
     r = check_decomposition(system=_cos_sign(boat()), n=3000)
-    assert not r.passed and r.details["conditions"]["(1) delta(x,u,w,x,w) = f(x,u,w)"]["violations"] > 0
+    assert not r.success and r.details["conditions"]["(1) delta(x,u,w,x,w) = f(x,u,w)"]["violations"] > 0
     r = check_decomposition(system=_flipped(planar_multirotor()), n=3000)
-    assert not r.passed
+    assert not r.success
 
 
 @pytest.mark.parametrize("name", ["boat", "multirotor"])
 def test_embedding_monotone_check_passes(name):
     r = check_embedding_monotone(system=name, n=12, seed=3)
-    assert r.passed and r.n > 0 and r.details["skipped_non_finite"] == 0
+    assert r.success and r.n > 0 and r.details["skipped_non_finite"] == 0
 
 
 def test_embedding_monotone_check_fails_for_a_flipped_delta():
-    assert not check_embedding_monotone(system=_flipped(boat()), n=12).passed
+    assert not check_embedding_monotone(system=_flipped(boat()), n=12).success
 
 
 # ============================================================================ eq. (9)
@@ -247,14 +247,14 @@ def _no_disturbance_tube(system, box0, inputs, h, w_bounds):
 @pytest.mark.parametrize("name", ["boat", "multirotor"])
 def test_tube_soundness_check_passes(name):
     r = check_tube_soundness(system=name, n=3, trajectories=4, seed=4)
-    assert r.passed and r.n == 12
+    assert r.success and r.n == 12
     assert r.details["method"] == "validated" and r.details["tolerance on the tube (relative)"] == 0.0
     assert r.details["dense intersample states checked"] == 12 * 8 * 3
 
 
 def test_tube_soundness_check_fails_without_the_disturbance():
     r = check_tube_soundness(system="boat", n=3, trajectories=4, tube_fn=_no_disturbance_tube)
-    assert not r.passed and r.statistic > 0.5
+    assert not r.success and r.statistic > 0.5
 
 
 def _narrow_validated_tube(system, box0, inputs, h, w_bounds):
@@ -279,18 +279,18 @@ def _sampled_only_tube(system, box0, inputs, h, w_bounds):
 
 def test_tube_soundness_check_fails_for_a_slightly_broken_validated_tube():
     r = check_tube_soundness(system="boat", n=6, trajectories=6, seed=1, tube_fn=_narrow_validated_tube)
-    assert not r.passed and r.statistic > 0.05
+    assert not r.success and r.statistic > 0.05
 
 
 def test_tube_soundness_check_sees_intersample_states():
     """The multirotor turns between samples: hulls of the sample boxes miss true states."""
     domain = {"tube_u": (np.array([20.0, -10.0]), np.array([30.0, 10.0])), "h": 0.5, "K": 2}
     r = check_tube_soundness(system="multirotor", n=4, trajectories=6, seed=2, domain=domain, dense=40)
-    assert r.passed
+    assert r.success
     r = check_tube_soundness(
         system="multirotor", n=4, trajectories=6, seed=2, domain=domain, dense=40, tube_fn=_sampled_only_tube
     )
-    assert not r.passed and r.details["max_dense_excess (<= 0: inside)"] > 0
+    assert not r.success and r.details["max_dense_excess (<= 0: inside)"] > 0
 
 
 # ============================================================================ eq. (22)
@@ -317,9 +317,9 @@ def test_gp_soundness_check_fails_with_broken_bounds():
 
     no_sigma = lambda gp, lo, hi, beta, **kw: interval_bounds(gp, lo, hi, 0.0, **kw)  # noqa: E731
     r = check_gp_soundness(n=12, boxes=6, t_max=3, bounds=no_sigma)
-    assert not r.passed and r.ci[0] > 0.05
+    assert not r.success and r.ci[0] > 0.05
     r = check_gp_soundness(n=12, boxes=6, t_max=3, beta_fn=lambda *args: 0.0)
-    assert not r.passed
+    assert not r.success
 
 
 # ============================================================================ Theorem 2
@@ -353,18 +353,18 @@ def _over_cautious(problems, strategy):
 
 def test_theorem2_check_passes():
     r = check_theorem2(n=300, seed=6)
-    assert r.passed and r.ci[1] <= 0 and r.statistic < 0
+    assert r.success and r.ci[1] <= 0 and r.statistic < 0
     assert r.details["mean_J_O"] < r.details["mean_J_P"] and r.details["non_finite_costs"] == 0
     assert r.details["model_based_ci"][1] < 0
 
 
 def test_theorem2_check_fails_for_a_planner_ignoring_observations():
     r = check_theorem2(n=300, seed=6, planner=_ignores_observations)
-    assert not r.passed and r.statistic > 0
+    assert not r.success and r.statistic > 0
 
 
 def test_theorem2_check_fails_for_an_over_cautious_optimist():
-    assert not check_theorem2(n=300, seed=6, planner=_over_cautious).passed
+    assert not check_theorem2(n=300, seed=6, planner=_over_cautious).success
 
 
 def test_theorem2_steps_report():
@@ -384,7 +384,7 @@ def test_theorem2_steps_report():
     # (33) as printed (with max) fails on most two-step instances: the check reports it
     (k33,) = [k for k in holds if k.startswith("(33)")]
     assert steps[k33]["instances_with_premise"] > 20 and holds[k33] < 0.5
-    assert not r.passed and r.statistic < 0.5
+    assert not r.success and r.statistic < 0.5
     # E[J_O] >= J_O^0 (Jensen), so (41) as an equality fails where sigma(x_O[1]) > 0
     assert r.details["mean E[J_O] - J_O^0 (Jensen: >= 0)"] > 0
 
@@ -413,10 +413,10 @@ def test_quick_suite_passes():
         "gp_soundness",
         "theorem2",
     ):
-        assert by[name].passed, name
+        assert by[name].success, name
 
 
 @pytest.mark.slow
 def test_theorem2_full_size():
     r = check_theorem2(n=5000, seed=11)
-    assert r.passed and r.n == 5000
+    assert r.success and r.n == 5000

@@ -103,7 +103,7 @@ def _audit(res):
         )
         assert not inside.any()
     check = check_persistent_safety(res)
-    assert check.passed, check.details["failures"]
+    assert check.success, check.details["failures"]
     return check
 
 
