@@ -74,7 +74,7 @@ def _instrument(ctrl: Algorithm1Controller) -> list:
         def solve(*args, _original=original, **kwargs):
             res = _original(*args, **kwargs)
             # copies: the closed loop may add other solves' times to a result afterwards
-            log.append((res.solve_time, dict(res.timings), res.iterations))
+            log.append((res.wall_time, dict(res.timings), res.iterations))
             return res
 
         mpc.solve = solve

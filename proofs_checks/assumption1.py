@@ -180,7 +180,7 @@ def check_assumption1(name: str, claim: str, make: Any, gating: bool = True, req
         "n_cells": cert.n_cells,
         "disturbance": cert.disturbance.get("statement"),
         "probability": cert.disturbance.get("probability", "none (a known bound)"),
-        "certificate_time": cert.compute_time,
+        "certificate_time": cert.wall_time,
     }
     status = ("passed" if cert.holds_forever else "failed") if proof else "not-available"
     if not proof:

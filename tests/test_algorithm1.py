@@ -68,10 +68,30 @@ class _Faulty:
         if r < 0.6:
             self.log.append((step, kind, "garbage"))
             garbage = self.rng.uniform(-2000, 2000, size=(mpc.D, mpc.system.m))
-            return MPCResult(True, "Solve_Succeeded", "garbage", garbage, None, 0.0, 0.0, 0)
+            return MPCResult(
+                success=True,
+                status="converged",
+                solver_status="Solve_Succeeded",
+                message="garbage",
+                inputs=garbage,
+                tube=None,
+                cost=0.0,
+                wall_time=0.0,
+                iterations=0,
+            )
         if r < 0.7:
             self.log.append((step, kind, "nan"))
-            return MPCResult(True, "Solve_Succeeded", "nan", np.full((mpc.D, mpc.system.m), np.nan), None, 0.0, 0.0, 0)
+            return MPCResult(
+                success=True,
+                status="converged",
+                solver_status="Solve_Succeeded",
+                message="nan",
+                inputs=np.full((mpc.D, mpc.system.m), np.nan),
+                tube=None,
+                cost=0.0,
+                wall_time=0.0,
+                iterations=0,
+            )
         self.log.append((step, kind, "real"))
         return mpc.solve(box0)
 

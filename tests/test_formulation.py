@@ -313,7 +313,7 @@ def test_closed_loop_costs_of_both_formulations_agree():
     costs = {}
     for label, options in (("new", MPCOptions()), ("old", MPCOptions.legacy(max_iter=100))):
         run = run_strategy(prob, "Pessimism", controller=CostAwareController(prob, mpc_options=options))
-        assert run.reached and all(run.accepted), (label, run.failure)
+        assert run.reached and all(run.accepted), (label, run.status)
         costs[label] = run.cost
     assert costs["new"] == pytest.approx(costs["old"], rel=0.05)
 

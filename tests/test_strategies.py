@@ -129,7 +129,19 @@ def test_faulty_solves_are_never_accepted(setup, monkeypatch):
 
     def fake(inputs, betas):
         def solve(*_args, **_kwargs):
-            return MPCResult(True, "Solve_Succeeded", "fake", np.asarray(inputs, float), None, 0.0, 0.0, 0, *betas)
+            return MPCResult(
+                success=True,
+                status="converged",
+                solver_status="Solve_Succeeded",
+                message="fake",
+                inputs=np.asarray(inputs, float),
+                tube=None,
+                cost=0.0,
+                wall_time=0.0,
+                iterations=0,
+                beta_lo=betas[0],
+                beta_hi=betas[1],
+            )
 
         return solve
 
@@ -167,7 +179,17 @@ def test_a_failed_first_solve_is_retried_with_the_quasi_newton_hessian(multiroto
         calls.append(hessian)
         if hessian is None:  # the first (exact-Hessian) solve fails
             nan = np.full((problem.D, 2), np.nan)
-            return MPCResult(False, "Maximum_Iterations_Exceeded", "", nan, None, 0.0, 0.0, 0)
+            return MPCResult(
+                success=False,
+                status="not-converged",
+                solver_status="Maximum_Iterations_Exceeded",
+                message="",
+                inputs=nan,
+                tube=None,
+                cost=0.0,
+                wall_time=0.0,
+                iterations=0,
+            )
         return real(self, *args, hessian=hessian, **kwargs)
 
     ctrl.start(problem, STRATEGIES["Pessimism"])

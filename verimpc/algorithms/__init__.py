@@ -5,6 +5,7 @@ invariance certificates (Assumption 1 for all time)."""
 from .algorithm1 import (
     Algorithm1Controller,
     Algorithm1Result,
+    Algorithm1Status,
     StepRecord,
     build_mpcs,
     build_nominal_mpc,
@@ -16,17 +17,27 @@ from .invariance import (
     Coordinates,
     IdentityCoordinates,
     InvarianceCertificate,
+    InvarianceStatus,
     certify_invariance,
     closed_loop_of,
 )
 from .loop import ClosedLoopTrace, StepController, run_closed_loop
 from .plant import simulate_step
-from .safety import SafetyControllerReport, SafetyTailResult, closed_loop_system, safety_tail, verify_safety_controller
+from .safety import (
+    SafetyControllerReport,
+    SafetyControllerStatus,
+    SafetyTailResult,
+    SafetyTailStatus,
+    closed_loop_system,
+    safety_tail,
+    verify_safety_controller,
+)
 from .strategies import (
     STRATEGIES,
     CostAwareController,
     Strategy,
     StrategyRun,
+    StrategyRunStatus,
     run_optimistic,
     run_pessimistic,
     run_strategy,
@@ -36,6 +47,7 @@ from .strategies import (
 __all__ = [
     "run_algorithm1",
     "Algorithm1Result",
+    "Algorithm1Status",
     "StepRecord",
     "Algorithm1Controller",
     "build_mpcs",
@@ -48,9 +60,12 @@ __all__ = [
     "safety_tail",
     "verify_safety_controller",
     "SafetyTailResult",
+    "SafetyTailStatus",
     "SafetyControllerReport",
+    "SafetyControllerStatus",
     "certify_invariance",
     "InvarianceCertificate",
+    "InvarianceStatus",
     "CertifiedCell",
     "Coordinates",
     "IdentityCoordinates",
@@ -59,6 +74,7 @@ __all__ = [
     "STRATEGIES",
     "Strategy",
     "StrategyRun",
+    "StrategyRunStatus",
     "CostAwareController",
     "run_strategy",
     "run_pessimistic",

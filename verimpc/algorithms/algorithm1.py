@@ -43,6 +43,7 @@ from ..boxes import Box
 from ..gp import sound_bounds as gp_sound_bounds
 from ..mpc import (
     AuthorsExplorationCost,
+    CertificateStatus,
     ExplorationCost,
     GoalDistanceCost,
     GPSurrogate,
@@ -57,12 +58,14 @@ from ..mpc.costs import MPCCost
 from ..mpc.providers import ExplicitProvider, ImplicitProvider
 from ..problem import SafeExplorationProblem
 from ..reach import Tube
+from ..results import ResultStatus
 from .loop import run_closed_loop
 from .safety import safety_tail, verify_safety_controller
 
 __all__ = [
     "run_algorithm1",
     "Algorithm1Result",
+    "Algorithm1Status",
     "StepRecord",
     "Algorithm1Controller",
     "build_mpcs",
@@ -78,7 +81,7 @@ log = logging.getLogger("verimpc.algorithms")
 SolveHook = Callable[[str, ReachMPC, Box, int], MPCResult]
 
 
-@dataclass
+@dataclass(kw_only=True)
 class StepRecord:
     """What Algorithm 1 did at control step ``k``.
 
@@ -107,7 +110,8 @@ class StepRecord:
     applied : ndarray (m,) or None
         The held input, or None when ``pi_safe`` feedback was applied.
     goal_status, explore_status : str
-        Ipopt statuses ("" when not solved).
+        The solvers' own return statuses (:attr:`MPCResult.solver_status`; "" when not
+        solved).
     goal_certificate, explore_certificate : PlanCertificate or None
     goal_time, explore_time, verify_time : float
         Wall times (s): the goal and explore attempts, and all certificates of the step (the
@@ -154,7 +158,18 @@ class StepRecord:
         return self.goal_time + self.explore_time
 
 
-@dataclass
+class Algorithm1Status(ResultStatus):
+    """Outcome of :func:`run_algorithm1` (:attr:`Algorithm1Result.status`)."""
+
+    #: the true state entered the goal set, with no unsafe sample
+    REACHED_GOAL = "reached-goal"
+    #: ``max_steps`` control steps without reaching the goal (raise ``max_steps``)
+    MAX_STEPS = "max-steps"
+    #: a fine trajectory sample entered an unsafe set (a soundness failure: report it)
+    UNSAFE = "unsafe"
+
+
+@dataclass(kw_only=True)
 class Algorithm1Result:
     """A closed-loop run of Algorithm 1.
 
@@ -170,7 +185,10 @@ class Algorithm1Result:
         Number of control steps executed.
     violations : list of (time, state, unsafe index)
         Fine-trajectory samples inside an unsafe set (must be empty).
-    success, status, message : bool, str, str
+    success : bool
+        Reached the goal with no unsafe sample.
+    status : Algorithm1Status
+    message : str
     wall_time : float
     observations : list of (X, y) per disturbance component, at the end
     """
@@ -182,7 +200,7 @@ class Algorithm1Result:
     steps: int
     violations: list
     success: bool
-    status: str
+    status: Algorithm1Status
     message: str
     wall_time: float
     problem: SafeExplorationProblem | None = None
@@ -343,14 +361,14 @@ def seeded_goal_solve(
     res = goal_mpc.solve(box0, warm_start=seed.inputs, max_attempts=1)
     first_ok = accept(res) if accept is not None else (res.success and res.terminal_violation <= 1e-6)
     if first_ok:
-        res.solve_time += seed.solve_time
+        res.wall_time += seed.wall_time
         return res
     other = goal_mpc.solve(box0, max_attempts=1)
     if accept is not None:
         best = other if accept(other) else res
     else:
         best = other if other.terminal_violation < res.terminal_violation else res
-    best.solve_time = res.solve_time + other.solve_time + seed.solve_time
+    best.wall_time = res.wall_time + other.wall_time + seed.wall_time
     return best
 
 
@@ -373,7 +391,7 @@ def _default_solver(
             c, half = mpc.input_box.center, 0.5 * mpc.input_box.width
             guess = c + 0.2 * half * rng.uniform(-1.0, 1.0, size=(mpc.D, mpc.system.m))
             other = mpc.solve(box0, warm_start=guess, max_attempts=1)
-            other.solve_time += res.solve_time
+            other.wall_time += res.wall_time
             if other.success or other.constraint_violation < res.constraint_violation:
                 return other
         return res
@@ -562,7 +580,7 @@ class Algorithm1Controller:
             tail = safety_tail(problem, cert.tube.final_box, run.n_tail, run.sound_bounds, margin=run.verify_margin)
             cert.details["tail"] = tail
             if not tail.success:
-                cert.success, cert.status = False, "unsafe-tail"
+                cert.success, cert.status = False, CertificateStatus.UNSAFE_TAIL
                 cert.message = tail.message
         run.last_certificate = (key, cert)
         run.certificate_time += time.perf_counter() - t0
@@ -581,13 +599,17 @@ class Algorithm1Controller:
             status = f"Exception: {exc}"
         solve_time = time.perf_counter() - t0
         if res is not None:
-            status = res.status
+            status = res.solver_status
         t1 = time.perf_counter()
         inputs = None if res is None else np.asarray(res.inputs, dtype=float)
         if inputs is not None and inputs.shape == (problem.D, problem.system.m):
             cert = self.certify(inputs, box0, target)
         else:
-            cert = PlanCertificate(False, "invalid-inputs", f"{kind} MPC returned no usable inputs ({status})")
+            cert = PlanCertificate(
+                success=False,
+                status=CertificateStatus.INVALID_INPUTS,
+                message=f"{kind} MPC returned no usable inputs ({status})",
+            )
         return res, status, cert, solve_time, time.perf_counter() - t1
 
     def _try_goal(self, rec: StepRecord) -> bool:
@@ -634,8 +656,8 @@ class Algorithm1Controller:
         problem, D = run.problem, run.problem.D
         box0 = problem.state_box(x)
         rec = StepRecord(
-            run.k, run.k * problem.h, np.array(x, dtype=float), box0, "fallback", [], None, run.plan_origin, 0,
-            run.plan_kind, None,
+            k=run.k, time=run.k * problem.h, state=np.array(x, dtype=float), box=box0, mode="fallback", plan=[],
+            plan_tube=None, plan_origin=run.plan_origin, plan_offset=0, plan_kind=run.plan_kind, applied=None,
         )  # fmt: skip
         if run.goal_queue:  # executing a certified goal plan move by move
             rec.mode = "goal"
@@ -757,26 +779,31 @@ def _run_algorithm1(
     )
     trace = run_closed_loop(controller, problem, max_steps, samples_per_step=samples_per_step, progress=progress)
     k = trace.steps
-    status, message = "max-steps", f"goal not reached within {max_steps} steps"
+    status = Algorithm1Status.MAX_STEPS
+    message = f"goal not reached within {max_steps} steps; raise max_steps"
     if trace.reached:
-        status, message = "reached-goal", f"true state in the goal set after {k} steps"
+        status, message = Algorithm1Status.REACHED_GOAL, f"true state in the goal set after {k} steps"
     elif trace.records and trace.records[-1].mode == "goal":
         log.info("step %d: certified goal plan ended outside the goal", k)
     if trace.violations:
-        status, message = "unsafe", f"{len(trace.violations)} trajectory samples entered the unsafe set"
+        status = Algorithm1Status.UNSAFE
+        message = (
+            f"{len(trace.violations)} trajectory samples entered the unsafe set: a soundness failure "
+            "(check the GP bounds' assumptions and pi_safe)"
+        )
     model = controller.model
     model_obs = [(gp.X, gp.y) for gp in getattr(model, "gps", [])]
     return Algorithm1Result(
-        trace.records,
-        trace.trajectory,
-        trace.trajectory_times,
-        bool(trace.reached),
-        k,
-        trace.violations,
-        bool(trace.reached and not trace.violations),
-        status,
-        message,
-        time.perf_counter() - start,
-        problem,
-        model_obs,
+        records=trace.records,
+        trajectory=trace.trajectory,
+        trajectory_times=trace.trajectory_times,
+        reached_goal=bool(trace.reached),
+        steps=k,
+        violations=trace.violations,
+        success=bool(trace.reached and not trace.violations),
+        status=status,
+        message=message,
+        wall_time=time.perf_counter() - start,
+        problem=problem,
+        observations=model_obs,
     )

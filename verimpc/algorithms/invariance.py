@@ -68,11 +68,13 @@ import numpy as np
 from ..backend import backend_of
 from ..boxes import Box, checked_coordinates
 from ..reach import embedding_tube, rk4_embedding_step
+from ..results import ResultStatus
 from ..system import MixedMonotoneSystem
 
 __all__ = [
     "certify_invariance",
     "InvarianceCertificate",
+    "InvarianceStatus",
     "CertifiedCell",
     "Coordinates",
     "IdentityCoordinates",
@@ -494,7 +496,22 @@ class CertifiedCell:
     hull_upper: list
 
 
-@dataclass
+class InvarianceStatus(ResultStatus):
+    """Outcome of :func:`certify_invariance` (:attr:`InvarianceCertificate.status`)."""
+
+    #: every cell of the core and of the region passed: the induction closes
+    CERTIFIED = "certified"
+    #: a cell's tube comes too close to an unsafe set
+    UNSAFE = "unsafe"
+    #: a cell does not return into the core within the horizon (raise ``horizon`` or refine)
+    NO_RETURN = "no-return"
+    #: a cell's tube could not be computed
+    TUBE_FAILED = "tube-failed"
+    #: ``max_cells`` was reached before every cell passed (raise ``max_cells``)
+    CELL_BUDGET = "cell-budget"
+
+
+@dataclass(kw_only=True)
 class InvarianceCertificate:
     """The outcome of :func:`certify_invariance`.
 
@@ -504,7 +521,7 @@ class InvarianceCertificate:
         Every cell of the core and of the region passed (the induction closes): the
         state stays out of the unsafe sets for all time from the region, for every
         disturbance within the stated bounds.  ``holds_forever`` repeats it as the claim.
-    status : str
+    status : InvarianceStatus
         ``"certified"``, ``"unsafe"``, ``"no-return"``, ``"tube-failed"``,
         ``"cell-budget"``.
     message : str
@@ -536,13 +553,13 @@ class InvarianceCertificate:
     n_cells, n_core_cells : int
     cells : list of CertifiedCell
     failures : list of str
-    compute_time : float
+    wall_time : float
         Wall time in seconds (excluded from :meth:`same_as`).
     """
 
     success: bool
     holds_forever: bool
-    status: str
+    status: InvarianceStatus
     message: str
     is_proof: bool
     proof_note: str
@@ -563,7 +580,10 @@ class InvarianceCertificate:
     cells: list = field(default_factory=list)
     failures: list = field(default_factory=list)
     consistency_error: float = 0.0
-    compute_time: float = 0.0
+    wall_time: float = 0.0
+
+    def __post_init__(self) -> None:
+        self.status = InvarianceStatus(self.status)
 
     # ------------------------------------------------------------------ JSON
     def to_dict(self) -> dict:
@@ -578,13 +598,15 @@ class InvarianceCertificate:
     def from_json(cls, text: str) -> InvarianceCertificate:
         d = _json_restore(json.loads(text))
         d["cells"] = [CertifiedCell(**c) for c in d.get("cells", [])]
+        if "compute_time" in d:  # certificates written before the field was named wall_time
+            d["wall_time"] = d.pop("compute_time")
         return cls(**d)
 
     def same_as(self, other: InvarianceCertificate) -> bool:
         """Equal up to the wall time (the deterministic content)."""
         a, b = self.to_dict(), other.to_dict()
-        a.pop("compute_time", None)
-        b.pop("compute_time", None)
+        a.pop("wall_time", None)
+        b.pop("wall_time", None)
         return a == b
 
     def region_boxes(self) -> list[Box]:
@@ -594,7 +616,7 @@ class InvarianceCertificate:
         return (
             f"{self.status}: {self.n_cells} cells ({self.n_core_cells} core), T = {self.horizon:g} s, "
             f"return <= {self.max_return_time:.3g} s, min separation {self.min_separation:.3g}, "
-            f"integrator {self.integrator} ({'proof' if self.is_proof else 'not a proof'}), {self.compute_time:.1f} s"
+            f"integrator {self.integrator} ({'proof' if self.is_proof else 'not a proof'}), {self.wall_time:.1f} s"
         )
 
 
@@ -990,7 +1012,7 @@ def certify_invariance(
     cert = InvarianceCertificate(
         success=ok,
         holds_forever=ok,
-        status=status,
+        status=InvarianceStatus(status),
         message=message,
         is_proof=is_proof,
         proof_note=note,
@@ -1011,7 +1033,7 @@ def certify_invariance(
         cells=cells,
         failures=failures[:20],
         consistency_error=float(err),
-        compute_time=time.perf_counter() - start,
+        wall_time=time.perf_counter() - start,
     )
     logger.info("certify_invariance: %s", cert.summary())
     return cert

@@ -38,6 +38,7 @@ from ..boxes import Box
 from ..gp import DisturbanceModel, TabulatedBounds, coverage_probability
 from ..mpc import AnchorFieldDisturbance, GPSurrogate, InputForceCost, MPCOptions, MPCResult, ReachMPC, verify_plan
 from ..problem import CostAwareProblem
+from ..results import ResultStatus
 from ..wbounds import WBounds
 from .loop import run_closed_loop
 
@@ -45,6 +46,7 @@ __all__ = [
     "Strategy",
     "STRATEGIES",
     "StrategyRun",
+    "StrategyRunStatus",
     "StrategyStep",
     "CostAwareController",
     "run_strategy",
@@ -104,7 +106,18 @@ STRATEGIES: dict[str, Strategy] = {
 }
 
 
-@dataclass
+class StrategyRunStatus(ResultStatus):
+    """Outcome of :func:`run_strategy` (:attr:`StrategyRun.status`)."""
+
+    #: the true state entered the goal set
+    REACHED_GOAL = "reached-goal"
+    #: no acceptable plan and no stored move left
+    INFEASIBLE = "infeasible"
+    #: the step limit was reached first
+    MAX_STEPS = "max-steps"
+
+
+@dataclass(kw_only=True)
 class StrategyRun:
     """One closed-loop run of one strategy.
 
@@ -112,16 +125,20 @@ class StrategyRun:
     ----------
     strategy : str
     seed : int or None
+    success : bool
+        The goal was reached (the same as ``reached``).
+    status : StrategyRunStatus
+    message : str
     cost : float
         Incurred cost (sum of eq. 53 over the applied moves) until the goal (or the end).
     steps : int
     reached : bool
-    failure : str or None
-        ``None``, ``"infeasible"`` (no acceptable plan and no stored move left) or
-        ``"max-steps"``.
     solve_times : list of float
         Wall time of every MPC solve (s).
-    statuses : list of str
+    statuses : list of MPCStatus
+        Of every MPC solve.
+    solver_statuses : list of str
+        The solver's own status of every MPC solve.
     accepted : list of bool
         Whether the step's new plan was accepted (else the stored plan was used).
     betas : list of (float, float)
@@ -136,12 +153,15 @@ class StrategyRun:
 
     strategy: str
     seed: int | None
+    success: bool
+    status: StrategyRunStatus
+    message: str
     cost: float
     steps: int
     reached: bool
-    failure: str | None
     solve_times: list
     statuses: list
+    solver_statuses: list
     accepted: list
     betas: list
     step_costs: list
@@ -152,12 +172,9 @@ class StrategyRun:
     plans: list = field(default_factory=list)
 
     @property
-    def success(self) -> bool:
-        return self.reached
-
-    @property
-    def status(self) -> str:
-        return "reached-goal" if self.reached else (self.failure or "unknown")
+    def failure(self) -> str | None:
+        """``None`` on success, else the status value (the campaign files' ``failure``)."""
+        return None if self.success else str(self.status)
 
     def to_record(self) -> dict:
         """A JSON-serialisable summary (one line of a campaign file)."""
@@ -188,7 +205,7 @@ def _gp_domain(problem: Any) -> Box | tuple[Box, ...]:
     return domain if isinstance(domain, Box) else tuple(domain)
 
 
-@dataclass
+@dataclass(kw_only=True)
 class StrategyStep:
     """What a strategy did at control step ``k``.
 
@@ -390,7 +407,7 @@ class CostAwareController:
             # quasi-Newton Hessian, which finds plans from cold starts where the exact-Hessian
             # path does not (the first step of 16 of 900 Monte Carlo runs)
             retry = mpc.solve(box0, warm_start=warm, hessian="limited-memory", **kwargs)
-            retry.solve_time += res.solve_time
+            retry.wall_time += res.wall_time
             res, ok = retry, self._acceptable(retry, box0, rule)
         if ok:
             run.plan = [u.copy() for u in res.inputs]
@@ -403,7 +420,15 @@ class CostAwareController:
             run.plan_from = None
         control = run.plan.pop(0) if run.plan else None
         cost = float(problem.move_cost(control)) if control is not None else 0.0
-        return StrategyStep(k, rule, res, bool(ok), control, cost, time.perf_counter() - t0)
+        return StrategyStep(
+            k=k,
+            rule=rule,
+            result=res,
+            accepted=bool(ok),
+            control=control,
+            cost=cost,
+            step_time=time.perf_counter() - t0,
+        )
 
     def _acceptable(self, res: MPCResult, box0: Any, rule: str) -> bool:
         """Whatever the solver returned, only the independent check decides (with
@@ -502,6 +527,8 @@ def run_strategy(
     -------
     StrategyRun
     """
+    if isinstance(strategy, str) and strategy not in STRATEGIES:
+        raise ValueError(f"strategy must be a Strategy or one of {list(STRATEGIES)}, got {strategy!r}")
     strat = STRATEGIES[strategy] if isinstance(strategy, str) else strategy
     if not isinstance(strat, Strategy):
         raise TypeError("strategy must be a Strategy or a name in STRATEGIES")
@@ -514,27 +541,35 @@ def run_strategy(
         ctrl.start(problem, strat, verify, keep_plans)
         trace = run_closed_loop(ctrl, problem, limit, samples_per_step=samples_per_step)
     steps = [r for r in trace.records if r.control is not None]
-    failure = None
-    if not trace.reached:
-        failure = "infeasible" if trace.stopped else "max-steps"
+    if trace.reached:
+        status, message = StrategyRunStatus.REACHED_GOAL, f"{strat.name} reached the goal after {trace.steps} steps"
+    elif trace.stopped:
+        status = StrategyRunStatus.INFEASIBLE
+        message = f"{strat.name}: no acceptable plan and no stored move left at step {trace.steps}"
+    else:
+        status = StrategyRunStatus.MAX_STEPS
+        message = f"{strat.name}: goal not reached within {limit} steps; raise max_steps"
     solved = trace.records
     return StrategyRun(
-        strat.name,
-        problem.seed,
-        float(sum(r.cost for r in steps)),
-        trace.steps,
-        bool(trace.reached),
-        failure,
-        [r.result.solve_time for r in solved],
-        [r.result.status for r in solved],
-        [r.accepted for r in solved],
-        [(r.result.beta_lo, r.result.beta_hi) for r in solved if r.accepted],
-        [r.cost for r in steps],
-        trace.states,
-        trace.trajectory,
-        trace.trajectory_times,
-        time.perf_counter() - start,
-        ctrl._run.plans if ctrl._run is not None else [],
+        strategy=strat.name,
+        seed=problem.seed,
+        success=bool(trace.reached),
+        status=status,
+        message=message,
+        cost=float(sum(r.cost for r in steps)),
+        steps=trace.steps,
+        reached=bool(trace.reached),
+        solve_times=[r.result.wall_time for r in solved],
+        statuses=[r.result.status for r in solved],
+        solver_statuses=[r.result.solver_status for r in solved],
+        accepted=[r.accepted for r in solved],
+        betas=[(r.result.beta_lo, r.result.beta_hi) for r in solved if r.accepted],
+        step_costs=[r.cost for r in steps],
+        states=trace.states,
+        trajectory=trace.trajectory,
+        trajectory_times=trace.trajectory_times,
+        wall_time=time.perf_counter() - start,
+        plans=ctrl._run.plans if ctrl._run is not None else [],
     )
 
 

@@ -1,6 +1,6 @@
 """Reachable-set MPC on CasADi + Ipopt (eqs. 24 and 27) and independent plan certificates."""
 
-from .certificate import PlanCertificate, hull_separation, terminal_slack, verify_plan
+from .certificate import CertificateStatus, PlanCertificate, hull_separation, terminal_slack, verify_plan
 from .costs import (
     AuthorsExplorationCost,
     CostContext,
@@ -19,17 +19,19 @@ from .providers import (
     ImplicitProvider,
     MeanDisturbance,
 )
-from .reach_mpc import CONVERGED_STATUSES, MPCResult, ReachMPC
+from .reach_mpc import CONVERGED_STATUSES, MPCResult, MPCStatus, ReachMPC
 from .surrogate import GPSurrogate
 
 __all__ = [
     "ReachMPC",
     "MPCOptions",
     "MPCResult",
+    "MPCStatus",
     "GPSurrogate",
     "CONVERGED_STATUSES",
     "verify_plan",
     "PlanCertificate",
+    "CertificateStatus",
     "hull_separation",
     "terminal_slack",
     "AnchorFieldDisturbance",

@@ -54,13 +54,14 @@ import numpy as np
 
 from ..boxes import Box
 from ..reach import Tube
+from ..results import ResultStatus
 from ..system import MixedMonotoneSystem
 from .formulation import MPCSpec, MultipleShootingNLP
 from .options import MPCOptions
 from .single_shooting import SingleShootingNLP
 from .solvers import CONVERGED_STATUSES, NLPSolver, SolverOutput
 
-__all__ = ["ReachMPC", "MPCResult", "CONVERGED_STATUSES", "Candidate"]
+__all__ = ["ReachMPC", "MPCResult", "MPCStatus", "CONVERGED_STATUSES", "Candidate"]
 
 log = logging.getLogger("verimpc.mpc")
 
@@ -68,23 +69,52 @@ log = logging.getLogger("verimpc.mpc")
 FEASIBILITY_TOL = 1e-6
 
 
-@dataclass
+class MPCStatus(ResultStatus):
+    """Outcome of :meth:`ReachMPC.solve` (:attr:`MPCResult.status`); the solver's own
+    string is :attr:`MPCResult.solver_status`."""
+
+    #: the solver converged (:data:`CONVERGED_STATUSES`) to a feasible point
+    CONVERGED = "converged"
+    #: the solver stopped without converging (iteration limit, restoration failure, ...)
+    NOT_CONVERGED = "not-converged"
+    #: the solver reported convergence but the re-integrated point violates the constraints
+    INFEASIBLE_POINT = "infeasible-point"
+    #: the solver returned NaN or inf
+    NON_FINITE = "non-finite"
+    #: the solver raised (an evaluation error inside its callbacks)
+    SOLVER_ERROR = "solver-error"
+
+
+_REMEDY = {
+    MPCStatus.NOT_CONVERGED: "raise max_iter, give a warm start or more attempts",
+    MPCStatus.INFEASIBLE_POINT: "the constraints may be infeasible from this box; loosen the target or the margin",
+    MPCStatus.NON_FINITE: "check the disturbance provider and the input box for unbounded values",
+    MPCStatus.SOLVER_ERROR: "see the log for the solver's exception",
+}
+
+
+@dataclass(kw_only=True)
 class MPCResult:
     """The outcome of one MPC solve.
 
     Attributes
     ----------
     success : bool
-        The solver converged (``status`` in :data:`CONVERGED_STATUSES`) to a feasible
-        point with finite inputs.
-    status : str
-        The solver's return status (or ``"Exception"`` with the message).
+        The solver converged (``solver_status`` in :data:`CONVERGED_STATUSES`) to a
+        feasible point with finite inputs.
+    status : MPCStatus
+        ``"converged"``, ``"not-converged"``, ``"infeasible-point"``, ``"non-finite"`` or
+        ``"solver-error"``.
+    solver_status : str
+        The solver's own return status (Ipopt's ``"Solve_Succeeded"``, ...; ``"Exception"``
+        when it raised).
     message : str
+        The solver status, iterations and violation, and what to try on failure.
     inputs : ndarray, shape (D, m)
     tube : Tube or None
         The NLP's own tube at the returned inputs (not a certificate).
     cost : float
-    solve_time : float
+    wall_time : float
         Wall time of the solve (all attempts).
     iterations : int
     beta_lo, beta_hi : float
@@ -108,13 +138,14 @@ class MPCResult:
     """
 
     success: bool
-    status: str
+    status: MPCStatus
     message: str
     inputs: np.ndarray
     tube: Tube | None
     cost: float
-    solve_time: float
+    wall_time: float
     iterations: int
+    solver_status: str = ""
     beta_lo: float = float("nan")
     beta_hi: float = float("nan")
     constraint_violation: float = float("inf")
@@ -123,6 +154,9 @@ class MPCResult:
     aux: np.ndarray = field(default_factory=lambda: np.zeros(0))
     terminal_violation: float = 0.0
     timings: dict = field(default_factory=dict)
+
+    def __post_init__(self) -> None:
+        self.status = MPCStatus(self.status)
 
     @property
     def feasible(self) -> bool:
@@ -528,16 +562,29 @@ class ReachMPC:
         elapsed = time.perf_counter() - start
         # starting points, judging the returned points, the tube: everything outside the solver
         timings["setup"] = elapsed - timings["solver"]
+        if best.ok:
+            status = MPCStatus.CONVERGED
+        elif best.output is None:
+            status = MPCStatus.SOLVER_ERROR
+        elif not finite:
+            status = MPCStatus.NON_FINITE
+        elif best.status in CONVERGED_STATUSES:
+            status = MPCStatus.INFEASIBLE_POINT
+        else:
+            status = MPCStatus.NOT_CONVERGED
         message = f"{spec.name}: {best.status} after {iterations} iterations, max violation {best.viol:.3g}"
+        if status in _REMEDY:
+            message += f"; {_REMEDY[status]}"
         all_aux = np.concatenate([aux, ts])
         return MPCResult(
             success=bool(best.ok),
-            status=best.status,
+            status=status,
+            solver_status=best.status,
             message=message,
             inputs=inputs,
             tube=tube,
             cost=best.cost,
-            solve_time=elapsed,
+            wall_time=elapsed,
             iterations=iterations,
             beta_lo=b_lo,
             beta_hi=b_hi,
