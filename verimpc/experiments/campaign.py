@@ -524,6 +524,7 @@ def _execute_dask(tasks: list[tuple], workers: int, address: str | None) -> Iter
 def multirotor_campaign(
     seeds: Any,
     strategies: Any = "all",
+    *,
     workers: int = 1,
     backend: str = "loky",
     address: str | None = None,
@@ -531,7 +532,6 @@ def multirotor_campaign(
     progress: bool = True,
     max_steps: int | None = None,
     mpc_options: dict | None = None,
-    *,
     problem_factory: Callable[..., Any] | None = None,
     problem_options: dict | None = None,
     verify: bool = True,
