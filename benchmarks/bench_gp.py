@@ -76,7 +76,7 @@ def bench_interval(rng):
     boxes = [(lo, lo + w) for lo, w in zip(rng.uniform(-2, 10, 50), rng.uniform(0.05, 2.0, 50), strict=True)]
 
     def run(method, **kw):
-        return lambda: [interval_bounds(gp, [a], [b], 3.0, method, **kw) for a, b in boxes]
+        return lambda: [interval_bounds(gp, [a], [b], 3.0, method=method, **kw) for a, b in boxes]
 
     t_sound = best_of(run("sound"), repeat=3) / len(boxes)
     t_sound11 = best_of(run("sound", n_points=11), repeat=3) / len(boxes)
@@ -90,7 +90,7 @@ def bench_interval(rng):
             (
                 true_lo - interval_bounds(gp, [a], [b], 3.0)[0],
                 true_lo - interval_bounds(gp, [a], [b], 3.0, n_points=11)[0],
-                true_lo - interval_bounds(gp, [a], [b], 3.0, "sampled")[0],
+                true_lo - interval_bounds(gp, [a], [b], 3.0, method="sampled")[0],
             )
         )
     g = np.array(gaps)

@@ -126,7 +126,7 @@ def test_sound_sigma_peak_between_nodes(n_points):
     from verimpc.gp.cells import Ops, cell_bounds
     from verimpc.gp.smoothness import smoothness_constants
 
-    c = smoothness_constants(gp, 1)
+    c = smoothness_constants(gp, d=1)
     nodes = np.linspace(0, 2, 2)
     mu, var = gp.predict_mean_var(nodes)
     big = np.full(2, 1e6)  # disable branch A by a huge sigma bound at the nodes
@@ -178,7 +178,7 @@ def test_casadi_equals_numpy_and_beta_gradient(method, d, smooth):
     n_pts = 9 if d == 1 else (4, 5)
     L, U = ca.SX.sym("L", d), ca.SX.sym("U", d)
     bl, bh = ca.SX.sym("bl"), ca.SX.sym("bh")
-    wl, wh = interval_bounds(gp, L, U, (bl, bh), method, n_points=n_pts, smooth=smooth)
+    wl, wh = interval_bounds(gp, L, U, (bl, bh), method=method, n_points=n_pts, smooth=smooth)
     f = ca.Function("f", [L, U, bl, bh], [wl, wh])
     jac = ca.Function("j", [L, U, bl, bh], [ca.jacobian(ca.vertcat(wl, wh), ca.vertcat(bl, bh))])
     rng = np.random.default_rng(d)
@@ -186,7 +186,7 @@ def test_casadi_equals_numpy_and_beta_gradient(method, d, smooth):
         lo = rng.uniform(-5, 4, d)
         hi = lo + rng.uniform(0, 2, d)
         b1, b2 = rng.uniform(0.1, 4, 2)
-        ref = interval_bounds(gp, lo, hi, (b1, b2), method, n_points=n_pts, smooth=smooth)
+        ref = interval_bounds(gp, lo, hi, (b1, b2), method=method, n_points=n_pts, smooth=smooth)
         got = [float(v) for v in f(lo, hi, b1, b2)]
         np.testing.assert_allclose(got, ref, rtol=1e-10, atol=1e-10)
         J = np.array(jac(lo, hi, b1, b2))
@@ -195,8 +195,8 @@ def test_casadi_equals_numpy_and_beta_gradient(method, d, smooth):
         # derivative = finite difference of the numpy bound
         eps = 1e-6
         fd = (
-            interval_bounds(gp, lo, hi, (b1, b2 + eps), method, n_points=n_pts, smooth=smooth)[1]
-            - interval_bounds(gp, lo, hi, (b1, b2 - eps), method, n_points=n_pts, smooth=smooth)[1]
+            interval_bounds(gp, lo, hi, (b1, b2 + eps), method=method, n_points=n_pts, smooth=smooth)[1]
+            - interval_bounds(gp, lo, hi, (b1, b2 - eps), method=method, n_points=n_pts, smooth=smooth)[1]
         ) / (2 * eps)
         assert abs(fd - J[1, 1]) < 1e-4 * (1 + abs(fd))
     # a zero-width box (the boat's first stage) keeps finite derivatives
@@ -291,7 +291,7 @@ def test_paper_method_matches_brute_force():
     dom = (np.array([-5.0]), np.array([5.0]))
     t, tau = 4, 37.3
     lo, hi = np.array([-1.234]), np.array([0.77])
-    w_lo, w_hi = interval_bounds(gp, lo, hi, 2.0, "paper", domain=dom, t=t, tau=tau)
+    w_lo, w_hi = interval_bounds(gp, lo, hi, 2.0, method="paper", domain=dom, t=t, tau=tau)
     N = math.ceil(tau)
     grid = -5.0 + np.arange(N + 1) * 10.0 / N
     k_lo = np.max(np.flatnonzero(grid <= lo[0]))
@@ -300,11 +300,11 @@ def test_paper_method_matches_brute_force():
     assert w_lo == pytest.approx(np.min(m - 2 * s) - 1 / t**2, abs=1e-12)
     assert w_hi == pytest.approx(np.max(m + 2 * s) + 1 / t**2, abs=1e-12)
     with pytest.raises(ValueError, match="inside the domain"):
-        interval_bounds(gp, [-6.0], [0.0], 2.0, "paper", domain=dom, t=t, tau=tau)
+        interval_bounds(gp, [-6.0], [0.0], 2.0, method="paper", domain=dom, t=t, tau=tau)
     with pytest.raises(ValueError, match="needs domain"):
-        interval_bounds(gp, lo, hi, 2.0, "paper")
+        interval_bounds(gp, lo, hi, 2.0, method="paper")
     with pytest.raises(TypeError, match="numeric"):
-        interval_bounds(gp, ca.SX.sym("l"), ca.SX.sym("u"), 2.0, "paper", domain=dom, t=t, tau=tau)
+        interval_bounds(gp, ca.SX.sym("l"), ca.SX.sym("u"), 2.0, method="paper", domain=dom, t=t, tau=tau)
 
 
 def _prior_draws(ls, sf, X_obs, grid, n_draws, rng):
@@ -338,7 +338,7 @@ def _coverage_experiment(beta, n_draws, seed, method="paper"):
         good = True
         for lo, hi in zip(edges[:-1], edges[1:], strict=True):
             kw = dict(domain=([0.0], [r]), t=t, tau=tau) if method == "paper" else {}
-            w_lo, w_hi = interval_bounds(gp, [lo], [hi], mult, method, **kw)
+            w_lo, w_hi = interval_bounds(gp, [lo], [hi], mult, method=method, **kw)
             sel = (dense >= lo) & (dense <= hi)
             if np.any(F_dense[sel, j] < w_lo) or np.any(F_dense[sel, j] > w_hi):
                 good = False

@@ -119,7 +119,7 @@ def test_paper_method_through_model_projects_domain():
             lo[[idx]],
             hi[[idx]],
             2.0,
-            "paper",
+            method="paper",
             domain=([BOAT_DOMAIN.lower[idx]], [BOAT_DOMAIN.upper[idx]]),
             t=5,
             tau=200.0,

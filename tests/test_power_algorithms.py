@@ -223,7 +223,7 @@ def test_run_optimistic_keeps_betas_in_range_with_the_chance_constraint_active(
     from verimpc.algorithms.strategies import run_optimistic
 
     problem, ctrl = multirotor_controller
-    run = run_optimistic(problem, min_probability, beta_min=beta_min, controller=ctrl, max_steps=2)
+    run = run_optimistic(problem, min_probability=min_probability, beta_min=beta_min, controller=ctrl, max_steps=2)
     assert run.betas
     for b_lo, b_hi in run.betas:
         assert beta_min - 1e-6 <= b_lo <= problem.beta_max + 1e-6 and beta_min - 1e-6 <= b_hi <= problem.beta_max + 1e-6

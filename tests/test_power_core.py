@@ -377,7 +377,9 @@ def test_tube_messages_point_at_the_first_bad_row_and_infinite_rows_still_give_b
     lo = np.zeros((3, 1))
     hi = np.array([[0.0], [-0.5], [1.0]])  # row 0 a point, row 1 inverted
     t = Tube(lower=lo, upper=hi, times=np.arange(3.0), h=1.0, substeps=1, inputs=np.zeros((2, 1)))
-    assert t.status == "unordered" and t.message == "lower > upper at row 1, component 0; check the decomposition function"
+    assert (
+        t.status == "unordered" and t.message == "lower > upper at row 1, component 0; check the decomposition function"
+    )
     assert Tube(
         lower=lo, upper=lo - 5e-10, times=np.arange(3.0), h=1.0, substeps=1, inputs=np.zeros((2, 1))
     ).success  # within the 1e-9 slack
@@ -389,7 +391,10 @@ def test_tube_messages_point_at_the_first_bad_row_and_infinite_rows_still_give_b
         substeps=1,
         inputs=np.zeros((2, 1)),
     )
-    assert inf.status == "non-finite" and inf.message == "the tube contains NaN or inf: the embedding diverged; reduce h or the initial box"
+    assert (
+        inf.status == "non-finite"
+        and inf.message == "the tube contains NaN or inf: the embedding diverged; reduce h or the initial box"
+    )
     assert inf.box(1).upper[0] == np.inf
     assert (
         Tube(

@@ -495,6 +495,7 @@ def embedding_tube_function(
     K: int,
     h: float,
     w_bounds: Box | WBounds | ParamBounds | None = None,
+    *,
     substeps: int = 5,
     steps_per_substep: int = 1,
     n_params: int = 0,

@@ -401,7 +401,7 @@ class _GPBounds:
         self.X = gp.X[:, 0]
         self.alpha = gp.alpha
         self.Linv = gp.cholesky_inverse()
-        const = smoothness_constants(gp, 1)
+        const = smoothness_constants(gp, d=1)
         self.abs_alpha = np.abs(self.alpha)
         self.L_sigma = const.lip_sigma / self.ell
         self.L_mu_rkhs = const.lip_mu / self.ell

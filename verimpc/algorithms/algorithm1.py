@@ -30,11 +30,12 @@ the strategies of Algorithms 2-3.
 
 from __future__ import annotations
 
+import functools
 import logging
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
-from typing import Any
+from typing import Any, ParamSpec, TypeVar
 
 import numpy as np
 
@@ -76,6 +77,9 @@ __all__ = [
 ]
 
 log = logging.getLogger("verimpc.algorithms")
+
+_P = ParamSpec("_P")
+_R = TypeVar("_R")
 
 #: ``solve(kind, mpc, box0, step) -> MPCResult``; ``kind`` is "goal" or "explore".
 SolveHook = Callable[[str, ReachMPC, Box, int], MPCResult]
@@ -276,8 +280,8 @@ def explore_cost(problem: SafeExplorationProblem) -> MPCCost:
 def build_mpcs(
     problem: SafeExplorationProblem,
     provider: ExplicitProvider | ImplicitProvider,
-    options: MPCOptions | dict | None = None,
     *,
+    options: MPCOptions | dict | None = None,
     goal_max_iter: int | None = None,
     goal_penalty: float | None = None,
 ) -> tuple[ReachMPC, ReachMPC]:
@@ -309,8 +313,8 @@ def build_mpcs(
 def build_nominal_mpc(
     problem: SafeExplorationProblem,
     provider: ExplicitProvider | ImplicitProvider,
-    options: MPCOptions | dict | None = None,
     *,
+    options: MPCOptions | dict | None = None,
     max_iter: int | None = None,
     goal_penalty: float | None = None,
 ) -> ReachMPC | None:
@@ -474,10 +478,10 @@ class Algorithm1Controller:
             raise ValueError("the problem has no gp_domain")
         self.provider = GPSurrogate(self.model, domain, **sur)
         self.goal, self.explore = build_mpcs(
-            problem, self.provider, self.options, goal_max_iter=goal_max_iter, goal_penalty=goal_penalty
+            problem, self.provider, options=self.options, goal_max_iter=goal_max_iter, goal_penalty=goal_penalty
         )
         self.nominal = build_nominal_mpc(
-            problem, self.provider, self.options, max_iter=nominal_max_iter, goal_penalty=goal_penalty
+            problem, self.provider, options=self.options, max_iter=nominal_max_iter, goal_penalty=goal_penalty
         )
         self.build_time = time.perf_counter() - start
         self._run: _RunState | None = None
@@ -690,22 +694,25 @@ class Algorithm1Controller:
         run.k += 1
 
 
+def _one_blas_thread(fn: Callable[_P, _R]) -> Callable[_P, _R]:
+    """Run ``fn`` with native BLAS pools limited to one thread (the GP solves are tiny and a
+    multi-threaded BLAS makes them many times slower)."""
+
+    @functools.wraps(fn)
+    def wrapper(*args: _P.args, **kwargs: _P.kwargs) -> _R:
+        with single_threaded_blas():
+            return fn(*args, **kwargs)
+
+    return wrapper
+
+
+@_one_blas_thread
 def run_algorithm1(
-    problem: SafeExplorationProblem, max_steps: int = 100, seed: int = 0, progress: bool = False, **options: Any
-) -> Algorithm1Result:
-    """Run Algorithm 1 on the true continuous-time system (see :func:`_run_algorithm1`
-    for the options).  Native BLAS pools are limited to one thread during the run (the
-    GP solves are tiny and a multi-threaded BLAS makes them many times slower)."""
-    with single_threaded_blas():
-        return _run_algorithm1(problem, max_steps, seed, progress, **options)
-
-
-def _run_algorithm1(
     problem: SafeExplorationProblem,
+    *,
     max_steps: int = 100,
     seed: int = 0,
     progress: bool = False,
-    *,
     solve: SolveHook | None = None,
     controller: Algorithm1Controller | None = None,
     mpc_options: MPCOptions | dict | None = None,
@@ -716,7 +723,8 @@ def _run_algorithm1(
     tail_steps: int | None = None,
     assume_safe: bool = False,
 ) -> Algorithm1Result:
-    """Run Algorithm 1 on the true continuous-time system.
+    """Run Algorithm 1 on the true continuous-time system (native BLAS pools limited to one
+    thread during the run).
 
     Parameters
     ----------

@@ -580,8 +580,8 @@ def run_pessimistic(problem: CostAwareProblem, **options: Any) -> StrategyRun:
 
 def run_optimistic(
     problem: CostAwareProblem,
-    min_probability: float = 0.2,
     *,
+    min_probability: float = 0.2,
     beta_min: float = 0.0,
     name: str | None = None,
     **options: Any,

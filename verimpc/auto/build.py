@@ -191,6 +191,7 @@ def mixed_monotone(
     n: int,
     m: int,
     p: int,
+    *,
     method: str = "natural",
     name: str | None = None,
     state_names: Sequence[str] = (),

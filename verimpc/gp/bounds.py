@@ -78,7 +78,7 @@ def disturbance_bounds(
         dom = options.get("domain")
         if isinstance(dom, Box) and dom.n >= model.min_state_dim and dom.n != len(idx):
             opts = dict(options, domain=Box(dom.lower[list(idx)], dom.upper[list(idx)]))
-        wl, wh = interval_bounds(gp, lo_c, hi_c, (b_lo, b_hi), method, **opts)
+        wl, wh = interval_bounds(gp, lo_c, hi_c, (b_lo, b_hi), method=method, **opts)
         los.append(wl)
         his.append(wh)
     if symbolic:

@@ -34,10 +34,10 @@ def _bounds(value: Any, name: str) -> tuple[float, float]:
 def fit_hyperparameters(
     X: Any,
     y: Any,
+    *,
     lengthscale: Any = 1.0,
     signal_variance: float = 1.0,
     noise_variance: float = 1e-2,
-    *,
     per_dimension: bool = True,
     lengthscale_bounds: tuple[float, float] = (1e-2, 1e3),
     signal_variance_bounds: tuple[float, float] = (1e-4, 1e4),

@@ -82,8 +82,8 @@ def interval_bounds(
     lower: Any,
     upper: Any,
     beta: Any,
-    method: str = "sound",
     *,
+    method: str = "sound",
     n_points: Any = None,
     smooth: float | None = None,
     domain: Any = None,
@@ -180,7 +180,7 @@ def interval_bounds(
         mean, var = gp.predict_mean_var(S.T)
     if method == "sampled":
         return sample_bounds(ops, mean, ops.sqrt(var), b_lo, b_hi)
-    c = smoothness_constants(gp, d)
+    c = smoothness_constants(gp, d=d)
     delta = [(hi[i] - lo[i]) / (shape[i] - 1) for i in range(d)]
     w_lo, w_hi = posterior_cell_bounds(ops, shape, mean, var, delta, c, b_lo, b_hi)
     cap_lo, cap_hi = c.global_bounds(ops.fmax(b_lo, 0.0), ops.fmax(b_hi, 0.0))  # |mu| <= sup_mu, sigma <= sqrt(sf)

@@ -139,7 +139,7 @@ def variance_allowance(gp: GaussianProcess) -> float:
     return sf * max(EPS_VAR_REL, 64.0 * np.finfo(float).eps * cond_l)
 
 
-def smoothness_constants(gp: GaussianProcess, d: int | None = None) -> SmoothnessConstants:
+def smoothness_constants(gp: GaussianProcess, *, d: int | None = None) -> SmoothnessConstants:
     """The constants of the module docstring for ``gp`` with ``d`` input dimensions.
 
     Parameters

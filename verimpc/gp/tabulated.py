@@ -261,7 +261,7 @@ class _Component:
         for s in range(0, K, chunk):
             mean[s : s + chunk], var[s : s + chunk] = gp.predict_mean_var(self.nodes[s : s + chunk])
         self.mean, self.var = mean, var
-        self.const = c = smoothness_constants(gp, self.d)
+        self.const = c = smoothness_constants(gp, d=self.d)
         if self.d == 1:
             h = self.delta[0]
             self.e_mu = float(c.M[0]) * h * h / 8.0  # as in cell_bounds (eq. of verimpc.gp.cells)
@@ -577,7 +577,7 @@ class TabulatedBounds:
         if not all(math.isfinite(v) for v in ls_ + us_):
             return tab.cap_lo, tab.cap_hi
         if self.outside == "interval":
-            lo, hi = interval_bounds(comp.gp, np.array(ls_), np.array(us_), (b_lo, b_hi), "sound")
+            lo, hi = interval_bounds(comp.gp, np.array(ls_), np.array(us_), (b_lo, b_hi), method="sound")
             return lo, hi
         cl, cu, excess = [], [], 0.0
         for j in range(comp.d):

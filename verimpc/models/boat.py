@@ -16,7 +16,7 @@ __all__ = ["boat", "MEAN_FLOW"]
 MEAN_FLOW = 6.0
 
 
-def boat(mean_flow: float = MEAN_FLOW, auto: bool = False) -> MixedMonotoneSystem:
+def boat(*, mean_flow: float = MEAN_FLOW, auto: bool = False) -> MixedMonotoneSystem:
     """The boat dynamics (45) with the hand-derived decomposition function (46).
 
     Parameters

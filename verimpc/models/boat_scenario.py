@@ -55,7 +55,7 @@ BOAT_EXPLORE_TARGET = Box([-1.0, -6 * math.pi, -2.0, -5.0], [1.0, 6 * math.pi, 1
 BOAT_INPUTS = Box([-500.0, -math.pi / 2], [500.0, math.pi / 2])
 
 
-def boat_pi_safe(x: Any, gain: float = 50.0, u_max: float = 500.0) -> Any:
+def boat_pi_safe(x: Any, *, gain: float = 50.0, u_max: float = 500.0) -> Any:
     """The authors' safety controller ``(u1, u2) = (-50 v, 0)``: brake, rudder neutral.
 
     Saturated to the input box (``|u1| <= 500``) so that ``pi_safe(x) ∈ U`` as
@@ -125,7 +125,7 @@ def boat_problem(
     ]
     return SafeExplorationProblem(
         name="boat on a river",
-        system=boat(mean_flow),
+        system=boat(mean_flow=mean_flow),
         true_disturbance=true_disturbance,
         disturbance_inputs=[(2,), (3,)],
         gp_hyperparameters=[BOAT_GP, BOAT_GP],

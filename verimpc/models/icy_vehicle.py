@@ -85,7 +85,7 @@ def slip_angle(delta: Any, l_r: float = L_R, l_f: float = L_F) -> Any:
     return B.arctan(l_r / (l_r + l_f) * B.tan(delta))
 
 
-def icy_vehicle(gamma_range: tuple[float, float] | None = GAMMA_RANGE, auto: bool = False) -> MixedMonotoneSystem:
+def icy_vehicle(*, gamma_range: tuple[float, float] | None = GAMMA_RANGE, auto: bool = False) -> MixedMonotoneSystem:
     """The kinematic bicycle on ice with its decomposition function (module docstring).
 
     Parameters
@@ -305,7 +305,7 @@ def _bicycle_safety(x: Any, gain: float, a_max: float) -> Any:
     return np.array([float(a), 0.0])
 
 
-def icy_pi_safe(x: Any, gain: float = 100.0, a_max: float = 600.0) -> Any:
+def icy_pi_safe(x: Any, *, gain: float = 100.0, a_max: float = 600.0) -> Any:
     """The safety controller used here: brake, ``a = sat(-100 v, ±600)``, ``delta = 0``.
 
     Within the input box (the authors saturate at ±1000 although ``|a| <= 600``).  Why it
@@ -413,7 +413,7 @@ def icy_vehicle_problem(
     guesses = [np.zeros((D, 2)), ramp[np.arange(D) % 4] * 0.5]
     return SafeExplorationProblem(
         name="icy vehicle" if safety == "braking" else "icy vehicle (authors' pi_safe)",
-        system=icy_vehicle(gamma_range),
+        system=icy_vehicle(gamma_range=gamma_range),
         true_disturbance=true_disturbance,
         disturbance_inputs=[(0, 1)],
         gp_hyperparameters=[ICY_GP],

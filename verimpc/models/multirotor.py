@@ -18,7 +18,7 @@ __all__ = ["planar_multirotor", "GRAVITY"]
 GRAVITY = 9.81
 
 
-def planar_multirotor(gravity: float = GRAVITY, auto: bool = False) -> MixedMonotoneSystem:
+def planar_multirotor(*, gravity: float = GRAVITY, auto: bool = False) -> MixedMonotoneSystem:
     """The multirotor dynamics (50) with the decomposition function (51).
 
     Parameters

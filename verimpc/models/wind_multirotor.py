@@ -142,7 +142,7 @@ class HoverController:
         return cls(T0=T0, theta_ff=float(g1_ref) / T0, **gains)
 
 
-def wind_authors_pi_safe(x: Any, gain: float = 50.0, u2_max: float = _TWO_PI) -> Any:
+def wind_authors_pi_safe(x: Any, *, gain: float = 50.0, u2_max: float = _TWO_PI) -> Any:
     """The authors' safety controller (``sixquad_safety_control.m``): ``u1 = 0``,
     ``u2 = sat(-50 theta, ±2π)`` (free fall, no omega damping)."""
     B = backend_of(x)

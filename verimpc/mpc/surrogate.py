@@ -145,7 +145,7 @@ class _Component:
         mu_c, sd_c = gp.predict(self.check_points)
         e_mu = self.safety * float(np.max(np.abs(self.C_mean @ a - mu_c))) + 1e-9
         e_var = self.safety * float(np.max(np.abs(self.C_var @ b - (self.sf - sd_c**2)))) + 1e-9
-        const = smoothness_constants(gp, self.d)
+        const = smoothness_constants(gp, d=self.d)
         return np.concatenate([a, b, [e_mu, e_var], const.M])
 
     # --------------------------------------------------------------- evaluation
