@@ -64,6 +64,7 @@ nav:
       - Theorem 2: concepts/theorem2.md
       - The checks: concepts/checks.md
   - Where this differs from the paper: differences.md
+  - Glossary: glossary.md
   - Reference:
       - Case-study parameters: reference/case_studies.md
       - The ref. [10] case studies: reference/ref10_case_studies.md

@@ -24,11 +24,12 @@ Conventions
 
 from __future__ import annotations
 
+import dataclasses
 import math
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from contextlib import contextmanager
 from contextvars import ContextVar
-from types import SimpleNamespace
+from dataclasses import dataclass
 from typing import Any
 
 import casadi as ca
@@ -36,6 +37,7 @@ import numpy as np
 from scipy import special as _special
 
 __all__ = [
+    "Backend",
     "backend_of",
     "is_symbolic",
     "smooth_minmax",
@@ -95,40 +97,6 @@ def _np_swap(cond: Any, a: Any, b: Any) -> tuple[Any, Any]:
     return np.where(cond, a, b), np.where(cond, b, a)
 
 
-NUMPY = SimpleNamespace(
-    name="numpy",
-    swap=_np_swap,
-    axpy=_axpy,
-    rk4_sum=_rk4_sum,
-    emin=np.minimum,
-    emax=np.maximum,
-    pi=math.pi,
-    sin=np.sin,
-    cos=np.cos,
-    tan=np.tan,
-    arctan=np.arctan,
-    tanh=np.tanh,
-    exp=np.exp,
-    log=np.log,
-    sqrt=np.sqrt,
-    abs=np.abs,
-    sign=np.sign,
-    floor=np.floor,
-    ceil=np.ceil,
-    erf=_special.erf,
-    minimum=np.minimum,
-    maximum=np.maximum,
-    where=np.where,
-    logical_and=np.logical_and,
-    logical_or=np.logical_or,
-    logical_not=np.logical_not,
-    split=_np_split,
-    stack=_np_stack,
-    row=_np_row,
-    vector=_np_vector,
-)
-
-
 # ---------------------------------------------------------------------------- scalar
 # Plain Python floats (and lists of them as vectors): the same formulas run about ten
 # times faster than on one-element numpy arrays, which matters for single tubes.
@@ -158,39 +126,6 @@ def _sc_rk4_sum(y: list, dt: float, k1: list, k2: list, k3: list, k4: list) -> l
 def _sc_swap(cond: Any, a: Any, b: Any) -> tuple[Any, Any]:
     return (a, b) if cond else (b, a)
 
-
-SCALAR = SimpleNamespace(
-    name="scalar",
-    swap=_sc_swap,
-    axpy=_sc_axpy,
-    rk4_sum=_sc_rk4_sum,
-    emin=lambda a, b: [min(x, y) for x, y in zip(a, b, strict=True)],
-    emax=lambda a, b: [max(x, y) for x, y in zip(a, b, strict=True)],
-    pi=math.pi,
-    sin=math.sin,
-    cos=math.cos,
-    tan=math.tan,
-    arctan=math.atan,
-    tanh=math.tanh,
-    exp=math.exp,
-    log=math.log,
-    sqrt=math.sqrt,
-    abs=abs,
-    sign=_sc_sign,
-    floor=lambda x: float(math.floor(x)) if math.isfinite(x) else x,  # NaN/inf pass through, as numpy
-    ceil=lambda x: float(math.ceil(x)) if math.isfinite(x) else x,
-    erf=math.erf,
-    minimum=min,
-    maximum=max,
-    where=_sc_where,
-    logical_and=lambda a, b: bool(a) and bool(b),
-    logical_or=lambda a, b: bool(a) or bool(b),
-    logical_not=lambda a: not a,
-    split=_sc_split,
-    stack=list,
-    row=lambda matrix, k: list(matrix[k]),
-    vector=lambda x: [float(v) for v in x],
-)
 
 _SCALAR_TYPES = frozenset({float, int, bool, np.float64, np.int64})
 _CASADI_TYPES = frozenset({ca.SX, ca.MX, ca.DM})
@@ -242,44 +177,92 @@ def _ca_swap(cond: Any, a: Any, b: Any) -> tuple[Any, Any]:
     return ca.if_else(cond, a, b), ca.if_else(cond, b, a)
 
 
-CASADI = SimpleNamespace(
-    name="casadi",
-    swap=_ca_swap,
-    axpy=_axpy,
-    rk4_sum=_rk4_sum,
-    emin=ca.fmin,
-    emax=ca.fmax,
-    pi=math.pi,
-    sin=ca.sin,
-    cos=ca.cos,
-    tan=ca.tan,
-    arctan=ca.atan,
-    tanh=ca.tanh,
-    exp=ca.exp,
-    log=ca.log,
-    sqrt=ca.sqrt,
-    abs=ca.fabs,
-    sign=_ca_sign,
-    floor=ca.floor,
-    ceil=ca.ceil,
-    erf=ca.erf,
-    minimum=ca.fmin,
-    maximum=ca.fmax,
-    where=_ca_where,
-    logical_and=ca.logic_and,
-    logical_or=ca.logic_or,
-    logical_not=ca.logic_not,
-    split=_ca_split,
-    stack=_ca_stack,
-    row=_ca_row,
-    vector=_ca_vector,
-)
+#: Every operation of a backend, declared once: ``op: (numpy, scalar, casadi)``.  The
+#: one-definition formulas (decomposition functions, vector fields, the tube integrator) call
+#: ``B.<op>`` on the backend of their arguments (:func:`backend_of`).
+_OPS: dict[str, tuple[Callable[..., Any], Callable[..., Any], Callable[..., Any]]] = {
+    "swap": (_np_swap, _sc_swap, _ca_swap),
+    "axpy": (_axpy, _sc_axpy, _axpy),
+    "rk4_sum": (_rk4_sum, _sc_rk4_sum, _rk4_sum),
+    "emin": (np.minimum, lambda a, b: [min(x, y) for x, y in zip(a, b, strict=True)], ca.fmin),
+    "emax": (np.maximum, lambda a, b: [max(x, y) for x, y in zip(a, b, strict=True)], ca.fmax),
+    "sin": (np.sin, math.sin, ca.sin),
+    "cos": (np.cos, math.cos, ca.cos),
+    "tan": (np.tan, math.tan, ca.tan),
+    "arctan": (np.arctan, math.atan, ca.atan),
+    "tanh": (np.tanh, math.tanh, ca.tanh),
+    "exp": (np.exp, math.exp, ca.exp),
+    "log": (np.log, math.log, ca.log),
+    "sqrt": (np.sqrt, math.sqrt, ca.sqrt),
+    "abs": (np.abs, abs, ca.fabs),
+    "sign": (np.sign, _sc_sign, _ca_sign),
+    # scalar floor/ceil: NaN and inf pass through, as in numpy
+    "floor": (np.floor, lambda x: float(math.floor(x)) if math.isfinite(x) else x, ca.floor),
+    "ceil": (np.ceil, lambda x: float(math.ceil(x)) if math.isfinite(x) else x, ca.ceil),
+    "erf": (_special.erf, math.erf, ca.erf),
+    "minimum": (np.minimum, min, ca.fmin),
+    "maximum": (np.maximum, max, ca.fmax),
+    "where": (np.where, _sc_where, _ca_where),
+    "logical_and": (np.logical_and, lambda a, b: bool(a) and bool(b), ca.logic_and),
+    "logical_or": (np.logical_or, lambda a, b: bool(a) or bool(b), ca.logic_or),
+    "logical_not": (np.logical_not, lambda a: not a, ca.logic_not),
+    "split": (_np_split, _sc_split, _ca_split),
+    "stack": (_np_stack, list, _ca_stack),
+    "row": (_np_row, lambda matrix, k: list(matrix[k]), _ca_row),
+    "vector": (_np_vector, lambda x: [float(v) for v in x], _ca_vector),
+}
+
+
+@dataclass(frozen=True)
+class Backend:
+    """The operations of one array type (numpy arrays, Python floats, CasADi expressions);
+    built from :data:`_OPS`, so a backend lacking an operation fails at import."""
+
+    name: str
+    pi: float
+    swap: Callable[..., Any]
+    axpy: Callable[..., Any]
+    rk4_sum: Callable[..., Any]
+    emin: Callable[..., Any]
+    emax: Callable[..., Any]
+    sin: Callable[..., Any]
+    cos: Callable[..., Any]
+    tan: Callable[..., Any]
+    arctan: Callable[..., Any]
+    tanh: Callable[..., Any]
+    exp: Callable[..., Any]
+    log: Callable[..., Any]
+    sqrt: Callable[..., Any]
+    abs: Callable[..., Any]
+    sign: Callable[..., Any]
+    floor: Callable[..., Any]
+    ceil: Callable[..., Any]
+    erf: Callable[..., Any]
+    minimum: Callable[..., Any]
+    maximum: Callable[..., Any]
+    where: Callable[..., Any]
+    logical_and: Callable[..., Any]
+    logical_or: Callable[..., Any]
+    logical_not: Callable[..., Any]
+    split: Callable[..., Any]
+    stack: Callable[..., Any]
+    row: Callable[..., Any]
+    vector: Callable[..., Any]
+
+
+def _backend(name: str, column: int) -> Backend:
+    return Backend(name=name, pi=math.pi, **{op: impls[column] for op, impls in _OPS.items()})
+
+
+NUMPY = _backend("numpy", 0)
+SCALAR = _backend("scalar", 1)
+CASADI = _backend("casadi", 2)
 
 
 #: The CasADi namespace in force (None: :data:`CASADI`); set by :func:`smooth_minmax` for
 #: the current thread / asyncio task only (a context variable: NLPs built concurrently in
 #: other threads are unaffected).
-_ACTIVE_CASADI: ContextVar[SimpleNamespace | None] = ContextVar("verimpc_active_casadi", default=None)
+_ACTIVE_CASADI: ContextVar[Backend | None] = ContextVar("verimpc_active_casadi", default=None)
 
 
 # ------------------------------------------------------------------ log-sum-exp smoothing
@@ -375,18 +358,14 @@ def smooth_minmax(tau: float):
     def smax(a: Any, b: Any) -> Any:
         return soft_max2(a, b, t)
 
-    token = _ACTIVE_CASADI.set(
-        SimpleNamespace(
-            **{**vars(CASADI), "minimum": smin, "maximum": smax, "emin": smin, "emax": smax, "name": "casadi"}
-        )
-    )
+    token = _ACTIVE_CASADI.set(dataclasses.replace(CASADI, minimum=smin, maximum=smax, emin=smin, emax=smax))
     try:
         yield
     finally:
         _ACTIVE_CASADI.reset(token)
 
 
-def backend_of(*values: Any) -> SimpleNamespace:
+def backend_of(*values: Any) -> Backend:
     """Return the backend namespace for ``values``: CASADI if any of them is a
     CasADi expression (``SX``, ``MX``, ``DM``); SCALAR if all are Python floats/ints
     (or ``numpy.float64``) or Python lists/tuples of them; NUMPY otherwise (arrays,

@@ -233,6 +233,15 @@ class Tube:
             i, j = np.argwhere(self.lower > self.upper + 1e-9)[0]
             self.message = self.message or f"lower > upper at row {i}, component {j}; check the decomposition function"
 
+    @classmethod
+    def from_rows(cls, rows_lo: Any, rows_hi: Any, *, h: float, substeps: int, inputs: Any, **fields: Any) -> Tube:
+        """The tube of the integration rows ``rows_lo``, ``rows_hi`` (one per point
+        ``i * h / substeps``, row 0 the initial box) of the zero-order-hold ``inputs``;
+        ``fields`` are the remaining attributes (``success``, ``status``, ``wall_time``, ...)."""
+        lower, upper = np.array(rows_lo, dtype=float), np.array(rows_hi, dtype=float)
+        times = np.arange(len(lower)) * (float(h) / int(substeps))
+        return cls(lower=lower, upper=upper, times=times, h=float(h), substeps=int(substeps), inputs=inputs, **fields)
+
     @property
     def n(self) -> int:
         return int(self.lower.shape[1])
@@ -476,13 +485,11 @@ def embedding_tube(
                     lo = hi = [float("nan")] * system.n  # diverged: the Tube reports it
             rows_lo.append(lo)
             rows_hi.append(hi)
-    times = np.arange(K * substeps + 1) * (h / substeps)
-    return Tube(
-        lower=np.array(rows_lo),
-        upper=np.array(rows_hi),
-        times=times,
-        h=float(h),
-        substeps=int(substeps),
+    return Tube.from_rows(
+        rows_lo,
+        rows_hi,
+        h=h,
+        substeps=substeps,
         inputs=u_seq,
         wall_time=time.perf_counter() - start,
         extra={"method": "rk4"},

@@ -582,12 +582,11 @@ def validated_tube(
         "step_calls": 0 if integ is None else integ.calls,
         "halvings": 0 if integ is None else integ.halvings,
     }
-    return Tube(
-        lower=np.array(rows_lo),
-        upper=np.array(rows_hi),
-        times=times,
-        h=float(h),
-        substeps=int(substeps),
+    return Tube.from_rows(
+        rows_lo,
+        rows_hi,
+        h=h,
+        substeps=substeps,
         inputs=u_seq,
         success=success,
         status=TubeStatus(status),
