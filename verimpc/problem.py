@@ -11,7 +11,7 @@ from __future__ import annotations
 
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -26,6 +26,25 @@ __all__ = ["SafeExplorationProblem", "CostAwareProblem"]
 class _GPScenario:
     """What both problem kinds share: the MPC's box around the measured state and the
     GP learner with its initial (exact) observations."""
+
+    if TYPE_CHECKING:  # the fields both problem dataclasses declare (declared there, not here)
+        name: str
+        system: MixedMonotoneSystem
+        x0: Any
+        box_radius: Any
+        goal_set: Box
+        input_box: Box
+        h: float
+        substeps: int
+        D: int
+        unsafe_sets: Sequence[Box]
+        true_disturbance: Callable[[np.ndarray], np.ndarray]
+        disturbance_inputs: Sequence[Sequence[int]]
+        gp_hyperparameters: Sequence[tuple]
+        initial_observations: Sequence[tuple]
+        gp_domain: Box | Sequence[Box] | None
+        initial_guesses: Sequence[np.ndarray] | None
+        surrogate_options: Mapping[str, Any]
 
     def _set(self, name: str, value: Any) -> None:
         """Normalise a field of the frozen dataclass during ``__post_init__``."""

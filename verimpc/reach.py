@@ -536,7 +536,7 @@ def embedding_tube_function(
     _check_steps(h, substeps, steps_per_substep)
     if not isinstance(K, (int, np.integer)) or K < 1:
         raise ValueError(f"K must be a positive integer, got {K!r}")
-    sym = {"SX": ca.SX, "MX": ca.MX}.get(symbolic)
+    sym: Any = {"SX": ca.SX, "MX": ca.MX}.get(symbolic)
     if sym is None:
         raise ValueError(f"symbolic must be 'SX' or 'MX', got {symbolic!r}")
     n, m, p = system.n, system.m, system.p

@@ -35,7 +35,7 @@ Everything is written once for numpy (1-D arrays) and CasADi (column vectors).
 from __future__ import annotations
 
 import math
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from functools import lru_cache
 from typing import Any
 
@@ -112,15 +112,23 @@ class Ops:
     """Min/max reductions for one backend, exact or log-sum-exp smoothed (``tau``, by
     :func:`verimpc.backend.softmax`)."""
 
+    fmin: Callable[..., Any]
+    fmax: Callable[..., Any]
+    exp: Callable[..., Any]
+    log: Callable[..., Any]
+    sqrt: Callable[..., Any]
+
     def __init__(self, symbolic: bool, tau: float | None = None) -> None:
         if tau is not None and not (isinstance(tau, (int, float)) and math.isfinite(tau) and tau > 0):
             raise ValueError(f"smooth must be None or a positive float, got {tau!r}")
         self.symbolic = symbolic
         self.tau = None if tau is None else float(tau)
+        fns: tuple[Callable[..., Any], ...]
         if symbolic:
-            self.fmin, self.fmax, self.exp, self.log, self.sqrt = ca.fmin, ca.fmax, ca.exp, ca.log, ca.sqrt
+            fns = (ca.fmin, ca.fmax, ca.exp, ca.log, ca.sqrt)
         else:
-            self.fmin, self.fmax, self.exp, self.log, self.sqrt = np.minimum, np.maximum, np.exp, np.log, np.sqrt
+            fns = (np.minimum, np.maximum, np.exp, np.log, np.sqrt)
+        self.fmin, self.fmax, self.exp, self.log, self.sqrt = fns
 
     # -- indexing / whole-vector reductions
     def take(self, v: Any, idx: np.ndarray) -> Any:

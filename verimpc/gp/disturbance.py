@@ -138,7 +138,7 @@ class DisturbanceModel:
         return f"DisturbanceModel({parts})"
 
 
-def component_domains(inputs: Sequence[tuple[int, ...]], domain: Any) -> list[Box]:
+def component_domains(inputs: Sequence[Sequence[int]], domain: Any) -> list[Box]:
     """Per-component domains in each GP's own input coordinates.
 
     Parameters

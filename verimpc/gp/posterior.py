@@ -245,30 +245,38 @@ class GaussianProcess:
         self._version += 1
         if self._X is None:
             return self.fit(np.atleast_2d(np.asarray(x, dtype=float).reshape(1, -1)), [y])
+        X0, y0, L0, _alpha0, z0 = self._fitted()
         xa = self._as_inputs(np.asarray(x, dtype=float).reshape(1, -1), "x")
         yv = float(y)
         if not np.isfinite(yv):
             raise ValueError("y must be finite")
         ls = self.lengthscales(xa.shape[1])
-        kx = se_kernel(self._X, xa, ls, self.signal_variance)[:, 0]
-        lrow = solve_triangular(self._L, kx, lower=True, check_finite=False)
+        kx = se_kernel(X0, xa, ls, self.signal_variance)[:, 0]
+        lrow = solve_triangular(L0, kx, lower=True, check_finite=False)
         diag = self.signal_variance + self.noise_variance + self.jitter - float(lrow @ lrow)
         if diag <= 1e-14 * (self.signal_variance + self.noise_variance):
             # numerically singular: fall back to a refit (adds jitter if needed)
-            return self.fit(np.vstack([self._X, xa]), np.append(self._y, yv))
-        t = self._L.shape[0]
+            return self.fit(np.vstack([X0, xa]), np.append(y0, yv))
+        t = L0.shape[0]
         L = np.empty((t + 1, t + 1))
-        L[:t, :t] = self._L
+        L[:t, :t] = L0
         L[:t, t] = 0.0
         L[t, :t] = lrow
         L[t, t] = np.sqrt(diag)
         self._L = L
-        self._X = np.vstack([self._X, xa])
-        self._y = np.append(self._y, yv)
+        self._X = np.vstack([X0, xa])
+        self._y = np.append(y0, yv)
         # forward substitution extends by one entry; one back substitution gives alpha
-        self._z = np.append(self._z, (yv - float(lrow @ self._z)) / L[t, t])
-        self._alpha = solve_triangular(L, self._z, lower=True, trans="T", check_finite=False)
+        self._z = z = np.append(z0, (yv - float(lrow @ z0)) / L[t, t])
+        self._alpha = solve_triangular(L, z, lower=True, trans="T", check_finite=False)
         return self
+
+    def _fitted(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """``(X, y, L, alpha, z)`` of a GP with data (:meth:`fit` sets all five together)."""
+        X, y, L, alpha, z = self._X, self._y, self._L, self._alpha, self._z
+        if X is None or y is None or L is None or alpha is None or z is None:
+            raise RuntimeError("the GP has no data yet: call fit() or observe() first")
+        return X, y, L, alpha, z
 
     # ----------------------------------------------------------------- posterior
     def predict(self, Xq: Any) -> tuple[np.ndarray, np.ndarray]:
@@ -360,8 +368,8 @@ class GaussianProcess:
         """An independent copy (same hyperparameters and data)."""
         other = GaussianProcess(self.lengthscale.copy(), self.signal_variance, self.noise_variance)
         if self._X is not None:
-            other._X, other._y = self._X.copy(), self._y.copy()
-            other._L, other._alpha, other._z = self._L.copy(), self._alpha.copy(), self._z.copy()
+            X, y, L, alpha, z = self._fitted()
+            other._X, other._y, other._L, other._alpha, other._z = X.copy(), y.copy(), L.copy(), alpha.copy(), z.copy()
             other.jitter = self.jitter
         other._version = self._version
         return other

@@ -92,7 +92,7 @@ from .cells import NORM_EPS, Ops, posterior_cell_bounds
 from .disturbance import DisturbanceModel, component_domains
 from .intervals import interval_bounds
 from .posterior import GaussianProcess
-from .smoothness import smoothness_constants
+from .smoothness import SmoothnessConstants, smoothness_constants
 
 __all__ = ["TabulatedBounds", "TabulatedWBounds", "default_spacing", "MAX_NODES", "SPARSE_MAX_CELLS"]
 
@@ -166,6 +166,21 @@ class _CellTable:
         "m_lo",
         "m_hi",
     )
+    # dense tables (ndarray) or sparse levels (list of array('d'))
+    lo: Any
+    hi: Any
+    cap_lo: float
+    cap_hi: float
+    sparse: bool
+    widen_lo: float
+    widen_hi: float
+    # 1-D edge data (set by the component that builds the table)
+    b_lo: float
+    b_hi: float
+    a_lo: Any
+    a_hi: Any
+    m_lo: float
+    m_hi: float
 
     def __init__(
         self,
@@ -240,7 +255,7 @@ class _Component:
         self.version: int | None = None
         self.mean: np.ndarray | None = None
         self.var: np.ndarray | None = None
-        self.const = None
+        self.const: SmoothnessConstants | None = None
         self.cells: dict[tuple[float, float], _CellTable] = {}
         self.rebuild_time = 0.0
 
@@ -616,6 +631,8 @@ class TabulatedBounds:
         for i in range(self.p):
             comp = self._current(i)
             c = comp.const
+            if c is None:
+                raise RuntimeError("the component's posterior tables are not built (refresh() first)")
             h = np.asarray(comp.delta)
             e_mu = float(np.sum(c.M * h**2) / 8.0)
             hl = h / comp.ls

@@ -6,6 +6,8 @@ disturbance ``w = (w_x, w_y) = (g_x(x), g_y(y))``.
 
 from __future__ import annotations
 
+from typing import Any
+
 from ..backend import backend_of
 from ..decomposition import d_cos, d_mul, d_scale, d_sin, excludes_zero, mul_range_pair, sin_cos_range
 from ..system import MixedMonotoneSystem
@@ -81,7 +83,9 @@ def boat(*, mean_flow: float = MEAN_FLOW, auto: bool = False) -> MixedMonotoneSy
         high = B.stack([-vh + u1, 0.15 * ps_hi, mx_hi + wxh, -my_hi - fy + wyh])
         return low, high
 
-    names = dict(state_names=("v", "psi", "x", "y"), input_names=("u1", "u2"), disturbance_names=("w_x", "w_y"))
+    names: dict[str, Any] = dict(
+        state_names=("v", "psi", "x", "y"), input_names=("u1", "u2"), disturbance_names=("w_x", "w_y")
+    )
     if auto:
         from ..auto import mixed_monotone  # optional construction
 

@@ -159,7 +159,9 @@ def icy_vehicle(*, gamma_range: tuple[float, float] | None = GAMMA_RANGE, auto: 
         v_lo, v_hi = B.swap(a >= 0, a * f_lo, a * f_hi)
         return B.stack([x_lo, y_lo, p_lo, v_lo]), B.stack([x_hi, y_hi, p_hi, v_hi])
 
-    names = dict(state_names=("X", "Y", "psi", "v"), input_names=("a", "delta"), disturbance_names=("gamma",))
+    names: dict[str, Any] = dict(
+        state_names=("X", "Y", "psi", "v"), input_names=("a", "delta"), disturbance_names=("gamma",)
+    )
     if auto:
         from ..auto import mixed_monotone
 
@@ -189,7 +191,9 @@ class IcyField:
 
     Call with numpy points of shape (..., 2) (result (...,)) or a CasADi (2, 1) column."""
 
-    def __init__(self, anchors: Any = ICY_ANCHORS, hyper: tuple = ICY_GP, clip: tuple = GAMMA_RANGE) -> None:
+    def __init__(
+        self, anchors: Any = ICY_ANCHORS, hyper: tuple[float, float, float] = ICY_GP, clip: tuple = GAMMA_RANGE
+    ) -> None:
         anchors = np.asarray(anchors, dtype=float)
         if anchors.ndim != 2 or anchors.shape[1] != 3:
             raise ValueError(f"anchors must have shape (a, 3) rows (X, Y, gamma), got {anchors.shape}")
@@ -405,6 +409,7 @@ def icy_vehicle_problem(
         extra = np.asarray(extra_observations, dtype=float).reshape(-1, 2)
         obs = np.vstack([obs, extra])
     values = np.asarray(gamma(obs), dtype=float).reshape(-1)
+    pi_safe: Callable[[Any], Any]
     if safety == "braking":
         safe, pi_safe = ICY_SAFE, icy_pi_safe
     else:

@@ -8,6 +8,8 @@ writes ``theta' = u2``; docs/reference/case_studies.md §2 explains the differen
 
 from __future__ import annotations
 
+from typing import Any
+
 from ..backend import backend_of
 from ..decomposition import d_cos, d_scale, d_sin, sin_cos_range
 from ..system import MixedMonotoneSystem
@@ -72,7 +74,7 @@ def planar_multirotor(*, gravity: float = GRAVITY, auto: bool = False) -> MixedM
         high = B.stack([vyh, -(u1 * s_hi) + w1h, vzh, u1 * c_hi - ag + w2h, omh, u2])
         return low, high
 
-    names = dict(
+    names: dict[str, Any] = dict(
         state_names=("y", "v_y", "z", "v_z", "theta", "omega"),
         input_names=("u1", "u2"),
         disturbance_names=("g_1", "g_2"),
