@@ -127,26 +127,24 @@ class CheckResult:
     @classmethod
     def not_available(cls, name: str, claim: str, equation: str, reason: str, seed: int | None = None) -> CheckResult:
         """A result for a check whose implementation cannot be imported yet."""
-        return cls(
-            name=name,
-            claim=claim,
-            equation=equation,
-            success=False,
-            seed=seed,
-            status=CheckStatus.NOT_AVAILABLE,
-            details={"reason": reason},
-        )
+        return cls._untested(CheckStatus.NOT_AVAILABLE, name, claim, equation, reason, seed)
 
     @classmethod
     def not_applicable(cls, name: str, claim: str, equation: str, reason: str, seed: int | None = None) -> CheckResult:
         """A result for a check that does not apply to the object under test."""
+        return cls._untested(CheckStatus.NOT_APPLICABLE, name, claim, equation, reason, seed)
+
+    @classmethod
+    def _untested(
+        cls, status: CheckStatus, name: str, claim: str, equation: str, reason: str, seed: int | None
+    ) -> CheckResult:
         return cls(
             name=name,
             claim=claim,
             equation=equation,
             success=False,
             seed=seed,
-            status=CheckStatus.NOT_APPLICABLE,
+            status=status,
             details={"reason": reason},
         )
 
