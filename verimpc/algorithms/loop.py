@@ -37,7 +37,7 @@ class StepController(Protocol):
         ...
 
 
-@dataclass
+@dataclass(kw_only=True)
 class ClosedLoopTrace:
     """What happened in :func:`run_closed_loop`.
 
