@@ -184,12 +184,13 @@ def test_an_explore_plan_whose_tail_fails_is_never_stored(boat_controller, monke
             nan = np.full((mpc.D, mpc.system.m), np.nan)
             return MPCResult(
                 success=False,
-                status="Infeasible_Problem_Detected",
+                status="not-converged",
+                solver_status="Infeasible_Problem_Detected",
                 message="goal NLP skipped",
                 inputs=nan,
                 tube=None,
                 cost=float("inf"),
-                solve_time=0.0,
+                wall_time=0.0,
                 iterations=0,
             )
         return default(kind, mpc, box0, step)

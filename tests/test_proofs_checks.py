@@ -123,7 +123,9 @@ def test_write_results(tmp_path):
 def _theorem1_stub(*, quick=True, seed=0):
     """Stands in for ``check_theorem1_boat`` (same signature: no ``n``): records its arguments."""
     _theorem1_stub.calls.append({"quick": quick, "seed": seed})
-    return CheckResult(name="theorem1_boat", claim="stub", equation="Thm. 1", success=True, statistic=0.0, n=1, seed=seed)
+    return CheckResult(
+        name="theorem1_boat", claim="stub", equation="Thm. 1", success=True, statistic=0.0, n=1, seed=seed
+    )
 
 
 _theorem1_stub.calls = []
