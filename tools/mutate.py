@@ -25,7 +25,9 @@ Usage::
 
 Output: per group the kill rate (killed / (total - equivalent)), the surviving mutants
 with their diffs (also written to ``build/mutate/<group>/survivors.txt``) and a final
-table of all groups.  Mutants listed in ``tools/equivalent_mutants.txt`` (one
+table of all groups.  Adding a test file to a group's list keeps the cached verdicts (killed stays killed; the
+survivors of the functions the new tests reach are re-tested); any other change of the
+selection makes mutmut start the group over.  Mutants listed in ``tools/equivalent_mutants.txt`` (one
 ``name  # reason`` per line) are reported as equivalent and leave the denominator; a
 reason that starts with "out of reach" marks a mutant no test can kill for a practical
 reason (it stays in the rate, counted as not killed, but is not listed as a gap); entries
@@ -109,6 +111,7 @@ GROUPS: dict[str, Group] = {
             "tests/test_gp_disturbance.py",
             "tests/test_gp_tabulated.py",
             "tests/test_power_gp.py",
+            "tests/test_power_gp_api.py",
             "tests/test_power_bad_input.py",
         ),
     ),
@@ -121,7 +124,7 @@ GROUPS: dict[str, Group] = {
     # only through closed-loop MPC runs (10-50 s per mutant), which does not fit two hours
     "algorithms": Group(
         ("verimpc/algorithms/safety.py", "verimpc/algorithms/plant.py"),
-        ("tests/test_safety_controllers.py", "tests/test_power_algorithms.py"),
+        ("tests/test_safety_controllers.py", "tests/test_power_algorithms.py", "tests/test_power_algorithms_tail.py"),
         # closed-loop runs and the long trajectory properties would cost every surviving mutant that long
         (
             "-k",
@@ -133,7 +136,12 @@ GROUPS: dict[str, Group] = {
     # many scalar mutants make the branch and bound run to its pass limit: a shorter timeout
     "scalar": Group(
         ("verimpc/scalar.py",),
-        ("tests/test_scalar.py", "tests/test_power_scalar.py", "tests/test_power_bad_input.py"),
+        (
+            "tests/test_scalar.py",
+            "tests/test_power_scalar.py",
+            "tests/test_power_scalar_api.py",
+            "tests/test_power_bad_input.py",
+        ),
         timeout_multiplier=1.5,
     ),
     "auto": Group(
@@ -212,8 +220,65 @@ def _prepare(name: str, fresh: bool) -> Path:
     cfg = _setup_cfg(GROUPS[name])
     path = work / "setup.cfg"
     if not path.exists() or path.read_text() != cfg:
+        added = _added_test_files(path.read_text(), cfg) if path.exists() else None
         path.write_text(cfg)
+        if added:
+            _keep_results_for_added_tests(work, added)
     return work
+
+
+def _selection(cfg: str) -> list[str]:
+    lines = cfg.splitlines()
+    start = lines.index("pytest_add_cli_args_test_selection =") + 1
+    out = []
+    for line in lines[start:]:
+        if not line.startswith("    "):
+            break
+        out.append(line.strip())
+    return out
+
+
+def _added_test_files(old: str, new: str) -> list[str] | None:
+    """The test files added to the selection when that is the ONLY change of setup.cfg."""
+    try:
+        old_sel, new_sel = _selection(old), _selection(new)
+    except ValueError:
+        return None
+    rest_old = old.replace("\n".join(f"    {a}" for a in old_sel), "")
+    rest_new = new.replace("\n".join(f"    {a}" for a in new_sel), "")
+    added = [a for a in new_sel if a not in old_sel]
+    if rest_old != rest_new or [a for a in new_sel if a in old_sel] != old_sel or not added:
+        return None
+    if not all(a.startswith("tests/") and a.endswith(".py") for a in added):
+        return None
+    return added
+
+
+def _keep_results_for_added_tests(work: Path, added: list[str]) -> None:
+    """Test files were added to a group's selection (nothing else changed): keep the cached
+    verdicts instead of letting mutmut discard them all.
+
+    mutmut resets every result when the selection changes, because in general a changed
+    selection can turn a kill into a survivor.  ADDING test files cannot: every previously
+    killing test still runs.  So the stored selection fingerprint is updated to the new one;
+    mutmut then treats the added files' tests as new tests, collects their coverage and
+    re-tests the survivors (and untested mutants) of the functions they reach -- exactly
+    what it does for a new test in an already selected file."""
+    import json
+
+    stats = work / "mutants" / "mutmut-stats.json"
+    if not stats.exists():
+        return
+    code = "from mutmut.configuration import config\nprint(config().config_fingerprint()['test_selection'])"
+    proc = subprocess.run([sys.executable, "-c", code], cwd=work, env=_env(), text=True, capture_output=True)
+    fp = proc.stdout.strip().splitlines()[-1] if proc.returncode == 0 and proc.stdout.strip() else ""
+    if not re.fullmatch(r"[0-9a-f]{12}", fp):
+        print(f"could not read the new selection fingerprint; mutmut will re-run everything: {proc.stderr[-500:]}")
+        return
+    data = json.loads(stats.read_text())
+    data.setdefault("config_fingerprint", {})["test_selection"] = fp
+    stats.write_text(json.dumps(data, indent=4))
+    print(f"  test files added to the selection ({', '.join(added)}): cached verdicts kept, survivors re-tested")
 
 
 def _env() -> dict[str, str]:

@@ -1,0 +1,39 @@
+"""The scalar problem's small closed forms (gaps found by ``make mutate``'s survivors of
+the ``scalar`` group): the goal distance, the drift point, beta ranges of the strategies."""
+
+from __future__ import annotations
+
+import math
+
+import pytest
+
+from verimpc.gp import GaussianProcess
+from verimpc.scalar import ScalarProblem, beta_range
+
+GP = GaussianProcess(1.0, 1.0, 1e-4).fit([0.0, 1.0], [0.3, -0.2])
+
+
+@pytest.mark.parametrize(
+    ("x0", "g0", "goal", "cost"),
+    [
+        (0.0, 0.5, (1.0, 2.0), 0.5),
+        (3.0, 0.5, (1.0, 2.0), 1.5),
+        (1.0, 0.25, (1.0, 2.0), 0.0),
+        (0.0, -0.5, (-0.5, -0.5), 0.0),
+    ],
+)
+def test_one_step_cost_is_the_distance_of_the_drift_point_to_the_goal(x0, g0, goal, cost):
+    prob = ScalarProblem(x0, goal, GP, 2.0, g0=g0)
+    assert prob.drift_point == x0 + g0
+    assert prob.one_step_cost() == pytest.approx(cost, abs=1e-15)
+    assert (prob.goal_lo, prob.goal_hi) == goal
+
+
+def test_default_g0_is_the_posterior_mean_at_x0_and_beta_ranges():
+    prob = ScalarProblem(0.4, (1.0, 2.0), GP, 2.5)
+    assert prob.g0 == pytest.approx(float(GP.predict([0.4])[0][0]), abs=1e-15)
+    assert prob.u_max == math.inf
+    assert beta_range(prob, "pessimistic") == (2.5, 2.5)
+    assert beta_range(prob, "optimistic") == (0.0, 2.5)
+    with pytest.raises(ValueError, match="strategy"):
+        beta_range(prob, "cautious")
