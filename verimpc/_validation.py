@@ -51,7 +51,10 @@ def beta_component(beta: Any, i: int, p: int, name: str) -> Any:
             raise ValueError(f"{name} must be a scalar or have {p} entries, got shape {beta.shape}")
         v = ca.vec(beta)[i]
         return float(v) if isinstance(v, ca.DM) else v
-    arr = np.asarray(beta, dtype=float)
+    try:
+        arr = np.asarray(beta, dtype=float)
+    except (TypeError, ValueError) as exc:
+        raise TypeError(f"{name} must be a number or a vector of {p} numbers, got {type(beta).__name__}") from exc
     if arr.ndim == 0 or arr.size == 1:
         return float(arr.reshape(-1)[0])
     if arr.size != p:
@@ -61,7 +64,12 @@ def beta_component(beta: Any, i: int, p: int, name: str) -> Any:
 
 def beta_list(beta: Any, p: int, name: str) -> list[float]:
     """A numeric multiplier (scalar or length ``p``) as ``p`` finite floats."""
-    arr = np.asarray(beta, dtype=float).reshape(-1) if not isinstance(beta, (int, float)) else np.array([beta], float)
+    try:
+        arr = (
+            np.asarray(beta, dtype=float).reshape(-1) if not isinstance(beta, (int, float)) else np.array([beta], float)
+        )
+    except (TypeError, ValueError) as exc:
+        raise TypeError(f"{name} must be a number or a vector of {p} numbers, got {type(beta).__name__}") from exc
     if arr.size == 1:
         arr = np.full(p, float(arr[0]))
     if arr.size != p:
@@ -100,14 +108,16 @@ def corner_vector(value: Any, d: int, name: str, symbolic: bool) -> Any:
 
 
 def corner_list(x: Any, n_min: int, name: str) -> list[float]:
-    """A full-state corner as a list of floats (at least ``n_min`` entries)."""
-    if isinstance(x, np.ndarray):
-        v = x.reshape(-1).tolist() if x.dtype == float else x.astype(float).reshape(-1).tolist()
-    else:
+    """A full-state corner as a list of floats (at least ``n_min`` entries; a vector, or a
+    (1, n) / (n, 1) array)."""
+    if not isinstance(x, np.ndarray):
         try:
-            v = np.asarray(x, dtype=float).reshape(-1).tolist()
+            x = np.asarray(x, dtype=float)
         except (TypeError, ValueError) as exc:
             raise TypeError(f"{name} must be a numeric vector, got {type(x).__name__}") from exc
+    if x.ndim > 2 or (x.ndim == 2 and min(x.shape) != 1):
+        raise ValueError(f"{name} must be a vector, got shape {x.shape}")
+    v = x.reshape(-1).tolist() if x.dtype == float else x.astype(float).reshape(-1).tolist()
     if len(v) < n_min:
         raise ValueError(f"{name} must have at least {n_min} entries, got {len(v)}")
     return v

@@ -214,6 +214,8 @@ def _proj0(lo: Any, hi: Any) -> Any:
 def beta_range(problem: ScalarProblem, strategy: str) -> tuple[float, float]:
     """``(beta_min, beta_max)`` of a strategy: ``(beta_max, beta_max)`` for the Pessimist,
     ``(0, beta_max)`` for the Optimist (Theorem 2)."""
+    if not isinstance(problem, ScalarProblem):
+        raise TypeError(f"problem must be a ScalarProblem, got {type(problem).__name__}")
     if _check_strategy(strategy) == "Pessimism":
         return problem.beta_max, problem.beta_max
     return 0.0, problem.beta_max
@@ -838,6 +840,7 @@ def plan(
 def realized_u1(problem: ScalarProblem, x1: float, g1: float) -> float:
     """The exact ``u^1[1]`` once ``g(x1) = g1`` is observed (eq. 37): 0 if ``x1 in X_G``,
     else the smallest ``|u|`` with ``x1 + u + g1 in X_G``."""
+    x1, g1 = finite_float(x1, "x1"), finite_float(g1, "g1")
     lo, hi = problem.goal
     if lo <= x1 <= hi:
         return 0.0

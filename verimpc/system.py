@@ -110,6 +110,8 @@ def embedding_rhs(system: MixedMonotoneSystem, x: Any, xh: Any, u: Any, w_lo: An
     in a single batched call of ``delta`` (the two halves stacked on a new leading
     axis), which halves the interpreter overhead of small problems.
     """
+    if not isinstance(system, MixedMonotoneSystem):
+        raise TypeError(f"system must be a MixedMonotoneSystem, got {type(system).__name__}")
     if system.embedding is not None:  # it dispatches on the backend itself
         return system.embedding(x, xh, u, w_lo, w_hi)
     B = backend_of(x, xh, u, w_lo, w_hi)

@@ -160,6 +160,10 @@ def safety_tail(
         Default: :func:`verimpc.mpc.certificate.default_certificate_method` (validated).
     """
     start = time.perf_counter()
+    if isinstance(steps, bool) or not isinstance(steps, (int, np.integer)) or steps < 1:
+        raise ValueError(f"steps must be a positive integer (control periods), got {steps!r}")
+    if not isinstance(box, Box):
+        raise TypeError(f"box must be a Box, got {type(box).__name__}")
     method = default_certificate_method() if method is None else method
     cl = closed_loop_system(problem)
     sub = int(substeps) if substeps is not None else 4 * int(problem.substeps)

@@ -39,18 +39,25 @@ class DisturbanceModel:
     """
 
     def __init__(self, gps: Sequence[GaussianProcess], inputs: Sequence[Any], names: Sequence[str] | None = None):
+        if isinstance(gps, (str, bytes)) or not hasattr(gps, "__iter__"):
+            raise TypeError(f"gps must be a sequence of GaussianProcess, got {type(gps).__name__}")
         gps = list(gps)
         if not gps:
             raise ValueError("gps must contain at least one GaussianProcess")
         for i, g in enumerate(gps):
             if not isinstance(g, GaussianProcess):
                 raise TypeError(f"gps[{i}] must be a GaussianProcess, got {type(g).__name__}")
+        if isinstance(inputs, (str, bytes)) or not hasattr(inputs, "__iter__"):
+            raise TypeError(f"inputs must be a sequence of state indices or index tuples, got {type(inputs).__name__}")
         inputs = list(inputs)
         if len(inputs) != len(gps):
             raise ValueError(f"inputs must have one entry per GP ({len(gps)}), got {len(inputs)}")
         norm = []
         for i, idx in enumerate(inputs):
-            tup = (idx,) if isinstance(idx, (int, np.integer)) else tuple(idx)
+            try:
+                tup = (idx,) if isinstance(idx, (int, np.integer)) else tuple(idx)
+            except TypeError as exc:
+                raise ValueError(f"inputs[{i}] must be a state index or a tuple of them, got {idx!r}") from exc
             if not tup or any(isinstance(j, bool) or not isinstance(j, (int, np.integer)) or j < 0 for j in tup):
                 raise ValueError(f"inputs[{i}] must be a non-empty tuple of non-negative state indices, got {idx!r}")
             if len(set(tup)) != len(tup):
@@ -85,7 +92,13 @@ class DisturbanceModel:
 
     def check_state(self, x: Any, name: str) -> np.ndarray:
         """A full state (at least :attr:`min_state_dim` finite entries) as a float vector."""
-        arr = np.asarray(x, dtype=float).reshape(-1)
+        try:
+            arr = np.asarray(x, dtype=float)
+        except (TypeError, ValueError) as exc:
+            raise TypeError(f"{name} must be a numeric vector, got {type(x).__name__}") from exc
+        if arr.ndim > 2 or (arr.ndim == 2 and min(arr.shape) != 1):
+            raise ValueError(f"{name} must be a vector, got shape {arr.shape}")
+        arr = arr.reshape(-1)
         if arr.size < self.min_state_dim:
             raise ValueError(f"{name} must have at least {self.min_state_dim} entries, got {arr.size}")
         if not np.all(np.isfinite(arr)):

@@ -152,8 +152,12 @@ def smoothness_constants(gp: GaussianProcess, *, d: int | None = None) -> Smooth
     -------
     SmoothnessConstants
     """
+    if not isinstance(gp, GaussianProcess):
+        raise TypeError(f"gp must be a GaussianProcess, got {type(gp).__name__}")
     if d is None:
         d = gp.input_dim if gp.input_dim is not None else gp.lengthscale.size
+    if isinstance(d, bool) or not isinstance(d, (int, np.integer)) or d < 1:
+        raise ValueError(f"d must be a positive integer (input dimension), got {d!r}")
     ls = gp.lengthscales(int(d)).astype(float)
     sf = gp.signal_variance
     alpha = gp.alpha

@@ -572,7 +572,7 @@ class TabulatedBounds:
                 if a > b:
                     a, b = b, a
                 elif not a <= b:
-                    raise ValueError(f"the box corners contain NaN at state index {j}")
+                    raise ValueError(f"the box corners (lower, upper) contain NaN at state index {j}")
                 ls_.append(a)
                 us_.append(b)
             for j in range(comp.d):

@@ -130,6 +130,14 @@ def hull_separation(lower: np.ndarray, upper: np.ndarray, unsafe: Box, coords: n
     """Separation of ``hull(box_i, box_{i+1})`` from ``unsafe`` for every consecutive
     pair of rows, shape (N,): the largest gap along the checked coordinates
     (negative = overlap)."""
+    try:
+        lower, upper = np.asarray(lower, dtype=float), np.asarray(upper, dtype=float)
+    except (TypeError, ValueError) as exc:
+        raise TypeError("lower and upper must be numeric arrays of shape (N, n)") from exc
+    if lower.ndim != 2 or lower.shape != upper.shape or lower.shape[1] != unsafe.n or len(lower) == 0:
+        raise ValueError(f"lower and upper must both have shape (N, {unsafe.n}), got {lower.shape} and {upper.shape}")
+    if np.isnan(lower).any() or np.isnan(upper).any():
+        raise ValueError("lower and upper must not contain NaN")
     coords = checked_coordinates(unsafe) if coords is None else coords
     lo = np.minimum(lower[:-1], lower[1:])[:, coords]
     hi = np.maximum(upper[:-1], upper[1:])[:, coords]
@@ -161,6 +169,11 @@ def tube_separation(tube: Tube, unsafe: Box) -> tuple[np.ndarray, np.ndarray]:
 def terminal_slack(final: Box, target: Box) -> float:
     """``min`` over finite target faces of the distance from the final box to the
     boundary (positive inside)."""
+    if not isinstance(final, Box) or not isinstance(target, Box):
+        bad = "final" if not isinstance(final, Box) else "target"
+        raise TypeError(f"{bad} must be a Box, got {type(final if bad == 'final' else target).__name__}")
+    if final.n != target.n:
+        raise ValueError(f"final and target must have the same dimension, got {final.n} and {target.n}")
     lo_gap = final.lower - target.lower
     hi_gap = target.upper - final.upper
     gaps = np.concatenate([lo_gap[np.isfinite(target.lower)], hi_gap[np.isfinite(target.upper)]])
