@@ -112,7 +112,10 @@ GROUPS: dict[str, Group] = {
             "tests/test_gp_tabulated.py",
             "tests/test_power_gp.py",
             "tests/test_power_gp_api.py",
+            "tests/test_power_gp_api2.py",
+            "tests/test_power_gp_api3.py",
             "tests/test_power_bad_input.py",
+            "tests/test_power_bad_input_api.py",
         ),
     ),
     "certificate": Group(
@@ -124,7 +127,12 @@ GROUPS: dict[str, Group] = {
     # only through closed-loop MPC runs (10-50 s per mutant), which does not fit two hours
     "algorithms": Group(
         ("verimpc/algorithms/safety.py", "verimpc/algorithms/plant.py"),
-        ("tests/test_safety_controllers.py", "tests/test_power_algorithms.py", "tests/test_power_algorithms_tail.py"),
+        (
+            "tests/test_safety_controllers.py",
+            "tests/test_power_algorithms.py",
+            "tests/test_power_algorithms_tail.py",
+            "tests/test_power_bad_input_api.py",
+        ),
         # closed-loop runs and the long trajectory properties would cost every surviving mutant that long
         (
             "-k",
@@ -141,6 +149,7 @@ GROUPS: dict[str, Group] = {
             "tests/test_power_scalar.py",
             "tests/test_power_scalar_api.py",
             "tests/test_power_bad_input.py",
+            "tests/test_power_bad_input_api.py",
         ),
         timeout_multiplier=1.5,
     ),
