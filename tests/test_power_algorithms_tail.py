@@ -4,12 +4,14 @@ found by ``make mutate``'s survivors of the ``algorithms`` group)."""
 from __future__ import annotations
 
 import math
+import time
 from types import SimpleNamespace
 
 import numpy as np
+import pytest
 
 from verimpc import Box, MixedMonotoneSystem
-from verimpc.algorithms import closed_loop_system, safety_tail, verify_safety_controller
+from verimpc.algorithms import closed_loop_system, safety_tail, simulate_step, verify_safety_controller
 
 LIN2 = MixedMonotoneSystem(
     2,
@@ -112,3 +114,37 @@ def test_partition_of_a_2d_region_checks_every_cell():
     assert ok.success and ok.status == "verified" and ok.tubes == []
     assert ok.message == "pi_safe keeps all 4 start boxes safe for 2 periods"
     assert ok.horizon == 2 and ok.returns_to_safe is None and ok.min_separation > 0
+
+
+def test_partition_entries_must_be_integers_and_the_plant_step_has_21_samples():
+    prob = _toy([(5.0, 6.0)])
+    for bad in ([2.5], [True], [np.float64(3.0)]):
+        with pytest.raises(ValueError, match="partition"):
+            verify_safety_controller(prob, 2, w_bounds=Box([-W], [W]), region=Box([0.0], [1.0]), partition=bad)
+    x_next, times, states = simulate_step(DECAY, lambda x: np.zeros(1), [1.0], [0.0], 0.5)
+    assert times.shape == (21,) and states.shape == (21, 1)
+    np.testing.assert_allclose(times, np.linspace(0.0, 0.5, 21))
+    assert x_next[0] == pytest.approx(1.0, abs=1e-12)  # x' = u + w = 0
+
+
+def test_safety_tail_defaults_method_and_a_failed_tube():
+    w = Box([-W], [W])
+    prob = _toy([(2.5, 10.0)])
+    t0 = time.perf_counter()
+    res = safety_tail(prob, Box([1.0], [2.0]), 1, w)  # one period; gap 0.5 >= the default margin 0
+    assert res.success and 0.5 - 5e-3 <= res.min_separation <= 0.5 + 1e-9
+    assert 0.0 <= res.compute_time <= time.perf_counter() - t0
+    t0 = time.perf_counter()
+    bad = safety_tail(prob, Box([1.0], [2.6]), 1, w)
+    assert not bad.success and 0.0 <= bad.compute_time <= time.perf_counter() - t0
+    assert res.tube.enclosures is not None  # validated by default
+    rk4 = safety_tail(prob, Box([1.0], [2.0]), 1, w, method="rk4")
+    assert rk4.success and rk4.tube.enclosures is None
+    # a closed loop that explodes (x' = 400 x): no validated enclosure, reported as a failure
+    boom = SimpleNamespace(
+        system=DECAY, pi_safe=lambda x: 400.0 * x, unsafe_sets=[Box([1e300], [1e301])], safe_set=None, h=0.5, substeps=1
+    )
+    t0 = time.perf_counter()
+    res = safety_tail(boom, Box([1.0], [2.0]), 4, w)
+    assert not res.success and res.status == "tube-failed" and res.min_separation == -math.inf
+    assert 0.0 <= res.compute_time <= time.perf_counter() - t0
