@@ -148,3 +148,11 @@ def test_safety_tail_defaults_method_and_a_failed_tube():
     res = safety_tail(boom, Box([1.0], [2.0]), 4, w)
     assert not res.success and res.status == "tube-failed" and res.min_separation == -math.inf
     assert 0.0 <= res.compute_time <= time.perf_counter() - t0
+
+
+def test_verify_safety_controller_over_one_period_and_its_compute_time():
+    prob = _toy([(3.5, 10.0)])
+    t0 = time.perf_counter()
+    rep = verify_safety_controller(prob, 1, w_bounds=Box([-W], [W]), region=Box([0.0], [1.0]))
+    assert rep.success and rep.horizon == 1 and rep.boxes_checked == 1
+    assert 0.0 <= rep.compute_time <= time.perf_counter() - t0
