@@ -37,3 +37,19 @@ def test_default_g0_is_the_posterior_mean_at_x0_and_beta_ranges():
     assert beta_range(prob, "optimistic") == (0.0, 2.5)
     with pytest.raises(ValueError, match="strategy"):
         beta_range(prob, "cautious")
+
+
+@pytest.mark.parametrize("strategy", ["pessimistic", "optimistic"])
+def test_a_freshly_built_block_lp_gives_the_cached_plan(strategy):
+    """The block LPs are cached per size; a plan from freshly built LPs equals the plan from
+    the cached ones (the cache must not change results; it also makes a mutated LP
+    constructor visible when the cache was filled before)."""
+    from verimpc.scalar import _block_lp, plan
+
+    prob = ScalarProblem(0.0, (1.0, 2.0), GP, 2.0)
+    cached = plan(prob, strategy)
+    _block_lp.cache_clear()
+    fresh = plan(prob, strategy)
+    assert fresh.status == cached.status and fresh.feasible and cached.feasible
+    assert fresh.cost == pytest.approx(cached.cost, abs=1e-9)
+    assert fresh.u0 == pytest.approx(cached.u0, abs=1e-6)
