@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import math
 
+import numpy as np
 import pytest
 
 from verimpc.gp import GaussianProcess
@@ -53,3 +54,22 @@ def test_a_freshly_built_block_lp_gives_the_cached_plan(strategy):
     assert fresh.status == cached.status and fresh.feasible and cached.feasible
     assert fresh.cost == pytest.approx(cached.cost, abs=1e-9)
     assert fresh.u0 == pytest.approx(cached.u0, abs=1e-6)
+
+
+def test_realized_u1_and_cost_at_the_goal_boundary():
+    """eq. (37): 0 on the closed goal [lo, hi]; eq. (39): a first step landing within the
+    documented tolerance 1e-7 (1 + |lo| + |hi|) of the goal stops there."""
+    from verimpc.scalar import ScalarPlan, realized_cost, realized_u1
+
+    prob = ScalarProblem(0.0, (1.0, 2.0), GP, 2.0, g0=0.5)
+    assert realized_u1(prob, 1.0, 0.3) == 0.0 and realized_u1(prob, 2.0, -0.3) == 0.0
+    assert realized_u1(prob, 0.5, 0.2) == pytest.approx(0.3, abs=1e-15)
+    tol = 1e-7 * (1.0 + 1.0 + 2.0)
+    for x1 in (1.0 - 0.9 * tol, 2.0 + 0.9 * tol, 1.0, 2.0):
+        pl = ScalarPlan("pessimistic", "optimal", u0=x1 - 0.5)
+        assert realized_cost(prob, pl, lambda x: 10.0) == pytest.approx(abs(x1 - 0.5), abs=1e-15)
+    pl = ScalarPlan("pessimistic", "optimal", u0=1.0 - 1.1 * tol - 0.5)  # just outside: one more step
+    assert realized_cost(prob, pl, lambda x: np.array([0.0])) == pytest.approx(abs(pl.u0) + 1.1 * tol, rel=1e-6)
+    capped = ScalarProblem(0.0, (1.0, 2.0), GP, 2.0, g0=0.5, u_max=0.25)
+    pl = ScalarPlan("pessimistic", "optimal", u0=0.0)  # x1 = 0.5: the exact u1 = 0.25 = u_max is allowed
+    assert realized_cost(capped, pl, lambda x: 0.25) == pytest.approx(0.25, abs=1e-15)
