@@ -73,3 +73,13 @@ def test_realized_u1_and_cost_at_the_goal_boundary():
     capped = ScalarProblem(0.0, (1.0, 2.0), GP, 2.0, g0=0.5, u_max=0.25)
     pl = ScalarPlan("pessimistic", "optimal", u0=0.0)  # x1 = 0.5: the exact u1 = 0.25 = u_max is allowed
     assert realized_cost(capped, pl, lambda x: 0.25) == pytest.approx(0.25, abs=1e-15)
+
+
+def test_an_optimal_plan_has_no_message_and_random_problem_defaults():
+    from verimpc.scalar import plan, random_problem
+
+    pl = plan(ScalarProblem(0.0, (1.0, 2.0), GP, 2.0), "pessimistic")
+    assert pl.status == "optimal" and pl.message == ""
+    inst = random_problem(np.random.default_rng(0))
+    gp = inst.problem.gp
+    assert (float(gp.lengthscale[0]), gp.signal_variance, gp.noise_variance) == (1.0, 1.0, 1e-4)
