@@ -70,7 +70,7 @@ def test_safety_tail_takes_the_worst_unsafe_set_and_names_the_first_failing_one(
     res = safety_tail(_toy([(5.0, 6.0), (1.8, 10.0), (1.9, 3.0)]), Box([1.0], [2.0]), 4, w)
     assert not res.success and res.status == "unsafe" and "unsafe set 1" in res.message
     assert -0.2 - 5e-3 <= res.min_separation <= -0.2 + 1e-9  # the worst so far (sets 0 and 1)
-    assert math.isfinite(res.compute_time) and res.compute_time >= 0.0
+    assert math.isfinite(res.wall_time) and res.wall_time >= 0.0
     # the default integration grid: 4 times the problem's substeps per period
     assert len(res.tube.times) == 4 * 4 * 4 + 1
     assert len(safety_tail(_toy([(5.0, 6.0)], substeps=2), Box([1.0], [2.0]), 3, w).tube.times) == 3 * 8 + 1
@@ -133,10 +133,10 @@ def test_safety_tail_defaults_method_and_a_failed_tube():
     t0 = time.perf_counter()
     res = safety_tail(prob, Box([1.0], [2.0]), 1, w)  # one period; gap 0.5 >= the default margin 0
     assert res.success and 0.5 - 5e-3 <= res.min_separation <= 0.5 + 1e-9
-    assert 0.0 <= res.compute_time <= time.perf_counter() - t0
+    assert 0.0 <= res.wall_time <= time.perf_counter() - t0
     t0 = time.perf_counter()
     bad = safety_tail(prob, Box([1.0], [2.6]), 1, w)
-    assert not bad.success and 0.0 <= bad.compute_time <= time.perf_counter() - t0
+    assert not bad.success and 0.0 <= bad.wall_time <= time.perf_counter() - t0
     assert res.tube.enclosures is not None  # validated by default
     rk4 = safety_tail(prob, Box([1.0], [2.0]), 1, w, method="rk4")
     assert rk4.success and rk4.tube.enclosures is None
@@ -147,7 +147,7 @@ def test_safety_tail_defaults_method_and_a_failed_tube():
     t0 = time.perf_counter()
     res = safety_tail(boom, Box([1.0], [2.0]), 4, w)
     assert not res.success and res.status == "tube-failed" and res.min_separation == -math.inf
-    assert 0.0 <= res.compute_time <= time.perf_counter() - t0
+    assert 0.0 <= res.wall_time <= time.perf_counter() - t0
 
 
 def test_verify_safety_controller_over_one_period_and_its_compute_time():
@@ -155,4 +155,4 @@ def test_verify_safety_controller_over_one_period_and_its_compute_time():
     t0 = time.perf_counter()
     rep = verify_safety_controller(prob, 1, w_bounds=Box([-W], [W]), region=Box([0.0], [1.0]))
     assert rep.success and rep.horizon == 1 and rep.boxes_checked == 1
-    assert 0.0 <= rep.compute_time <= time.perf_counter() - t0
+    assert 0.0 <= rep.wall_time <= time.perf_counter() - t0

@@ -115,7 +115,7 @@ ENTRY_POINTS = {
     ),
     "beta_range": (
         beta_range,
-        lambda: {"problem": PROBLEM, "strategy": "optimistic"},
+        lambda: {"problem": PROBLEM, "strategy": "Optimism"},
         {"problem": ("wrong_type", "string", "nan"), "strategy": ("wrong_type", "string", "nan")},
     ),
     "realized_u1": (

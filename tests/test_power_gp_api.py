@@ -270,7 +270,7 @@ def test_table_slack_is_the_documented_formula():
     s_lo, s_hi = tb.slack(b_lo, b_hi)
     for i, gp in enumerate(m.gps):
         d = len(m.inputs[i])
-        c = smoothness_constants(gp, d)
+        c = smoothness_constants(gp, d=d)
         h = np.asarray(tb.grid_spacing[i])
         hl = h / gp.lengthscales(d)
         e_mu = float(np.sum(np.asarray(c.M) * h**2)) / 8.0
@@ -296,7 +296,7 @@ def test_table_outside_the_domain_widens_by_the_lipschitz_bound():
     m = DisturbanceModel([gp], [0])
     dom = Box([-1.0], [1.0])
     tb = TabulatedBounds(m, dom, spacing=0.05)
-    c = smoothness_constants(gp, 1)
+    c = smoothness_constants(gp, d=1)
     cap = c.global_bounds(1.0, 2.0)  # -/+ (sup_mu + beta sqrt(sf))
     uncapped = 0
     for lo, hi, e in (([0.5], [1.6], 0.6), ([-2.2], [0.2], 1.2), ([-1.5], [1.25], 0.5), ([0.2], [1.05], 0.05)):
@@ -311,7 +311,7 @@ def test_table_outside_the_domain_widens_by_the_lipschitz_bound():
         mean, std = gp.predict(x)
         assert got[0][0] <= np.min(mean - std) and got[1][0] >= np.max(mean + 2.0 * std)
         ti = TabulatedBounds(m, dom, spacing=0.05, outside="interval").bounds(lo, hi, 1.0, 2.0)
-        ref_i = interval_bounds(gp, lo, hi, (1.0, 2.0), "sound")
+        ref_i = interval_bounds(gp, lo, hi, (1.0, 2.0), method="sound")
         assert (ti[0][0], ti[1][0]) == pytest.approx(ref_i, abs=1e-14)
     assert uncapped >= 3  # the widening itself is pinned, not only the cap
 
@@ -369,7 +369,7 @@ def test_table_bounds_are_sound_and_within_the_cell_margin(noise):
     gp = GaussianProcess(ell, sf, noise).fit([[-1.0], [0.0], [0.4], [1.5]], [0.5, -0.6, 0.2, 1.0])
     m = DisturbanceModel([gp], [0])
     tb = TabulatedBounds(m, Box([-2.0], [2.0]), spacing=0.1)
-    c = smoothness_constants(gp, 1)
+    c = smoothness_constants(gp, d=1)
     h = tb.grid_spacing[0][0]
     e_mu = float(c.M[0]) * h * h / 8.0
     rng = np.random.default_rng(5)

@@ -47,7 +47,7 @@ def test_table_slack_for_multipliers_below_one():
     s_lo, s_hi = tb.slack(0.3, 0.7)
     for i, gp in enumerate(m.gps):
         d = len(m.inputs[i])
-        c = smoothness_constants(gp, d)
+        c = smoothness_constants(gp, d=d)
         h = np.asarray(tb.grid_spacing[i])
         hl = h / gp.lengthscales(d)
         sf = math.sqrt(gp.signal_variance)
@@ -86,7 +86,7 @@ def test_table_outside_the_domain_in_two_coordinates_sums_the_excesses():
     gp = GaussianProcess([0.8, 1.6], 2.0, 1e-3).fit([[0.0, 0.0], [0.5, -0.5]], [0.3, -0.2])
     m = DisturbanceModel([gp], [(0, 1)])
     tb = TabulatedBounds(m, Box([-1.0, -1.0], [1.0, 1.0]), spacing=0.1)
-    c = smoothness_constants(gp, 2)
+    c = smoothness_constants(gp, d=2)
     lo, hi = np.array([0.2, -1.1]), np.array([1.05, 0.3])  # out by 0.05 in x0 and 0.1 in x1
     got = tb.bounds(lo, hi, 1.0, 1.0)
     clamped = tb.bounds(np.clip(lo, -1, 1), np.clip(hi, -1, 1), 1.0, 1.0)

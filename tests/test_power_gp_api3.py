@@ -45,7 +45,7 @@ def test_smoothness_constants_default_dimension():
     """d defaults to the data's input dimension (a scalar lengthscale on 2-D data), else to
     the lengthscale's size."""
     gp2 = GaussianProcess(0.8, 1.5, 1e-3).fit([[0.0, 0.0], [1.0, 0.5]], [0.3, -0.2])
-    a, b = smoothness_constants(gp2), smoothness_constants(gp2, 2)
+    a, b = smoothness_constants(gp2), smoothness_constants(gp2, d=2)
     np.testing.assert_array_equal(a.lengthscale, b.lengthscale)
     assert a.lengthscale.shape == (2,) and a.lip_mu == b.lip_mu
     unfitted = smoothness_constants(GaussianProcess([1.0, 2.0, 3.0], 1.0, 1e-3))

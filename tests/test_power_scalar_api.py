@@ -34,13 +34,13 @@ def test_default_g0_is_the_posterior_mean_at_x0_and_beta_ranges():
     prob = ScalarProblem(0.4, (1.0, 2.0), GP, 2.5)
     assert prob.g0 == pytest.approx(float(GP.predict([0.4])[0][0]), abs=1e-15)
     assert prob.u_max == math.inf
-    assert beta_range(prob, "pessimistic") == (2.5, 2.5)
-    assert beta_range(prob, "optimistic") == (0.0, 2.5)
+    assert beta_range(prob, "Pessimism") == (2.5, 2.5)
+    assert beta_range(prob, "Optimism") == (0.0, 2.5)
     with pytest.raises(ValueError, match="strategy"):
         beta_range(prob, "cautious")
 
 
-@pytest.mark.parametrize("strategy", ["pessimistic", "optimistic"])
+@pytest.mark.parametrize("strategy", ["Pessimism", "Optimism"])
 def test_a_freshly_built_block_lp_gives_the_cached_plan(strategy):
     """The block LPs are cached per size; a plan from freshly built LPs equals the plan from
     the cached ones (the cache must not change results; it also makes a mutated LP
@@ -66,19 +66,19 @@ def test_realized_u1_and_cost_at_the_goal_boundary():
     assert realized_u1(prob, 0.5, 0.2) == pytest.approx(0.3, abs=1e-15)
     tol = 1e-7 * (1.0 + 1.0 + 2.0)
     for x1 in (1.0 - 0.9 * tol, 2.0 + 0.9 * tol, 1.0, 2.0):
-        pl = ScalarPlan("pessimistic", "optimal", u0=x1 - 0.5)
+        pl = ScalarPlan(strategy="Pessimism", status="optimal", u0=x1 - 0.5)
         assert realized_cost(prob, pl, lambda x: 10.0) == pytest.approx(abs(x1 - 0.5), abs=1e-15)
-    pl = ScalarPlan("pessimistic", "optimal", u0=1.0 - 1.1 * tol - 0.5)  # just outside: one more step
+    pl = ScalarPlan(strategy="Pessimism", status="optimal", u0=1.0 - 1.1 * tol - 0.5)  # just outside: one more step
     assert realized_cost(prob, pl, lambda x: np.array([0.0])) == pytest.approx(abs(pl.u0) + 1.1 * tol, rel=1e-6)
     capped = ScalarProblem(0.0, (1.0, 2.0), GP, 2.0, g0=0.5, u_max=0.25)
-    pl = ScalarPlan("pessimistic", "optimal", u0=0.0)  # x1 = 0.5: the exact u1 = 0.25 = u_max is allowed
+    pl = ScalarPlan(strategy="Pessimism", status="optimal", u0=0.0)  # x1 = 0.5: the exact u1 = 0.25 = u_max is allowed
     assert realized_cost(capped, pl, lambda x: 0.25) == pytest.approx(0.25, abs=1e-15)
 
 
 def test_an_optimal_plan_has_no_message_and_random_problem_defaults():
     from verimpc.scalar import plan, random_problem
 
-    pl = plan(ScalarProblem(0.0, (1.0, 2.0), GP, 2.0), "pessimistic")
+    pl = plan(ScalarProblem(0.0, (1.0, 2.0), GP, 2.0), "Pessimism")
     assert pl.status == "optimal" and pl.message == ""
     inst = random_problem(np.random.default_rng(0))
     gp = inst.problem.gp
