@@ -315,6 +315,37 @@ def _read(g: EmbeddingGraph, fun: ca.Function) -> None:
                 f"operation '{name}' (casadi OP_{name.upper()}) has no validated interval rule"
             )
     g.outputs = outputs
+    _prune(g)
+
+
+def _prune(g: EmbeddingGraph) -> None:
+    """Drop the nodes no output depends on (e.g. the two ``ifz`` halves that became one
+    ``select``): an interval evaluation of a dead ``ifz`` of an infinite constant would
+    poison the step although nothing uses it.  Leaves are kept; order is preserved."""
+    live = [False] * len(g.nodes)
+    stack = list(g.outputs)
+    while stack:
+        i = stack.pop()
+        if not live[i]:
+            live[i] = True
+            stack.extend(g.nodes[i].args)
+    for i, node in enumerate(g.nodes):
+        if node.op in ("x", "u", "w"):
+            live[i] = True
+    if all(live):
+        return
+    new_id: dict[int, int] = {}
+    nodes, deps = [], []
+    for i, node in enumerate(g.nodes):
+        if live[i]:
+            new_id[i] = len(nodes)
+            nodes.append(Node(node.op, tuple(new_id[a] for a in node.args), node.value))
+            deps.append(g.deps[i])
+    g.nodes, g.deps = nodes, deps
+    g.outputs = [new_id[o] for o in g.outputs]
+    g._index = {
+        (nd.op, nd.args, nd.value if nd.op != "const" else repr(nd.value)): k for k, nd in enumerate(nodes)
+    }
 
 
 def deterministic_coordinates(

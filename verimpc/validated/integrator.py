@@ -162,6 +162,11 @@ class StepFunction:
             r = A.intersect(r2, r3)
             e = A.add(A.add(c0_leaf[i], A.mul(A.exact(dt), c0)), A.add(A.mul(half_dt2, c1), A.mul(dt3_3, c2)))
             e = A.intersect(e, r)  # both enclose z(dt)
+            out_node = graph.nodes[graph.outputs[graph.leaf_output[i]]]
+            if out_node.op == "const" and out_node.value == 0.0:
+                # an identically zero right-hand side (a constant of motion): the exact
+                # solution keeps its start value, so the leaf's interval is exact as it is
+                r = e = c0_leaf[i]
             values_i = (B1[i], coefs[i][0], new_a2[i], a2[i], c0, new_a2_3[i], r, e)
             for key, iv in zip(_DETAIL_KEYS, values_i, strict=True):
                 rows[key].append(iv)

@@ -331,6 +331,11 @@ class TaylorArith:
         """``x`` if ``cond != 0`` else ``y``; the coefficient-wise hull when undecided
         (valid since ``s >= 0``)."""
         certain, possible = self._nonzero(cond)
+        if x.nonfinite and y.nonfinite:
+            # both branches unbounded (e.g. the +-inf of a pole branch of a quotient): the
+            # result is unbounded too; whoever uses it poisons the step (a select whose
+            # condition discards it does not)
+            return x
         if x.nonfinite or y.nonfinite:
             A = self.A
             A.poison_if(possible if x.nonfinite else A.B.logical_not(certain))
@@ -484,6 +489,14 @@ def evaluate_graph(
         if op == "select" and not args[0].nonfinite:
             values[i] = T.select(*args)
             continue
+        if op in _COMPARISONS and sum(a.nonfinite for a in args) == 1:
+            # a comparison with an infinite constant (``|x| == inf`` of an overflow test):
+            # decided, since every other value is finite (or the step is poisoned anyway)
+            inf_node = graph.nodes[node.args[0] if args[0].nonfinite else node.args[1]]
+            const = inf_node.value if inf_node.op == "const" else math.nan
+            if not math.isnan(const):
+                values[i] = TM(A.const(_compare_with_infinity(op, const, args[0].nonfinite)))
+                continue
         if any(a.nonfinite for a in args):  # an inf/nan constant outside an if_else: always fail
             A.poison_terms.append(math.nan)
             values[i] = TM(A.const(0.0))
@@ -493,6 +506,21 @@ def evaluate_graph(
     done = [v for v in values if v is not None]
     assert len(done) == len(values)  # nodes are in topological order: every one is evaluated
     return [done[o] for o in graph.outputs], done
+
+
+_COMPARISONS = ("lt", "le", "eq", "ne")
+
+
+def _compare_with_infinity(op: str, const: float, const_first: bool) -> float:
+    """``a op b`` (1.0 or 0.0) when one side is the infinite constant ``const`` and the other
+    any finite number."""
+    if op == "eq":
+        return 0.0
+    if op == "ne":
+        return 1.0
+    # lt / le with a finite x: x < +inf, not x < -inf; +inf < x never, -inf < x always
+    finite_below = const > 0  # x < const
+    return float(not finite_below) if const_first else float(finite_below)
 
 
 def _powi(T: TaylorArith, a: TM, k: int) -> TM:
