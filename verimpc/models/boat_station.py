@@ -69,7 +69,14 @@ import numpy as np
 from ..backend import backend_of
 from ..boxes import Box
 from ..system import MixedMonotoneSystem
-from .error_coordinates import GaussianSum, MapEnclosure, ModeEmbedding, dead_zone, gaussian_sum_tables
+from .error_coordinates import (
+    CorrectedEmbedding,
+    GaussianSum,
+    MapEnclosure,
+    dead_zone,
+    gaussian_sum_tables,
+    interval_product,
+)
 
 __all__ = [
     "BoatStationKeeping",
@@ -258,7 +265,8 @@ def _field(ctrl: BoatStationKeeping, form: str):
 
 
 def _demands(ctrl: BoatStationKeeping):
-    """``(u2 demand, u1 demand, v)`` as a function of ``w = (e_x, e_y, x, y, mu_x, mu_x', mu_y, mu_y')``."""
+    """``(u2 demand, u1 demand, v, lat, cos psi, sin psi)`` as a function of
+    ``w = (e_x, e_y, x, y, mu_x, mu_x', mu_y, mu_y')``."""
 
     def f(z, u, w):
         B = backend_of(z, w)
@@ -266,36 +274,54 @@ def _demands(ctrl: BoatStationKeeping):
         bx, dbx, by, dby, sx, sy = ctrl.targets(B, x, y, mx, dmx, my, dmy)
         qx, qy = ex + bx, ey + by
         v = B.sqrt(qx**2 + qy**2)
-        a, lat = ctrl.demand(B, qx / v, -qy / v, ex, ey, dbx, dby, sx, sy)
+        c, s = qx / v, -qy / v
+        a, lat = ctrl.demand(B, c, s, ex, ey, dbx, dby, sx, sy)
         vm = B.maximum(v, ctrl.v_min)
-        return B.stack([lat / (0.15 * vm * vm), v + a, v])
+        return B.stack([lat / (0.15 * vm * vm), v + a, v, lat, c, s])
 
     return f
 
 
-def _mode_embedding(ctrl: BoatStationKeeping) -> ModeEmbedding:
-    """The linear field on boxes where the demands provably do not saturate (and
-    ``v >= v_min``), intersected with the two exact saturated forms everywhere."""
-    from ..auto import mixed_monotone
+def _correction(ctrl: BoatStationKeeping):
+    """The range of the saturation correction of the dead-zone form (``_field``) over a
+    box, from the ranges of the demands: ``-d1 c - corr s`` and ``d1 s - corr c`` with
+    ``d1 = dz(v + a)``, ``corr = (rho^2 - 1) lat - 0.15 v^2 dz(U2)``, ``rho = min(v / v_min,
+    1)``; every factor's range is monotone in its argument's, so the corner products are
+    exact; all of it is ``[0, 0]`` where no input saturates and ``v >= v_min``."""
 
-    def admissible(dl: np.ndarray, dh: np.ndarray) -> np.ndarray:
+    def correction(B: Any, lo: list, hi: list) -> tuple[list, list]:
+        (u2l, val, vl, latl, cl, sl), (u2h, vah, vh, lath, ch, sh) = lo, hi
+        d1 = (dead_zone(B, val, ctrl.u1_max), dead_zone(B, vah, ctrl.u1_max))
+        d2 = (dead_zone(B, u2l, ctrl.u2_max), dead_zone(B, u2h, ctrl.u2_max))
+        v0, v1 = B.maximum(vl, 0.0), B.maximum(vh, 0.0)  # v = |q| >= 0
+        r0, r1 = B.minimum(v0 / ctrl.v_min, 1.0), B.minimum(v1 / ctrl.v_min, 1.0)
+        t1 = interval_product(B, r0 * r0 - 1.0, r1 * r1 - 1.0, latl, lath)
+        t2 = interval_product(B, v0 * v0, v1 * v1, *d2)
+        corr = (t1[0] - 0.15 * t2[1], t1[1] - 0.15 * t2[0])
+        dc = interval_product(B, *d1, cl, ch)
+        cs = interval_product(B, *corr, sl, sh)
+        ds = interval_product(B, *d1, sl, sh)
+        cc = interval_product(B, *corr, cl, ch)
+        zero = 0.0 * vl
         return (
-            (dl[:, 0] >= -ctrl.u2_max)
-            & (dh[:, 0] <= ctrl.u2_max)
-            & (dl[:, 1] >= -ctrl.u1_max)
-            & (dh[:, 1] <= ctrl.u1_max)
-            & (dl[:, 2] >= ctrl.v_min)
+            [-dc[1] - cs[1], ds[0] - cc[1], zero, zero],
+            [-dc[0] - cs[0], ds[1] - cc[0], zero, zero],
         )
 
-    return ModeEmbedding(
-        [
-            mixed_monotone(_field(ctrl, "saturated"), 4, 0, 6, name="boat error loop (saturated)"),
-            mixed_monotone(_field(ctrl, "dead-zone"), 4, 0, 6, name="boat error loop (dead zone)"),
-        ],
+    return correction
+
+
+def _corrected_embedding(ctrl: BoatStationKeeping) -> CorrectedEmbedding:
+    """The linear field plus the range of its saturation correction over the box
+    (:class:`~verimpc.models.error_coordinates.CorrectedEmbedding`): exact where nothing
+    saturates, valid everywhere, continuous (validated tubes)."""
+    from ..auto import mixed_monotone  # noqa: PLC0415
+
+    return CorrectedEmbedding(
         mixed_monotone(_field(ctrl, "linear"), 4, 0, 6, name="boat error loop (linear)"),
-        mixed_monotone(_demands(ctrl), 3, 0, 8, method="best", name="boat demands"),
+        mixed_monotone(_demands(ctrl), 6, 0, 8, name="boat demands"),
         slice(2, 6),
-        admissible,
+        _correction(ctrl),
     )
 
 
@@ -323,7 +349,7 @@ class BoatErrorCoordinates:
             gaussian_sum_tables(controller.mean_x, domain[0], domain[1], spacing),
             gaussian_sum_tables(controller.mean_y, domain[2], domain[3], spacing),
         ]
-        self._embedding = _mode_embedding(controller)
+        self._embedding = _corrected_embedding(controller)
         self.system = MixedMonotoneSystem(
             4,
             0,

@@ -5,19 +5,21 @@ controllers (:mod:`verimpc.models.boat_station`, :mod:`verimpc.models.wind_hover
   written with backend operations (so a controller can feed it forward);
 * :class:`RangeTable`: sound ranges of a smooth scalar function over intervals;
 * :func:`dead_zone`: ``a - sat(a)`` in a form whose natural interval is exact;
-* :class:`ModeEmbedding`: the embedding of a closed loop that is linear (and
-  contracting) where its inputs do not saturate and exactly nonlinear elsewhere: on every
-  box it intersects the decompositions of the exact forms and, when an interval
-  enclosure of the input demands over the box stays inside the input box, the linear
-  form (valid there);
-* :class:`MapEnclosure`: outer enclosures of a map over batches of boxes (natural
-  interval evaluation by :func:`verimpc.auto.mixed_monotone`, with the map's argument
-  passed as the "disturbance", which varies over the whole box).
+* :func:`interval_product`: the exact range of a product of two intervals;
+* :class:`CorrectedEmbedding`: the embedding of a closed loop ``f = f_lin + c`` that is
+  linear (and contracting) where its inputs do not saturate: on every box, the linear
+  form's decomposition plus the range of the saturation correction ``c`` over the box,
+  computed from an interval enclosure of the input demands (``c`` is zero where nothing
+  saturates).  Continuous in the corners and written with backend operations, so the
+  validated integrator (:mod:`verimpc.validated`) can trace it;
+* :class:`MapEnclosure`: rigorous outer enclosures of a map over batches of boxes
+  (natural interval evaluation in outward-rounded interval arithmetic).
 
-Why the mode switch keeps a decomposition monotone: each candidate is a decomposition
-valid on the boxes where it is used, and the linear form's validity condition holds on
-every sub-box of a box where it holds; so on a smaller box at least the same candidates
-are used, and the maximum of the lower (minimum of the upper) bounds can only tighten.
+Why the sum bounds the field on the faces of a box (the condition of the embedding
+theorem, Mueller's face condition): on the face ``x_i = lo_i`` of ``[lo, hi]`` the linear
+decomposition bounds ``f_lin,i`` from below, and the minimum of ``c_i`` over the whole
+box bounds ``c_i`` there; so their sum bounds ``f_i = f_lin,i + c_i`` from below (upper
+bounds alike).
 """
 
 from __future__ import annotations
@@ -36,7 +38,8 @@ __all__ = [
     "RangeTable",
     "gaussian_sum_tables",
     "dead_zone",
-    "ModeEmbedding",
+    "CorrectedEmbedding",
+    "interval_product",
     "MapEnclosure",
     "joint_embedding",
 ]
@@ -203,101 +206,126 @@ def dead_zone(B: Any, a: Any, m: float) -> Any:
     return B.maximum(a - m, 0.0) + B.minimum(a + m, 0.0)
 
 
-class ModeEmbedding:
-    """Both halves of the embedding of a closed loop (see the module docstring).
+def interval_product(B: Any, al: Any, ah: Any, bl: Any, bh: Any) -> tuple[Any, Any]:
+    """The range ``[min, max]`` of ``a b`` over ``a in [al, ah]``, ``b in [bl, bh]`` (the
+    four corner products; exact, and ``[0, 0]`` when either factor is ``[0, 0]``)."""
+    p1, p2, p3, p4 = al * bl, al * bh, ah * bl, ah * bh
+    return (
+        B.minimum(B.minimum(p1, p2), B.minimum(p3, p4)),
+        B.maximum(B.maximum(p1, p2), B.maximum(p3, p4)),
+    )
+
+
+class CorrectedEmbedding:
+    """Both halves of the embedding of a closed loop ``f = f_lin + c`` that is linear (and
+    contracting) where its inputs do not saturate (module docstring).
+
+    On a box ``[x, xh]`` the lower half of component ``i`` is ::
+
+        max( lin_i(x, xh) + min c_i([x, xh]),  exact_i(x, xh) for each exact form )
+
+    where ``lin`` is the decomposition of the unsaturated form, ``c = f - f_lin`` the
+    saturation correction (zero where no input saturates) and ``[min c_i, max c_i]`` its
+    range over the whole box, computed by ``correction`` from the enclosures of the input
+    demands over the box.  Each term bounds ``f_i`` from below on the face ``x_i = x``
+    of the box (``lin_i`` on the face, the correction on the whole box), so the maximum is
+    a valid lower bound too; every term is a continuous function of the corners, so the
+    embedding is continuous (what :mod:`verimpc.validated` needs), unlike a mode switch.
+    Written with backend operations: it runs on numpy batches and traces on CasADi.
 
     Parameters
     ----------
-    exact : sequence of MixedMonotoneSystem
-        Decompositions of the exact closed loop (same ``n``, ``m = 0``, ``p``);
-        intersected on every box.
     linear : MixedMonotoneSystem
-        The closed loop where nothing saturates.
+        The closed loop where nothing saturates (``m = 0``).
     demands : MixedMonotoneSystem
-        A map ``w = (z, w[aux]) -> demands`` (as a function of its disturbance argument).
+        The map ``w = (z, w[aux]) -> demands`` (its disturbance argument is the input of
+        the map; the map's enclosure over the box is its embedding at ``[w, wh]``).
     aux : slice
-        The disturbance channels that ``demands`` takes after ``z``.
-    admissible : callable ``(low (N, k), high (N, k)) -> bool (N,)``
-        True where the demands' enclosure proves that ``linear`` is the exact field.
-    splits : dict ``{coordinate: pieces}``, optional
-        Enclose the demands as the hull of their enclosures over a uniform split of
-        the box along these state coordinates (tighter; the cost grows with the
-        product of the pieces).
+        The disturbance channels of the closed loop that ``demands`` takes after ``z``.
+    correction : callable ``(B, lo, hi) -> (c_lo, c_hi)``
+        The range of the correction of every component (sequences of ``n`` backend
+        values) from the demands' enclosure (``lo[k]``, ``hi[k]``: the ends of demand ``k``).
+    exact : sequence of MixedMonotoneSystem, optional
+        Decompositions of the exact closed loop, intersected as well.
     """
 
     def __init__(
         self,
-        exact: Sequence[MixedMonotoneSystem],
         linear: MixedMonotoneSystem,
         demands: MixedMonotoneSystem,
         aux: slice,
-        admissible: Callable[[np.ndarray, np.ndarray], np.ndarray],
-        splits: dict | None = None,
+        correction: Callable[..., tuple[Sequence[Any], Sequence[Any]]],
+        exact: Sequence[MixedMonotoneSystem] = (),
     ) -> None:
-        self.splits = dict(splits or {})
-        self.exact = list(exact)
         self.linear = linear
         self.demands = demands
         self.aux = aux
-        self.admissible = admissible
+        self.correction = correction
+        self.exact = list(exact)
 
     def __call__(self, x: Any, xh: Any, u: Any, w: Any, wh: Any) -> tuple[Any, Any]:
-        scalar = isinstance(x, list)
-        x, xh, w, wh = (np.atleast_2d(np.asarray(a, dtype=float)) for a in (x, xh, w, wh))
-        N = x.shape[0]
-        lo, hi = np.minimum(x, xh), np.maximum(x, xh)
-        u0 = np.zeros((N, 0))
-        wlo, whi = np.minimum(w, wh), np.maximum(w, wh)
+        B = backend_of(x, xh, w, wh)
+        if B.name == "scalar":
+            B = backend_of(np.zeros(1))
+            low, high = self(np.asarray(x, float)[None], np.asarray(xh, float)[None], None, np.asarray(w, float)[None],
+                             np.asarray(wh, float)[None])
+            return low[0].tolist(), high[0].tolist()
+        n, k = self.linear.n, self.demands.n
+        if B.name == "numpy":
+            x, xh, w, wh = (np.atleast_2d(np.asarray(a, dtype=float)) for a in (x, xh, w, wh))
+            N = x.shape[0]
+            u0 = np.zeros((N, 0))
+            zk = np.zeros((N, k))
+            a_lo, a_hi = np.hstack([x, w[:, self.aux]]), np.hstack([xh, wh[:, self.aux]])
+
+            def col(v: Any, i: int) -> Any:
+                return v[:, i]
+
+            def stack(parts: list) -> Any:
+                return np.column_stack(parts)
+        else:
+            u0 = ca_empty()
+            zk = B.vector(np.zeros(k))
+            a_lo, a_hi = B.stack([x, w[self.aux]]), B.stack([xh, wh[self.aux]])
+
+            def col(v: Any, i: int) -> Any:
+                return v[i]
+
+            stack = B.stack
         with np.errstate(all="ignore"):
-            dl, dh = self._demands(lo, hi, wlo[:, self.aux], whi[:, self.aux])
-            ok = np.asarray(self.admissible(dl, dh), dtype=bool)
-            low = np.full(x.shape, -np.inf)
-            high = np.full(x.shape, np.inf)
+            dl, dh = joint_embedding(self.demands)(zk, zk, u0, a_lo, a_hi)
+            c_lo, c_hi = self.correction(B, [col(dl, i) for i in range(k)], [col(dh, i) for i in range(k)])
+            la, lb = joint_embedding(self.linear)(x, xh, u0, w, wh)
+            low = stack([col(la, i) + c_lo[i] for i in range(n)])
+            high = stack([col(lb, i) + c_hi[i] for i in range(n)])
             for s in self.exact:
                 a, b = joint_embedding(s)(x, xh, u0, w, wh)
-                low = np.fmax(low, np.asarray(a, dtype=float))
-                high = np.fmin(high, np.asarray(b, dtype=float))
-            if ok.any():
-                a, b = joint_embedding(self.linear)(x, xh, u0, w, wh)
-                m = ok[:, None]
-                low = np.where(m, np.fmax(low, np.asarray(a, dtype=float)), low)
-                high = np.where(m, np.fmin(high, np.asarray(b, dtype=float)), high)
-        if scalar:
-            return low[0].tolist(), high[0].tolist()
+                if B.name == "numpy":
+                    low, high = np.fmax(low, np.asarray(a, dtype=float)), np.fmin(high, np.asarray(b, dtype=float))
+                else:
+                    low, high = B.maximum(low, a), B.minimum(high, b)
+        if B.name == "numpy":  # a diverged box (inf - inf) is unbounded, never NaN
+            low = np.where(np.isnan(low), -np.inf, low)
+            high = np.where(np.isnan(high), np.inf, high)
         return low, high
 
-    def _demands(self, lo: np.ndarray, hi: np.ndarray, alo: np.ndarray, ahi: np.ndarray) -> tuple:
-        """Enclosure of the demands over each box (hull over the split pieces)."""
-        N = len(lo)
-        if self.splits:
-            pieces = [(i, k) for i, k in self.splits.items() if k > 1]
-            grids = np.stack(np.meshgrid(*[np.arange(k) for _, k in pieces], indexing="ij"), -1).reshape(
-                -1, len(pieces)
-            )
-            K = len(grids)
-            slo = np.repeat(lo, K, axis=0)
-            shi = np.repeat(hi, K, axis=0)
-            idx = np.tile(grids, (N, 1))
-            for col, (i, k) in enumerate(pieces):
-                w = (hi[:, i] - lo[:, i]) / k
-                base = np.repeat(lo[:, i], K)
-                step = np.repeat(w, K)
-                slo[:, i] = base + idx[:, col] * step
-                shi[:, i] = np.where(idx[:, col] == k - 1, np.repeat(hi[:, i], K), base + (idx[:, col] + 1) * step)
-            alo, ahi = np.repeat(alo, K, axis=0), np.repeat(ahi, K, axis=0)
-        else:
-            slo, shi, K = lo, hi, 1
-        zk = np.zeros((len(slo), self.demands.n))
-        dl, dh = joint_embedding(self.demands)(
-            zk, zk, np.zeros((len(slo), 0)), np.hstack([slo, alo]), np.hstack([shi, ahi])
-        )
-        dl = np.asarray(dl, dtype=float).reshape(N, K, -1).min(axis=1)
-        dh = np.asarray(dh, dtype=float).reshape(N, K, -1).max(axis=1)
-        return dl, dh
+
+def ca_empty() -> Any:
+    """An empty CasADi column (no inputs)."""
+    import casadi as ca  # noqa: PLC0415
+
+    return ca.SX(0, 1)
 
 
 class MapEnclosure:
-    """Outer enclosure of a map ``y = F(a)`` over boxes of ``a``.
+    """Outer enclosure of a map ``y = F(a)`` over boxes of ``a``, rigorous in floating point.
+
+    The enclosure is the natural interval evaluation of ``F`` (the decomposition of
+    :func:`verimpc.auto.mixed_monotone` of the map, with the map's argument passed as the
+    "disturbance", which varies over the whole box), evaluated in the outward-rounded
+    interval arithmetic of :mod:`verimpc.validated.interval`: the returned boxes contain
+    the exact real range of that decomposition, hence of ``F``.  A box on which the
+    evaluation meets a domain violation or an overflow gets ``(-inf, inf)``.
 
     Parameters
     ----------
@@ -307,17 +335,40 @@ class MapEnclosure:
     """
 
     def __init__(self, fn: Callable[[Any], Any], n_in: int, n_out: int, name: str = "map") -> None:
-        from ..auto import mixed_monotone
+        from ..auto import mixed_monotone  # noqa: PLC0415
+        from ..validated.graph import trace_embedding  # noqa: PLC0415
 
         self.n_in, self.n_out = int(n_in), int(n_out)
+        self.name = name
         self._sys = mixed_monotone(lambda x, u, w: fn(w), self.n_out, 0, self.n_in, name=name)
+        self._graph = trace_embedding(self._sys)
 
     def __call__(self, lower: np.ndarray, upper: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Enclosures of ``F`` over the rows ``[lower[k], upper[k]]`` (N, n_in): (N, n_out) each."""
-        lower, upper = np.atleast_2d(lower), np.atleast_2d(upper)
+        from ..backend import NUMPY  # noqa: PLC0415
+        from ..validated.interval import Arith  # noqa: PLC0415
+        from ..validated.taylor import TM, TaylorArith, evaluate_graph  # noqa: PLC0415
+
+        lower, upper = np.atleast_2d(np.asarray(lower, dtype=float)), np.atleast_2d(np.asarray(upper, dtype=float))
         lo, hi = np.minimum(lower, upper), np.maximum(lower, upper)
-        N = len(lo)
-        z = np.zeros((N, self.n_out))
+        N, g = len(lo), self._graph
+        out_lo = np.full((N, self.n_out), -np.inf)
+        out_hi = np.full((N, self.n_out), np.inf)
+        ok = np.all(np.isfinite(lo) & np.isfinite(hi), axis=1)
+        if not ok.any():
+            return out_lo, out_hi
+        lo, hi = lo[ok], hi[ok]
+        A = Arith(NUMPY, 0.0)
+        T = TaylorArith(A, 0.0)
+        zero = np.zeros(len(lo))
+        leaves = [TM(A.exact(zero)) for _ in g.leaves]
+        w = [A.exact(lo[:, j].copy()) for j in range(g.p)] + [A.exact(hi[:, j].copy()) for j in range(g.p)]
         with np.errstate(all="ignore"):
-            a, b = joint_embedding(self._sys)(z, z, np.zeros((N, 0)), lo, hi)
-        return np.asarray(a, dtype=float), np.asarray(b, dtype=float)
+            out, _ = evaluate_graph(g, T, leaves, [], w)
+            poison = np.broadcast_to(np.asarray(A.poison(), dtype=float), (len(lo),))
+            res_lo = np.column_stack([np.broadcast_to(out[j].c0.lo, (len(lo),)) for j in range(self.n_out)])
+            res_hi = np.column_stack([np.broadcast_to(out[self.n_out + j].c0.hi, (len(lo),)) for j in range(self.n_out)])
+        good = np.isfinite(poison) & np.all(np.isfinite(res_lo) & np.isfinite(res_hi), axis=1)
+        res_lo[~good], res_hi[~good] = -np.inf, np.inf
+        out_lo[ok], out_hi[ok] = res_lo, res_hi
+        return out_lo, out_hi

@@ -64,7 +64,7 @@ import numpy as np
 from ..backend import backend_of
 from ..boxes import Box
 from ..system import MixedMonotoneSystem
-from .error_coordinates import GaussianSum, MapEnclosure, ModeEmbedding, dead_zone, gaussian_sum_tables
+from .error_coordinates import CorrectedEmbedding, GaussianSum, MapEnclosure, dead_zone, gaussian_sum_tables
 from .multirotor import GRAVITY
 
 __all__ = ["HoverHold", "HoverErrorCoordinates", "hover_hold"]
@@ -261,10 +261,7 @@ class HoverErrorCoordinates:
         controller: HoverHold,
         z_domain: Any = (-10.0, 20.0),
         spacing: float = 1e-3,
-        demand_splits: dict | None = None,
     ) -> None:
-        if demand_splits is None:
-            demand_splits = {1: 3, 4: 3, 5: 3}
         if not isinstance(controller, HoverHold):
             raise TypeError(f"controller must be a HoverHold, got {type(controller).__name__}")
         from ..auto import mixed_monotone
@@ -276,17 +273,16 @@ class HoverErrorCoordinates:
         ]
         sym = controller._fn
         u2_max = controller.u2_max
-        self._embedding = ModeEmbedding(
-            [
-                mixed_monotone(
-                    lambda z, u, w: sym.field(z, w[:2], w[2:]), 6, 0, 8, method="best", name="hover (dead zone)"
-                )
-            ],
-            mixed_monotone(lambda z, u, w: sym.linear(z, w[:2], w[2:]), 6, 0, 8, method="best", name="hover (linear)"),
-            mixed_monotone(lambda z, u, w: sym.demand(w[:6], w[6:]), 1, 0, 12, method="best", name="hover demand"),
+        def correction(B: Any, lo: list, hi: list) -> tuple[list, list]:
+            # r' carries -(U2 - sat(U2)) = -dz(U2), decreasing in U2; the rest is exact
+            zero = 0.0 * lo[0]
+            return [zero] * 5 + [-dead_zone(B, hi[0], u2_max)], [zero] * 5 + [-dead_zone(B, lo[0], u2_max)]
+
+        self._embedding = CorrectedEmbedding(
+            mixed_monotone(lambda z, u, w: sym.linear(z, w[:2], w[2:]), 6, 0, 8, name="hover (linear)"),
+            mixed_monotone(lambda z, u, w: sym.demand(w[:6], w[6:]), 1, 0, 12, name="hover demand"),
             slice(2, 8),
-            lambda lo, hi: (lo[:, 0] >= -u2_max) & (hi[:, 0] <= u2_max),
-            splits=demand_splits,
+            correction,
         )
         self.system = MixedMonotoneSystem(
             6,
@@ -314,14 +310,21 @@ class HoverErrorCoordinates:
     def to_z(self, lower: np.ndarray, upper: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         lo, hi = np.minimum(lower, upper), np.maximum(lower, upper)
         al, ah = self._aux(lo[:, 2], hi[:, 2])
-        return self._fwd(np.hstack([lo, al]), np.hstack([hi, ah]))
+        l0, h0 = lo.copy(), hi.copy()
+        l0[:, 0] = h0[:, 0] = 0.0  # y maps to itself (see to_x)
+        zl, zh = self._fwd(np.hstack([l0, al]), np.hstack([h0, ah]))
+        zl[:, 0], zh[:, 0] = lo[:, 0], hi[:, 0]
+        return zl, zh
 
     def to_x(self, lower: np.ndarray, upper: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         lo, hi = np.minimum(lower, upper), np.maximum(lower, upper)
         zr = self.ctrl.z_ref
         al, ah = self._aux(lo[:, 2] + zr, hi[:, 2] + zr)
-        xl, xh = self._inv(np.hstack([lo, al]), np.hstack([hi, ah]))
-        # y does not depend on anything else: keep it exact (also when unbounded)
+        # nothing depends on y: map with y = 0 and keep y exact (also when unbounded,
+        # which the map's rigorous enclosure would turn into an unbounded box)
+        l0, h0 = lo.copy(), hi.copy()
+        l0[:, 0] = h0[:, 0] = 0.0
+        xl, xh = self._inv(np.hstack([l0, al]), np.hstack([h0, ah]))
         xl[:, 0], xh[:, 0] = lo[:, 0], hi[:, 0]
         return xl, xh
 
