@@ -144,19 +144,23 @@ def boxes_in_union(lower: np.ndarray, upper: np.ndarray, union: Sequence[Box], d
 
 
 def _in_union_one(lo: np.ndarray, hi: np.ndarray, union: Sequence[Box], depth: int) -> bool:
-    for b in union:
+    members = [b for b in union if np.all(lo <= b.upper) and np.all(hi >= b.lower)]
+    for b in members:
         if np.all(lo >= b.lower) and np.all(hi <= b.upper):
             return True
-    if depth == 0:
+    if depth == 0 or not members:
         return False
-    for b in union:
-        if np.all(lo <= b.upper) and np.all(hi >= b.lower):
-            for i in range(lo.size):
-                for c in (b.lower[i], b.upper[i]):
-                    if lo[i] < c < hi[i]:
-                        h1, l2 = hi.copy(), lo.copy()
-                        h1[i] = l2[i] = c
-                        return _in_union_one(lo, h1, union, depth - 1) and _in_union_one(l2, hi, union, depth - 1)
+    # a corner outside every member: not covered (the usual answer, found without splitting)
+    for corner in (lo, hi, 0.5 * (lo + hi)):
+        if not any(np.all(corner >= b.lower) and np.all(corner <= b.upper) for b in members):
+            return False
+    for b in members:
+        for i in range(lo.size):
+            for c in (b.lower[i], b.upper[i]):
+                if lo[i] < c < hi[i]:
+                    h1, l2 = hi.copy(), lo.copy()
+                    h1[i] = l2[i] = c
+                    return _in_union_one(lo, h1, members, depth - 1) and _in_union_one(l2, hi, members, depth - 1)
     return False
 
 
@@ -244,6 +248,7 @@ def _batched_bounds(w_bounds: Any, p: int) -> Callable[[np.ndarray, np.ndarray],
             N = len(lower)
             return np.broadcast_to(lo, (N, p)).copy(), np.broadcast_to(hi, (N, p)).copy()
 
+        constant.constant = w_bounds  # type: ignore[attr-defined]  # validated tubes take the Box itself
         return constant
     if callable(w_bounds):
 
@@ -694,6 +699,8 @@ def _rk4_batch(
         reason[k] = "the cell itself touches an unsafe set"
     u = np.zeros((N, 0))
     diverged = np.zeros(N, dtype=bool)
+    out_dom = np.zeros(N, dtype=bool)
+    domain = getattr(coords, "domain", None)
     # coordinates bounded in the core must stay finite (an unbounded core coordinate,
     # e.g. a position nothing depends on, may carry +-inf)
     bounded = np.all([np.isfinite(b.lower) & np.isfinite(b.upper) for b in core], axis=0)
@@ -701,12 +708,20 @@ def _rk4_batch(
         idx = np.flatnonzero(active)
         if not idx.size:
             break
+        pzl, pzh = lo[idx].copy(), hi[idx].copy()
         with np.errstate(all="ignore"):
             nl, nh = rk4_embedding_step(cl, lo[idx], hi[idx], u[idx], dt, z_bounds)
         nl, nh = np.asarray(nl, dtype=float), np.asarray(nh, dtype=float)
         lo[idx], hi[idx] = nl, nh
         finite = ~np.any(np.isnan(nl) | np.isnan(nh), axis=1)
         finite &= np.all(np.isfinite(nl[:, bounded]) & np.isfinite(nh[:, bounded]), axis=1)
+        if domain is not None:
+            with np.errstate(all="ignore"):
+                dl = np.fmin(np.minimum(nl, nh), pzl)
+                dh = np.fmax(np.maximum(nl, nh), pzh)
+                in_dom = np.asarray(domain(dl, dh), dtype=bool)
+            out_dom[idx[finite & ~in_dom]] = True
+            finite &= in_dom
         with np.errstate(all="ignore"):
             xl, xh = coords.to_x(np.minimum(nl, nh), np.maximum(nl, nh))
         xl, xh = _pad(xl, xh)
@@ -720,7 +735,7 @@ def _rk4_batch(
         prev_l[idx], prev_h[idx] = xl, xh
         hull_l[idx] = np.fmin(hull_l[idx], xl)
         hull_h[idx] = np.fmax(hull_h[idx], xh)
-        pl, ph = _pad(np.minimum(nl, nh), np.maximum(nh, nl))
+        pl, ph = np.minimum(nl, nh), np.maximum(nh, nl)  # z-boxes are tested as computed
         inside = boxes_in_union(pl, ph, core) & finite
         safe = sep[idx] > 0
         done = inside & safe
@@ -730,7 +745,10 @@ def _rk4_batch(
         failed = ~safe
         for j in idx[failed]:
             reason[j] = (
-                f"the tube is not finite by t = {step * dt:.4g} s (it diverged or left the domain of the field)"
+                f"the tube leaves the domain of the closed loop's formula by t = {step * dt:.4g} s "
+                "(an input may saturate)"
+                if out_dom[j]
+                else f"the tube is not finite by t = {step * dt:.4g} s (it diverged or left the domain of the field)"
                 if diverged[j]
                 else f"the tube reaches unsafe set {int(closest[j])} (separation {sep[j]:.4g}) by t = {step * dt:.4g} s"
             )
@@ -765,8 +783,11 @@ def _validated_batch(
     h: float,
     substeps: int,
 ) -> _Batch:
-    """Per cell: ``embedding_tube(..., method="validated")``; avoidance on its step
-    enclosures (``Tube.enclosures``), return on its sample boxes."""
+    """Per cell: ``embedding_tube(..., method="validated")`` in chunks of periods (each
+    chunk starts from the last sample box, a sound restart), stopped at the first return;
+    avoidance (and the coordinates' domain) on its step enclosures (``Tube.enclosures``,
+    mapped to the original coordinates by the coordinates' rigorous enclosure), return
+    on its sample boxes."""
     N = len(zlo)
     ret = np.full(N, np.nan)
     margin = np.full(N, np.nan)
@@ -774,50 +795,116 @@ def _validated_batch(
     closest = np.full(N, -1)
     reason = ["" for _ in range(N)]
     hull_l, hull_h = (np.asarray(a, dtype=float).copy() for a in coords.to_x(zlo, zhi))
-    K = max(1, int(round(steps * dt / h)))
+    K = max(1, int(math.ceil(steps * dt / h - 1e-9)))
+    domain = getattr(coords, "domain", None)
 
     def one_box(lower: Any, upper: Any) -> tuple[np.ndarray, np.ndarray]:
         a, b = z_bounds(np.asarray(lower, dtype=float)[None], np.asarray(upper, dtype=float)[None])
         return a[0], b[0]
 
+    free = _free_coordinates(cl, zlo, zhi)
+
+    def free_box(lower: Any, upper: Any) -> tuple[np.ndarray, np.ndarray]:
+        lower, upper = np.array(lower, dtype=float), np.array(upper, dtype=float)
+        lower[free], upper[free] = -np.inf, np.inf  # the bounds see the true (unbounded) box
+        return one_box(lower, upper)
+
+    fixed = getattr(z_bounds, "constant", None)
+    # constant bounds: eq. (7), no state box
+    bounds: Any = fixed if isinstance(fixed, Box) else (free_box if free else one_box)
+    x0l, x0h = _pad(*coords.to_x(zlo, zhi))
+    s0, c0 = _separation(x0l, x0h, unsafe)
     for k in range(N):
-        validated: dict[str, Any] = {"method": "validated"}  # the validated integrator's switch
-        try:
-            tube = embedding_tube(cl, Box(zlo[k], zhi[k]), np.zeros((K, 0)), h, one_box, substeps=substeps, **validated)
-        except TypeError as exc:  # the installed embedding_tube has no validated method yet
-            raise ValueError(
-                "method='validated' needs embedding_tube(..., method='validated') with Tube.enclosures "
-                f"(the validated integrator); this installation raised: {exc}"
-            ) from exc
-        if not tube.success:
-            sep[k] = -np.inf
-            reason[k] = f"the validated tube failed: {tube.status} ({tube.message})"
+        sep[k], closest[k] = s0[k], c0[k]
+        if sep[k] <= 0:
+            reason[k] = "the cell itself touches an unsafe set"
             continue
-        enclosures = list(getattr(tube, "enclosures", None) or [])
-        if len(enclosures) != len(tube) - 1:
-            raise ValueError("the validated tube must provide one enclosure per integration step (Tube.enclosures)")
-        enc_lo = np.asarray([e.lower for e in enclosures])
-        enc_hi = np.asarray([e.upper for e in enclosures])
-        samples_lo, samples_hi = _pad(tube.lower, tube.upper)
-        x0l, x0h = _pad(*coords.to_x(zlo[k : k + 1], zhi[k : k + 1]))
-        s0, c0 = _separation(x0l, x0h, unsafe)
-        sep[k], closest[k] = s0[0], c0[0]
-        for i in range(1, len(tube)):
-            el, eh = _pad(*coords.to_x(enc_lo[i - 1 : i], enc_hi[i - 1 : i]))
-            hull_l[k], hull_h[k] = np.fmin(hull_l[k], el[0]), np.fmax(hull_h[k], eh[0])
-            s, c = _separation(el, eh, unsafe)
-            if s[0] < sep[k]:
-                sep[k], closest[k] = s[0], c[0]
-            if sep[k] <= 0:
-                reason[k] = f"the tube reaches unsafe set {int(closest[k])} (separation {sep[k]:.4g})"
+        box = _placeholder(zlo[k], zhi[k], free)
+        t0, done, chunk = 0.0, 0, 1
+        while done < K and not reason[k] and not np.isfinite(ret[k]):
+            periods = min(chunk, K - done)
+            tube = embedding_tube(cl, box, np.zeros((periods, 0)), h, bounds, substeps=substeps, method="validated")
+            enc = tube.enclosures
+            rows = len(enc) if not tube.success else len(tube) - 1
+            if rows:
+                enc_l, enc_h = _unfree(np.asarray(enc.lower[:rows]), np.asarray(enc.upper[:rows]), free)
+                el, eh = _pad(*coords.to_x(enc_l, enc_h))
+                s, c = _separation(el, eh, unsafe)
+                inside = np.ones(rows, dtype=bool) if domain is None else np.asarray(domain(enc_l, enc_h), dtype=bool)
+                # rigorous boxes at the sample times
+                lo_s, hi_s = _unfree(tube.lower[1 : rows + 1], tube.upper[1 : rows + 1], free)
+                back = boxes_in_union(lo_s, hi_s, core)
+                for i in range(rows):
+                    hull_l[k], hull_h[k] = np.fmin(hull_l[k], el[i]), np.fmax(hull_h[k], eh[i])
+                    if s[i] < sep[k]:
+                        sep[k], closest[k] = s[i], c[i]
+                    t_i = t0 + float(tube.times[i + 1])
+                    if sep[k] <= 0:
+                        reason[k] = (
+                            f"the tube reaches unsafe set {int(closest[k])} (separation {sep[k]:.4g}) by t = {t_i:.4g} s"
+                        )
+                        break
+                    if not inside[i]:
+                        sep[k] = -np.inf
+                        reason[k] = (
+                            f"the tube leaves the domain of the closed loop's formula by t = {t_i:.4g} s "
+                            "(an input may saturate)"
+                        )
+                        break
+                    if back[i]:
+                        ret[k] = t_i
+                        margin[k] = _depth(lo_s[i : i + 1], hi_s[i : i + 1], core)[0]
+                        break
+            if reason[k] or np.isfinite(ret[k]):
                 break
-            if boxes_in_union(samples_lo[i : i + 1], samples_hi[i : i + 1], core)[0]:
-                ret[k] = float(tube.times[i])
-                margin[k] = _depth(samples_lo[i : i + 1], samples_hi[i : i + 1], core)[0]
+            if not tube.success:
+                sep[k] = -np.inf
+                reason[k] = f"the validated tube failed: {tube.status} ({tube.message})"
                 break
-        else:
+            box = _placeholder(tube.lower[-1], tube.upper[-1], free)
+            t0 += float(tube.times[-1])
+            done += periods
+            chunk *= 2
+        if not reason[k] and not np.isfinite(ret[k]):
             reason[k] = f"the tube does not return into the core within the horizon {K * h:.4g} s"
     return _Batch(ret, sep, closest, margin, reason, hull_l, hull_h)
+
+
+def _free_coordinates(cl: MixedMonotoneSystem, zlo: np.ndarray, zhi: np.ndarray) -> list[int]:
+    """Coordinates unbounded in every cell (e.g. a position nothing depends on), for the
+    validated tube: they are integrated from the placeholder ``[0, 0]`` and reported
+    unbounded.  Sound when no other coordinate's embedding depends on them (then the
+    other coordinates' tube is the same for every start value), which is checked on the
+    traced embedding; otherwise a ``ValueError``."""
+    free = [i for i in range(cl.n) if np.all(np.isneginf(zlo[:, i])) and np.all(np.isposinf(zhi[:, i]))]
+    if not free:
+        return []
+    from ..validated.graph import trace_embedding  # noqa: PLC0415
+
+    g = trace_embedding(cl)
+    mask = 0
+    for leaf, (_, j) in enumerate(g.leaves):
+        if j in free:
+            mask |= 1 << leaf
+    for j in range(cl.n):
+        if j not in free and g.output_deps(j) & mask:
+            raise ValueError(
+                f"the core is unbounded along coordinate(s) {free}, but coordinate {j} of the closed loop depends "
+                "on them: a validated tube needs a bounded core there"
+            )
+    return free
+
+
+def _placeholder(lower: np.ndarray, upper: np.ndarray, free: Sequence[int]) -> Box:
+    lower, upper = np.array(lower, dtype=float), np.array(upper, dtype=float)
+    lower[list(free)] = upper[list(free)] = 0.0
+    return Box(lower, upper)
+
+
+def _unfree(lower: np.ndarray, upper: np.ndarray, free: Sequence[int]) -> tuple[np.ndarray, np.ndarray]:
+    lower, upper = np.array(lower, dtype=float), np.array(upper, dtype=float)
+    lower[:, list(free)], upper[:, list(free)] = -np.inf, np.inf
+    return lower, upper
 
 
 # --------------------------------------------------------------------- the API
@@ -830,7 +917,7 @@ def certify_invariance(
     horizon: float,
     h: float | None = None,
     substeps: int = 10,
-    method: str = "rk4",
+    method: str = "validated",
     coordinates: Any = None,
     core: Box | Sequence[Box] | None = None,
     unsafe_sets: Sequence[Box] | None = None,
@@ -1140,7 +1227,7 @@ def _refine_region(
         lo = np.array([c[0] for c in pending])
         hi = np.array([c[1] for c in pending])
         zl, zh = coords.to_z(lo, hi)
-        zl, zh = _pad(np.minimum(zl, zh), np.maximum(zl, zh))
+        zl, zh = np.minimum(zl, zh), np.maximum(zl, zh)  # rigorous enclosures of phi
         direct = boxes_in_union(zl, zh, cores)
         sep, _ = _separation(lo, hi, unsafe)
         for k in np.flatnonzero(direct):
@@ -1200,6 +1287,8 @@ def _worst(res: _Batch, bad: np.ndarray) -> int:
 def _status(reason: str) -> str:
     if "unsafe set" in reason:
         return "unsafe"
+    if "domain of the closed loop" in reason:
+        return "out-of-domain"
     if "not finite" in reason or "validated tube failed" in reason:
         return "tube-failed"
     return "no-return"
