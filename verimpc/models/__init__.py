@@ -29,7 +29,10 @@ __all__ = [
 # ref. [10] case studies (icy-road vehicle, multirotor in a wind field)
 # safety controllers certified by verimpc.algorithms.certify_invariance (Assumption 1 for all time)
 from .boat_station import BOAT_STATION_CORE, BOAT_STATION_SAFE, BoatErrorCoordinates, BoatStationKeeping
+from .icy_hold import ICY_HOLD_SAFE, IcyLineCoordinates, IcyLineHold, icy_line_core
 from .icy_vehicle import (
+    GAMMA_RANGE,
+    ICY_AUTHORS_SAFE,
     ICY_GOAL,
     ICY_INPUTS,
     ICY_SAFE,
@@ -47,6 +50,7 @@ from .wind_multirotor import (
     WIND_GOAL,
     WIND_INPUTS,
     WIND_SAFE,
+    WIND_AUTHORS_SAFE,
     WIND_UNSAFE,
     HoverController,
     wind_authors_pi_safe,
@@ -84,4 +88,11 @@ __all__ += [
     "BOAT_STATION_SAFE",
     "HoverHold",
     "HoverErrorCoordinates",
+    "IcyLineHold",
+    "IcyLineCoordinates",
+    "icy_line_core",
+    "ICY_HOLD_SAFE",
+    "GAMMA_RANGE",
+    "ICY_AUTHORS_SAFE",
+    "WIND_AUTHORS_SAFE",
 ]

@@ -364,8 +364,12 @@ def icy_vehicle_problem(
     * the vector field clips ``gamma`` to its physical range ``[0, 0.8]`` (see
       :func:`icy_vehicle`): the reachable sets use that known range;
     * **Assumption 1**: ``safety="braking"`` (default) uses :func:`icy_pi_safe` with the
-      smaller safe set :data:`ICY_SAFE` (|Y| <= 4.5, |v| <= 5), for which it holds (and is
-      verified); ``safety="authors"`` restores the authors' controller and safe set,
+      smaller safe set :data:`ICY_SAFE` (|Y| <= 4.5, |v| <= 5), for which it holds (by the
+      closed-form argument of :func:`icy_pi_safe`; a box tube cannot prove it, since the
+      braking car creeps for ever); ``safety="line-hold"`` uses the line-holding
+      controller :class:`~verimpc.models.IcyLineHold` with its certified safe set
+      :data:`~verimpc.models.ICY_HOLD_SAFE` (heading within 0.3 rad of the road, |Y| <= 4),
+      whose invariance certificate holds forever; ``safety="authors"`` restores the authors' controller and safe set,
       which fail it (``run_algorithm1`` then refuses the problem unless
       ``assume_safe=True``);
     * exploration cost: the authors' AV cost :class:`IcyExplorationCost`
@@ -382,7 +386,7 @@ def icy_vehicle_problem(
         and baselines).  Its values should lie in ``gamma_range``.
     x0 : array_like (4,)
         Initial state (in the safe set).
-    safety : {"braking", "authors"}
+    safety : {"braking", "line-hold", "authors"}
     beta : float
     box_radius : float or array_like (4,)
         The MPC's box ``x ± box_radius`` (0: the paper's ``x[0] = xh[0]``).
@@ -396,8 +400,8 @@ def icy_vehicle_problem(
     -------
     SafeExplorationProblem
     """
-    if safety not in ("braking", "authors"):
-        raise ValueError(f"safety must be 'braking' or 'authors', got {safety!r}")
+    if safety not in ("braking", "line-hold", "authors"):
+        raise ValueError(f"safety must be 'braking', 'line-hold' or 'authors', got {safety!r}")
     gamma = icy_road() if field is None else field
 
     def true_disturbance(x: Any) -> np.ndarray:
@@ -412,13 +416,19 @@ def icy_vehicle_problem(
     pi_safe: Callable[[Any], Any]
     if safety == "braking":
         safe, pi_safe = ICY_SAFE, icy_pi_safe
+    elif safety == "line-hold":
+        from .icy_hold import ICY_HOLD_SAFE, IcyLineHold  # noqa: PLC0415
+
+        safe, pi_safe = ICY_HOLD_SAFE, IcyLineHold()
     else:
         safe, pi_safe = ICY_AUTHORS_SAFE, icy_authors_pi_safe
     ramp = np.array([[600.0, 0.0], [0.0, 0.0], [-600.0, 0.0], [0.0, 0.0]])
     guesses = [np.zeros((D, 2)), ramp[np.arange(D) % 4] * 0.5]
     return SafeExplorationProblem(
-        name="icy vehicle" if safety == "braking" else "icy vehicle (authors' pi_safe)",
-        system=icy_vehicle(gamma_range=gamma_range),
+        name={"braking": "icy vehicle", "line-hold": "icy vehicle (line hold)"}.get(
+            safety, "icy vehicle (authors' pi_safe)"
+        ),
+        system=icy_vehicle(gamma_range),
         true_disturbance=true_disturbance,
         disturbance_inputs=[(0, 1)],
         gp_hyperparameters=[ICY_GP],
