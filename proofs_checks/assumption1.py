@@ -1,30 +1,36 @@
 """Assumption 1 for all time: invariance certificates of the case studies' safety
-controllers (:func:`verimpc.algorithms.certify_invariance`).
+controllers (:func:`verimpc.algorithms.certify_invariance`, validated integrator).
 
 * :func:`boat_certificate` -- the boat's station-keeping controller
   (:class:`verimpc.models.BoatStationKeeping`) from :data:`verimpc.models.BOAT_STATION_SAFE`,
   in its error coordinates, for every river within the confidence band of the initial
   observations (``beta = 3``, the paper's fixed multiplier);
-* :func:`boat_authors_certificate` -- the authors' braking ``pi_safe = (-50 v, 0)`` from
-  the same region (refused: the boat drifts downstream);
+* :func:`icy_certificate` -- the vehicle's line-holding controller
+  (:class:`verimpc.models.IcyLineHold`) from :data:`verimpc.models.ICY_HOLD_SAFE`, in its
+  line coordinates, for every ice coefficient in the physical range ``[0, 0.8]``;
 * :func:`wind_certificate` -- the multirotor's hover controller
   (:class:`verimpc.models.HoverHold`, backstepping in error coordinates) around its
-  hover point below the walls (not certified yet: see :mod:`verimpc.models.wind_hover`);
-* :func:`icy_certificate` -- the vehicle's braking controller from its safe set, with
-  the physical ice range ``gamma in [0, 0.8]``.
+  hover point below the walls: NOT certified (its box tube blows up; see
+  :mod:`verimpc.models.wind_hover`, "Status");
+* :func:`authors_certificate` -- the authors' controllers from their safe sets (the boat's
+  braking from the station-keeping region, where it drifts downstream; the vehicle's
+  ``sat(-20 v, 1000)`` from ``|v| <= 50``; the multirotor's ``-50 v`` braking): refused,
+  with the separation found.
 
-:func:`check_assumption1` turns a certificate into a :class:`~proofs_checks.result.CheckResult`.
-A PASS needs a proof: the certificate of the validated integrator.  While only the
-RK4 tube is available the check reports ``"not-available"`` and, in its details, what
-the RK4 certificate found (an RK4 certificate is not a proof).
+:func:`check_assumption1` turns a certificate into a :class:`~proofs_checks.result.CheckResult`:
+a PASS is a certificate of the validated integrator (a proof, given the disturbance
+bounds; outward-rounded step enclosures).
 
 Which disturbance bounds Assumption 1 is proved for, and why: the paper's guarantee
 (Theorem 1) holds on the event that the true ``g`` lies in the learner's confidence
 band; on that event ``g`` lies in the band of the INITIAL data at every state (the
 bands of eq. 12 are for all ``t``, and the later ones are used only where they are
 narrower).  Proving Assumption 1 for every ``g`` in the initial band therefore proves it
-on the same event, at no cost in probability.  The band is pointwise
-(``|g(s) - mu_0(s)| <= beta sigma_0(s)`` at every ``s``), as eq. (10) states it.
+on the same event, at no cost in probability: with the fixed ``beta = 3`` of the case
+studies that event carries no stated probability, with ``beta_t`` of eq. (17) it has
+probability ``>= 1 - eta``.  The band is pointwise (``|g(s) - mu_0(s)| <= beta
+sigma_0(s)`` at every ``s``), as eq. (10) states it.  The icy vehicle needs no band: the
+physical range of the ice coefficient is a known global bound (no probability attached).
 """
 
 from __future__ import annotations
@@ -40,9 +46,11 @@ from .result import CheckResult
 __all__ = [
     "boat_certificate",
     "boat_authors_certificate",
+    "authors_certificate",
     "wind_certificate",
     "icy_certificate",
     "check_assumption1",
+    "check_assumption1_authors",
     "check_assumption1_boat",
     "check_assumption1_wind_multirotor",
     "check_assumption1_icy_vehicle",
@@ -55,7 +63,7 @@ WIND_CORE = ([-1.2, -0.45, -0.3, -0.15, -0.5], [1.2, 0.15, 0.3, 0.15, 0.5])
 
 
 def boat_certificate(
-    method: str = "rk4", region: Any = None, controller: Any = None, max_cells: int = 4096, horizon: float = 4.0
+    method: str = "validated", region: Any = None, controller: Any = None, max_cells: int = 4096, horizon: float = 4.0
 ) -> Any:
     """The invariance certificate of the boat's station-keeping controller (module docstring)."""
     from verimpc.algorithms import ConfidenceBand, certify_invariance
@@ -86,26 +94,50 @@ def boat_certificate(
     )
 
 
-def boat_authors_certificate(method: str = "rk4", max_cells: int = 64) -> Any:
-    """The authors' braking controller from the same region (identity coordinates)."""
-    from verimpc.algorithms import ConfidenceBand, certify_invariance
-    from verimpc.models import BOAT_STATION_SAFE, boat_pi_safe, boat_problem
+def icy_certificate(
+    method: str = "validated", controller: Any = None, region: Any = None, max_cells: int = 512, horizon: float = 2.0
+) -> Any:
+    """The line-holding controller's certificate from :data:`~verimpc.models.ICY_HOLD_SAFE`
+    for every ice coefficient in ``[0, 0.8]`` (line coordinates; core from
+    :func:`~verimpc.models.icy_line_core`)."""
+    from verimpc import Box  # noqa: PLC0415
+    from verimpc.algorithms import certify_invariance  # noqa: PLC0415
+    from verimpc.models import (  # noqa: PLC0415
+        GAMMA_RANGE,
+        ICY_HOLD_SAFE,
+        IcyLineCoordinates,
+        IcyLineHold,
+        icy_line_core,
+        icy_vehicle_problem,
+    )
 
-    problem = boat_problem()
-    band = ConfidenceBand(problem.disturbance_model(), problem.beta, problem.gp_domain)
+    problem = icy_vehicle_problem(safety="line-hold")
+    ctrl = controller if controller is not None else IcyLineHold()
+    coords = IcyLineCoordinates(ctrl)
+    region = ICY_HOLD_SAFE if region is None else region
     return certify_invariance(
-        problem, boat_pi_safe, BOAT_STATION_SAFE, band, horizon=4.0, method=method, max_cells=max_cells
+        problem,
+        ctrl,
+        region,
+        Box([GAMMA_RANGE[0]], [GAMMA_RANGE[1]]),
+        horizon=horizon,
+        h=problem.h,
+        substeps=5,
+        method=method,
+        coordinates=coords,
+        core=icy_line_core(ctrl, coords, region),
+        max_cells=max_cells,
     )
 
 
 def wind_certificate(
-    method: str = "rk4", region: Any = None, controller: Any = None, max_cells: int = 1024, horizon: float = 6.0
+    method: str = "validated", region: Any = None, controller: Any = None, max_cells: int = 16, horizon: float = 6.0
 ) -> Any:
     """The hover controller's certificate: its core (``y`` unbounded) and ``region``
-    (default: a small box around the hover point)."""
-    from verimpc import Box
-    from verimpc.algorithms import ConfidenceBand, certify_invariance
-    from verimpc.models import HoverErrorCoordinates, HoverHold, wind_multirotor_problem
+    (default: a small box around the hover point).  Not certified (module docstring)."""
+    from verimpc import Box  # noqa: PLC0415
+    from verimpc.algorithms import ConfidenceBand, certify_invariance  # noqa: PLC0415
+    from verimpc.models import HoverErrorCoordinates, HoverHold, wind_multirotor_problem  # noqa: PLC0415
 
     problem = wind_multirotor_problem()
     ctrl = controller if controller is not None else HoverHold.from_problem(problem)
@@ -130,40 +162,72 @@ def wind_certificate(
     )
 
 
-def icy_certificate(method: str = "rk4", pi_safe: Any = None, max_cells: int = 64) -> Any:
-    """The vehicle's braking controller from its safe set for every ice coefficient in
-    the physical range (identity coordinates)."""
-    from verimpc import Box
-    from verimpc.algorithms import certify_invariance
-    from verimpc.models import ICY_SAFE, icy_vehicle_problem
+def authors_certificate(case: str, method: str = "validated", max_cells: int = 16, horizon: float = 4.0) -> Any:
+    """The authors' safety controller of ``case`` (``"boat"``, ``"icy_vehicle"``,
+    ``"wind_multirotor"``) from their safe set (the boat: from the station-keeping region,
+    since no braking boat can be held anywhere; the vehicle: their set with ``|Y| <= 4.5``,
+    since their ``|Y| <= 5`` touches the road edges; the multirotor: their set with ``|y| <=
+    4.5``, since ``|y| <= 5`` touches the walls), identity coordinates, with the bounds of
+    the shipped certificate of that case.  The input box is not imposed (the vehicle's
+    authors saturate at 1000 > 600): the certificate is refused on safety alone."""
+    from verimpc import Box  # noqa: PLC0415
+    from verimpc.algorithms import ConfidenceBand, certify_invariance  # noqa: PLC0415
+    from verimpc.models import (  # noqa: PLC0415
+        BOAT_STATION_SAFE,
+        GAMMA_RANGE,
+        ICY_AUTHORS_SAFE,
+        WIND_AUTHORS_SAFE,
+        boat_pi_safe,
+        boat_problem,
+        icy_authors_pi_safe,
+        icy_vehicle_problem,
+        wind_authors_pi_safe,
+        wind_multirotor_problem,
+    )
 
-    problem = icy_vehicle_problem()
+    if case == "boat":
+        problem, pi, region = boat_problem(), boat_pi_safe, BOAT_STATION_SAFE
+        bounds: Any = ConfidenceBand(problem.disturbance_model(), problem.beta, problem.gp_domain)
+    elif case == "icy_vehicle":
+        problem, pi = icy_vehicle_problem(safety="authors"), icy_authors_pi_safe
+        # their |Y| <= 5 touches the road edges (closed boxes): |Y| <= 4.5, their speeds
+        region = Box(ICY_AUTHORS_SAFE.lower + [0.0, 0.5, 0.0, 0.0], ICY_AUTHORS_SAFE.upper - [0.0, 0.5, 0.0, 0.0])
+        bounds = Box([GAMMA_RANGE[0]], [GAMMA_RANGE[1]])
+    elif case == "wind_multirotor":
+        problem, pi = wind_multirotor_problem(safety="authors"), wind_authors_pi_safe
+        # their |y| <= 5 touches the walls (closed boxes): |y| <= 4.5, the rest theirs
+        shrink = np.array([0.5, 0.0, 0.0, 0.0, 0.0, 0.0])
+        region = Box(WIND_AUTHORS_SAFE.lower + shrink, WIND_AUTHORS_SAFE.upper - shrink)
+        bounds = ConfidenceBand(problem.disturbance_model(), problem.beta, problem.gp_domain)
+    else:
+        raise ValueError(f"case must be 'boat', 'icy_vehicle' or 'wind_multirotor', got {case!r}")
     return certify_invariance(
-        problem,
-        pi_safe if pi_safe is not None else problem.pi_safe,
-        ICY_SAFE,
-        Box([0.0], [0.8]),
-        horizon=1.0,
+        problem.system,
+        pi,
+        region,
+        bounds,
+        horizon=horizon,
+        h=problem.h,
+        substeps=5,
         method=method,
+        unsafe_sets=problem.unsafe_sets,
+        safe_set=problem.safe_set,
         max_cells=max_cells,
     )
 
 
-def check_assumption1(name: str, claim: str, make: Any, gating: bool = True, require_proof: bool = True) -> CheckResult:
-    """Run ``make(method)`` with the validated integrator (a proof) -- or, while it is not
-    available, with RK4 and report ``"not-available"`` with the RK4 outcome.
+def boat_authors_certificate(method: str = "validated", max_cells: int = 16) -> Any:
+    """The authors' braking controller from the station-keeping region (refused)."""
+    return authors_certificate("boat", method=method, max_cells=max_cells)
 
-    ``require_proof=False`` grades the RK4 certificate itself (passed / failed; for tests
-    of the check and for exploring, never for a gating row)."""
+
+def check_assumption1(name: str, claim: str, make: Any, gating: bool = True, note: str = "") -> CheckResult:
+    """Run ``make("validated")`` and grade its certificate: passed when it holds forever and
+    is a proof (validated integrator), failed otherwise (the details give the reason and
+    the separation found)."""
     start = time.perf_counter()
-    try:
-        cert = make("validated")
-        proof = True
-    except ValueError as exc:
-        if "method='validated' needs" not in str(exc):
-            raise
-        cert = make("rk4")
-        proof = not require_proof
+    cert = make("validated")
+    ok = bool(cert.holds_forever and cert.is_proof)
     details = {
         "holds_forever": cert.holds_forever,
         "status": cert.status,
@@ -179,25 +243,39 @@ def check_assumption1(name: str, claim: str, make: Any, gating: bool = True, req
         "return_margin": cert.return_margin,
         "n_cells": cert.n_cells,
         "disturbance": cert.disturbance.get("statement"),
-        "probability": cert.disturbance.get("probability", "none (a known bound)"),
-        "certificate_time": cert.wall_time,
+        "probability": cert.disturbance.get("probability", "none needed (a known global bound)"),
+        "certificate_time": cert.compute_time,
     }
-    status = ("passed" if cert.holds_forever else "failed") if proof else "not-available"
-    if not proof:
-        details["note"] = "no validated integrator yet: the RK4 certificate above is not a proof"
+    if cert.failures:
+        details["separation_found"] = _separation_of(cert.failures[0])
+    if note:
+        details["note"] = note
+    if cert.holds_forever and not cert.is_proof:
+        details["note"] = "the certificate is not a proof (not the validated integrator)"
     return CheckResult(
-        name=name,
-        claim=claim,
-        equation="Assumption 1",
-        success=cert.holds_forever and proof,
+        name,
+        claim,
+        "Assumption 1",
+        ok,
         statistic=float(cert.min_separation) if np.isfinite(cert.min_separation) else math.nan,
         statistic_name="smallest separation of the certified tubes from X_unsafe",
         n=cert.n_cells,
         wall_time=time.perf_counter() - start,
         details=details,
-        status=status,
+        status="passed" if ok else "failed",
         gating=gating,
     )
+
+
+def _separation_of(failure: str) -> float | None:
+    """The separation quoted in a failure message (``"separation -0.05"``), if any."""
+    if "separation " not in failure:
+        return None
+    text = failure.split("separation ", 1)[1].split(")")[0].split(" ")[0]
+    try:
+        return float(text)
+    except ValueError:
+        return None
 
 
 def check_assumption1_boat(quick: bool = True, seed: int = 0) -> CheckResult:
@@ -211,20 +289,35 @@ def check_assumption1_boat(quick: bool = True, seed: int = 0) -> CheckResult:
 
 
 def check_assumption1_wind_multirotor(quick: bool = True, seed: int = 0) -> CheckResult:
-    """Assumption 1 for the multirotor's hover controller, for all time."""
+    """Assumption 1 for the multirotor's hover controller, for all time (not certified:
+    reported, non-gating)."""
     return check_assumption1(
         "assumption1_wind_multirotor",
         "the hover pi_safe keeps the multirotor out of X_unsafe for all time from its safe set, for every "
         "wind in the confidence band of the initial data (Assumption 1)",
         lambda method: wind_certificate(method),
+        gating=False,
+        note="not certified: the box tube of the hover loop blows up (verimpc.models.wind_hover, Status)",
     )
 
 
 def check_assumption1_icy_vehicle(quick: bool = True, seed: int = 0) -> CheckResult:
-    """Assumption 1 for the vehicle's braking controller, for all time, by box induction."""
+    """Assumption 1 for the vehicle's line-holding controller, for all time."""
     return check_assumption1(
         "assumption1_icy_vehicle",
-        "the braking pi_safe keeps the vehicle out of X_unsafe for all time from its safe set, for every "
-        "ice coefficient in [0, 0.8] (Assumption 1, by an invariance certificate)",
+        "the line-holding pi_safe keeps the vehicle out of X_unsafe for all time from its safe set, for every "
+        "ice coefficient in [0, 0.8] (Assumption 1)",
         lambda method: icy_certificate(method),
+    )
+
+
+def check_assumption1_authors(case: str, quick: bool = True, seed: int = 0) -> CheckResult:
+    """The authors' safety controller of ``case`` against Assumption 1 (non-gating: the
+    paper's controller; expected to fail, with the separation found)."""
+    return check_assumption1(
+        f"assumption1_authors_{case}",
+        f"the authors' pi_safe keeps the {case.replace('_', ' ')} out of X_unsafe for all time from their "
+        "safe set (Assumption 1 as the paper uses it)",
+        lambda method: authors_certificate(case, method=method),
+        gating=False,
     )

@@ -105,6 +105,58 @@ REGISTRY: tuple[CheckSpec, ...] = (
         "the gamma bounds with beta_t of (17) contain g with probability >= 1 - eta (eq. 22)",
     ),
     CheckSpec(
+        "assumption1_boat",
+        "proofs_checks.assumption1:check_assumption1_boat",
+        "Assumption 1",
+        (
+            "the station-keeping pi_safe keeps the boat out of X_unsafe for all time from its safe set, for "
+            "every river in the confidence band of the initial data (invariance certificate, validated tubes)"
+        ),
+    ),
+    CheckSpec(
+        "assumption1_icy_vehicle",
+        "proofs_checks.assumption1:check_assumption1_icy_vehicle",
+        "Assumption 1",
+        (
+            "the line-holding pi_safe keeps the icy-road vehicle out of X_unsafe for all time from its safe "
+            "set, for every ice coefficient in [0, 0.8] (invariance certificate, validated tubes)"
+        ),
+    ),
+    CheckSpec(
+        "assumption1_wind_multirotor",
+        "proofs_checks.assumption1:check_assumption1_wind_multirotor",
+        "Assumption 1",
+        (
+            "the hover pi_safe keeps the multirotor out of X_unsafe for all time from its safe set, for every "
+            "wind in the confidence band of the initial data (not certified yet: reported)"
+        ),
+        gating=False,
+    ),
+    CheckSpec(
+        "assumption1_authors_boat",
+        "proofs_checks.assumption1:check_assumption1_authors",
+        "Assumption 1",
+        "the authors' braking pi_safe satisfies Assumption 1 on the boat (the paper's claim; refused)",
+        kwargs={"case": "boat"},
+        gating=False,
+    ),
+    CheckSpec(
+        "assumption1_authors_icy_vehicle",
+        "proofs_checks.assumption1:check_assumption1_authors",
+        "Assumption 1",
+        "the authors' braking pi_safe satisfies Assumption 1 on the icy-road vehicle (refused)",
+        kwargs={"case": "icy_vehicle"},
+        gating=False,
+    ),
+    CheckSpec(
+        "assumption1_authors_wind_multirotor",
+        "proofs_checks.assumption1:check_assumption1_authors",
+        "Assumption 1",
+        "the authors' braking pi_safe satisfies Assumption 1 on the wind multirotor (refused)",
+        kwargs={"case": "wind_multirotor"},
+        gating=False,
+    ),
+    CheckSpec(
         "theorem1_boat",
         "proofs_checks.theorem1:check_theorem1_boat",
         "Theorem 1",

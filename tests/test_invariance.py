@@ -28,9 +28,12 @@ from verimpc.models import (
     BOAT_UNSAFE,
     BoatErrorCoordinates,
     BoatStationKeeping,
+    ICY_HOLD_SAFE,
     HoverErrorCoordinates,
     HoverHold,
+    IcyLineHold,
     boat_problem,
+    icy_vehicle_problem,
     wind_multirotor_problem,
 )
 from verimpc.models.error_coordinates import GaussianSum, RangeTable
@@ -66,8 +69,9 @@ def certify_scalar(k, region=R1, horizon=4.0, **kw):
 # ----------------------------------------------------------------- closed forms
 def test_scalar_loop_certified_with_the_closed_form_margins():
     """k = 2: the tube from [-0.9, 0.9] shrinks towards [-W/k, W/k] = [-0.5, 0.5], so it
-    is back inside at the first step; its largest point is 0.9 (separation 1.1 from x = 2)."""
-    cert = certify_scalar(2.0)
+    is back inside at the first step; its largest point is 0.9 (separation 1.1 from x = 2).
+    The default integrator is the validated one (a proof); the RK4 one is not a proof."""
+    cert = certify_scalar(2.0, method="rk4")
     assert cert.holds_forever and cert.success and cert.status == "certified"
     assert cert.n_cells == 1 and cert.integrator == "rk4" and not cert.is_proof
     assert "NOT a proof" in cert.proof_note
@@ -76,6 +80,16 @@ def test_scalar_loop_certified_with_the_closed_form_margins():
     np.testing.assert_allclose(cert.safe_hull, [[-0.9], [0.9]], atol=1e-9)
     # depth of the return box: 0.9 - x_hi(dt), x_hi(dt) = 0.5 + 0.4 e^{-2 dt}
     assert cert.return_margin == pytest.approx(0.9 - (0.5 + 0.4 * math.exp(-0.04)), abs=1e-6)
+    # validated: the same first return; its enclosures are outer ones, so the margin is
+    # at most the exact one and the separation at most 1.1
+    proof = certify_scalar(2.0)
+    assert proof.holds_forever and proof.integrator == "validated" and proof.is_proof
+    assert "NOT a proof" not in proof.proof_note
+    assert proof.max_return_time == pytest.approx(0.02)
+    exact = 0.9 - (0.5 + 0.4 * math.exp(-0.04))
+    assert exact - 1e-3 <= proof.return_margin <= exact
+    assert 1.1 - 1e-6 <= proof.min_separation <= 1.1
+    assert proof.safe_hull[1][0] >= 0.9
 
 
 def test_scalar_loop_with_a_weak_gain_is_refused_with_the_reason():
@@ -146,9 +160,6 @@ def test_bad_input_is_rejected_clearly():
         certify_invariance(sys1, gain(2.0), Box([-0.9], [0.9]), W1, horizon=0.0)
     with pytest.raises(ValueError, match="w_bounds is required"):
         certify_invariance(sys1, gain(2.0), Box([-0.9], [0.9]), None, horizon=1.0)
-    if not _has_validated():
-        with pytest.raises(ValueError, match="method='validated' needs"):
-            certify_scalar(2.0, method="validated")
     problem = boat_problem()
     with pytest.raises(ValueError, match="not inside the safe set"):  # y up to 15.2 leaves X_safe
         taller = Box(BOAT_STATION_SAFE.lower, BOAT_STATION_SAFE.upper + [0, 0, 0, 0.2])
@@ -159,14 +170,6 @@ def test_bad_input_is_rejected_clearly():
             BoatStationKeeping.from_problem(problem, **bad)
     with pytest.raises(ValueError, match="must be a finite"):
         HoverHold.from_problem(wind_multirotor_problem(), k_th=float("nan"))
-
-
-def _has_validated():
-    import inspect
-
-    from verimpc.reach import embedding_tube
-
-    return "method" in inspect.signature(embedding_tube).parameters
 
 
 # ----------------------------------------------------------------- building blocks
@@ -208,6 +211,37 @@ def test_range_tables_enclose_the_gp_mean_and_its_derivatives(a, w):
     # outside the table: the global bound
     lo, hi = tables[0](np.array([-20.0]), np.array([-19.0]))
     assert lo[0] == pytest.approx(-g.bounds[0], rel=1e-9) and hi[0] == pytest.approx(g.bounds[0], rel=1e-9)
+
+
+@settings(deadline=None, max_examples=30)
+@given(
+    a=st.tuples(st.floats(-3, 3), st.floats(0, 2)),
+    b=st.tuples(st.floats(0.5, 3), st.floats(0, 2)),
+    sign=st.sampled_from([1.0, -1.0]),
+)
+def test_map_enclosure_is_rigorous_and_tight_on_quotients(a, b, sign):
+    """The enclosure of ``(a / b, atan(a / b), sqrt(a^2 + b^2))`` over a box with ``b`` of
+    one sign (the quotient's pole branch is dead) contains the exact range (brute force on
+    a grid and the monotone closed forms) and is finite."""
+    from verimpc.models.error_coordinates import MapEnclosure  # noqa: PLC0415
+
+    def fn(w):
+        B = backend_of(w)
+        x, y = B.split(w, 2)
+        return B.stack([x / y, B.arctan(x / y), B.sqrt(x * x + y * y)])
+
+    lo = np.array([a[0], sign * b[0] if sign > 0 else -(b[0] + b[1])])
+    hi = np.array([a[0] + a[1], b[0] + b[1] if sign > 0 else -b[0]])
+    enc_lo, enc_hi = MapEnclosure(fn, 2, 3)(lo[None], hi[None])
+    assert np.all(np.isfinite(enc_lo)) and np.all(np.isfinite(enc_hi))
+    g = np.stack(np.meshgrid(np.linspace(lo[0], hi[0], 21), np.linspace(lo[1], hi[1], 21)), -1).reshape(-1, 2)
+    q = g[:, 0] / g[:, 1]
+    vals = np.column_stack([q, np.arctan(q), np.hypot(g[:, 0], g[:, 1])])
+    assert np.all(vals >= enc_lo[0] - 1e-12) and np.all(vals <= enc_hi[0] + 1e-12)
+    corners = np.array([[x, y] for x in (lo[0], hi[0]) for y in (lo[1], hi[1])])
+    cq = corners[:, 0] / corners[:, 1]  # the quotient's range is attained at corners
+    assert enc_lo[0, 0] >= cq.min() - 1e-9 * (1 + abs(cq.min()))
+    assert enc_hi[0, 0] <= cq.max() + 1e-9 * (1 + abs(cq.max()))
 
 
 def test_range_table_rejects_a_bad_grid():
@@ -377,7 +411,7 @@ def boat_cert():  # about 30-60 s on two shared cores
 def test_boat_station_keeping_is_certified_forever(boat_cert):
     cert = boat_cert
     assert cert.holds_forever, cert.message
-    assert cert.integrator == "rk4" and not cert.is_proof
+    assert cert.integrator == "validated" and cert.is_proof
     assert cert.region == [[BOAT_STATION_SAFE.lower.tolist(), BOAT_STATION_SAFE.upper.tolist()]]
     assert cert.core == [[BOAT_STATION_CORE.lower.tolist(), BOAT_STATION_CORE.upper.tolist()]]
     assert cert.disturbance["type"] == "gp_band" and cert.disturbance["beta"] == 3.0
@@ -391,12 +425,18 @@ def test_boat_station_keeping_is_certified_forever(boat_cert):
     assert InvarianceCertificate.from_json(cert.to_json()).same_as(cert)
 
 
-def test_authors_boat_controller_is_refused():
-    from proofs_checks.assumption1 import boat_authors_certificate
+@pytest.mark.parametrize("case", ["boat", "icy_vehicle", "wind_multirotor"])
+def test_authors_controllers_are_refused_with_the_separation(case):
+    """The authors' braking controllers: the tube from their safe set reaches an unsafe
+    set (the boat drifts downstream into the bank, the car from 50 m/s slides into the
+    road edge, the multirotor falls or drifts into a wall)."""
+    from proofs_checks.assumption1 import authors_certificate, check_assumption1_authors  # noqa: PLC0415
 
-    cert = boat_authors_certificate(max_cells=8)
-    assert not cert.holds_forever and cert.status in ("unsafe", "no-return", "tube-failed", "cell-budget")
-    assert cert.message
+    cert = authors_certificate(case, max_cells=8)
+    assert not cert.holds_forever and cert.status == "unsafe", cert.message
+    assert "unsafe set" in cert.message and "separation -" in cert.message
+    row = check_assumption1_authors(case)
+    assert row.status == "failed" and not row.gating and row.details["separation_found"] < 0
 
 
 @pytest.mark.slow
@@ -455,19 +495,160 @@ def test_weak_station_keeping_gains_are_refused():
     assert not cert.holds_forever and cert.message and cert.status != "certified"
 
 
+# ----------------------------------------------------------------- the icy vehicle
+def test_icy_line_hold_is_certified_forever_and_reproducible():
+    from proofs_checks.assumption1 import icy_certificate  # noqa: PLC0415
+
+    a, b = icy_certificate(), icy_certificate()
+    assert a.holds_forever and a.is_proof and a.integrator == "validated", a.message
+    assert a.region == [[ICY_HOLD_SAFE.lower.tolist(), ICY_HOLD_SAFE.upper.tolist()]]
+    assert a.disturbance["type"] == "box" and a.disturbance["lower"] == [0.0] and a.disturbance["upper"] == [0.8]
+    # the core keeps X <= x_ref + 1.4 = 0.4, 0.1 short of the obstacles at X >= 0.5
+    assert 0.0 < a.min_separation <= 0.1 + 1e-9
+    assert a.same_as(b)
+    back = InvarianceCertificate.from_json(a.to_json())
+    assert back.same_as(a) and back.to_json() == a.to_json()
+
+
+def test_icy_line_hold_with_a_weak_brake_is_refused_with_the_reason():
+    """The brake gain scaled down from 90 to 12 (still an invariant core): from |v| = 5 the
+    car overshoots the line by more than the 1.5 m to the obstacles."""
+    from proofs_checks.assumption1 import icy_certificate  # noqa: PLC0415
+
+    cert = icy_certificate(controller=IcyLineHold(k_v=12.0), max_cells=16)
+    assert not cert.holds_forever and cert.status == "unsafe"
+    assert "unsafe set" in cert.message and "separation -" in cert.message
+
+
+@settings(deadline=None, max_examples=6)
+@given(u=st.tuples(*[st.floats(0.0, 1.0)] * 4), seed=st.integers(0, 2**16))
+def test_icy_true_trajectories_stay_in_the_safe_hull_for_60_s(u, seed):
+    """Random states of the certified region, random ice signals in [0, 0.8] (piecewise
+    constant, switching every 0.5 s), 60 s of the true closed loop (the bicycle model under
+    IcyLineHold): never unsafe, always inside the certificate's safe hull."""
+    from proofs_checks.assumption1 import icy_certificate  # noqa: PLC0415
+
+    global _ICY_HULL
+    if _ICY_HULL is None:
+        _ICY_HULL = icy_certificate().safe_hull
+    hull = Box(*_ICY_HULL)
+    problem = icy_vehicle_problem(safety="line-hold")
+    ctrl = IcyLineHold()
+    x = ICY_HOLD_SAFE.lower + np.array(u) * ICY_HOLD_SAFE.width
+    rng = np.random.default_rng(seed)
+    for _ in range(120):
+        g = np.array([rng.uniform(0.0, 0.8)])
+
+        def rhs(_t, s, g=g):
+            return np.asarray(problem.system.f(s, ctrl(s), g), dtype=float)
+
+        sol = solve_ivp(rhs, (0.0, 0.5), x, method="LSODA", rtol=1e-9, atol=1e-11, dense_output=True)
+        pts = sol.sol(np.linspace(0.0, 0.5, 6)).T
+        assert np.all(hull.contains(pts, tol=1e-6))
+        assert all(problem.in_unsafe(p) is None for p in pts)
+        x = sol.y[:, -1]
+
+
+_ICY_HULL = None
+
+
+# ----------------------------------------------------------------- free coordinates
+def _drift_system(coupled):
+    """``x0' = -2 x0 + w``, ``x1' = x0`` (a position nothing depends on) -- or, coupled,
+    ``x0' = -2 x0 + w + 0.01 x1``."""
+
+    def f(x, u, w):
+        B = backend_of(x)
+        x0, x1 = B.split(x, 2)
+        return B.stack([-2.0 * x0 + w + (0.01 * x1 if coupled else 0.0 * x1), x0])
+
+    return mixed_monotone(f, 2, 0, 1, name="drift")
+
+
+def test_a_free_coordinate_is_integrated_from_a_placeholder_only_when_nothing_depends_on_it():
+    from verimpc.algorithms.invariance import Coordinates  # noqa: PLC0415
+
+    class Same(Coordinates):
+        name = "same"
+
+        def __init__(self, cl):
+            self.cl = cl
+
+        def closed_loop(self, w_bounds):
+            return self.cl, lambda lo, hi: (np.full((len(lo), 1), -1.0), np.full((len(lo), 1), 1.0))
+
+        def to_z(self, lo, hi):
+            return np.array(lo, dtype=float), np.array(hi, dtype=float)
+
+        to_x = to_z
+
+        def point_to_z(self, x):
+            return np.asarray(x, dtype=float)
+
+        def z_field(self, z, x, w):
+            return np.asarray(self.cl.f(x, np.zeros(0), w), dtype=float)
+
+    def run(coupled):
+        cl = _drift_system(coupled)
+        sysm = mixed_monotone(lambda x, u, w: cl.f(x, u, w), 2, 1, 1, name="plant")
+        return certify_invariance(
+            sysm,
+            lambda x: np.zeros(1) if backend_of(x).name != "casadi" else backend_of(x).vector([0.0]),
+            Box([-0.9, -1.0], [0.9, 1.0]),
+            Box([-1.0], [1.0]),
+            horizon=1.0,
+            h=0.1,
+            substeps=5,
+            coordinates=Same(cl),
+            core=Box([-0.9, -math.inf], [0.9, math.inf], allow_inf=True),
+            unsafe_sets=[Box([2.0, -math.inf], [3.0, math.inf], allow_inf=True)],
+            consistency_samples=0,
+        )
+
+    cert = run(False)
+    assert cert.holds_forever and cert.is_proof
+    assert cert.safe_hull[0][1] == -math.inf and cert.safe_hull[1][1] == math.inf
+    with pytest.raises(ValueError, match="depends on them"):
+        run(True)
+
+
 # ----------------------------------------------------------------- the check building block
 def test_assumption1_check_grades_certificates_and_needs_a_proof():
     from proofs_checks.assumption1 import check_assumption1
 
-    good = check_assumption1("a1", "claim", lambda m: certify_scalar(2.0, method=m), require_proof=False)
-    assert good.success and good.status == "passed" and good.details["holds_forever"]
-    assert good.statistic == pytest.approx(1.1, abs=1e-9)
-    assert good.details["integrator"] == ("validated" if _has_validated() else "rk4")
-    bad = check_assumption1("a1", "claim", lambda m: certify_scalar(0.4, method=m, max_cells=8), require_proof=False)
-    assert not bad.success and bad.status == "failed" and "unsafe set 0" in bad.details["message"]
-    graded = check_assumption1("a1", "claim", lambda m: certify_scalar(2.0, method=m))
-    if _has_validated():
-        assert graded.success and graded.details["is_proof"]
-    else:  # an RK4 certificate is never a pass
-        assert graded.status == "not-available" and not graded.success
-        assert "not a proof" in graded.details["note"]
+    good = check_assumption1("a1", "claim", lambda m: certify_scalar(2.0, method=m))
+    assert good.passed and good.status == "passed" and good.details["holds_forever"]
+    assert 1.1 - 1e-6 <= good.statistic <= 1.1
+    assert good.details["integrator"] == "validated" and good.details["is_proof"]
+    bad = check_assumption1("a1", "claim", lambda m: certify_scalar(0.4, method=m, max_cells=8))
+    assert not bad.passed and bad.status == "failed" and "unsafe set 0" in bad.details["message"]
+    assert bad.details["separation_found"] < 0
+    # a certificate that holds but is not a proof (RK4) does not pass
+    rk4 = check_assumption1("a1", "claim", lambda m: certify_scalar(2.0, method="rk4"))
+    assert not rk4.passed and rk4.status == "failed" and "not a proof" in rk4.details["note"]
+
+
+def test_assumption1_icy_vehicle_check_passes_and_fails_on_a_broken_field(monkeypatch):
+    """The gating row passes; with the closed loop's brake term dropped from the line
+    coordinates' field (a slightly broken implementation), the consistency check against
+    the true closed loop refuses it."""
+    from proofs_checks.assumption1 import check_assumption1_icy_vehicle  # noqa: PLC0415
+    from verimpc.models import icy_hold  # noqa: PLC0415
+
+    row = check_assumption1_icy_vehicle()
+    assert row.passed and row.gating and row.details["probability"].startswith("none needed")
+    original = icy_hold._z_field
+
+    def broken(ctrl, gamma_range=icy_hold.GAMMA_RANGE):
+        f = original(ctrl, gamma_range)
+
+        def g(z, u, w):
+            B = backend_of(z, w)
+            out = B.split(f(z, u, w), 4)
+            return B.stack([out[0], out[1], out[2], 0.9 * out[3]])
+
+        return g
+
+    monkeypatch.setattr(icy_hold, "_z_field", broken)
+    with pytest.raises(ValueError, match="does not match"):
+        check_assumption1_icy_vehicle()
