@@ -47,10 +47,10 @@ from .icy_vehicle import (
 )
 from .wind_hover import HoverErrorCoordinates, HoverHold
 from .wind_multirotor import (
+    WIND_AUTHORS_SAFE,
     WIND_GOAL,
     WIND_INPUTS,
     WIND_SAFE,
-    WIND_AUTHORS_SAFE,
     WIND_UNSAFE,
     HoverController,
     wind_authors_pi_safe,

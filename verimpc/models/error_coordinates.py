@@ -267,8 +267,13 @@ class CorrectedEmbedding:
         B = backend_of(x, xh, w, wh)
         if B.name == "scalar":
             B = backend_of(np.zeros(1))
-            low, high = self(np.asarray(x, float)[None], np.asarray(xh, float)[None], None, np.asarray(w, float)[None],
-                             np.asarray(wh, float)[None])
+            low, high = self(
+                np.asarray(x, float)[None],
+                np.asarray(xh, float)[None],
+                None,
+                np.asarray(w, float)[None],
+                np.asarray(wh, float)[None],
+            )
             return low[0].tolist(), high[0].tolist()
         n, k = self.linear.n, self.demands.n
         if B.name == "numpy":
@@ -367,7 +372,9 @@ class MapEnclosure:
             out, _ = evaluate_graph(g, T, leaves, [], w)
             poison = np.broadcast_to(np.asarray(A.poison(), dtype=float), (len(lo),))
             res_lo = np.column_stack([np.broadcast_to(out[j].c0.lo, (len(lo),)) for j in range(self.n_out)])
-            res_hi = np.column_stack([np.broadcast_to(out[self.n_out + j].c0.hi, (len(lo),)) for j in range(self.n_out)])
+            res_hi = np.column_stack(
+                [np.broadcast_to(out[self.n_out + j].c0.hi, (len(lo),)) for j in range(self.n_out)]
+            )
         good = np.isfinite(poison) & np.all(np.isfinite(res_lo) & np.isfinite(res_hi), axis=1)
         res_lo[~good], res_hi[~good] = -np.inf, np.inf
         out_lo[ok], out_hi[ok] = res_lo, res_hi

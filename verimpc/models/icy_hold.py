@@ -32,7 +32,8 @@ coefficient, so its box embedding is its exact interval tube; its comparison mat
 ``[[-lam, 1], [lam^2, lam - c_min k_v]]`` is Hurwitz when ``c_min k_v > 2 lam``, and a box
 ``[s_lo, s_hi] x [r_lo, r_hi]`` (with ``s_lo < 0 < s_hi``) is invariant when its faces point
 inwards: ``lam s_lo <= r_lo <= -lam^2 s_hi / (c_min k_v - lam)`` and ``lam^2 (-s_lo) /
-(c_min k_v - lam) <= r_hi <= lam s_hi``.  :func:`icy_line_core` builds such a core.  The maps ``phi``, ``phi^-1`` are enclosed rigorously
+(c_min k_v - lam) <= r_hi <= lam s_hi``.  :func:`icy_line_core` builds such a core.  The
+maps ``phi``, ``phi^-1`` are enclosed rigorously
 (:class:`~verimpc.models.error_coordinates.MapEnclosure`); the coordinates' domain (no
 saturation) is ``|r| <= a_max / k_v``.
 

@@ -273,6 +273,7 @@ class HoverErrorCoordinates:
         ]
         sym = controller._fn
         u2_max = controller.u2_max
+
         def correction(B: Any, lo: list, hi: list) -> tuple[list, list]:
             # r' carries -(U2 - sat(U2)) = -dz(U2), decreasing in U2; the rest is exact
             zero = 0.0 * lo[0]

@@ -335,7 +335,8 @@ def _prune(g: EmbeddingGraph) -> None:
     if all(live):
         return
     new_id: dict[int, int] = {}
-    nodes, deps = [], []
+    nodes: list[Node] = []
+    deps: list[int] = []
     for i, node in enumerate(g.nodes):
         if live[i]:
             new_id[i] = len(nodes)
@@ -343,9 +344,7 @@ def _prune(g: EmbeddingGraph) -> None:
             deps.append(g.deps[i])
     g.nodes, g.deps = nodes, deps
     g.outputs = [new_id[o] for o in g.outputs]
-    g._index = {
-        (nd.op, nd.args, nd.value if nd.op != "const" else repr(nd.value)): k for k, nd in enumerate(nodes)
-    }
+    g._index = {(nd.op, nd.args, nd.value if nd.op != "const" else repr(nd.value)): k for k, nd in enumerate(nodes)}
 
 
 def deterministic_coordinates(
