@@ -16,7 +16,7 @@ disturbance -> tabulated -> bounds``.
 """
 
 from .bounds import IntervalBounds, disturbance_bounds, sound_bounds
-from .confidence import beta_t, coverage_probability, symmetric_beta, tau_t
+from .confidence import Eq17Beta, beta_t, coverage_probability, se_kernel_constants, symmetric_beta, tau_t
 from .disturbance import DisturbanceModel, component_domains
 from .hyperparameters import fit_hyperparameters
 from .intervals import interval_bounds
@@ -29,6 +29,8 @@ __all__ = [
     "se_kernel",
     "fit_hyperparameters",
     "beta_t",
+    "Eq17Beta",
+    "se_kernel_constants",
     "tau_t",
     "coverage_probability",
     "symmetric_beta",

@@ -19,11 +19,11 @@ import math
 from typing import Any
 
 import numpy as np
-from scipy import special
+from scipy import integrate, special
 
 from ..backend import backend_of, is_symbolic
 
-__all__ = ["beta_t", "tau_t", "coverage_probability", "symmetric_beta"]
+__all__ = ["beta_t", "tau_t", "coverage_probability", "symmetric_beta", "se_kernel_constants", "Eq17Beta"]
 
 
 def _check_common(t: Any, eta: Any, n: Any, p: Any, a: Any, b: Any, r: Any) -> tuple[float, ...]:
@@ -109,9 +109,124 @@ def beta_t(t: float, eta: float, n: int, p: int, a: float, b: float, r: float) -
         would not be positive).
     """
     t, eta, n_, p_, a, b, r, log_term = _check_common(t, eta, n, p, a, b, r)
-    first = 2.0 * math.log(p_ * t * t * math.pi**2 / (3.0 * eta))
-    second = 2.0 * n_ * math.log(t * t * n_ * b * r * math.sqrt(log_term))
+    return _eq17(t, eta, n_, p_, b, r, log_term)
+
+
+def _eq17(t: float, eta: float, n: float, p: float, b: float, r: float, log_term: float) -> float:
+    """Eq. (17) with ``log_term = log(2 p n a / eta)``."""
+    first = 2.0 * math.log(p * t * t * math.pi**2 / (3.0 * eta))
+    second = 2.0 * n * math.log(t * t * n * b * r * math.sqrt(log_term))
     return first + second
+
+
+def se_kernel_constants(lengthscale: float, signal_variance: float, r: float, d: int = 1) -> tuple[float, float]:
+    """Constants of the derivative tail assumption (16) for a GP sample path with the
+    squared-exponential kernel ``k(x, x') = sf^2 exp(-|x - x'|^2 / (2 l^2))`` on a cube of
+    edge ``r`` in ``R^d`` (its input coordinates): ``(log a, b)`` (``a`` itself overflows a
+    float; eq. (17) needs only ``log a``).
+
+    Derivation.  ``X = d g / d x_i`` is a centred Gaussian process with variance
+    ``s^2 = sf^2 / l^2`` (``-k''(0)``); its own derivatives have variance ``3 sf^2 / l^4``
+    along ``x_i`` and ``sf^2 / l^4`` across.  A bound ``m >= E sup |X|`` over the cube:
+
+    * ``d = 1``: ``|X(x)| <= |X(x0)| + int |X'|`` over the interval, so ``m = sqrt(2 / pi)
+      (s + r sqrt(3) sf / l^2)``;
+    * ``d > 1``: Dudley's entropy bound (constant 12) with the canonical metric
+      ``<= s2 |x - y|``, ``s2 = sqrt(d + 2) sf / l^2`` (Cauchy-Schwarz along the segment), the
+      cube covered by ``(1 + r sqrt(d) s2 / (2 eps))^d`` balls of radius ``eps`` and metric
+      diameter ``<= 2 s``, and ``E sup |X| <= E |X(x0)| + 2 E sup X``: ``m = s sqrt(2 / pi) +
+      24 int_0^{2 s} sqrt(d log(1 + r sqrt(d) s2 / (2 eps))) d eps``.
+
+    The Borell-TIS inequality gives ``Pr(sup |X| > L) <= exp(-(L - m)^2 / (2 s^2))`` for
+    ``L >= m``, and ``(L - m)^2 >= L^2 / 2 - m^2``, so ``Pr(sup |X| > L) <= a exp(-L^2 /
+    b^2)`` for every ``L >= 0`` with ::
+
+        log a = m^2 / (2 s^2),   b = 2 s
+
+    (for ``L < m`` the right-hand side exceeds 1).  Derivatives along coordinates the
+    component does not depend on vanish and satisfy (16) for any ``a, b > 0``.  The bound
+    is for ``g`` drawn from the GP prior (the paper's Bayesian reading of (16)).
+
+    Parameters
+    ----------
+    lengthscale, signal_variance : float > 0
+        ``l`` and ``sf^2``.
+    r : float > 0
+        Edge of the cube containing the inputs.
+    d : int
+        Input dimension.
+
+    Returns
+    -------
+    (float, float)
+        ``(log a, b)``.
+    """
+    ell, sv, r = float(lengthscale), float(signal_variance), float(r)
+    if not all(math.isfinite(v) and v > 0 for v in (ell, sv, r)):
+        raise ValueError(
+            f"lengthscale, signal_variance and r must be positive, got {lengthscale!r}, {signal_variance!r}, {r!r}"
+        )
+    if isinstance(d, bool) or not isinstance(d, (int, np.integer)) or d < 1:
+        raise ValueError(f"d must be a positive integer, got {d!r}")
+    sf = math.sqrt(sv)
+    s = sf / ell
+    if d == 1:
+        m = math.sqrt(2.0 / math.pi) * (s + r * math.sqrt(3.0) * sf / ell**2)
+    else:
+        c = r * math.sqrt(d) * math.sqrt(d + 2.0) * sf / ell**2 / 2.0
+
+        def entropy(eps: float) -> float:
+            return math.sqrt(d * math.log1p(c / eps))
+
+        integral, err = integrate.quad(entropy, 0.0, 2.0 * s, limit=200)
+        m = s * math.sqrt(2.0 / math.pi) + 24.0 * (integral + abs(err))
+    return m * m / (2.0 * s * s), 2.0 * s
+
+
+class Eq17Beta:
+    """The confidence multiplier ``sqrt(beta_t)`` of eq. (17) for a problem, recomputed as
+    observations arrive.
+
+    Parameters
+    ----------
+    eta : float in (0, 1)
+        The bounds hold for all ``t`` with probability ``>= 1 - eta`` (eq. 22).
+    n, p : int
+        State dimension and number of disturbance components.
+    log_a, b : float
+        Constants of (16) (:func:`se_kernel_constants`, the largest over the components;
+        ``log a`` since ``a`` overflows).
+    r : float > 0
+        Edge of the cube containing the GP inputs.
+    """
+
+    def __init__(self, eta: float, n: int, p: int, log_a: float, b: float, r: float) -> None:
+        _check_common(1.0, eta, n, p, 1.0, b, r)
+        self.eta, self.n, self.p = float(eta), int(n), int(p)
+        self.log_a, self.b, self.r = float(log_a), float(b), float(r)
+        self._log_term = math.log(2.0 * self.p * self.n / self.eta) + self.log_a
+        if not (math.isfinite(self._log_term) and self._log_term > 0):
+            raise ValueError(f"log(2 p n a / eta) = {self._log_term:.3g} must be positive")
+
+    @classmethod
+    def for_se_kernels(cls, eta: float, n: int, hyperparameters: Any, dims: Any, r: float) -> Eq17Beta:
+        """``log a, b`` from :func:`se_kernel_constants` of every component (the largest)."""
+        consts = [se_kernel_constants(h[0], h[1], r, int(d)) for h, d in zip(hyperparameters, dims, strict=True)]
+        return cls(eta, n, len(consts), max(c[0] for c in consts), max(c[1] for c in consts), r)
+
+    def beta_t(self, t: float) -> float:
+        """``beta_t`` of eq. (17) at GP step ``t`` (the number of observations, ``>= 1``)."""
+        return _eq17(max(float(t), 1.0), self.eta, float(self.n), float(self.p), self.b, self.r, self._log_term)
+
+    def sqrt_beta(self, t: float) -> float:
+        """The multiplier of eq. (12), ``sqrt(beta_t)``."""
+        return math.sqrt(max(self.beta_t(t), 0.0))
+
+    def describe(self) -> dict:
+        return {"rule": "eq17", "eta": self.eta, "n": self.n, "p": self.p, "log_a": self.log_a, "b": self.b, "r": self.r}
+
+    def __repr__(self) -> str:
+        return f"Eq17Beta(eta={self.eta}, n={self.n}, p={self.p}, log_a={self.log_a:.4g}, b={self.b:.4g}, r={self.r:g})"
 
 
 def _numeric(value: Any, name: str) -> np.ndarray:
