@@ -35,6 +35,7 @@ physical range of the ice coefficient is a known global bound (no probability at
 
 from __future__ import annotations
 
+import functools
 import math
 import time
 from typing import Any
@@ -46,6 +47,7 @@ from .result import CheckResult
 __all__ = [
     "boat_certificate",
     "boat_authors_certificate",
+    "boat_station_problem",
     "authors_certificate",
     "wind_certificate",
     "icy_certificate",
@@ -92,6 +94,21 @@ def boat_certificate(
         max_cells=max_cells,
         split_scale=[0.5, 0.5, 0.25, 0.5],
     )
+
+
+@functools.lru_cache(maxsize=1)
+def _cached_boat_certificate() -> Any:
+    return boat_certificate()
+
+
+def boat_station_problem(**options: Any) -> Any:
+    """The paper's boat with the station-keeping safety controller, its certified safe set
+    and initial state (``boat_problem(safety="station-keeping")``) and its invariance
+    certificate (:func:`boat_certificate`, computed once per process: about 35 s), so that
+    Algorithm 1 runs without ``assume_safe``."""
+    from verimpc.models import boat_problem  # noqa: PLC0415
+
+    return boat_problem(safety="station-keeping", safety_certificate=_cached_boat_certificate(), **options)
 
 
 def icy_certificate(
@@ -185,6 +202,7 @@ def authors_certificate(case: str, method: str = "validated", max_cells: int = 1
         wind_multirotor_problem,
     )
 
+    pi: Any
     if case == "boat":
         problem, pi, region = boat_problem(), boat_pi_safe, BOAT_STATION_SAFE
         bounds: Any = ConfidenceBand(problem.disturbance_model(), problem.beta, problem.gp_domain)

@@ -17,7 +17,16 @@ step by step, independently of how the run was produced:
    (the high-probability part) the true state at every step lies in the certified tube
    of the plan it is executing, while that tube lasts.
 
-The result fails if any step violates (1)-(3).
+A fallback step beyond the certified tube and ``pi_safe`` tail of its plan fails (2),
+unless ``pi_safe`` has an invariance certificate that lets the fallback run for ever
+(:func:`verimpc.algorithms.forever_fallback`: it holds forever, is a proof, and its
+region contains the explore target and the initial box) and the plan's own final box
+(the initial box for the initial plan) lies in the certified region, which is
+re-checked here for every plan.
+
+The result fails if any step violates (1)-(3).  Its details state the probability under
+which the run's certificates hold: ``1 - eta`` when the problem's ``beta`` is ``beta_t``
+of eq. (17), "none stated" for a fixed ``beta``.
 """
 
 from __future__ import annotations
@@ -27,11 +36,12 @@ from typing import Any
 
 import numpy as np
 
+from verimpc.algorithms.invariance import boxes_in_union, forever_fallback
 from verimpc.mpc import hull_separation
 
 from .result import CheckResult
 
-__all__ = ["check_persistent_safety", "check_theorem1", "check_theorem1_boat"]
+__all__ = ["check_persistent_safety", "check_theorem1", "check_theorem1_boat", "probability_statement"]
 
 CLAIM = (
     "Algorithm 1 is persistently safe (Theorem 1, Lemmas 1-2): every stored plan either ends in X_safe "
@@ -82,7 +92,10 @@ def check_persistent_safety(
     min_sep = np.inf
     in_tube = 0
     tube_checks = 0
+    forever_steps = 0
     records = list(result.records)
+    forever, forever_why = forever_fallback(problem)
+    region = problem.safety_certificate.region_boxes() if forever else []
     seen_tails: set[int] = set()
     prev = None
     for rec in records:
@@ -136,6 +149,13 @@ def check_persistent_safety(
         # the true state lies in the certified tube of the plan it executes: the plan's own
         # tube, then the certified pi_safe tail that continues it; beyond both the fallback
         # has no certificate (Assumption 1 is not verified for the authors' problems)
+        if rec.plan_origin < 0 and tail is None and rec.mode == "fallback":
+            # the initial all-pi_safe plan without a finite tail: only an invariance
+            # certificate covers it
+            if forever and _ends_in(rec, problem, region):
+                forever_steps += 1
+            else:
+                failures.append(f"step {k}: the initial pi_safe plan has no certificate")
         if rec.plan_origin >= 0 or tail is not None:
             offset = k - rec.plan_origin if rec.plan_origin >= 0 else k
             checked = False
@@ -158,6 +178,8 @@ def check_persistent_safety(
                     in_tube += 1
                 else:
                     failures.append(f"step {k}: the true state left the certified tube of step {rec.plan_origin}")
+            elif rec.mode == "fallback" and forever and _ends_in(rec, problem, region):
+                forever_steps += 1  # pi_safe from the certified region: safe for ever
             elif rec.mode == "fallback":
                 failures.append(
                     f"step {k}: fallback beyond the certified horizon of the plan of step {rec.plan_origin}"
@@ -179,6 +201,9 @@ def check_persistent_safety(
         "reached_goal": bool(result.reached_goal),
         "trajectory_samples": int(len(result.trajectory)),
         "state_in_certified_tube": f"{in_tube}/{tube_checks}",
+        "fallback_certificate": ("holds forever: " if forever else "finite tails only: ") + forever_why,
+        "fallback_steps_under_invariance": forever_steps,
+        "probability": probability_statement(problem),
         "failures": failures[:50],
         "n_failures": len(failures),
     }
@@ -193,6 +218,28 @@ def check_persistent_safety(
         wall_time=time.perf_counter() - start,
         details=details,
     )
+
+
+def _ends_in(rec: Any, problem: Any, region: list) -> bool:
+    """The plan the fallback continues ends in the certified region: the final box of its
+    certified tube (the initial box for the initial plan)."""
+    if rec.plan_origin < 0:
+        b = problem.state_box(problem.x0)
+        lo, hi = b.lower, b.upper
+    elif rec.plan_tube is None:
+        return False
+    else:
+        lo, hi = rec.plan_tube.lower[-1], rec.plan_tube.upper[-1]
+    return bool(boxes_in_union(np.asarray(lo)[None], np.asarray(hi)[None], region)[0])
+
+
+def probability_statement(problem: Any) -> str:
+    """The probability under which a run's certificates hold: ``1 - eta`` with ``beta_t``
+    of eq. (17) (``problem.beta_rule``), none stated with a fixed ``beta``."""
+    rule = getattr(problem, "beta_rule", None)
+    if rule is not None:
+        return f"1 - eta = {1.0 - float(rule.eta):g} (beta_t of eq. 17)"
+    return f"none stated (fixed beta = {float(problem.beta):g})"
 
 
 def check_theorem1(
@@ -212,12 +259,10 @@ def check_theorem1(
 
 
 def check_theorem1_boat(quick: bool = True, seed: int = 0) -> CheckResult:
-    """Theorem 1 on the boat of Sec. 8.1 (``quick``: at most 15 steps; else up to 100; the
-    run stops when the goal is reached)."""
-    from verimpc.models import boat_problem
+    """Theorem 1 on the boat of Sec. 8.1 with the station-keeping ``pi_safe`` and its
+    invariance certificate (:func:`proofs_checks.assumption1.boat_station_problem`), so
+    without ``assume_safe`` (``quick``: at most 15 steps; else up to 100; the run stops
+    when the goal is reached).  The authors' braking ``pi_safe`` fails Assumption 1."""
+    from .assumption1 import boat_station_problem  # noqa: PLC0415
 
-    # the authors' pi_safe fails Assumption 1 from their safe set, so the run is made with
-    # assume_safe=True and this check audits every step instead
-    return check_theorem1(
-        boat_problem(), max_steps=15 if quick else 100, seed=seed, name="theorem1_boat", assume_safe=True
-    )
+    return check_theorem1(boat_station_problem(), max_steps=15 if quick else 100, seed=seed, name="theorem1_boat")

@@ -26,9 +26,9 @@ from verimpc.models import (
     BOAT_STATION_CORE,
     BOAT_STATION_SAFE,
     BOAT_UNSAFE,
+    ICY_HOLD_SAFE,
     BoatErrorCoordinates,
     BoatStationKeeping,
-    ICY_HOLD_SAFE,
     HoverErrorCoordinates,
     HoverHold,
     IcyLineHold,
@@ -652,3 +652,66 @@ def test_assumption1_icy_vehicle_check_passes_and_fails_on_a_broken_field(monkey
     monkeypatch.setattr(icy_hold, "_z_field", broken)
     with pytest.raises(ValueError, match="does not match"):
         check_assumption1_icy_vehicle()
+
+
+# ----------------------------------------------------------------- Theorem 1 audit
+def _fallback_run(problem, steps):
+    """A fabricated Algorithm 1 run: the initial all-pi_safe plan kept for ``steps`` steps,
+    its certified pi_safe tail covering D periods, the true state at the tail's centre."""
+    from verimpc.algorithms import Algorithm1Result, StepRecord, safety_tail  # noqa: PLC0415
+
+    box0 = problem.state_box(problem.x0)
+    tail = safety_tail(problem, box0, problem.D, Box([-1.0, -1.0], [1.0, 1.0]), method="rk4").tube
+    records, traj = [], []
+    for k in range(steps):
+        row = min(k * tail.substeps, len(tail) - 1)
+        x = 0.5 * (tail.lower[row] + tail.upper[row])
+        traj.append(x)
+        rec = StepRecord(k, k * problem.h, x, problem.state_box(x), "fallback", [None] * problem.D, None, -1, k,
+                         "initial", None)  # fmt: skip
+        rec.tail_tube = tail
+        records.append(rec)
+    return Algorithm1Result(
+        records, np.array(traj), np.arange(steps) * problem.h, False, steps, [], False, "max-steps", "", 0.0, problem
+    )
+
+
+def _fake_certificate(region, holds=True, proof=True):
+    return InvarianceCertificate(
+        success=holds, holds_forever=holds, status="certified" if holds else "no-return", message="fabricated",
+        is_proof=proof, proof_note="", integrator="validated" if proof else "rk4",
+        region=[[region.lower.tolist(), region.upper.tolist()]], core=[], coordinates={"name": "identity"},
+        horizon=1.0, dt=0.1, disturbance={"type": "box", "lower": [-1.0, -1.0], "upper": [1.0, 1.0]},
+        safe_hull=[region.lower.tolist(), region.upper.tolist()], min_separation=1.0, return_margin=0.1,
+        max_return_time=1.0, min_return_time=0.1, n_cells=1, n_core_cells=1,
+    )  # fmt: skip
+
+
+def test_theorem1_audit_accepts_an_endless_fallback_only_under_a_holds_forever_certificate():
+    """The fallback runs past the D periods of its certified pi_safe tail: refused with a
+    finite certificate (or with a certificate that does not hold forever, or is not a
+    proof), accepted under a holds-forever certificate whose region contains the initial
+    box and the explore target."""
+    import dataclasses  # noqa: PLC0415
+
+    from proofs_checks.theorem1 import check_persistent_safety  # noqa: PLC0415
+    from verimpc.models import BOAT_SAFE  # noqa: PLC0415
+
+    problem = boat_problem()
+    run = _fallback_run(problem, problem.D + 3)
+    finite = check_persistent_safety(run, problem)
+    assert not finite.passed
+    assert any("beyond the certified horizon" in f for f in finite.details["failures"])
+    assert finite.details["fallback_certificate"].startswith("finite tails only")
+    assert finite.details["probability"] == "none stated (fixed beta = 3)"
+    for bad in (_fake_certificate(BOAT_SAFE, holds=False), _fake_certificate(BOAT_SAFE, proof=False)):
+        assert not check_persistent_safety(run, dataclasses.replace(problem, safety_certificate=bad)).passed
+    small = Box(problem.x0 - 0.1, problem.x0 + 0.1)  # contains the start, not the explore target
+    assert not check_persistent_safety(
+        run, dataclasses.replace(problem, safety_certificate=_fake_certificate(small))
+    ).passed
+    forever = dataclasses.replace(problem, safety_certificate=_fake_certificate(BOAT_SAFE))
+    ok = check_persistent_safety(run, forever)
+    assert ok.passed, ok.details["failures"]
+    assert ok.details["fallback_certificate"].startswith("holds forever")
+    assert ok.details["fallback_steps_under_invariance"] == 2

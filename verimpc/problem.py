@@ -13,6 +13,8 @@ from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Any
 
+import dataclasses
+
 import numpy as np
 
 from .boxes import Box, as_vector
@@ -20,7 +22,7 @@ from .gp import DisturbanceModel, GaussianProcess, component_domains
 from .mpc.costs import MPCCost
 from .system import MixedMonotoneSystem
 
-__all__ = ["SafeExplorationProblem", "CostAwareProblem"]
+__all__ = ["SafeExplorationProblem", "CostAwareProblem", "certificate_beta", "with_eq17_beta"]
 
 
 class _GPScenario:
@@ -191,6 +193,19 @@ class SafeExplorationProblem(_GPScenario):
         Options of the planning NLPs' :class:`verimpc.mpc.GPSurrogate` for this scenario.
     safety_partition : sequence of int, optional
         Cells per state coordinate of the Assumption-1 check from the safe set.
+    safety_certificate : InvarianceCertificate, optional
+        An invariance certificate of ``pi_safe``
+        (:func:`verimpc.algorithms.certify_invariance`).  When it holds forever, is a
+        proof, and its region contains ``explore_target`` and the initial box, Algorithm 1
+        lets the fallback run indefinitely (:func:`verimpc.algorithms.forever_fallback`).
+    beta_rule : Eq17Beta, optional
+        The paper's ``sqrt(beta_t)`` of eq. (17) (:class:`verimpc.gp.Eq17Beta`): Algorithm 1
+        then certifies every plan with ``beta = beta_rule.sqrt_beta(t)`` at the current
+        number ``t`` of observations (recomputed as observations arrive), and its
+        certificates hold with probability ``>= 1 - eta``; ``beta`` is then the planning
+        NLPs' multiplier (the case studies use ``sqrt(beta_t)`` at ``t0 + 100``, at least
+        the certificate's over a 100-step run).  None: the fixed ``beta`` (no stated
+        probability).
     """
 
     name: str
@@ -220,8 +235,18 @@ class SafeExplorationProblem(_GPScenario):
     initial_guesses: Sequence[np.ndarray] | None = None
     surrogate_options: Mapping[str, Any] = field(default_factory=dict)
     safety_partition: Sequence[int] | None = None
+    safety_certificate: Any = None
+    beta_rule: Any = None
 
     def __post_init__(self) -> None:
+        if self.beta_rule is not None and not callable(getattr(self.beta_rule, "sqrt_beta", None)):
+            raise TypeError(f"beta_rule must be an Eq17Beta, got {type(self.beta_rule).__name__}")
+        if self.safety_certificate is not None and not all(
+            hasattr(self.safety_certificate, a) for a in ("holds_forever", "is_proof", "region_boxes")
+        ):
+            raise TypeError(
+                "safety_certificate must be an InvarianceCertificate, got " + type(self.safety_certificate).__name__
+            )
         if not isinstance(self.safe_set, Box):
             raise TypeError(f"safe_set must be a Box, got {type(self.safe_set).__name__}")
         if isinstance(self.system, MixedMonotoneSystem) and self.safe_set.n != self.system.n:
@@ -350,3 +375,52 @@ class CostAwareProblem(_GPScenario):
             raise ValueError(f"goal_relaxation must be 'authors' or 'paper', got {self.goal_relaxation!r}")
         if self.mpc_cost is not None and not isinstance(self.mpc_cost, MPCCost):
             raise TypeError(f"mpc_cost must be an MPCCost, got {type(self.mpc_cost).__name__}")
+
+
+def certificate_beta(problem: Any, model: Any = None) -> float:
+    """The multiplier Algorithm 1 certifies with: ``problem.beta``, or ``sqrt(beta_t)`` of
+    eq. (17) at the number of observations of ``model`` (default: the initial data) when
+    the problem has a ``beta_rule``."""
+    rule = getattr(problem, "beta_rule", None)
+    if rule is None:
+        return float(problem.beta)
+    model = problem.disturbance_model() if model is None else model
+    t = min(gp.n_observations for gp in model.gps)
+    return float(rule.sqrt_beta(t))
+
+
+def with_eq17_beta(problem: SafeExplorationProblem, eta: float, plan_steps: int = 100) -> SafeExplorationProblem:
+    """``problem`` with the paper's ``sqrt(beta_t)`` of eq. (17) instead of its fixed ``beta``.
+
+    The constants: ``n`` the state dimension, ``p`` the number of components, ``log a, b``
+    of (16) for the SE kernels (:func:`verimpc.gp.se_kernel_constants`, the largest over the
+    components, each on its GP input dimension), ``r`` the largest edge of the GP domains
+    (the inputs' cube; the derivatives along the other state coordinates vanish).  The
+    certificates use ``sqrt(beta_t)`` at the current number ``t`` of observations; the
+    planning NLPs use ``sqrt(beta_t)`` at ``t0 + plan_steps`` (``t0``: the initial
+    observations), at least the certificates' over a run of ``plan_steps`` steps.
+
+    Parameters
+    ----------
+    problem : SafeExplorationProblem
+    eta : float in (0, 1)
+    plan_steps : int
+
+    Returns
+    -------
+    SafeExplorationProblem
+    """
+    from .gp import Eq17Beta  # noqa: PLC0415
+
+    if not isinstance(problem, SafeExplorationProblem):
+        raise TypeError(f"problem must be a SafeExplorationProblem, got {type(problem).__name__}")
+    if isinstance(plan_steps, bool) or not isinstance(plan_steps, (int, np.integer)) or plan_steps < 0:
+        raise ValueError(f"plan_steps must be a non-negative integer, got {plan_steps!r}")
+    domains = list(problem.gp_domain or [])
+    r = max(float(np.max(b.upper - b.lower)) for b in domains)
+    dims = [len(ix) for ix in problem.disturbance_inputs]
+    rule = Eq17Beta.for_se_kernels(eta, problem.system.n, problem.gp_hyperparameters, dims, r)
+    t0 = min(len(np.asarray(y).reshape(-1)) for _X, y in problem.initial_observations)
+    return dataclasses.replace(
+        problem, beta_rule=rule, beta=rule.sqrt_beta(max(t0, 1) + int(plan_steps)), name=f"{problem.name} (eq. 17)"
+    )

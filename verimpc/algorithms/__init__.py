@@ -20,6 +20,7 @@ from .invariance import (
     InvarianceStatus,
     certify_invariance,
     closed_loop_of,
+    forever_fallback,
 )
 from .loop import ClosedLoopTrace, StepController, run_closed_loop
 from .plant import simulate_step
@@ -71,6 +72,7 @@ __all__ = [
     "IdentityCoordinates",
     "ConfidenceBand",
     "closed_loop_of",
+    "forever_fallback",
     "STRATEGIES",
     "Strategy",
     "StrategyRun",

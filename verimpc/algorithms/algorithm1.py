@@ -32,6 +32,7 @@ from __future__ import annotations
 
 import functools
 import logging
+import math
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -57,9 +58,9 @@ from ..mpc import (
 )
 from ..mpc.costs import MPCCost
 from ..mpc.providers import ExplicitProvider, ImplicitProvider
-from ..problem import SafeExplorationProblem
+from ..problem import SafeExplorationProblem, certificate_beta
 from ..reach import Tube
-from ..results import ResultStatus
+from .invariance import forever_fallback
 from .loop import run_closed_loop
 from .safety import safety_tail, verify_safety_controller
 
@@ -131,6 +132,9 @@ class StepRecord:
     step_time : float
         Wall time of :meth:`Algorithm1Controller.make_step` (solves, certificates and
         bookkeeping).
+    beta : float
+        The confidence multiplier the step's certificates used (``problem.beta``, or
+        ``sqrt(beta_t)`` of eq. (17) under ``problem.beta_rule``).
     """
 
     k: int
@@ -155,6 +159,7 @@ class StepRecord:
     tail_tube: Tube | None = None
     control: Any = field(default=None, repr=False)
     step_time: float = 0.0
+    beta: float = math.nan
 
     @property
     def solve_time(self) -> float:
@@ -195,6 +200,9 @@ class Algorithm1Result:
     message : str
     wall_time : float
     observations : list of (X, y) per disturbance component, at the end
+    fallback_forever : bool
+        The run's fallback was covered by ``pi_safe``'s invariance certificate
+        (:func:`verimpc.algorithms.forever_fallback`), not by finite tails.
     """
 
     records: list
@@ -209,6 +217,7 @@ class Algorithm1Result:
     wall_time: float
     problem: SafeExplorationProblem | None = None
     observations: list = field(default_factory=list)
+    fallback_forever: bool = False
 
     @property
     def modes(self) -> list[str]:
@@ -410,6 +419,7 @@ class _RunState:
     problem: SafeExplorationProblem
     model: Any
     sound_bounds: Any
+    beta: float  # the certificates' multiplier (recomputed with the data under beta_rule)
     solve: SolveHook
     verify_refine: int
     verify_margin: float
@@ -423,6 +433,7 @@ class _RunState:
     k: int = 0
     last_certificate: tuple | None = None
     certificate_time: float = 0.0
+    forever: bool = False  # pi_safe's invariance certificate covers every stored plan's end box
 
 
 class Algorithm1Controller:
@@ -512,7 +523,8 @@ class Algorithm1Controller:
         model = problem.disturbance_model()
         self.bind(model)
         # sound GP bounds on tables over the problem's domain (rebuilt when data change)
-        sound = gp_sound_bounds(model, domain=problem.gp_domain, beta=problem.beta)
+        beta = certificate_beta(problem, model)  # problem.beta, or sqrt(beta_t) of eq. (17)
+        sound = gp_sound_bounds(model, domain=problem.gp_domain, beta=beta)
         rng = np.random.default_rng(seed)
 
         def goal_certified(res: MPCResult, box0: Box) -> bool:
@@ -532,12 +544,19 @@ class Algorithm1Controller:
             problem,
             model,
             sound,
-            solve or _default_solver(rng, self.nominal, goal_certified, explore_certified),
+            beta,
+            solve or _default_solver(rng, self.nominal, goal_certified),
             int(verify_refine),
             float(verify_margin),
             1 if tail_steps is None else int(tail_steps),
             [None] * problem.D,
         )
+        run.forever, why = forever_fallback(problem)
+        log.info("%s: fallback %s (%s)", problem.name, "for ever" if run.forever else "on finite tails", why)
+        if run.forever:  # the initial box lies in the certified region: pi_safe is safe for ever
+            run.plan_tail = None
+            self._run = run
+            return
         init_tail = safety_tail(problem, problem.state_box(problem.x0), problem.D, sound, margin=run.verify_margin)
         if not init_tail.success:
             raise ValueError(
@@ -551,6 +570,11 @@ class Algorithm1Controller:
         # before the first control period instead of inside it
         self.certify(np.tile(problem.input_box.center, (problem.D, 1)), problem.state_box(problem.x0), problem.goal_set)
         run.last_certificate, run.certificate_time = None, 0.0
+
+    @property
+    def fallback_forever(self) -> bool:
+        """Whether the current run's fallback may run indefinitely (:func:`forever_fallback`)."""
+        return self._state().forever
 
     def _state(self) -> _RunState:
         if self._run is None:
@@ -580,7 +604,10 @@ class Algorithm1Controller:
             refine=run.verify_refine,
             margin=run.verify_margin,
         )
-        if cert.success and cert.tube is not None and target is problem.explore_target and run.n_tail > 0:
+        if cert.success and cert.tube is not None and target is problem.explore_target and run.forever:
+            # the final box lies in explore_target, inside the invariance certificate's region
+            cert.details["invariance"] = "the pi_safe tail is certified safe forever (invariance certificate)"
+        elif cert.success and cert.tube is not None and target is problem.explore_target and run.n_tail > 0:
             tail = safety_tail(problem, cert.tube.final_box, run.n_tail, run.sound_bounds, margin=run.verify_margin)
             cert.details["tail"] = tail
             if not tail.success:
@@ -656,6 +683,11 @@ class Algorithm1Controller:
         """Decide the control period that starts at the true state ``x`` (lines 4-13)."""
         t0 = time.perf_counter()
         run = self._state()
+        if run.problem.beta_rule is not None:  # sqrt(beta_t) of eq. (17) at the current data
+            beta = certificate_beta(run.problem, run.model)
+            if beta != run.beta:
+                run.beta = beta
+                run.sound_bounds = gp_sound_bounds(run.model, domain=run.problem.gp_domain, beta=beta)
         cert_before = run.certificate_time
         problem, D = run.problem, run.problem.D
         box0 = problem.state_box(x)
@@ -683,6 +715,7 @@ class Algorithm1Controller:
         else:
             rec.control = np.asarray(slot, dtype=float)
             rec.applied = rec.control.copy()
+        rec.beta = run.beta
         rec.verify_time = run.certificate_time - cert_before
         rec.step_time = time.perf_counter() - t0
         return rec
@@ -757,7 +790,11 @@ def run_algorithm1(
         Needed because the authors' safe sets are not invariant under their ``pi_safe``
         (Assumption 1 fails), so the fallback is only as safe as its certified horizon.
     assume_safe : bool
-        Skip the Assumption-1 check (:func:`verify_safety_controller` from the whole safe
+        Not needed when ``problem.safety_certificate`` lets the fallback run for ever
+        (:func:`verimpc.algorithms.forever_fallback`: a holds-forever invariance
+        certificate whose region contains the explore target and the initial box); then
+        the explore plans' ``pi_safe`` tails need no finite certificate either.
+        Otherwise: skip the Assumption-1 check (:func:`verify_safety_controller` from the whole safe
         set — or from each cell of ``problem.safety_partition`` — over ``D``
         periods, with the initial data), which otherwise
         makes the run refuse a problem whose ``pi_safe`` fails it.  The initial
@@ -773,7 +810,8 @@ def run_algorithm1(
         raise TypeError("problem must be a SafeExplorationProblem")
     if not isinstance(max_steps, (int, np.integer)) or isinstance(max_steps, bool) or max_steps < 1:
         raise ValueError(f"max_steps must be a positive integer, got {max_steps!r}")
-    if not assume_safe:
+    forever, _why = forever_fallback(problem)
+    if not assume_safe and not forever:
         report = verify_safety_controller(problem, horizon=problem.D, partition=problem.safety_partition)
         if not report.success:
             raise ValueError(
@@ -802,16 +840,17 @@ def run_algorithm1(
     model = controller.model
     model_obs = [(gp.X, gp.y) for gp in getattr(model, "gps", [])]
     return Algorithm1Result(
-        records=trace.records,
-        trajectory=trace.trajectory,
-        trajectory_times=trace.trajectory_times,
-        reached_goal=bool(trace.reached),
-        steps=k,
-        violations=trace.violations,
-        success=bool(trace.reached and not trace.violations),
-        status=status,
-        message=message,
-        wall_time=time.perf_counter() - start,
-        problem=problem,
-        observations=model_obs,
+        trace.records,
+        trace.trajectory,
+        trace.trajectory_times,
+        bool(trace.reached),
+        k,
+        trace.violations,
+        bool(trace.reached and not trace.violations),
+        status,
+        message,
+        time.perf_counter() - start,
+        problem,
+        model_obs,
+        bool(forever),
     )

@@ -81,6 +81,7 @@ __all__ = [
     "ConfidenceBand",
     "closed_loop_of",
     "boxes_in_union",
+    "forever_fallback",
 ]
 
 logger = logging.getLogger("verimpc.algorithms.invariance")
@@ -825,6 +826,8 @@ def _validated_batch(
             periods = min(chunk, K - done)
             tube = embedding_tube(cl, box, np.zeros((periods, 0)), h, bounds, substeps=substeps, method="validated")
             enc = tube.enclosures
+            if enc is None:
+                raise ValueError("the validated tube must provide its step enclosures (Tube.enclosures)")
             rows = len(enc) if not tube.success else len(tube) - 1
             if rows:
                 enc_l, enc_h = _unfree(np.asarray(enc.lower[:rows]), np.asarray(enc.upper[:rows]), free)
@@ -841,7 +844,8 @@ def _validated_batch(
                     t_i = t0 + float(tube.times[i + 1])
                     if sep[k] <= 0:
                         reason[k] = (
-                            f"the tube reaches unsafe set {int(closest[k])} (separation {sep[k]:.4g}) by t = {t_i:.4g} s"
+                            f"the tube reaches unsafe set {int(closest[k])} (separation {sep[k]:.4g}) "
+                            f"by t = {t_i:.4g} s"
                         )
                         break
                     if not inside[i]:
@@ -1330,3 +1334,73 @@ def _check_controller(system: MixedMonotoneSystem, pi_safe: Callable, regions: S
                 f"pi_safe may leave the input box {input_box} on the region box {b} "
                 f"(its enclosure there is [{_fmt(lo)}], [{_fmt(hi)}])"
             )
+
+
+# --------------------------------------------------------------------- Algorithm 1
+def forever_fallback(problem: Any, certificate: Any = None) -> tuple[bool, str]:
+    """Whether ``pi_safe``'s invariance certificate lets Algorithm 1's fallback run for
+    ever on ``problem``, and why (or why not).
+
+    It does when the certificate (default ``problem.safety_certificate``)
+
+    * holds forever and is a proof (validated integrator);
+    * is a certificate of this controller (its coordinates' ``controller`` description
+      equals ``problem.pi_safe.describe()``, when the controller describes itself);
+    * assumes bounds that cover the ones Algorithm 1 works under: a band of the problem's
+      INITIAL observations with a multiplier at least ``problem.beta`` (the event of
+      Theorem 1 implies that ``g`` lies in it; see :mod:`verimpc.algorithms.invariance`),
+      or a constant box;
+    * has a region that contains the explore MPC's terminal set ``problem.explore_target``
+      (so the end box of every certified explore plan) and the initial box (the initial
+      all-``pi_safe`` plan).
+
+    Then every stored plan ends (or starts, for the initial one) inside the certified
+    region, and the ``pi_safe`` tail appended by the fallback keeps the state out of the
+    unsafe sets for all time: Lemma 2 holds without a finite horizon.
+
+    Returns
+    -------
+    (bool, str)
+    """
+    cert = certificate if certificate is not None else getattr(problem, "safety_certificate", None)
+    if cert is None:
+        return False, "no invariance certificate of pi_safe"
+    if not cert.holds_forever:
+        return False, f"the invariance certificate does not hold ({cert.status})"
+    if not cert.is_proof:
+        return False, f"the invariance certificate is not a proof (integrator {cert.integrator})"
+    describe = getattr(problem.pi_safe, "describe", None)
+    mine = cert.coordinates.get("controller") if isinstance(cert.coordinates, dict) else None
+    if callable(describe) and mine is not None and _json_safe(describe()) != _json_safe(mine):
+        return False, "the invariance certificate is for another controller"
+    d = cert.disturbance
+    if d.get("type") == "gp_band":
+        from ..problem import certificate_beta  # noqa: PLC0415
+
+        # the event of Theorem 1 puts g in the band of the initial data with the initial
+        # multiplier (the fixed beta, or sqrt(beta_t) of eq. (17) at the initial data)
+        need = certificate_beta(problem)
+        if float(d.get("beta", -1.0)) < need - 1e-12:
+            return False, f"the certificate's band (beta = {d.get('beta')}) is narrower than beta = {need:.4g}"
+        obs = d.get("observations", [])
+        if len(obs) != len(problem.initial_observations):
+            return False, "the certificate's band is not of the problem's initial observations"
+        for o, (X, y) in zip(obs, problem.initial_observations, strict=True):
+            if not (
+                np.array_equal(np.asarray(o["X"], dtype=float), np.asarray(X, dtype=float).reshape(len(y), -1))
+                and np.array_equal(np.asarray(o["y"], dtype=float), np.asarray(y, dtype=float))
+            ):
+                return False, "the certificate's band is not of the problem's initial observations"
+    elif d.get("type") != "box":
+        return False, f"the certificate's disturbance bounds ({d.get('type')}) cannot be compared with the problem's"
+    region = cert.region_boxes()
+    target = problem.explore_target
+    if not boxes_in_union(target.lower[None], target.upper[None], region)[0]:
+        return False, "the explore target is not inside the certified region"
+    b0 = problem.state_box(problem.x0)
+    if not boxes_in_union(b0.lower[None], b0.upper[None], region)[0]:
+        return False, "the initial box is not inside the certified region"
+    return True, (
+        f"pi_safe is certified safe forever from a region containing the explore target and the initial box "
+        f"({cert.n_cells} cells, integrator {cert.integrator})"
+    )

@@ -12,6 +12,7 @@ integration points each; x0 = (0, 0, -1, 14) (the authors re-inflate the measure
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from collections.abc import Callable
 from typing import Any
@@ -20,7 +21,7 @@ import numpy as np
 
 from ..backend import backend_of
 from ..boxes import Box
-from ..problem import SafeExplorationProblem
+from ..problem import SafeExplorationProblem, with_eq17_beta
 from .boat import MEAN_FLOW, boat
 from .fields import BOAT_GP, boat_river
 
@@ -51,6 +52,9 @@ BOAT_UNSAFE = (
 #: allows |v| <= 5000, from which the braking pi_safe cannot keep the boat off the banks
 #: (Assumption 1 fails); ending slow makes the pi_safe tail of the fallback certifiable.
 BOAT_EXPLORE_TARGET = Box([-1.0, -6 * math.pi, -2.0, -5.0], [1.0, 6 * math.pi, 1.0, 15.0])
+#: Initial state of the station-keeping variant: the station's equilibrium (v, psi, x, y)
+#: with the initial flow estimate exact, rounded (``BoatStationKeeping.equilibrium()``).
+STATION_X0 = (5.8, -1.98, -0.6, 14.5)
 #: Input box: thrust u1 ∈ [-500, 500], rudder u2 ∈ [-π/2, π/2].
 BOAT_INPUTS = Box([-500.0, -math.pi / 2], [500.0, math.pi / 2])
 
@@ -76,12 +80,15 @@ def boat_problem(
     river: tuple[Callable[[Any], Any], Callable[[Any], Any]] | None = None,
     *,
     explore_cost: str = "paper",
-    beta: float = 3.0,
+    beta: float | str = 3.0,
+    eta: float = 0.05,
     mean_flow: float = MEAN_FLOW,
     x0: Any = (0.0, 0.0, -1.0, 14.0),
     D: int = 5,
     substeps: int = 6,
     box_radius: Any = (0.0, 0.0, 0.0, 0.0),
+    safety: str = "authors",
+    safety_certificate: Any = None,
 ) -> SafeExplorationProblem:
     """The boat scenario of Sec. 8.1.
 
@@ -93,8 +100,11 @@ def boat_problem(
         (GP means through their anchors, :func:`verimpc.models.boat_river`).
     explore_cost : {"paper", "authors"}
         Eq. (49) as printed (weights 1 and 0.5) or the authors' eq. (48) for both.
-    beta : float
-        Confidence multiplier (the authors: 3).
+    beta : float or "eq17"
+        Confidence multiplier (the authors: 3), or ``"eq17"``: the paper's ``sqrt(beta_t)``
+        of eq. (17) with probability ``1 - eta`` (:func:`verimpc.problem.with_eq17_beta`).
+    eta : float
+        With ``beta="eq17"``.
     mean_flow : float
         ``f_y``.
     x0 : array_like (4,)
@@ -106,6 +116,18 @@ def boat_problem(
         the paper's (24) starts from ``x[0] = xh[0]`` (the state is measured exactly).  The
         authors' code re-inflated v and psi by ±0.1 at every step (``(0.1, 0.1, 0, 0)``);
         that makes the goal unreachable in our certified setting for much longer.
+    safety : {"authors", "station-keeping"}
+        ``"authors"``: their braking ``pi_safe`` (:func:`boat_pi_safe`) and the paper's
+        safe set, which fail Assumption 1 (the braked boat drifts downstream into the
+        bank), so Algorithm 1 needs ``assume_safe=True``.  ``"station-keeping"``: the
+        station-keeping controller :class:`~verimpc.models.BoatStationKeeping` (its flow
+        estimate the posterior mean of the initial observations), the safe set
+        :data:`~verimpc.models.BOAT_STATION_SAFE` certified for it (a subset of the
+        paper's), and the initial state ``(5.8, -1.98, -0.6, 14.5)`` (the station's
+        equilibrium, rounded) unless ``x0`` is given.
+    safety_certificate : InvarianceCertificate, optional
+        Its invariance certificate (e.g. ``proofs_checks.assumption1.boat_certificate()``;
+        see :attr:`SafeExplorationProblem.safety_certificate`).
 
     Returns
     -------
@@ -123,7 +145,9 @@ def boat_problem(
         (obs_x[:, None], np.array([float(np.asarray(gx(v))) for v in obs_x])),
         (obs_y[:, None], np.array([float(np.asarray(gy(v))) for v in obs_y])),
     ]
-    return SafeExplorationProblem(
+    if safety not in ("authors", "station-keeping"):
+        raise ValueError(f"safety must be 'authors' or 'station-keeping', got {safety!r}")
+    problem = SafeExplorationProblem(
         name="boat on a river",
         system=boat(mean_flow=mean_flow),
         true_disturbance=true_disturbance,
@@ -140,7 +164,8 @@ def boat_problem(
         D=D,
         substeps=substeps,
         pi_safe=boat_pi_safe,
-        beta=beta,
+        safety_certificate=None if safety == "station-keeping" else safety_certificate,
+        beta=3.0 if beta == "eq17" else beta,
         gp_domain=(Box([-6.0], [16.0]), Box([-8.0], [18.0])),  # g_x on x, g_y on y
         goal_center=[0.0, 0.0, 10.5, 5.0],
         true_fields=[gx, gy],
@@ -148,4 +173,20 @@ def boat_problem(
         explore_weights=(1.0, 0.5),
         exploration_terms=[(0, 2, 1.0), (1, 3, 0.5)],
         initial_guesses=[np.zeros((D, 2)), np.tile([20.0, 0.0], (D, 1))],
+    )
+    if beta == "eq17":
+        problem = with_eq17_beta(problem, eta)
+    if safety == "authors":
+        return problem
+    from .boat_station import BOAT_STATION_SAFE, BoatStationKeeping  # noqa: PLC0415
+
+    start = STATION_X0 if tuple(float(v) for v in np.asarray(x0, dtype=float)) == (0.0, 0.0, -1.0, 14.0) else x0
+    return dataclasses.replace(
+        problem,
+        name=problem.name.replace("boat on a river", "boat on a river (station keeping)"),
+        pi_safe=BoatStationKeeping.from_problem(problem),
+        safe_set=BOAT_STATION_SAFE,
+        explore_target=None,
+        x0=np.asarray(start, dtype=float),
+        safety_certificate=safety_certificate,
     )
