@@ -35,6 +35,7 @@ physical range of the ice coefficient is a known global bound (no probability at
 
 from __future__ import annotations
 
+import dataclasses
 import functools
 import math
 import time
@@ -65,11 +66,18 @@ WIND_CORE = ([-1.2, -0.45, -0.3, -0.15, -0.5], [1.2, 0.15, 0.3, 0.15, 0.5])
 
 
 def boat_certificate(
-    method: str = "validated", region: Any = None, controller: Any = None, max_cells: int = 4096, horizon: float = 4.0
+    method: str = "validated",
+    region: Any = None,
+    controller: Any = None,
+    max_cells: int = 4096,
+    horizon: float = 4.0,
+    beta: float | None = None,
 ) -> Any:
-    """The invariance certificate of the boat's station-keeping controller (module docstring)."""
-    from verimpc.algorithms import ConfidenceBand, certify_invariance
-    from verimpc.models import (
+    """The invariance certificate of the boat's station-keeping controller (module
+    docstring), for the band of the initial data with multiplier ``beta`` (default the
+    problem's, 3)."""
+    from verimpc.algorithms import ConfidenceBand, certify_invariance  # noqa: PLC0415
+    from verimpc.models import (  # noqa: PLC0415
         BOAT_STATION_CORE,
         BOAT_STATION_SAFE,
         BoatErrorCoordinates,
@@ -79,7 +87,7 @@ def boat_certificate(
 
     problem = boat_problem()
     ctrl = controller if controller is not None else BoatStationKeeping.from_problem(problem)
-    band = ConfidenceBand(problem.disturbance_model(), problem.beta, problem.gp_domain)
+    band = ConfidenceBand(problem.disturbance_model(), problem.beta if beta is None else beta, problem.gp_domain)
     return certify_invariance(
         problem,
         ctrl,
@@ -96,19 +104,25 @@ def boat_certificate(
     )
 
 
-@functools.lru_cache(maxsize=1)
-def _cached_boat_certificate() -> Any:
-    return boat_certificate()
+@functools.lru_cache(maxsize=2)
+def _cached_boat_certificate(beta: float) -> Any:
+    return boat_certificate(beta=beta)
 
 
 def boat_station_problem(**options: Any) -> Any:
     """The paper's boat with the station-keeping safety controller, its certified safe set
-    and initial state (``boat_problem(safety="station-keeping")``) and its invariance
-    certificate (:func:`boat_certificate`, computed once per process: about 35 s), so that
-    Algorithm 1 runs without ``assume_safe``."""
+    and initial state (``boat_problem(safety="station-keeping", **options)``) and its
+    invariance certificate (:func:`boat_certificate` for the band with the problem's
+    initial multiplier, :func:`verimpc.problem.certificate_beta`; computed once per process
+    and multiplier: about 35 s for ``beta = 3``), so that Algorithm 1 runs without
+    ``assume_safe``.  (With ``beta="eq17"`` the band is about three times wider and the
+    certificate fails: the problem then carries a certificate that does not hold.)"""
     from verimpc.models import boat_problem  # noqa: PLC0415
+    from verimpc.problem import certificate_beta  # noqa: PLC0415
 
-    return boat_problem(safety="station-keeping", safety_certificate=_cached_boat_certificate(), **options)
+    problem = boat_problem(safety="station-keeping", **options)
+    cert = _cached_boat_certificate(certificate_beta(problem))
+    return dataclasses.replace(problem, safety_certificate=cert)
 
 
 def icy_certificate(

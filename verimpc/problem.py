@@ -9,11 +9,10 @@ and the safety controller ``pi_safe`` of Assumption 1.
 
 from __future__ import annotations
 
+import dataclasses
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Any
-
-import dataclasses
 
 import numpy as np
 
@@ -416,7 +415,9 @@ def with_eq17_beta(problem: SafeExplorationProblem, eta: float, plan_steps: int 
         raise TypeError(f"problem must be a SafeExplorationProblem, got {type(problem).__name__}")
     if isinstance(plan_steps, bool) or not isinstance(plan_steps, (int, np.integer)) or plan_steps < 0:
         raise ValueError(f"plan_steps must be a non-negative integer, got {plan_steps!r}")
-    domains = list(problem.gp_domain or [])
+    domains: list[Box] = list(problem.gp_domain) if isinstance(problem.gp_domain, (list, tuple)) else []
+    if not domains:
+        raise ValueError("the problem has no GP domains (gp_domain)")
     r = max(float(np.max(b.upper - b.lower)) for b in domains)
     dims = [len(ix) for ix in problem.disturbance_inputs]
     rule = Eq17Beta.for_se_kernels(eta, problem.system.n, problem.gp_hyperparameters, dims, r)

@@ -223,7 +223,15 @@ class Eq17Beta:
         return math.sqrt(max(self.beta_t(t), 0.0))
 
     def describe(self) -> dict:
-        return {"rule": "eq17", "eta": self.eta, "n": self.n, "p": self.p, "log_a": self.log_a, "b": self.b, "r": self.r}
+        return {
+            "rule": "eq17",
+            "eta": self.eta,
+            "n": self.n,
+            "p": self.p,
+            "log_a": self.log_a,
+            "b": self.b,
+            "r": self.r,
+        }
 
     def __repr__(self) -> str:
         return f"Eq17Beta(eta={self.eta}, n={self.n}, p={self.p}, log_a={self.log_a:.4g}, b={self.b:.4g}, r={self.r:g})"

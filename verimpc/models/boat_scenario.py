@@ -147,6 +147,8 @@ def boat_problem(
     ]
     if safety not in ("authors", "station-keeping"):
         raise ValueError(f"safety must be 'authors' or 'station-keeping', got {safety!r}")
+    if isinstance(beta, str) and beta != "eq17":
+        raise ValueError(f"beta must be a number or 'eq17', got {beta!r}")
     problem = SafeExplorationProblem(
         name="boat on a river",
         system=boat(mean_flow=mean_flow),
@@ -165,7 +167,7 @@ def boat_problem(
         substeps=substeps,
         pi_safe=boat_pi_safe,
         safety_certificate=None if safety == "station-keeping" else safety_certificate,
-        beta=3.0 if beta == "eq17" else beta,
+        beta=3.0 if isinstance(beta, str) else float(beta),
         gp_domain=(Box([-6.0], [16.0]), Box([-8.0], [18.0])),  # g_x on x, g_y on y
         goal_center=[0.0, 0.0, 10.5, 5.0],
         true_fields=[gx, gy],

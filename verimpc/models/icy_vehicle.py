@@ -46,7 +46,7 @@ from ..backend import backend_of
 from ..boxes import Box
 from ..decomposition import d_cos, d_mul, d_scale, d_sin, excludes_zero, mul_range_pair, sin_cos_range
 from ..mpc.costs import CostContext, CostTerms
-from ..problem import SafeExplorationProblem
+from ..problem import SafeExplorationProblem, with_eq17_beta
 from ..system import MixedMonotoneSystem
 from .fields import AnchorField
 
@@ -341,7 +341,8 @@ def icy_vehicle_problem(
     *,
     x0: Any = ICY_X0,
     safety: str = "braking",
-    beta: float = 3.0,
+    beta: float | str = 3.0,
+    eta: float = 0.05,
     box_radius: Any = 0.0,
     D: int = 4,
     substeps: int = 7,
@@ -387,7 +388,11 @@ def icy_vehicle_problem(
     x0 : array_like (4,)
         Initial state (in the safe set).
     safety : {"braking", "line-hold", "authors"}
-    beta : float
+    beta : float or "eq17"
+        Fixed multiplier, or ``"eq17"``: ``sqrt(beta_t)`` of eq. (17) with probability
+        ``1 - eta`` (:func:`verimpc.problem.with_eq17_beta`).
+    eta : float
+        With ``beta="eq17"``.
     box_radius : float or array_like (4,)
         The MPC's box ``x ± box_radius`` (0: the paper's ``x[0] = xh[0]``).
     D, substeps : int
@@ -424,7 +429,9 @@ def icy_vehicle_problem(
         safe, pi_safe = ICY_AUTHORS_SAFE, icy_authors_pi_safe
     ramp = np.array([[600.0, 0.0], [0.0, 0.0], [-600.0, 0.0], [0.0, 0.0]])
     guesses = [np.zeros((D, 2)), ramp[np.arange(D) % 4] * 0.5]
-    return SafeExplorationProblem(
+    if isinstance(beta, str) and beta != "eq17":
+        raise ValueError(f"beta must be a number or 'eq17', got {beta!r}")
+    problem = SafeExplorationProblem(
         name={"braking": "icy vehicle", "line-hold": "icy vehicle (line hold)"}.get(
             safety, "icy vehicle (authors' pi_safe)"
         ),
@@ -443,7 +450,7 @@ def icy_vehicle_problem(
         D=D,
         substeps=substeps,
         pi_safe=pi_safe,
-        beta=beta,
+        beta=3.0 if isinstance(beta, str) else float(beta),
         gp_domain=(Box([-3.0, -5.5], [8.0, 5.5]),),  # gamma on (X, Y)
         goal_center=[6.0, 0.0, 0.0, 0.0],
         true_fields=[gamma],
@@ -453,3 +460,4 @@ def icy_vehicle_problem(
         initial_guesses=guesses,
         surrogate_options={"n_samples": 3},
     )
+    return with_eq17_beta(problem, eta) if beta == "eq17" else problem

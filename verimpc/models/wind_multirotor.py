@@ -17,7 +17,7 @@ import numpy as np
 
 from ..backend import backend_of
 from ..boxes import Box
-from ..problem import SafeExplorationProblem
+from ..problem import SafeExplorationProblem, with_eq17_beta
 from .fields import MULTIROTOR_GP, AnchorField
 from .multirotor import GRAVITY, planar_multirotor
 
@@ -157,7 +157,8 @@ def wind_multirotor_problem(
     x0: Any = WIND_X0,
     safety: str = "hover",
     explore_cost: str = "paper",
-    beta: float = 3.0,
+    beta: float | str = 3.0,
+    eta: float = 0.05,
     box_radius: Any = 0.0,
     D: int = 5,
     substeps: int = 8,
@@ -198,7 +199,11 @@ def wind_multirotor_problem(
     x0 : array_like (6,)
     safety : {"hover", "authors"}
     explore_cost : {"paper", "authors"}
-    beta : float
+    beta : float or "eq17"
+        Fixed multiplier, or ``"eq17"``: ``sqrt(beta_t)`` of eq. (17) with probability
+        ``1 - eta`` (:func:`verimpc.problem.with_eq17_beta`).
+    eta : float
+        With ``beta="eq17"``.
     box_radius : float or array_like (6,)
     D, substeps : int
     extra_observations : array_like (k,), optional
@@ -238,7 +243,9 @@ def wind_multirotor_problem(
         safe = WIND_SAFE
     else:
         pi_safe, safe = wind_authors_pi_safe, WIND_AUTHORS_SAFE
-    return SafeExplorationProblem(
+    if isinstance(beta, str) and beta != "eq17":
+        raise ValueError(f"beta must be a number or 'eq17', got {beta!r}")
+    problem = SafeExplorationProblem(
         name="wind multirotor" if safety == "hover" else "wind multirotor (authors' pi_safe)",
         system=planar_multirotor(),
         true_disturbance=true_disturbance,
@@ -255,7 +262,7 @@ def wind_multirotor_problem(
         D=D,
         substeps=substeps,
         pi_safe=pi_safe,
-        beta=beta,
+        beta=3.0 if isinstance(beta, str) else float(beta),
         gp_domain=(Box([-6.0], [16.0]), Box([-6.0], [16.0])),  # g_1, g_2 on z
         goal_center=[0.0, 0.0, 10.0, 0.0, 0.0, 0.0],
         true_fields=[g1, g2],
@@ -264,3 +271,4 @@ def wind_multirotor_problem(
         exploration_terms=[(0, 2, 1.0), (1, 2, 1.0)],
         initial_guesses=[np.tile([GRAVITY - 5.0, 0.0], (D, 1)), np.tile([15.0, 0.0], (D, 1))],
     )
+    return with_eq17_beta(problem, eta) if beta == "eq17" else problem
