@@ -122,6 +122,8 @@ class BoatStationKeeping:
     u1_max, u2_max : float
         The input box.
 
+    Notes
+    -----
     Call it with a state (4,) (result (2,)), a batch (..., 4) or a CasADi column.
     """
 

@@ -83,6 +83,8 @@ class IcyLineHold:
         ``cos psi`` is floored at this value in ``s`` (only matters far outside the
         certified region, where the heading is almost across the road).
 
+    Notes
+    -----
     Call it with a state (4,) (result (2,)), a batch (..., 4) or a CasADi column.
     """
 

@@ -92,6 +92,8 @@ class HoverHold:
         Smallest vertical thrust used in the tilt reference.
     gravity, u1_max, u2_max : float
 
+    Notes
+    -----
     Call it with a state (6,) (result (2,)), a batch (..., 6) or a CasADi column.
     """
 
