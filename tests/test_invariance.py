@@ -715,3 +715,53 @@ def test_theorem1_audit_accepts_an_endless_fallback_only_under_a_holds_forever_c
     assert ok.passed, ok.details["failures"]
     assert ok.details["fallback_certificate"].startswith("holds forever")
     assert ok.details["fallback_steps_under_invariance"] == 2
+
+
+def test_forever_fallback_names_why_a_certificate_does_not_apply():
+    import dataclasses  # noqa: PLC0415
+
+    from verimpc.algorithms import forever_fallback  # noqa: PLC0415
+    from verimpc.models import BOAT_SAFE  # noqa: PLC0415
+
+    problem = boat_problem()
+    assert forever_fallback(problem) == (False, "no invariance certificate of pi_safe")
+    good = _fake_certificate(BOAT_SAFE)
+    ok, why = forever_fallback(problem, good)
+    assert ok and "explore target" in why
+    band = dataclasses.replace(good, disturbance={"type": "gp_band", "beta": 2.0, "observations": []})
+    assert "narrower" in forever_fallback(problem, band)[1]
+    model = problem.disturbance_model()
+    obs = [{"X": gp.X.tolist(), "y": (gp.y + 1.0).tolist()} for gp in model.gps]  # other data
+    other = dataclasses.replace(good, disturbance={"type": "gp_band", "beta": 3.0, "observations": obs})
+    assert "initial observations" in forever_fallback(problem, other)[1]
+    same = [{"X": gp.X.tolist(), "y": gp.y.tolist()} for gp in model.gps]
+    assert forever_fallback(
+        problem, dataclasses.replace(good, disturbance={"type": "gp_band", "beta": 3.0, "observations": same})
+    )[0]
+    station = boat_problem(safety="station-keeping")
+    foreign = dataclasses.replace(good, coordinates={"name": "x", "controller": {"k_e": 1.0}})
+    assert "another controller" in forever_fallback(station, foreign)[1]
+    with pytest.raises(TypeError, match="safety_certificate must be an InvarianceCertificate"):
+        dataclasses.replace(problem, safety_certificate="certified")
+
+
+@pytest.mark.slow
+@pytest.mark.timeout(900)
+def test_theorem1_boat_runs_without_assume_safe_and_passes():
+    """The station-keeping boat with its certificate: Algorithm 1 without assume_safe, the
+    fallback covered for ever, the audit passes and states no probability (fixed beta)."""
+    from proofs_checks.theorem1 import check_theorem1_boat  # noqa: PLC0415
+
+    row = check_theorem1_boat(quick=True)
+    assert row.passed, row.details["failures"]
+    assert row.details["fallback_certificate"].startswith("holds forever")
+    assert row.details["probability"] == "none stated (fixed beta = 3)"
+
+
+@pytest.mark.slow
+@pytest.mark.timeout(600)
+def test_hover_certificate_is_reported_as_failing():
+    from proofs_checks.assumption1 import check_assumption1_wind_multirotor  # noqa: PLC0415
+
+    row = check_assumption1_wind_multirotor()
+    assert row.status == "failed" and not row.gating and row.details["status"] != "certified"
