@@ -529,6 +529,7 @@ class InvarianceCertificate:
         disturbance within the stated bounds.  ``holds_forever`` repeats it as the claim.
     status : InvarianceStatus
         ``"certified"``, ``"unsafe"``, ``"no-return"``, ``"tube-failed"``,
+        ``"out-of-domain"`` (a tube leaves the domain of the coordinates' formula),
         ``"cell-budget"``.
     message : str
         The reason, naming a failing cell.

@@ -42,12 +42,12 @@ wherever the inputs do not saturate and ``v >= v_min``, EXACTLY ::
 into water coordinates, ``(a, lat)`` its inverse applied to the requested ``q'``, and
 ``e' = q' - b'(x) x'_true``).  That is block triangular with a negative diagonal: its box
 tube contracts, where the tube of the same loop in ``(v, psi, x, y)`` cannot (the
-position is steered through the heading: a negative loop through two states).  Where
-the enclosure of the demands reaches the saturation, the decomposition falls back to
-the exact saturated field (``q' = R(psi) (sat(v + a) - v, 0.15 v^2 sat(u2))``),
-intersected with its dead-zone form.  The choice is made per box from an interval
-enclosure of the demands over that box (a mode that is valid on a box is valid on its
-sub-boxes, so the decomposition stays monotone).
+position is steered through the heading: a negative loop through two states).  Elsewhere
+the field is the linear one plus a saturation correction (the dead-zone form: ``-d1 c -
+corr s`` and ``d1 s - corr c``, zero where nothing saturates); the embedding adds the range
+of that correction over the box, computed from an interval enclosure of the input demands
+(:class:`~verimpc.models.error_coordinates.CorrectedEmbedding`: valid everywhere, exact
+where nothing saturates, continuous, so the validated integrator can trace it).
 
 The known functions ``mu, mu'`` enter the field as extra disturbance channels whose
 ranges over a box are enclosed soundly (a grid plus the Lipschitz bound of a sum of
@@ -55,7 +55,14 @@ Gaussian bumps); the residual ``w~`` gets the sound range ``-/+ beta max sigma``
 confidence band (:class:`verimpc.algorithms.ConfidenceBand`), or ``W - mu`` for a
 constant box ``W`` of flows.  The maps ``phi`` and ``phi^-1`` are enclosed by natural
 interval evaluation (:func:`verimpc.auto.mixed_monotone` of the map as a function of its
-"disturbance" argument).
+"disturbance" argument) in outward-rounded interval arithmetic.
+
+Certificate (``proofs_checks.assumption1.boat_certificate``, validated integrator): the
+region :data:`BOAT_STATION_SAFE` is certified safe forever for every river in the band of
+the initial data with ``beta = 3`` (466 cells, return within 3.4 s of T = 4 s, separation
+0.69 m from the banks and rocks).  With ``sqrt(beta_t)`` of eq. (17) at the initial data
+(9.7, ``eta = 0.05``) the validated tube of a core cell finds no enclosure after 0.23 s:
+not certified.
 """
 
 from __future__ import annotations

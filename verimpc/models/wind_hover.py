@@ -37,19 +37,19 @@ domain where the thrust does not saturate (``T >= t_min``, ``cos theta >= 0.1``,
 could leave it fails instead of using the formula).  Its Metzler part at the hover point
 is triangular with the negative diagonal ``(-k_v, -lam, -k_rz, -k_th, -k_r)``, where the
 tube of the cascade in the original coordinates has a growing mode (the reason the
-previous hover controller was certified for 1 s only).  The dead zone is dropped on
-boxes where an interval enclosure of ``U2`` (over a 3 x 3 x 3 split of the box in
-``v_y, e, r``) proves that ``u2`` does not saturate.  The core is unbounded in ``y``
-(nothing depends on ``y``).
+previous hover controller was certified for 1 s only).  The dead zone enters as the range
+of its correction over the box, from an interval enclosure of ``U2``
+(:class:`~verimpc.models.error_coordinates.CorrectedEmbedding`).  The core is unbounded in
+``y`` (nothing depends on ``y``; the validated tube integrates it from a placeholder).
 
-Status: with the residual of the confidence band of the initial data (``beta = 3``,
-about +-0.3 m/s^2 on both wind components at the hover altitude, where the GP's noise
-level sets the floor) the box tube of this loop still widens until the enclosure of
-``U2`` reaches the input bound (about 2.5 s from a point), so no core is certified
-yet: the coupling coefficients of the residual grow with the box, and their natural
-enclosures grow faster than the loop contracts.  The pieces (the exact field, the maps,
-the controller) are tested; certifying them needs tighter enclosures of those
-coefficients (e.g. centred forms over split boxes) or a smaller residual.
+Status: NOT certified.  With the residual of the confidence band of the initial data
+(``beta = 3``, about +-0.3 m/s^2 on both wind components at the hover altitude, where the
+GP's noise level sets the floor) the validated tube from either half of the core finds no
+a-priori enclosure after about 0.31 s (``proofs_checks.assumption1.wind_certificate``:
+status ``tube-failed``): the coupling coefficients of the residual grow with the box, and
+their natural enclosures grow faster than the loop contracts.  The pieces (the exact
+field, the maps, the controller) are tested; certifying them needs tighter enclosures of
+those coefficients (e.g. centred forms over split boxes) or a smaller residual.
 """
 
 from __future__ import annotations
