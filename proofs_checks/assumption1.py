@@ -284,13 +284,19 @@ def check_assumption1(name: str, claim: str, make: Any, gating: bool = True, not
         details["note"] = note
     if cert.holds_forever and not cert.is_proof:
         details["note"] = "the certificate is not a proof (not the validated integrator)"
+    found = details.get("separation_found")
+    if cert.holds_forever:
+        stat, stat_name = float(cert.min_separation), "smallest separation of the certified tubes from X_unsafe"
+    else:
+        stat = float(found) if found is not None else math.nan
+        stat_name = "separation of the failing tube from X_unsafe (negative: it enters it)"
     return CheckResult(
         name,
         claim,
         "Assumption 1",
         ok,
-        statistic=float(cert.min_separation) if np.isfinite(cert.min_separation) else math.nan,
-        statistic_name="smallest separation of the certified tubes from X_unsafe",
+        statistic=stat if np.isfinite(stat) else math.nan,
+        statistic_name=stat_name,
         n=cert.n_cells,
         wall_time=time.perf_counter() - start,
         details=details,

@@ -622,7 +622,7 @@ def test_assumption1_check_grades_certificates_and_needs_a_proof():
     assert good.details["integrator"] == "validated" and good.details["is_proof"]
     bad = check_assumption1("a1", "claim", lambda m: certify_scalar(0.4, method=m, max_cells=8))
     assert not bad.passed and bad.status == "failed" and "unsafe set 0" in bad.details["message"]
-    assert bad.details["separation_found"] < 0
+    assert bad.details["separation_found"] < 0 and bad.statistic == bad.details["separation_found"]
     # a certificate that holds but is not a proof (RK4) does not pass
     rk4 = check_assumption1("a1", "claim", lambda m: certify_scalar(2.0, method="rk4"))
     assert not rk4.passed and rk4.status == "failed" and "not a proof" in rk4.details["note"]
