@@ -60,6 +60,8 @@ def _widening(problem) -> str:
             break
         w17 = t17.tube.upper[row] - t17.tube.lower[row]
         w3 = t3.tube.upper[row] - t3.tube.lower[row]
+        if not (np.all(np.isfinite(w17[2:])) and np.all(np.isfinite(w3[2:]))):
+            break  # a failed tube ends here
         lines.append(
             f"  t = {j * problem.h:.1f} s: x width {w17[2]:.4g} vs {w3[2]:.4g} ({w17[2] / w3[2]:.3g}x), "
             f"y width {w17[3]:.4g} vs {w3[3]:.4g} ({w17[3] / w3[3]:.3g}x)"
