@@ -54,8 +54,8 @@ OLD_GOAL = {"goal_max_iter": 100, "nominal_max_iter": 100}
 
 
 def _problem(name: str):
-    import verimpc.models as models  # noqa: PLC0415
-    from proofs_checks.assumption1 import boat_station_problem  # noqa: PLC0415
+    import verimpc.models as models
+    from proofs_checks.assumption1 import boat_station_problem
 
     # the boat with the station-keeping pi_safe and its invariance certificate (computed
     # once, outside the timings): it runs without assume_safe
@@ -109,6 +109,15 @@ def bench_problem(name: str, label: str, steps: int) -> dict:
         return rec
 
     ctrl.make_step = make_step
+    started: list = []
+    original_start = ctrl.start
+
+    def start(*args, _orig=original_start, **kwargs):
+        t_start = time.perf_counter()
+        _orig(*args, **kwargs)
+        started.append(time.perf_counter() - t_start)
+
+    ctrl.start = start
     res = run_algorithm1(problem, max_steps=steps, controller=ctrl, assume_safe=name != "boat")
     split = {
         "functions": 0.0,

@@ -76,8 +76,8 @@ def boat_certificate(
     """The invariance certificate of the boat's station-keeping controller (module
     docstring), for the band of the initial data with multiplier ``beta`` (default the
     problem's, 3)."""
-    from verimpc.algorithms import ConfidenceBand, certify_invariance  # noqa: PLC0415
-    from verimpc.models import (  # noqa: PLC0415
+    from verimpc.algorithms import ConfidenceBand, certify_invariance
+    from verimpc.models import (
         BOAT_STATION_CORE,
         BOAT_STATION_SAFE,
         BoatErrorCoordinates,
@@ -117,8 +117,8 @@ def boat_station_problem(**options: Any) -> Any:
     and multiplier: about 35 s for ``beta = 3``), so that Algorithm 1 runs without
     ``assume_safe``.  (With ``beta="eq17"`` the band is about three times wider and the
     certificate fails: the problem then carries a certificate that does not hold.)"""
-    from verimpc.models import boat_problem  # noqa: PLC0415
-    from verimpc.problem import certificate_beta  # noqa: PLC0415
+    from verimpc.models import boat_problem
+    from verimpc.problem import certificate_beta
 
     problem = boat_problem(safety="station-keeping", **options)
     cert = _cached_boat_certificate(certificate_beta(problem))
@@ -131,9 +131,9 @@ def icy_certificate(
     """The line-holding controller's certificate from :data:`~verimpc.models.ICY_HOLD_SAFE`
     for every ice coefficient in ``[0, 0.8]`` (line coordinates; core from
     :func:`~verimpc.models.icy_line_core`)."""
-    from verimpc import Box  # noqa: PLC0415
-    from verimpc.algorithms import certify_invariance  # noqa: PLC0415
-    from verimpc.models import (  # noqa: PLC0415
+    from verimpc import Box
+    from verimpc.algorithms import certify_invariance
+    from verimpc.models import (
         GAMMA_RANGE,
         ICY_HOLD_SAFE,
         IcyLineCoordinates,
@@ -166,9 +166,9 @@ def wind_certificate(
 ) -> Any:
     """The hover controller's certificate: its core (``y`` unbounded) and ``region``
     (default: a small box around the hover point).  Not certified (module docstring)."""
-    from verimpc import Box  # noqa: PLC0415
-    from verimpc.algorithms import ConfidenceBand, certify_invariance  # noqa: PLC0415
-    from verimpc.models import HoverErrorCoordinates, HoverHold, wind_multirotor_problem  # noqa: PLC0415
+    from verimpc import Box
+    from verimpc.algorithms import ConfidenceBand, certify_invariance
+    from verimpc.models import HoverErrorCoordinates, HoverHold, wind_multirotor_problem
 
     problem = wind_multirotor_problem()
     ctrl = controller if controller is not None else HoverHold.from_problem(problem)
@@ -201,9 +201,9 @@ def authors_certificate(case: str, method: str = "validated", max_cells: int = 1
     4.5``, since ``|y| <= 5`` touches the walls), identity coordinates, with the bounds of
     the shipped certificate of that case.  The input box is not imposed (the vehicle's
     authors saturate at 1000 > 600): the certificate is refused on safety alone."""
-    from verimpc import Box  # noqa: PLC0415
-    from verimpc.algorithms import ConfidenceBand, certify_invariance  # noqa: PLC0415
-    from verimpc.models import (  # noqa: PLC0415
+    from verimpc import Box
+    from verimpc.algorithms import ConfidenceBand, certify_invariance
+    from verimpc.models import (
         BOAT_STATION_SAFE,
         GAMMA_RANGE,
         ICY_AUTHORS_SAFE,

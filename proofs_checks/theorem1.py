@@ -263,6 +263,6 @@ def check_theorem1_boat(quick: bool = True, seed: int = 0) -> CheckResult:
     invariance certificate (:func:`proofs_checks.assumption1.boat_station_problem`), so
     without ``assume_safe`` (``quick``: at most 15 steps; else up to 100; the run stops
     when the goal is reached).  The authors' braking ``pi_safe`` fails Assumption 1."""
-    from .assumption1 import boat_station_problem  # noqa: PLC0415
+    from .assumption1 import boat_station_problem
 
     return check_theorem1(boat_station_problem(), max_steps=15 if quick else 100, seed=seed, name="theorem1_boat")

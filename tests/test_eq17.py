@@ -60,7 +60,7 @@ def test_se_constants_closed_forms_and_a_monte_carlo_bound_on_the_supremum():
 
 
 def test_boat_with_eq17_states_its_constants_and_the_probability():
-    from proofs_checks.theorem1 import probability_statement  # noqa: PLC0415
+    from proofs_checks.theorem1 import probability_statement
 
     fixed = boat_problem()
     p17 = boat_problem(beta="eq17", eta=0.05)

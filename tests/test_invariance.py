@@ -223,7 +223,7 @@ def test_map_enclosure_is_rigorous_and_tight_on_quotients(a, b, sign):
     """The enclosure of ``(a / b, atan(a / b), sqrt(a^2 + b^2))`` over a box with ``b`` of
     one sign (the quotient's pole branch is dead) contains the exact range (brute force on
     a grid and the monotone closed forms) and is finite."""
-    from verimpc.models.error_coordinates import MapEnclosure  # noqa: PLC0415
+    from verimpc.models.error_coordinates import MapEnclosure
 
     def fn(w):
         B = backend_of(w)
@@ -430,7 +430,7 @@ def test_authors_controllers_are_refused_with_the_separation(case):
     """The authors' braking controllers: the tube from their safe set reaches an unsafe
     set (the boat drifts downstream into the bank, the car from 50 m/s slides into the
     road edge, the multirotor falls or drifts into a wall)."""
-    from proofs_checks.assumption1 import authors_certificate, check_assumption1_authors  # noqa: PLC0415
+    from proofs_checks.assumption1 import authors_certificate, check_assumption1_authors
 
     cert = authors_certificate(case, max_cells=8)
     assert not cert.holds_forever and cert.status == "unsafe", cert.message
@@ -497,7 +497,7 @@ def test_weak_station_keeping_gains_are_refused():
 
 # ----------------------------------------------------------------- the icy vehicle
 def test_icy_line_hold_is_certified_forever_and_reproducible():
-    from proofs_checks.assumption1 import icy_certificate  # noqa: PLC0415
+    from proofs_checks.assumption1 import icy_certificate
 
     a, b = icy_certificate(), icy_certificate()
     assert a.holds_forever and a.is_proof and a.integrator == "validated", a.message
@@ -513,7 +513,7 @@ def test_icy_line_hold_is_certified_forever_and_reproducible():
 def test_icy_line_hold_with_a_weak_brake_is_refused_with_the_reason():
     """The brake gain scaled down from 90 to 12 (still an invariant core): from |v| = 5 the
     car overshoots the line by more than the 1.5 m to the obstacles."""
-    from proofs_checks.assumption1 import icy_certificate  # noqa: PLC0415
+    from proofs_checks.assumption1 import icy_certificate
 
     cert = icy_certificate(controller=IcyLineHold(k_v=12.0), max_cells=16)
     assert not cert.holds_forever and cert.status == "unsafe"
@@ -526,7 +526,7 @@ def test_icy_true_trajectories_stay_in_the_safe_hull_for_60_s(u, seed):
     """Random states of the certified region, random ice signals in [0, 0.8] (piecewise
     constant, switching every 0.5 s), 60 s of the true closed loop (the bicycle model under
     IcyLineHold): never unsafe, always inside the certificate's safe hull."""
-    from proofs_checks.assumption1 import icy_certificate  # noqa: PLC0415
+    from proofs_checks.assumption1 import icy_certificate
 
     global _ICY_HULL
     if _ICY_HULL is None:
@@ -566,7 +566,7 @@ def _drift_system(coupled):
 
 
 def test_a_free_coordinate_is_integrated_from_a_placeholder_only_when_nothing_depends_on_it():
-    from verimpc.algorithms.invariance import Coordinates  # noqa: PLC0415
+    from verimpc.algorithms.invariance import Coordinates
 
     class Same(Coordinates):
         name = "same"
@@ -632,8 +632,8 @@ def test_assumption1_icy_vehicle_check_passes_and_fails_on_a_broken_field(monkey
     """The gating row passes; with the closed loop's brake term dropped from the line
     coordinates' field (a slightly broken implementation), the consistency check against
     the true closed loop refuses it."""
-    from proofs_checks.assumption1 import check_assumption1_icy_vehicle  # noqa: PLC0415
-    from verimpc.models import icy_hold  # noqa: PLC0415
+    from proofs_checks.assumption1 import check_assumption1_icy_vehicle
+    from verimpc.models import icy_hold
 
     row = check_assumption1_icy_vehicle()
     assert row.passed and row.gating and row.details["probability"].startswith("none needed")
@@ -658,7 +658,7 @@ def test_assumption1_icy_vehicle_check_passes_and_fails_on_a_broken_field(monkey
 def _fallback_run(problem, steps):
     """A fabricated Algorithm 1 run: the initial all-pi_safe plan kept for ``steps`` steps,
     its certified pi_safe tail covering D periods, the true state at the tail's centre."""
-    from verimpc.algorithms import Algorithm1Result, StepRecord, safety_tail  # noqa: PLC0415
+    from verimpc.algorithms import Algorithm1Result, StepRecord, safety_tail
 
     box0 = problem.state_box(problem.x0)
     tail = safety_tail(problem, box0, problem.D, Box([-1.0, -1.0], [1.0, 1.0]), method="rk4").tube
@@ -692,10 +692,10 @@ def test_theorem1_audit_accepts_an_endless_fallback_only_under_a_holds_forever_c
     finite certificate (or with a certificate that does not hold forever, or is not a
     proof), accepted under a holds-forever certificate whose region contains the initial
     box and the explore target."""
-    import dataclasses  # noqa: PLC0415
+    import dataclasses
 
-    from proofs_checks.theorem1 import check_persistent_safety  # noqa: PLC0415
-    from verimpc.models import BOAT_SAFE  # noqa: PLC0415
+    from proofs_checks.theorem1 import check_persistent_safety
+    from verimpc.models import BOAT_SAFE
 
     problem = boat_problem()
     run = _fallback_run(problem, problem.D + 3)
@@ -718,10 +718,10 @@ def test_theorem1_audit_accepts_an_endless_fallback_only_under_a_holds_forever_c
 
 
 def test_forever_fallback_names_why_a_certificate_does_not_apply():
-    import dataclasses  # noqa: PLC0415
+    import dataclasses
 
-    from verimpc.algorithms import forever_fallback  # noqa: PLC0415
-    from verimpc.models import BOAT_SAFE  # noqa: PLC0415
+    from verimpc.algorithms import forever_fallback
+    from verimpc.models import BOAT_SAFE
 
     problem = boat_problem()
     assert forever_fallback(problem) == (False, "no invariance certificate of pi_safe")
@@ -750,7 +750,7 @@ def test_forever_fallback_names_why_a_certificate_does_not_apply():
 def test_theorem1_boat_runs_without_assume_safe_and_passes():
     """The station-keeping boat with its certificate: Algorithm 1 without assume_safe, the
     fallback covered for ever, the audit passes and states no probability (fixed beta)."""
-    from proofs_checks.theorem1 import check_theorem1_boat  # noqa: PLC0415
+    from proofs_checks.theorem1 import check_theorem1_boat
 
     row = check_theorem1_boat(quick=True)
     assert row.passed, row.details["failures"]
@@ -761,7 +761,7 @@ def test_theorem1_boat_runs_without_assume_safe_and_passes():
 @pytest.mark.slow
 @pytest.mark.timeout(600)
 def test_hover_certificate_is_reported_as_failing():
-    from proofs_checks.assumption1 import check_assumption1_wind_multirotor  # noqa: PLC0415
+    from proofs_checks.assumption1 import check_assumption1_wind_multirotor
 
     row = check_assumption1_wind_multirotor()
     assert row.status == "failed" and not row.gating and row.details["status"] != "certified"

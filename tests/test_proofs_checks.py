@@ -142,11 +142,11 @@ def test_cli_check_command(tmp_path, capsys, monkeypatch):
     monkeypatch.setattr(registry, "REGISTRY", (order, stub))
     monkeypatch.setattr(_theorem1_stub, "calls", [])
     out = tmp_path / "res"
-    # a fast gating check next to order (theorem1_boat computes a certificate and runs the boat)
-    assert main(["check", "--quick", "--only", "order,assumption1_icy_vehicle", "--n", "300", "--out", str(out)]) == 0
+    assert main(["check", "--quick", "--only", "order,theorem1_boat", "--n", "300", "--out", str(out)]) == 0
+    assert _theorem1_stub.calls == [{"quick": True, "seed": 0}]
     data = json.loads((out / "checks.json").read_text())
     status = {c["name"]: c["status"] for c in data["checks"]}
-    assert status == {"order": "passed", "assumption1_icy_vehicle": "passed"}
+    assert status == {"order": "passed", "theorem1_boat": "passed"}
     assert data["checks"][0]["n"] == 300 and (out / "checks.md").exists()
     printed = capsys.readouterr().out
     assert "order" in printed and "claim" in printed and "wrote" in printed

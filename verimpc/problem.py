@@ -409,7 +409,7 @@ def with_eq17_beta(problem: SafeExplorationProblem, eta: float, plan_steps: int 
     -------
     SafeExplorationProblem
     """
-    from .gp import Eq17Beta  # noqa: PLC0415
+    from .gp import Eq17Beta
 
     if not isinstance(problem, SafeExplorationProblem):
         raise TypeError(f"problem must be a SafeExplorationProblem, got {type(problem).__name__}")

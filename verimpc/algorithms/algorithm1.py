@@ -545,7 +545,7 @@ class Algorithm1Controller:
             model,
             sound,
             beta,
-            solve or _default_solver(rng, self.nominal, goal_certified),
+            solve or _default_solver(rng, self.nominal, goal_certified, explore_certified),
             int(verify_refine),
             float(verify_margin),
             1 if tail_steps is None else int(tail_steps),
@@ -555,15 +555,14 @@ class Algorithm1Controller:
         log.info("%s: fallback %s (%s)", problem.name, "for ever" if run.forever else "on finite tails", why)
         if run.forever:  # the initial box lies in the certified region: pi_safe is safe for ever
             run.plan_tail = None
-            self._run = run
-            return
-        init_tail = safety_tail(problem, problem.state_box(problem.x0), problem.D, sound, margin=run.verify_margin)
-        if not init_tail.success:
-            raise ValueError(
-                f"{problem.name}: the initial all-pi_safe plan is not certified safe from the initial box "
-                f"({init_tail.message}); Algorithm 1 cannot start safely"
-            )
-        run.plan_tail = init_tail.tube
+        else:
+            init_tail = safety_tail(problem, problem.state_box(problem.x0), problem.D, sound, margin=run.verify_margin)
+            if not init_tail.success:
+                raise ValueError(
+                    f"{problem.name}: the initial all-pi_safe plan is not certified safe from the initial box "
+                    f"({init_tail.message}); Algorithm 1 cannot start safely"
+                )
+            run.plan_tail = init_tail.tube
         self._run = run
         # a throw-away certificate from the initial box builds the validated integrator of
         # the plan system (seconds of symbolic Taylor-model construction, cached per system)

@@ -884,7 +884,7 @@ def _free_coordinates(cl: MixedMonotoneSystem, zlo: np.ndarray, zhi: np.ndarray)
     free = [i for i in range(cl.n) if np.all(np.isneginf(zlo[:, i])) and np.all(np.isposinf(zhi[:, i]))]
     if not free:
         return []
-    from ..validated.graph import trace_embedding  # noqa: PLC0415
+    from ..validated.graph import trace_embedding
 
     g = trace_embedding(cl)
     mask = 0
@@ -1376,7 +1376,7 @@ def forever_fallback(problem: Any, certificate: Any = None) -> tuple[bool, str]:
         return False, "the invariance certificate is for another controller"
     d = cert.disturbance
     if d.get("type") == "gp_band":
-        from ..problem import certificate_beta  # noqa: PLC0415
+        from ..problem import certificate_beta
 
         # the event of Theorem 1 puts g in the band of the initial data with the initial
         # multiplier (the fixed beta, or sqrt(beta_t) of eq. (17) at the initial data)

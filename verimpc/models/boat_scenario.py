@@ -180,7 +180,7 @@ def boat_problem(
         problem = with_eq17_beta(problem, eta)
     if safety == "authors":
         return problem
-    from .boat_station import BOAT_STATION_SAFE, BoatStationKeeping  # noqa: PLC0415
+    from .boat_station import BOAT_STATION_SAFE, BoatStationKeeping
 
     start = STATION_X0 if tuple(float(v) for v in np.asarray(x0, dtype=float)) == (0.0, 0.0, -1.0, 14.0) else x0
     return dataclasses.replace(

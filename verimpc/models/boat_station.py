@@ -324,7 +324,7 @@ def _corrected_embedding(ctrl: BoatStationKeeping) -> CorrectedEmbedding:
     """The linear field plus the range of its saturation correction over the box
     (:class:`~verimpc.models.error_coordinates.CorrectedEmbedding`): exact where nothing
     saturates, valid everywhere, continuous (validated tubes)."""
-    from ..auto import mixed_monotone  # noqa: PLC0415
+    from ..auto import mixed_monotone
 
     return CorrectedEmbedding(
         mixed_monotone(_field(ctrl, "linear"), 4, 0, 6, name="boat error loop (linear)"),

@@ -317,7 +317,7 @@ class CorrectedEmbedding:
 
 def ca_empty() -> Any:
     """An empty CasADi column (no inputs)."""
-    import casadi as ca  # noqa: PLC0415
+    import casadi as ca
 
     return ca.SX(0, 1)
 
@@ -340,8 +340,8 @@ class MapEnclosure:
     """
 
     def __init__(self, fn: Callable[[Any], Any], n_in: int, n_out: int, name: str = "map") -> None:
-        from ..auto import mixed_monotone  # noqa: PLC0415
-        from ..validated.graph import trace_embedding  # noqa: PLC0415
+        from ..auto import mixed_monotone
+        from ..validated.graph import trace_embedding
 
         self.n_in, self.n_out = int(n_in), int(n_out)
         self.name = name
@@ -350,9 +350,9 @@ class MapEnclosure:
 
     def __call__(self, lower: np.ndarray, upper: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Enclosures of ``F`` over the rows ``[lower[k], upper[k]]`` (N, n_in): (N, n_out) each."""
-        from ..backend import NUMPY  # noqa: PLC0415
-        from ..validated.interval import Arith  # noqa: PLC0415
-        from ..validated.taylor import TM, TaylorArith, evaluate_graph  # noqa: PLC0415
+        from ..backend import NUMPY
+        from ..validated.interval import Arith
+        from ..validated.taylor import TM, TaylorArith, evaluate_graph
 
         lower, upper = np.atleast_2d(np.asarray(lower, dtype=float)), np.atleast_2d(np.asarray(upper, dtype=float))
         lo, hi = np.minimum(lower, upper), np.maximum(lower, upper)

@@ -167,7 +167,7 @@ class IcyLineCoordinates:
     def __init__(self, controller: IcyLineHold, gamma_range: tuple = GAMMA_RANGE) -> None:
         if not isinstance(controller, IcyLineHold):
             raise TypeError(f"controller must be an IcyLineHold, got {type(controller).__name__}")
-        from ..auto import mixed_monotone  # noqa: PLC0415
+        from ..auto import mixed_monotone
 
         self.ctrl = controller
         self.gamma_range = (float(gamma_range[0]), float(gamma_range[1]))

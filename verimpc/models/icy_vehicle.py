@@ -422,7 +422,7 @@ def icy_vehicle_problem(
     if safety == "braking":
         safe, pi_safe = ICY_SAFE, icy_pi_safe
     elif safety == "line-hold":
-        from .icy_hold import ICY_HOLD_SAFE, IcyLineHold  # noqa: PLC0415
+        from .icy_hold import ICY_HOLD_SAFE, IcyLineHold
 
         safe, pi_safe = ICY_HOLD_SAFE, IcyLineHold()
     else:
