@@ -276,7 +276,7 @@ def check_assumption1(name: str, claim: str, make: Any, gating: bool = True, not
         "n_cells": cert.n_cells,
         "disturbance": cert.disturbance.get("statement"),
         "probability": cert.disturbance.get("probability", "none needed (a known global bound)"),
-        "certificate_time": cert.compute_time,
+        "certificate_time": cert.wall_time,
     }
     if cert.failures:
         details["separation_found"] = _separation_of(cert.failures[0])
@@ -291,10 +291,10 @@ def check_assumption1(name: str, claim: str, make: Any, gating: bool = True, not
         stat = float(found) if found is not None else math.nan
         stat_name = "separation of the failing tube from X_unsafe (negative: it enters it)"
     return CheckResult(
-        name,
-        claim,
-        "Assumption 1",
-        ok,
+        name=name,
+        claim=claim,
+        equation="Assumption 1",
+        success=ok,
         statistic=stat if np.isfinite(stat) else math.nan,
         statistic_name=stat_name,
         n=cert.n_cells,

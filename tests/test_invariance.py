@@ -617,15 +617,15 @@ def test_assumption1_check_grades_certificates_and_needs_a_proof():
     from proofs_checks.assumption1 import check_assumption1
 
     good = check_assumption1("a1", "claim", lambda m: certify_scalar(2.0, method=m))
-    assert good.passed and good.status == "passed" and good.details["holds_forever"]
+    assert good.success and good.status == "passed" and good.details["holds_forever"]
     assert 1.1 - 1e-6 <= good.statistic <= 1.1
     assert good.details["integrator"] == "validated" and good.details["is_proof"]
     bad = check_assumption1("a1", "claim", lambda m: certify_scalar(0.4, method=m, max_cells=8))
-    assert not bad.passed and bad.status == "failed" and "unsafe set 0" in bad.details["message"]
+    assert not bad.success and bad.status == "failed" and "unsafe set 0" in bad.details["message"]
     assert bad.details["separation_found"] < 0 and bad.statistic == bad.details["separation_found"]
     # a certificate that holds but is not a proof (RK4) does not pass
     rk4 = check_assumption1("a1", "claim", lambda m: certify_scalar(2.0, method="rk4"))
-    assert not rk4.passed and rk4.status == "failed" and "not a proof" in rk4.details["note"]
+    assert not rk4.success and rk4.status == "failed" and "not a proof" in rk4.details["note"]
 
 
 def test_assumption1_icy_vehicle_check_passes_and_fails_on_a_broken_field(monkeypatch):
@@ -636,7 +636,7 @@ def test_assumption1_icy_vehicle_check_passes_and_fails_on_a_broken_field(monkey
     from verimpc.models import icy_hold
 
     row = check_assumption1_icy_vehicle()
-    assert row.passed and row.gating and row.details["probability"].startswith("none needed")
+    assert row.success and row.gating and row.details["probability"].startswith("none needed")
     original = icy_hold._z_field
 
     def broken(ctrl, gamma_range=icy_hold.GAMMA_RANGE):
@@ -667,13 +667,17 @@ def _fallback_run(problem, steps):
         row = min(k * tail.substeps, len(tail) - 1)
         x = 0.5 * (tail.lower[row] + tail.upper[row])
         traj.append(x)
-        rec = StepRecord(k, k * problem.h, x, problem.state_box(x), "fallback", [None] * problem.D, None, -1, k,
-                         "initial", None)  # fmt: skip
+        rec = StepRecord(
+            k=k, time=k * problem.h, state=x, box=problem.state_box(x), mode="fallback", plan=[None] * problem.D,
+            plan_tube=None, plan_origin=-1, plan_offset=k, plan_kind="initial", applied=None,
+        )  # fmt: skip
         rec.tail_tube = tail
         records.append(rec)
     return Algorithm1Result(
-        records, np.array(traj), np.arange(steps) * problem.h, False, steps, [], False, "max-steps", "", 0.0, problem
-    )
+        records=records, trajectory=np.array(traj), trajectory_times=np.arange(steps) * problem.h,
+        reached_goal=False, steps=steps, violations=[], success=False, status="max-steps", message="",
+        wall_time=0.0, problem=problem,
+    )  # fmt: skip
 
 
 def _fake_certificate(region, holds=True, proof=True):
@@ -700,19 +704,19 @@ def test_theorem1_audit_accepts_an_endless_fallback_only_under_a_holds_forever_c
     problem = boat_problem()
     run = _fallback_run(problem, problem.D + 3)
     finite = check_persistent_safety(run, problem)
-    assert not finite.passed
+    assert not finite.success
     assert any("beyond the certified horizon" in f for f in finite.details["failures"])
     assert finite.details["fallback_certificate"].startswith("finite tails only")
     assert finite.details["probability"] == "none stated (fixed beta = 3)"
     for bad in (_fake_certificate(BOAT_SAFE, holds=False), _fake_certificate(BOAT_SAFE, proof=False)):
-        assert not check_persistent_safety(run, dataclasses.replace(problem, safety_certificate=bad)).passed
+        assert not check_persistent_safety(run, dataclasses.replace(problem, safety_certificate=bad)).success
     small = Box(problem.x0 - 0.1, problem.x0 + 0.1)  # contains the start, not the explore target
     assert not check_persistent_safety(
         run, dataclasses.replace(problem, safety_certificate=_fake_certificate(small))
-    ).passed
+    ).success
     forever = dataclasses.replace(problem, safety_certificate=_fake_certificate(BOAT_SAFE))
     ok = check_persistent_safety(run, forever)
-    assert ok.passed, ok.details["failures"]
+    assert ok.success, ok.details["failures"]
     assert ok.details["fallback_certificate"].startswith("holds forever")
     assert ok.details["fallback_steps_under_invariance"] == 2
 
@@ -753,7 +757,7 @@ def test_theorem1_boat_runs_without_assume_safe_and_passes():
     from proofs_checks.theorem1 import check_theorem1_boat
 
     row = check_theorem1_boat(quick=True)
-    assert row.passed, row.details["failures"]
+    assert row.success, row.details["failures"]
     assert row.details["fallback_certificate"].startswith("holds forever")
     assert row.details["probability"] == "none stated (fixed beta = 3)"
 

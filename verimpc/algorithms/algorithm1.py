@@ -60,6 +60,7 @@ from ..mpc.costs import MPCCost
 from ..mpc.providers import ExplicitProvider, ImplicitProvider
 from ..problem import SafeExplorationProblem, certificate_beta
 from ..reach import Tube
+from ..results import ResultStatus
 from .invariance import forever_fallback
 from .loop import run_closed_loop
 from .safety import safety_tail, verify_safety_controller
@@ -839,17 +840,17 @@ def run_algorithm1(
     model = controller.model
     model_obs = [(gp.X, gp.y) for gp in getattr(model, "gps", [])]
     return Algorithm1Result(
-        trace.records,
-        trace.trajectory,
-        trace.trajectory_times,
-        bool(trace.reached),
-        k,
-        trace.violations,
-        bool(trace.reached and not trace.violations),
-        status,
-        message,
-        time.perf_counter() - start,
-        problem,
-        model_obs,
-        bool(forever),
+        records=trace.records,
+        trajectory=trace.trajectory,
+        trajectory_times=trace.trajectory_times,
+        reached_goal=bool(trace.reached),
+        steps=k,
+        violations=trace.violations,
+        success=bool(trace.reached and not trace.violations),
+        status=status,
+        message=message,
+        wall_time=time.perf_counter() - start,
+        problem=problem,
+        observations=model_obs,
+        fallback_forever=bool(forever),
     )

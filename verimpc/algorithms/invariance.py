@@ -513,6 +513,8 @@ class InvarianceStatus(ResultStatus):
     NO_RETURN = "no-return"
     #: a cell's tube could not be computed
     TUBE_FAILED = "tube-failed"
+    #: a cell's tube leaves the domain of the coordinates' closed-loop formula
+    OUT_OF_DOMAIN = "out-of-domain"
     #: ``max_cells`` was reached before every cell passed (raise ``max_cells``)
     CELL_BUDGET = "cell-budget"
 

@@ -435,7 +435,7 @@ def icy_vehicle_problem(
         name={"braking": "icy vehicle", "line-hold": "icy vehicle (line hold)"}.get(
             safety, "icy vehicle (authors' pi_safe)"
         ),
-        system=icy_vehicle(gamma_range),
+        system=icy_vehicle(gamma_range=gamma_range),
         true_disturbance=true_disturbance,
         disturbance_inputs=[(0, 1)],
         gp_hyperparameters=[ICY_GP],
