@@ -65,6 +65,7 @@ nav:
       - The checks: concepts/checks.md
   - Where this differs from the paper: differences.md
   - Glossary: glossary.md
+  - Table 1 explained: table1/index.md
   - Reference:
       - Case-study parameters: reference/case_studies.md
       - The ref. [10] case studies: reference/ref10_case_studies.md

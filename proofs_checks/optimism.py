@@ -11,11 +11,20 @@ reference, the authors' own data give -16.5 (SE 7.4) for Opt2 and |t| < 0.8 for 
 i.e. not significant at 99 % either; so this check is registered as non-gating: it is
 reported honestly, whatever it finds.
 
-Source of the runs: the ``runs`` given, else ``<out>/runs.jsonl`` (default
-``results/multirotor/``) when it covers at least :data:`MIN_SEEDS` seeds with both
-strategies, else a fresh campaign (quick: 3 seeds x {Pessimism, Opt2} with at most
-:data:`QUICK_MAX_STEPS` steps per run, about half a minute; full: 20 seeds x Pessimism and
-the seven Optimistic variants) in ``out`` or a temporary directory.
+Source of the runs: the ``runs`` given, else ``<out>/runs.jsonl`` (default: the variant's
+campaign directory, ``results/multirotor/`` for our planner) when it covers at least
+:data:`MIN_SEEDS` seeds with both strategies, else a fresh campaign (quick: 3 seeds x
+{Pessimism, Opt2} with at most :data:`QUICK_MAX_STEPS` steps per run, about half a minute;
+full: 20 seeds x Pessimism and the seven Optimistic variants) in ``out`` or a temporary
+directory.
+
+Two registered checks use this function: ``optimism`` on our own planner (variant
+``ours``: sound bounds, certified plans), and ``optimism_authors_conditions``
+(:func:`check_optimism_authors_conditions`) on the authors' planner re-created by the
+variant ``authors`` (:mod:`verimpc.experiments.variants`: their sampled bound, their
+acceptance of unverified iteration-limit plans, their solver and discretisation, their
+script ``break``), so a report shows the claim under both conditions.  ``details`` names
+the variant and its switches.
 """
 
 from __future__ import annotations
@@ -29,11 +38,16 @@ from typing import Any
 
 from .result import CheckResult, mean_ci
 
-__all__ = ["check_optimism", "MIN_SEEDS", "QUICK_MAX_STEPS"]
+__all__ = ["check_optimism", "check_optimism_authors_conditions", "MIN_SEEDS", "QUICK_MAX_STEPS"]
 
 CLAIM = (
     "Optimism costs less than Pessimism on the multirotor Monte Carlo (Sec. 8.2, Table 1): the paired mean "
     "difference cost(Opt2) - cost(Pessimism) is negative at 99 % confidence"
+)
+CLAIM_AUTHORS = (
+    "Under the authors' planner (variant 'authors': their sampled GP bound, acceptance of unverified "
+    "iteration-limit plans, SQP solver, trapezoidal discretisation and script break), Optimism costs less than "
+    "Pessimism on the multirotor Monte Carlo (Sec. 8.2): cost(Opt2) - cost(Pessimism) < 0 at 99 % confidence"
 )
 EQUATION = "Sec. 8.2, Table 1"
 MIN_SEEDS = 20
@@ -96,6 +110,9 @@ def check_optimism(
     out: Any = None,
     level: float = 0.99,
     progress: bool = False,
+    variant: Any = "ours",
+    name: str = "optimism",
+    claim: str = CLAIM,
 ) -> CheckResult:
     """The Sec. 8.2 claim as a paired test (see the module docstring).
 
@@ -112,6 +129,10 @@ def check_optimism(
         ``results/multirotor/`` for reading and a temporary directory for a fresh campaign.
     level : float
         Confidence level of the interval (0.99).
+    variant : Variant or str
+        The campaign variant (:mod:`verimpc.experiments.variants`; default ``"ours"``).
+    name, claim : str
+        Name and claim of the result.
 
     Returns
     -------
@@ -119,17 +140,26 @@ def check_optimism(
         ``statistic`` = mean paired difference Opt2 - Pessimism, ``ci`` its interval,
         ``n`` the number of pairs; ``details`` per variant and with the authors' filter.
     """
-    from verimpc.experiments import load_runs, multirotor_campaign
+    from verimpc.experiments import campaign_dir as _campaign_dir
+    from verimpc.experiments import load_runs, multirotor_campaign, parse_variant
     from verimpc.experiments.report import authors_filter, outcomes_from_records
 
     start = time.perf_counter()
+    v = parse_variant(variant)
+    try:
+        v.check_available()
+    except NotImplementedError as exc:
+        res = CheckResult.not_available(name, claim, EQUATION, f"variant {v.name!r}: {exc}", seed=seed)
+        res.details["variant"] = v.to_dict()
+        return res
     source: str
     if runs is not None:
         records = list(runs)
         source = f"{len(records)} records given"
     else:
-        campaign_dir = Path(out) if out is not None else Path("results/multirotor")
+        campaign_dir = Path(out) if out is not None else _campaign_dir(v)
         existing = load_runs(campaign_dir) if (campaign_dir / "runs.jsonl").exists() else []
+        existing = [r for r in existing if r.get("variant", "ours") == v.name]
         if _covered(existing) >= MIN_SEEDS:
             records = existing
             source = f"{campaign_dir / 'runs.jsonl'} ({len(records)} records)"
@@ -142,20 +172,28 @@ def check_optimism(
                 strategies, max_steps = ["Pessimism", *VARIANTS], None
             with tempfile.TemporaryDirectory(prefix="verimpc_optimism_") as tmp:
                 target = Path(out) if out is not None else Path(tmp)
-                path = multirotor_campaign(seeds, strategies, out=target, max_steps=max_steps, progress=progress)
+                path = multirotor_campaign(
+                    seeds, strategies, out=target, max_steps=max_steps, progress=progress, variant=v
+                )
                 records = [r for r in load_runs(path) if int(r["seed"]) in seeds and r["strategy"] in strategies]
             source = (
-                f"fresh campaign: seeds {seeds[0]}-{seeds[-1]} x {', '.join(strategies)}"
+                f"fresh campaign (variant {v.name}): seeds {seeds[0]}-{seeds[-1]} x {', '.join(strategies)}"
                 + (f", max_steps {max_steps}" if max_steps else "")
                 + (f" in {out}" if out is not None else "")
             )
     table = outcomes_from_records(records)
-    per_variant = {name: _paired(table, name, None, level) for name in VARIANTS if name in table}
+    per_variant = {n: _paired(table, n, None, level) for n in VARIANTS if n in table}
     kept, _dropped = authors_filter(table)
-    filtered = {name: _paired(table, name, set(kept), level) for name in VARIANTS if name in table} if kept else None
+    filtered = {n: _paired(table, n, set(kept), level) for n in VARIANTS if n in table} if kept else None
     main = per_variant.get("Opt2")
     seeds_all = sorted({int(r["seed"]) for r in records})
     details: dict[str, Any] = {
+        "variant": {
+            **v.to_dict(),
+            "planner": "ours (sound GP bounds, certified plans)"
+            if v.name == "ours"
+            else "the authors' conditions re-created" + ("" if v.sound else " (not sound)"),
+        },
         "source": source,
         "seeds": len(seeds_all),
         "level": level,
@@ -171,8 +209,8 @@ def check_optimism(
     if main is None or main["n"] < 2:
         details["reason"] = "fewer than 2 seeds where both Opt2 and Pessimism reached the goal"
         return CheckResult(
-            name="optimism",
-            claim=CLAIM,
+            name=name,
+            claim=claim,
             equation=EQUATION,
             success=False,
             statistic=main["mean"] if main else math.nan,
@@ -195,9 +233,10 @@ def check_optimism(
             else "Opt2 is more expensive"
         )
     )
+    details["verdict"] = f"[variant {v.name}] " + details["verdict"]
     return CheckResult(
-        name="optimism",
-        claim=CLAIM,
+        name=name,
+        claim=claim,
         equation=EQUATION,
         success=passed,
         statistic=main["mean"],
@@ -208,4 +247,28 @@ def check_optimism(
         seed=seed,
         wall_time=time.perf_counter() - start,
         details=details,
+    )
+
+
+def check_optimism_authors_conditions(
+    quick: bool = True,
+    seed: int = 0,
+    runs: Sequence[dict] | None = None,
+    out: Any = None,
+    level: float = 0.99,
+    progress: bool = False,
+) -> CheckResult:
+    """:func:`check_optimism` under the authors' planner (variant ``authors``); the quick
+    version runs 3 seeds (their script groups: Pessimism, Opt4, Best and Opt3, Opt2, Opt5)
+    with at most :data:`QUICK_MAX_STEPS` steps.  Reported, never gating."""
+    return check_optimism(
+        quick=quick,
+        seed=seed,
+        runs=runs,
+        out=out,
+        level=level,
+        progress=progress,
+        variant="authors",
+        name="optimism_authors_conditions",
+        claim=CLAIM_AUTHORS,
     )

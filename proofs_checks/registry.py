@@ -203,6 +203,16 @@ REGISTRY: tuple[CheckSpec, ...] = (
         "Optimism costs less than Pessimism on the multirotor Monte Carlo (Sec. 8.2)",
         gating=False,
     ),
+    CheckSpec(
+        "optimism_authors_conditions",
+        "proofs_checks.optimism:check_optimism_authors_conditions",
+        "Sec. 8.2, Table 1",
+        (
+            "Optimism costs less than Pessimism on the multirotor Monte Carlo under the authors' planner "
+            "(variant 'authors', not sound)"
+        ),
+        gating=False,
+    ),
 )
 
 

@@ -28,6 +28,24 @@ __all__ = [
 CHECK_HELP = "run the executable checks of the paper's claims (proofs_checks) and write results/checks.{json,md}"
 MONTECARLO_HELP = "run (or resume) the Monte Carlo campaign of Sec. 8.2: one JSON line per (seed, strategy)"
 REPORT_HELP = "write Table 1, the cost CDFs (Fig. 4) and the comparison with the authors' MATLAB costs"
+_VARIANT_HELP = (
+    "campaign variant: 'ours' (default), one switch set to the authors' ('bounds=authors', 'acceptance=authors', "
+    "'solver=authors', 'discretisation=authors', 'failure=authors'), 'authors' (all five), or switches joined by "
+    "'+' (e.g. 'bounds=authors+acceptance=authors'); see verimpc.experiments.variants"
+)
+
+
+def _variant_or_error(spec: str):
+    """The parsed variant, or None after printing the error (unknown name)."""
+    from verimpc.experiments import parse_variant
+
+    try:
+        variant = parse_variant(spec)
+        variant.check_available()
+    except (ValueError, NotImplementedError) as exc:
+        print(f"error: --variant: {exc}", file=sys.stderr)
+        return None
+    return variant
 
 
 # ---------------------------------------------------------------------------- verimpc check
@@ -262,10 +280,12 @@ def add_montecarlo_arguments(p: argparse.ArgumentParser) -> None:
     )
     p.add_argument(
         "--out",
-        default="results/multirotor/",
+        default=None,
         metavar="DIR",
-        help="output directory (runs.jsonl, config.json; default results/multirotor/)",
+        help="output directory (runs.jsonl, config.json; default results/multirotor/ for --variant ours, "
+        "results/multirotor/<variant>/ otherwise)",
     )
+    p.add_argument("--variant", default="ours", metavar="NAME", help=_VARIANT_HELP)
     p.add_argument(
         "--max-steps",
         type=int,
@@ -288,6 +308,8 @@ def run_montecarlo(args: argparse.Namespace) -> int:
     from verimpc.experiments import (
         CampaignError,
         ConfigMismatchError,
+        campaign_dir,
+        expand_to_groups,
         load_runs,
         multirotor_campaign,
         parse_seeds,
@@ -301,14 +323,20 @@ def run_montecarlo(args: argparse.Namespace) -> int:
     except (TypeError, ValueError) as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
+    variant = _variant_or_error(args.variant)
+    if variant is None:
+        return 2
+    out = Path(args.out) if args.out is not None else campaign_dir(variant)
+    if variant.failure == "authors":
+        strategies = [s for g in expand_to_groups(strategies) for s in g]
     if args.workers < 1:
         print("error: --workers must be a positive integer", file=sys.stderr)
         return 2
     backend = "dask" if args.dask else args.backend
     options = {} if args.goal_relaxation == "authors" else {"goal_relaxation": args.goal_relaxation}
     print(
-        f"multirotor campaign: {len(seeds)} seeds x {len(strategies)} strategies into {args.out} "
-        f"({backend}, {args.workers} worker(s))",
+        f"multirotor campaign (variant {variant.name}): {len(seeds)} seeds x {len(strategies)} strategies "
+        f"into {out} ({backend}, {args.workers} worker(s))",
         flush=True,
     )
     start = time.perf_counter()
@@ -320,10 +348,11 @@ def run_montecarlo(args: argparse.Namespace) -> int:
             workers=args.workers,
             backend=backend,
             address=args.dask,
-            out=args.out,
+            out=out,
             progress=not args.no_progress,
             max_steps=args.max_steps,
             problem_options=options or None,
+            variant=variant,
         )
     except ConfigMismatchError as exc:
         print(f"error: {exc}", file=sys.stderr)
@@ -331,7 +360,7 @@ def run_montecarlo(args: argparse.Namespace) -> int:
     except CampaignError as exc:
         print(f"error: {exc}", file=sys.stderr)
         status = 1
-        path = Path(args.out) / "runs.jsonl"
+        path = out / "runs.jsonl"
     records = [r for r in load_runs(path) if int(r["seed"]) in set(seeds) and r["strategy"] in strategies]
     print(
         f"{len(records)}/{len(seeds) * len(strategies)} runs recorded in {path} ({time.perf_counter() - start:.1f} s)"
@@ -341,7 +370,9 @@ def run_montecarlo(args: argparse.Namespace) -> int:
         mean = f"{st['mean']:.2f}" if st["n"] else "-"
         print(
             f"  {row['strategy']:10s} reached {row['reached']:3d}/{row['runs']:3d}  mean cost {mean:>8s}  "
-            f"(infeasible {row['infeasible']}, max-steps {row['max_steps']})"
+            f"(infeasible {row['infeasible']}, max-steps {row['max_steps']}"
+            + (f", partial {row['partial']}" if row["partial"] else "")
+            + ")"
         )
     return status
 
@@ -352,10 +383,33 @@ def add_report_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("family", choices=["multirotor"], help="the case study (the planar multirotor of Sec. 8.2)")
     p.add_argument(
         "--out",
+        default=None,
+        metavar="DIR",
+        help="campaign directory (default: that of --variant, results/multirotor/ for ours)",
+    )
+    p.add_argument("--variant", default="ours", metavar="NAME", help=_VARIANT_HELP)
+    p.add_argument(
+        "--compare",
+        nargs="+",
+        metavar="VARIANT",
+        default=None,
+        help="compare the campaigns of these variants (read from --root): one table per variant with the "
+        "paired Opt2/Opt4 - Pessimism differences (bootstrap CI), the per-seed agreement with the authors' "
+        "costs and a CDF per variant; written to --report-dir",
+    )
+    p.add_argument(
+        "--root",
         default="results/multirotor/",
         metavar="DIR",
-        help="campaign directory (default results/multirotor/)",
+        help="with --compare: root of the variants' campaigns (default results/multirotor/)",
     )
+    p.add_argument(
+        "--report-dir",
+        default=None,
+        metavar="DIR",
+        help="with --compare: output directory (default <root>/compare)",
+    )
+    p.add_argument("--seed", type=int, default=0, help="with --compare: bootstrap seed (default 0)")
     p.add_argument(
         "--matlab",
         default="auto",
@@ -369,11 +423,17 @@ def add_report_arguments(p: argparse.ArgumentParser) -> None:
 def run_report(args: argparse.Namespace) -> int:
     """Run ``verimpc report``; returns the exit code."""
 
-    from verimpc.experiments import multirotor_report
+    from verimpc.experiments import campaign_dir, multirotor_report
 
     matlab = None if str(args.matlab).lower() == "none" else args.matlab
+    if args.compare:
+        return _run_compare(args, matlab)
+    variant = _variant_or_error(args.variant)
+    if variant is None:
+        return 2
+    out = Path(args.out) if args.out is not None else campaign_dir(variant)
     try:
-        res = multirotor_report(args.out, matlab_csv=matlab, figures=not args.no_figures)
+        res = multirotor_report(out, matlab_csv=matlab, figures=not args.no_figures)
     except ValueError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
@@ -393,4 +453,45 @@ def run_report(args: argparse.Namespace) -> int:
                 f"  diff vs Pessimism {pr['mean']:+.2f} (SE {pr['se']:.2f}, n {pr['n']})" if pr and pr["n"] > 1 else ""
             )
             print(f"  {row['strategy']:10s} n {st['n']:3d}  mean {mean:>8s}{diff}")
+    return 0
+
+
+def _run_compare(args: argparse.Namespace, matlab) -> int:
+    """``verimpc report multirotor --compare VARIANT...``."""
+    from verimpc.experiments import compare_report, parse_variant
+
+    try:
+        variants = [parse_variant(v) for v in args.compare]
+    except ValueError as exc:
+        print(f"error: --compare: {exc}", file=sys.stderr)
+        return 2
+    try:
+        res = compare_report(
+            variants,
+            root=args.root,
+            out=args.report_dir,
+            matlab_csv=matlab,
+            figures=not args.no_figures,
+            seed=args.seed,
+        )
+    except ValueError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+    written = [res["markdown"], res["csv"], res["summary"], *res["figures"].values()]
+    print("wrote " + ", ".join(str(p) for p in written))
+    for name, tables in res["results"].items():
+        block = tables["all runs"]
+        means = ", ".join(
+            f"{s} {row['stats']['mean']:.2f}" if row["stats"]["n"] else f"{s} -"
+            for s, row in block["strategies"].items()
+        )
+        diffs = ", ".join(
+            f"{d} - Pes {p['mean']:+.2f} [{p['ci'][0]:+.2f}, {p['ci'][1]:+.2f}]"
+            for d, p in block["paired"].items()
+            if p and p["n"] > 1
+        )
+        print(f"  {name}: {means}; {diffs}")
+    acc = res["acceptance"]
+    if acc:
+        print(f"  authors variant acceptance: {'PASSED' if acc['passed'] else 'not reached'}")
     return 0

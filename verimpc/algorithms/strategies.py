@@ -21,7 +21,9 @@ target rule, and the betas satisfy their bounds and the chance constraint; other
 stored plan is shifted; with no stored move left the run of *that* strategy ends as
 infeasible (the authors' code stopped all strategies and wrote 0.00).  The NLP's own
 constraints are stricter than the certificate (margins, smoothing), so a certified plan
-may come from a solve that is not feasible for the NLP.
+may come from a solve that is not feasible for the NLP.  :class:`CostAwareController`'s
+``bounds`` and ``acceptance`` options switch the GP bound and this acceptance rule to the
+authors' (:mod:`verimpc.mpc.authors`).
 """
 
 from __future__ import annotations
@@ -37,6 +39,7 @@ from .._threads import single_threaded_blas
 from ..boxes import Box
 from ..gp import DisturbanceModel, TabulatedBounds, coverage_probability
 from ..mpc import AnchorFieldDisturbance, GPSurrogate, InputForceCost, MPCOptions, MPCResult, ReachMPC, verify_plan
+from ..mpc.authors import SampledGamma, exit_flag, sampled_gamma_bounds
 from ..problem import CostAwareProblem
 from ..results import ResultStatus
 from ..wbounds import WBounds
@@ -267,6 +270,18 @@ class CostAwareController:
     surrogate_options : dict, optional
         :class:`GPSurrogate` options (over :data:`DEFAULT_SURROGATE` and the problem's
         ``surrogate_options``).
+    bounds : {"sound", "authors"}
+        The GP disturbance bound of the ``"gp"`` strategies.  ``"sound"``: the planner's
+        per-move surrogate bounds, plans certified with the sound bounds of
+        :mod:`verimpc.gp`.  ``"authors"``: the authors' 13-point sampled bound of the
+        current box (:mod:`verimpc.mpc.authors`) in the planner *and* in the certificate,
+        which then certifies a plan only with respect to that unsound bound.
+    acceptance : {"certified", "authors"}
+        When a solve's plan is used.  ``"certified"``: the independent check
+        (:func:`verify_plan` and the betas) confirms the plan.  ``"authors"``: whenever the
+        solver's exit flag is ``>= 0`` (converged or iteration limit,
+        :func:`verimpc.mpc.authors.exit_flag`), without any re-check and without the
+        quasi-Newton retry.
 
     Notes
     -----
@@ -279,6 +294,8 @@ class CostAwareController:
     #: single source of defaults; the campaign records these in its configuration).
     DEFAULT_MPC: dict = {}
     DEFAULT_SURROGATE = {"gap_margin": 0.0}
+    BOUNDS = ("sound", "authors")
+    ACCEPTANCE = ("certified", "authors")
 
     def __init__(
         self,
@@ -286,7 +303,15 @@ class CostAwareController:
         *,
         mpc_options: MPCOptions | dict | None = None,
         surrogate_options: dict | None = None,
+        bounds: str = "sound",
+        acceptance: str = "certified",
     ) -> None:
+        if bounds not in self.BOUNDS:
+            raise ValueError(f"bounds must be one of {self.BOUNDS}, got {bounds!r}")
+        if acceptance not in self.ACCEPTANCE:
+            raise ValueError(f"acceptance must be one of {self.ACCEPTANCE}, got {acceptance!r}")
+        self.bounds = bounds
+        self.acceptance = acceptance
         self.template = problem
         if isinstance(mpc_options, MPCOptions):
             self.options = mpc_options
@@ -298,6 +323,7 @@ class CostAwareController:
         self._model = problem.disturbance_model()
         self._fields = list(problem.true_fields)
         self._surrogate: GPSurrogate | None = None
+        self._gp_provider: Any = None
         self._anchor: AnchorFieldDisturbance | None = None
         self._mpcs: dict[tuple[str, str], ReachMPC] = {}
         self._table: TabulatedBounds | None = None
@@ -308,7 +334,8 @@ class CostAwareController:
         if kind == "gp":
             if self._surrogate is None:
                 self._surrogate = GPSurrogate(self._model, _gp_domain(self.template), **self.surrogate_options)
-            return self._surrogate
+                self._gp_provider = SampledGamma(self._surrogate) if self.bounds == "authors" else self._surrogate
+            return self._gp_provider
         if self._anchor is None:
             # the NLP is shared by all seeds of the family; the weights are the current run's
             self._anchor = AnchorFieldDisturbance(self.template.true_fields, self.template.disturbance_inputs)
@@ -352,6 +379,15 @@ class CostAwareController:
     def true_field_bounds(self) -> WBounds:
         """The current run's true field at the box centre (the certificate of "Best")."""
         return self._provider("true").w_bounds()
+
+    def certificate_bounds(self, strategy: Strategy, model: DisturbanceModel, result: Any) -> WBounds:
+        """The numpy disturbance bounds a plan of ``strategy`` is certified with."""
+        if strategy.kind != "gp":
+            return self.true_field_bounds()
+        b_lo, b_hi = max(float(result.beta_lo), 0.0), max(float(result.beta_hi), 0.0)
+        if self.bounds == "authors":
+            return sampled_gamma_bounds(model, b_lo, b_hi)
+        return self.sound_table(model).w_bounds(beta_lo=b_lo, beta_hi=b_hi)
 
     def refresh(self, problem: CostAwareProblem, model: Any) -> None:
         """Point the NLPs at this run's data (its GP model and its true wind) — call once
@@ -402,7 +438,7 @@ class CostAwareController:
             )
         res = mpc.solve(box0, warm_start=warm, **kwargs)
         ok = self._acceptable(res, box0, rule)
-        if not ok and not run.plan and mpc.options.hessian != "limited-memory":
+        if not ok and not run.plan and mpc.options.hessian != "limited-memory" and self.acceptance != "authors":
             # nothing stored to fall back on (the run would end): one more try with the
             # quasi-Newton Hessian, which finds plans from cold starts where the exact-Hessian
             # path does not (the first step of 16 of 900 Monte Carlo runs)
@@ -432,9 +468,12 @@ class CostAwareController:
 
     def _acceptable(self, res: MPCResult, box0: Any, rule: str) -> bool:
         """Whatever the solver returned, only the independent check decides (with
-        ``verify``); without it, a converged or feasible solve."""
+        ``verify``); without it, a converged or feasible solve.  With
+        ``acceptance="authors"``: the exit flag alone (``>= 0``)."""
         run = self._run
         assert run is not None
+        if self.acceptance == "authors":
+            return exit_flag(res) >= 0
         if run.verify:
             return bool(np.all(np.isfinite(res.inputs))) and _certify(
                 run.problem, run.strategy, run.model, self, box0, res, rule
@@ -478,9 +517,7 @@ def _certify(
             float(coverage_probability(max(b_lo, 0.0), max(b_hi, 0.0))) >= strategy.min_probability - 1e-7
         ):
             return False
-        w_bounds = controller.sound_table(model).w_bounds(beta_lo=max(b_lo, 0.0), beta_hi=max(b_hi, 0.0))
-    else:
-        w_bounds = controller.true_field_bounds()
+    w_bounds = controller.certificate_bounds(strategy, model, res)
     cert = verify_plan(
         problem.system,
         box0,

@@ -1,5 +1,6 @@
 """Experiments: the resumable multirotor Monte Carlo campaign of Sec. 8.2 and its report
-(Table 1, Fig. 4, the comparison with the authors' MATLAB costs)."""
+(Table 1, Fig. 4, the comparison with the authors' MATLAB costs), and the variants that
+switch its closed loop to the authors' planner one ingredient at a time."""
 
 from .campaign import (
     CONFIG_FILE,
@@ -8,6 +9,7 @@ from .campaign import (
     TIMING_KEYS,
     CampaignError,
     ConfigMismatchError,
+    campaign_dir,
     campaign_settings,
     code_fingerprint,
     load_runs,
@@ -15,8 +17,10 @@ from .campaign import (
     parse_seeds,
     parse_strategies,
     record_content,
+    run_group_task,
     run_task,
 )
+from .compare import compare_report, matlab_agreement, paired_bootstrap, variant_tables
 from .report import (
     PAPER_TABLE1,
     Outcome,
@@ -28,6 +32,16 @@ from .report import (
     outcomes_from_records,
     paired_statistics,
     summarize,
+)
+from .variants import (
+    PRESETS,
+    SCRIPT_GROUPS,
+    SWITCHES,
+    Variant,
+    apply_script_break,
+    expand_to_groups,
+    parse_variant,
+    script_group,
 )
 
 __all__ = [
@@ -55,4 +69,18 @@ __all__ = [
     "paired_statistics",
     "find_matlab_csv",
     "PAPER_TABLE1",
+    "campaign_dir",
+    "run_group_task",
+    "compare_report",
+    "paired_bootstrap",
+    "matlab_agreement",
+    "variant_tables",
+    "Variant",
+    "PRESETS",
+    "SWITCHES",
+    "SCRIPT_GROUPS",
+    "parse_variant",
+    "script_group",
+    "expand_to_groups",
+    "apply_script_break",
 ]

@@ -21,9 +21,21 @@ Configuration
 -------------
 ``out/config.json`` records everything that changes the numbers of a run (the problem
 factory and its options, ``max_steps``, the effective MPC options, ``verify``, the
-integration samples) together with the definitions of the strategies; its hash is stored
-in every line.  Adding seeds or strategies to an existing campaign is allowed; running a
-different configuration into the same directory raises :class:`ConfigMismatchError`.  A
+integration samples, the :class:`~verimpc.experiments.Variant`) together with the
+definitions of the strategies; its hash is stored in every line, and so is the variant's
+name (``variant``).  Adding seeds or strategies to an existing campaign is allowed; running a
+different configuration (another variant included) into the same directory raises
+:class:`ConfigMismatchError`, and so does a directory holding a record of another variant.
+
+Variants
+--------
+``variant`` (:mod:`verimpc.experiments.variants`) switches ingredients of the closed loop to
+the authors'.  Under ``failure=authors`` a task is one *script group* of one seed (the
+authors' three strategies run in lockstep): every strategy of a group touched by
+``strategies`` is run and the group's records are written together, cut by
+:func:`~verimpc.experiments.variants.apply_script_break`.  :func:`campaign_dir` is the
+default directory of a variant (``results/multirotor/`` for ``ours``,
+``results/multirotor/<name>/`` otherwise).  A
 fingerprint of the library source is recorded as well (``code`` in every line); a campaign
 resumed after the library changed logs a warning and the report lists the code versions.
 
@@ -59,9 +71,12 @@ from pathlib import Path
 from typing import Any
 
 from ..algorithms.strategies import STRATEGIES, CostAwareController, run_strategy
+from .variants import Variant, apply_script_break, expand_to_groups, parse_variant
 
 __all__ = [
     "multirotor_campaign",
+    "campaign_dir",
+    "run_group_task",
     "load_runs",
     "parse_seeds",
     "parse_strategies",
@@ -197,6 +212,13 @@ def _jsonable_options(value: Any, label: str) -> Any:
         raise TypeError(f"{label} must be JSON-serialisable (numbers, strings, lists, dicts)") from None
 
 
+def campaign_dir(variant: Any = "ours", root: Any = DEFAULT_OUT) -> Path:
+    """The default directory of a variant's campaign: ``root`` for ``ours``, else
+    ``root/<variant name>``."""
+    v = parse_variant(variant)
+    return Path(root) if v.name == "ours" else Path(root) / v.name
+
+
 def campaign_settings(
     *,
     max_steps: int | None = None,
@@ -205,12 +227,17 @@ def campaign_settings(
     problem_options: dict | None = None,
     verify: bool = True,
     samples_per_step: int = 11,
+    variant: Any = "ours",
 ) -> dict:
     """The configuration that determines the numbers of a run (see the module docstring).
 
     ``max_steps`` None resolves to the problem's own limit and ``mpc_options`` are merged
-    into :attr:`CostAwareController.DEFAULT_MPC`, so equivalent calls give equal settings.
+    into :attr:`CostAwareController.DEFAULT_MPC` (and then the variant's MPC options), so
+    equivalent calls give equal settings.  ``variant``: a :class:`Variant` or a name
+    accepted by :func:`~verimpc.experiments.variants.parse_variant`.
     """
+    v = parse_variant(variant)
+    v.check_available()
     if mpc_options is not None and not isinstance(mpc_options, dict):
         raise TypeError("mpc_options must be a dict or None")
     if problem_options is not None and not isinstance(problem_options, dict):
@@ -229,9 +256,12 @@ def campaign_settings(
         "family": "multirotor",
         "problem": {"factory": factory_name, "options": options},
         "max_steps": int(max_steps),
-        "mpc_options": _jsonable_options({**CostAwareController.DEFAULT_MPC, **(mpc_options or {})}, "mpc_options"),
+        "mpc_options": _jsonable_options(
+            {**CostAwareController.DEFAULT_MPC, **(mpc_options or {}), **v.mpc_options()}, "mpc_options"
+        ),
         "verify": bool(verify),
         "samples_per_step": int(samples_per_step),
+        "variant": v.to_dict(),
     }
 
 
@@ -275,13 +305,18 @@ def _controller(settings: dict, factory: Callable[..., Any]) -> CostAwareControl
     cache = getattr(_LOCAL, "controllers", None)
     if cache is None:
         cache = _LOCAL.controllers = {}
-    key = _hash({k: settings[k] for k in ("problem", "max_steps", "mpc_options")})
+    key = _hash({k: settings[k] for k in ("problem", "max_steps", "mpc_options", "variant")})
     ctrl = cache.get(key)
     if ctrl is None:
         template = factory(TEMPLATE_SEED, **settings["problem"]["options"])
-        ctrl = CostAwareController(template, mpc_options=settings["mpc_options"])
+        variant = _variant(settings)
+        ctrl = CostAwareController(template, mpc_options=settings["mpc_options"], **variant.controller_options())
         cache[key] = ctrl
     return ctrl
+
+
+def _variant(settings: dict) -> Variant:
+    return parse_variant(settings.get("variant", {}).get("switches", {}))
 
 
 def run_task(seed: int, strategy: str, settings: dict, factory: Callable[..., Any] | None = None) -> dict:
@@ -317,7 +352,9 @@ def run_task(seed: int, strategy: str, settings: dict, factory: Callable[..., An
         )
         record = run.to_record()
         record["seed"] = int(seed)
-        record.update(family=settings["family"], config=_hash(settings), code=code_fingerprint())
+        record.update(
+            family=settings["family"], config=_hash(settings), code=code_fingerprint(), variant=_variant(settings).name
+        )
         return record
     except Exception as exc:  # noqa: BLE001 - reported by the campaign, which goes on with the others
         return {
@@ -329,8 +366,37 @@ def run_task(seed: int, strategy: str, settings: dict, factory: Callable[..., An
         }
 
 
-def _run_task_tuple(task: tuple) -> dict:
-    return run_task(*task)
+def run_group_task(
+    seed: int, group: Sequence[str], settings: dict, factory: Callable[..., Any] | None = None
+) -> list[dict]:
+    """Run the strategies of one script group on one seed, in the group's order, and cut
+    their records by the authors' ``break`` (:func:`~verimpc.experiments.variants.apply_script_break`).
+
+    Returns one record per strategy; if any run raised, every record of the group is an
+    error record (the others depend on it)."""
+    records = [run_task(seed, name, settings, factory) for name in group]
+    errors = [r for r in records if "error" in r]
+    if errors:
+        first = errors[0]
+        return [
+            r
+            if "error" in r
+            else {
+                "seed": int(seed),
+                "strategy": r["strategy"],
+                "error": f"its script group mate {first['strategy']} raised: {first['error']}",
+                "wall_time": r.get("wall_time", 0.0),
+            }
+            for r in records
+        ]
+    return apply_script_break(records)
+
+
+def _run_task_tuple(task: tuple) -> list[dict]:
+    seed, what, settings, factory = task
+    if isinstance(what, tuple):
+        return run_group_task(seed, what, settings, factory)
+    return [run_task(seed, what, settings, factory)]
 
 
 # ---------------------------------------------------------------------------- the results file
@@ -451,6 +517,14 @@ def _merge_config(
             "strategies": [],
             "code_versions": [],
         }
+    name = settings.get("variant", {}).get("name", "ours")
+    other = [r for r in records if r.get("variant", "ours") != name]
+    if other:
+        raise ConfigMismatchError(
+            f"{out / RUNS_FILE}: {len(other)} record(s) of variant {other[0].get('variant', 'ours')!r}, "
+            f"this campaign is variant {name!r}; records of different variants never mix (use another "
+            "output directory, e.g. campaign_dir(variant))"
+        )
     bad = [r for r in records if r.get("config") != config_hash]
     if bad:
         raise ConfigMismatchError(
@@ -482,12 +556,12 @@ def _merge_config(
 
 
 # ---------------------------------------------------------------------------- backends
-def _execute_local(tasks: list[tuple]) -> Iterator[dict]:
+def _execute_local(tasks: list[tuple]) -> Iterator[list[dict]]:
     for task in tasks:
         yield _run_task_tuple(task)
 
 
-def _execute_loky(tasks: list[tuple], workers: int) -> Iterator[dict]:
+def _execute_loky(tasks: list[tuple], workers: int) -> Iterator[list[dict]]:
     from joblib import Parallel, delayed
 
     try:
@@ -497,7 +571,7 @@ def _execute_loky(tasks: list[tuple], workers: int) -> Iterator[dict]:
     yield from parallel(delayed(_run_task_tuple)(t) for t in tasks)
 
 
-def _execute_dask(tasks: list[tuple], workers: int, address: str | None) -> Iterator[dict]:
+def _execute_dask(tasks: list[tuple], workers: int, address: str | None) -> Iterator[list[dict]]:
     try:
         from distributed import Client, LocalCluster, as_completed
     except ImportError as exc:  # pragma: no cover - optional dependency
@@ -528,7 +602,7 @@ def multirotor_campaign(
     workers: int = 1,
     backend: str = "loky",
     address: str | None = None,
-    out: Any = DEFAULT_OUT,
+    out: Any = None,
     progress: bool = True,
     max_steps: int | None = None,
     mpc_options: dict | None = None,
@@ -536,6 +610,7 @@ def multirotor_campaign(
     problem_options: dict | None = None,
     verify: bool = True,
     samples_per_step: int = 11,
+    variant: Any = "ours",
 ) -> Path:
     """Run (or resume) the Monte Carlo of Sec. 8.2 into ``out`` (see the module docstring).
 
@@ -550,8 +625,9 @@ def multirotor_campaign(
     backend : {"loky", "dask"}
     address : str, optional
         Scheduler address of a running dask cluster (implies ``backend="dask"``).
-    out : path
-        Output directory (``runs.jsonl``, ``config.json``).
+    out : path, optional
+        Output directory (``runs.jsonl``, ``config.json``); default
+        :func:`campaign_dir` of the variant.
     progress : bool
         tqdm progress bar on stderr (only when stderr is a terminal).
     max_steps : int, optional
@@ -566,6 +642,11 @@ def multirotor_campaign(
     verify : bool
         Certify every accepted plan independently (:func:`run_strategy`).
     samples_per_step : int
+    variant : Variant or str
+        The switches of :mod:`verimpc.experiments.variants` (a preset name such as
+        ``"ours"``, ``"bounds=authors"``, ``"authors"``, or ``switch=value`` joined by
+        ``+``).  Under ``failure=authors`` whole script groups are run (see the module
+        docstring).
 
     Returns
     -------
@@ -587,6 +668,7 @@ def multirotor_campaign(
         backend = "dask"
     if backend not in ("loky", "dask"):
         raise ValueError(f"backend must be 'loky' or 'dask', got {backend!r}")
+    v = parse_variant(variant)
     settings = campaign_settings(
         max_steps=max_steps,
         mpc_options=mpc_options,
@@ -594,8 +676,17 @@ def multirotor_campaign(
         problem_options=problem_options,
         verify=verify,
         samples_per_step=samples_per_step,
+        variant=v,
     )
-    out = Path(out)
+    groups: list[tuple[str, ...]] = []
+    if v.failure == "authors":
+        groups = expand_to_groups(names)
+        full = [s for g in groups for s in g]
+        added = [s for s in full if s not in names]
+        if added:
+            log.info("variant %s: failure=authors runs whole script groups; adding %s", v.name, ", ".join(added))
+        names = full
+    out = campaign_dir(v) if out is None else Path(out)
     path = out / RUNS_FILE
     start = time.perf_counter()
     with _locked(out):
@@ -609,20 +700,29 @@ def multirotor_campaign(
         _write_json(out / CONFIG_FILE, config)
         done = {(int(r["seed"]), str(r["strategy"])) for r in records}
         all_tasks = [(s, n) for s in seed_list for n in names]
-        todo = [(s, n, settings, problem_factory) for s, n in all_tasks if (s, n) not in done]
+        todo: list[tuple] = []
+        if groups:
+            for s in seed_list:
+                for g in groups:
+                    if any((s, n) not in done for n in g):
+                        todo.append((s, g, settings, problem_factory))
+        else:
+            todo = [(s, n, settings, problem_factory) for s, n in all_tasks if (s, n) not in done]
+        n_todo = sum(sum((t[0], n) not in done for n in t[1]) if isinstance(t[1], tuple) else 1 for t in todo)
         log.info(
-            "campaign %s: %d tasks, %d already done, %d to run (%s, %d worker(s))",
+            "campaign %s (variant %s): %d runs, %d already done, %d to run (%s, %d worker(s))",
             out,
+            v.name,
             len(all_tasks),
-            len(all_tasks) - len(todo),
-            len(todo),
+            len(all_tasks) - n_todo,
+            n_todo,
             backend if workers > 1 or backend == "dask" else "local",
             workers,
         )
         errors: list[dict] = []
         if todo:
             if backend == "dask":
-                results: Iterable[dict] = _execute_dask(todo, workers, address)
+                results: Iterable[list[dict]] = _execute_dask(todo, workers, address)
             elif workers > 1:
                 results = _execute_loky(todo, min(workers, len(todo)))
             else:
@@ -631,37 +731,40 @@ def multirotor_campaign(
 
             bar = tqdm(
                 total=len(all_tasks),
-                initial=len(all_tasks) - len(todo),
+                initial=len(all_tasks) - n_todo,
                 unit="run",
                 desc="multirotor",
                 disable=not (progress and sys.stderr.isatty()),
                 file=sys.stderr,
             )
             with open(path, "a", encoding="utf-8") as fh, bar:
-                for rec in results:
-                    if "error" in rec:
-                        log.error("task (%s, %s) raised: %s", rec["seed"], rec["strategy"], rec["error"])
-                        errors.append(rec)
-                    else:
-                        fh.write(json.dumps(rec, sort_keys=True) + "\n")
-                        fh.flush()
-                        os.fsync(fh.fileno())
-                        log.info(
-                            "seed %s %s: cost %.2f, %d steps, %s",
-                            rec["seed"],
-                            rec["strategy"],
-                            rec["cost"],
-                            rec["steps"],
-                            "reached" if rec["reached"] else rec["failure"],
-                        )
-                        bar.set_postfix_str(f"{rec['seed']} {rec['strategy']} {rec['cost']:.1f}", refresh=False)
-                    bar.update(1)
+                for recs in results:
+                    for rec in recs:
+                        if (int(rec["seed"]), str(rec["strategy"])) in done:
+                            continue  # a group re-run after a partial write: keep the recorded line
+                        if "error" in rec:
+                            log.error("task (%s, %s) raised: %s", rec["seed"], rec["strategy"], rec["error"])
+                            errors.append(rec)
+                        else:
+                            fh.write(json.dumps(rec, sort_keys=True) + "\n")
+                            log.info(
+                                "seed %s %s: cost %.2f, %d steps, %s",
+                                rec["seed"],
+                                rec["strategy"],
+                                rec["cost"],
+                                rec["steps"],
+                                "reached" if rec["reached"] else rec["failure"],
+                            )
+                            bar.set_postfix_str(f"{rec['seed']} {rec['strategy']} {rec['cost']:.1f}", refresh=False)
+                        bar.update(1)
+                    fh.flush()
+                    os.fsync(fh.fileno())
         config["updated"] = _now()
         config["last_wall_time_s"] = round(time.perf_counter() - start, 1)
         config["last_call"] = {
             "seeds": len(seed_list),
             "strategies": names,
-            "ran": len(todo),
+            "ran": n_todo,
             "workers": workers,
             "backend": backend if (workers > 1 or backend == "dask") else "local",
         }

@@ -1,0 +1,537 @@
+"""Campaign variants: each switch does what it says, variants never mix, the comparison report.
+
+Expected values are derived independently: the authors' sample points and GP posterior
+from the formulas of their code (MATLAB colon, Cholesky posterior of a squared-exponential
+kernel), the script break from a direct simulation of their lockstep loop, the statistics
+from numpy/scipy."""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import math
+import subprocess
+import sys
+
+import casadi as ca
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+from scipy import stats
+
+from verimpc.algorithms.strategies import STRATEGIES, CostAwareController, run_strategy
+from verimpc.boxes import Box
+from verimpc.experiments import (
+    PRESETS,
+    SCRIPT_GROUPS,
+    ConfigMismatchError,
+    Variant,
+    apply_script_break,
+    campaign_dir,
+    compare_report,
+    expand_to_groups,
+    load_runs,
+    multirotor_campaign,
+    paired_bootstrap,
+    parse_variant,
+)
+from verimpc.experiments.report import MATLAB_CSV, load_matlab_costs
+from verimpc.gp import DisturbanceModel, GaussianProcess
+from verimpc.models.multirotor_scenario import MULTIROTOR_GOAL, multirotor_problem
+from verimpc.mpc import GPSurrogate, verify_plan
+from verimpc.mpc.authors import SampledGamma, authors_sample_points, exit_flag, sampled_gamma
+
+STEPS = 2
+
+
+# ---------------------------------------------------------------------------- names
+def test_presets_and_names():
+    assert list(PRESETS) == [
+        "ours",
+        "bounds=authors",
+        "acceptance=authors",
+        "solver=authors",
+        "discretisation=authors",
+        "failure=authors",
+        "authors",
+    ]
+    assert PRESETS["ours"] == Variant() and PRESETS["ours"].sound
+    assert PRESETS["authors"].changed == ("bounds", "acceptance", "solver", "discretisation", "failure")
+    assert not PRESETS["bounds=authors"].sound and not PRESETS["acceptance=authors"].sound
+    assert PRESETS["failure=authors"].sound
+    pair = parse_variant("acceptance=authors+bounds=authors")
+    assert pair == Variant(bounds="authors", acceptance="authors")
+    assert pair.name == "bounds=authors+acceptance=authors" and parse_variant(pair.name) == pair
+    assert parse_variant(pair.to_dict()) == pair
+    with pytest.raises(dataclasses.FrozenInstanceError):
+        pair.bounds = "ours"  # type: ignore[misc]
+
+
+@pytest.mark.parametrize("bad", ["foo", "bounds", "bounds=theirs", "speed=authors", "bounds=authors+foo=1", ""])
+def test_unknown_variant_is_a_clear_error(bad):
+    with pytest.raises(ValueError, match="valid variants: ours, bounds=authors") as info:
+        parse_variant(bad)
+    assert "authors" in str(info.value)
+    with pytest.raises(ValueError, match="twice"):
+        parse_variant("bounds=authors+bounds=ours")
+    with pytest.raises(ValueError, match="must be 'ours' or 'authors'"):
+        Variant(bounds="theirs")
+
+
+def test_cli_unknown_variant_lists_the_valid_ones(tmp_path):
+    cmd = [sys.executable, "-m", "verimpc", "montecarlo", "multirotor", "--variant", "optimistic", "--out", "x"]
+    proc = subprocess.run(cmd, cwd=tmp_path, capture_output=True, text=True, timeout=60)
+    assert proc.returncode == 2
+    assert "unknown variant 'optimistic'" in proc.stderr
+    for name in PRESETS:
+        assert name in proc.stderr
+    assert not (tmp_path / "x").exists()  # nothing was run or written
+    proc = subprocess.run(
+        [sys.executable, "-m", "verimpc", "report", "multirotor", "--compare", "ours", "nope"],
+        cwd=tmp_path,
+        capture_output=True,
+        text=True,
+        timeout=60,
+    )
+    assert proc.returncode == 2 and "unknown variant 'nope'" in proc.stderr
+
+
+def test_campaign_dirs():
+    assert campaign_dir("ours") == campaign_dir(Variant()) and str(campaign_dir("ours")).endswith("multirotor")
+    assert campaign_dir("bounds=authors", "r").as_posix() == "r/bounds=authors"
+
+
+# ---------------------------------------------------------------------------- the authors' bound
+def _matlab_colon(a: float, step: float, b: float) -> list[float]:
+    """MATLAB's ``a:step:b`` for step >= 0 (empty for a zero step)."""
+    if step == 0:
+        return []
+    n = int(math.floor((b - a) / step + 1e-10))
+    return [a + k * step for k in range(n + 1)]
+
+
+def _posterior(X, y, Xq, sf=5.0, ell=2.0, sn=0.1):
+    """Zero-mean GP posterior mean and std (the authors' fit_params: sf multiplies the kernel,
+    sn^2 is added before the Cholesky factorisation)."""
+    X, Xq = np.asarray(X, float), np.asarray(Xq, float)
+    k = lambda a, b: sf * np.exp(-((a[:, None] - b[None, :]) ** 2) / (2 * ell**2))  # noqa: E731
+    L = np.linalg.cholesky(k(X, X) + sn**2 * np.eye(X.size))
+    alpha = np.linalg.solve(L.T, np.linalg.solve(L, np.asarray(y, float)))
+    Ks = k(X, Xq)
+    v = np.linalg.solve(L, Ks)
+    return Ks.T @ alpha, np.sqrt(np.maximum(sf - np.sum(v**2, axis=0), 0.0))
+
+
+@pytest.fixture(scope="module")
+def known_model():
+    """Two 1-D GPs on the coordinate z (index 2) of a 6-state system, with data."""
+    X = np.array([0.0, 1.0, 2.0, 3.0, 4.5])
+    y1 = np.array([-2.0, 0.5, 1.7, -0.3, -1.1])
+    y2 = np.array([1.0, -0.4, 0.2, 0.9, 1.5])
+    gps = []
+    for y in (y1, y2):
+        gp = GaussianProcess(2.0, 5.0, 0.01)
+        gp.fit(X[:, None], y)
+        gps.append(gp)
+    return DisturbanceModel(gps, [(2,), (2,)]), X, (y1, y2)
+
+
+def test_authors_sample_points_are_matlabs():
+    for lo, hi in [(0.0, 1.0), (-3.3, 7.1), (2.0, 2.0 + 1e-9), (5.0, -1.0)]:
+        a, b = min(lo, hi), max(lo, hi)
+        expect = [a, *_matlab_colon(a, (b - a) / 10, b), b]
+        got = authors_sample_points(lo, hi)
+        assert got.shape == (13,) and np.allclose(got, expect, rtol=0, atol=1e-12)
+        assert np.unique(np.round(got, 12)).size == 11
+    assert np.array_equal(authors_sample_points(3.0, 3.0), [3.0, 3.0])  # degenerate: 2 identical points
+    with pytest.raises(ValueError, match="finite"):
+        authors_sample_points(0.0, np.inf)
+
+
+@pytest.mark.parametrize(
+    ("z_lo", "z_hi", "b_lo", "b_hi"), [(0.2, 3.7, 3.0, 3.0), (-2.0, 6.0, 0.7, 2.1), (1.3, 1.3, 3.0, 0.0)]
+)
+def test_sampled_gamma_is_the_13_point_min_max(known_model, z_lo, z_hi, b_lo, b_hi):
+    model, X, ys = known_model
+    lower = np.array([0.0, 0.0, z_hi, 0.0, 0.0, 0.0])  # unordered corners: the box is min/max
+    upper = np.array([1.0, 1.0, z_lo, 1.0, 1.0, 1.0])
+    pts = [z_lo, *_matlab_colon(z_lo, (z_hi - z_lo) / 10, z_hi), z_hi] if z_hi > z_lo else [z_lo, z_hi]
+    w_lo, w_hi = sampled_gamma(model, lower, upper, b_lo, b_hi)
+    for i, y in enumerate(ys):
+        mu, sd = _posterior(X, y, pts, sf=5.0, ell=2.0, sn=0.1)
+        assert math.isclose(w_lo[i], np.min(mu - b_lo * sd), rel_tol=1e-9, abs_tol=1e-9)
+        assert math.isclose(w_hi[i], np.max(mu + b_hi * sd), rel_tol=1e-9, abs_tol=1e-9)
+
+
+def test_sampled_gamma_is_not_sound(known_model):
+    """Between two samples the extremum is missed: on a wide interval the sound bound (which
+    holds at every point) is strictly wider than the authors' 13-point bound."""
+    model, X, ys = known_model
+    lower, upper = np.array([0, 0, -4.0, 0, 0, 0.0]), np.array([0, 0, 16.0, 0, 0, 0.0])
+    w_lo, w_hi = sampled_gamma(model, lower, upper, 3.0, 3.0)
+    dense = np.linspace(-4.0, 16.0, 20001)
+    for i, y in enumerate(ys):
+        mu, sd = _posterior(X, y, dense)
+        true_lo, true_hi = np.min(mu - 3 * sd), np.max(mu + 3 * sd)
+        assert w_lo[i] >= true_lo - 1e-9 and w_hi[i] <= true_hi + 1e-9
+    mu1, sd1 = _posterior(X, ys[0], dense)
+    assert w_lo[0] > np.min(mu1 - 3 * sd1) + 1e-3  # the sampled bound misses the true minimum
+    s_lo, _s_hi = model.bounds(lower, upper, 3.0, 3.0, method="sound")
+    assert s_lo[0] < w_lo[0] - 1e-3
+
+
+def test_sampled_gamma_provider_in_casadi_matches_numpy(known_model):
+    """The MPC's explicit provider (surrogate posterior, 11 distinct points) equals the 13-point
+    bound on the exact posterior to the surrogate's fit accuracy, in numpy and in CasADi."""
+    model, X, ys = known_model
+    dom = Box([-1e3, -1e3, -6.0, -1e3, -1e3, -1e3], [1e3, 1e3, 12.0, 1e3, 1e3, 1e3])
+    prov = SampledGamma(GPSurrogate(model, dom))
+    prm = prov.values()
+    lo_s, hi_s = ca.SX.sym("lo", 6), ca.SX.sym("hi", 6)
+    b = ca.SX.sym("b", 2)
+    fn = ca.Function("g", [lo_s, hi_s, b], list(prov.bounds(lo_s, hi_s, ca.DM(prm), b[0], b[1])))
+    for z_lo, z_hi, b_lo, b_hi in [(0.2, 3.7, 3.0, 3.0), (-2.0, 6.0, 0.5, 2.5), (1.0, 1.0, 3.0, 3.0)]:
+        lower = np.array([0, 0, z_lo, 0, 0, 0.0])
+        upper = np.array([0, 0, z_hi, 0, 0, 0.0])
+        expect = sampled_gamma(model, lower, upper, b_lo, b_hi)
+        got_np = prov.bounds(lower, upper, prm, b_lo, b_hi)
+        got_ca = [np.array(v).ravel() for v in fn(lower, upper, [b_lo, b_hi])]
+        # the surrogate's own fit margins bound its error: |d mu| <= e_mu, |d sigma| <= sqrt(e_var)
+        tol = []
+        for i, comp in enumerate(prov.surrogate.components):
+            _a, _b, e_mu, e_var, _M = comp.split(prov.surrogate._params(i, prm))
+            tol.append(e_mu + max(b_lo, b_hi) * math.sqrt(e_var))
+        for got in (got_np, got_ca):
+            assert np.all(np.abs(got[0] - expect[0]) <= tol) and np.all(np.abs(got[1] - expect[1]) <= tol)
+
+
+def test_controller_bounds_switch(known_model):
+    problem = multirotor_problem(501)
+    ours = CostAwareController(problem)
+    theirs = CostAwareController(problem, bounds="authors")
+    assert isinstance(ours._provider("gp"), GPSurrogate)
+    assert isinstance(theirs._provider("gp"), SampledGamma)
+    model = problem.disturbance_model()
+
+    class Res:
+        beta_lo, beta_hi = 3.0, 3.0
+
+    pess = STRATEGIES["Pessimism"]
+    lower, upper = np.array([-4.5, 0, 1.0, 0, 0, 0]), np.array([-4.5, 0, 6.0, 0, 0, 0])
+    w_theirs = theirs.certificate_bounds(pess, model, Res())(lower, upper)
+    w_ours = ours.certificate_bounds(pess, model, Res())(lower, upper)
+    expect = sampled_gamma(model, lower, upper, 3.0, 3.0)
+    assert np.allclose(w_theirs[0], expect[0]) and np.allclose(w_theirs[1], expect[1])
+    assert np.all(w_ours[0] <= w_theirs[0] + 1e-12) and np.all(w_ours[1] >= w_theirs[1] - 1e-12)
+    with pytest.raises(ValueError, match="bounds must be one of"):
+        CostAwareController(problem, bounds="sampled")
+    with pytest.raises(ValueError, match="acceptance must be one of"):
+        CostAwareController(problem, acceptance="always")
+
+
+# ---------------------------------------------------------------------------- acceptance
+def test_exit_flag_mapping():
+    def res(status, feasible=True, inputs=None):
+        inputs = np.zeros((7, 2)) if inputs is None else inputs
+        return type("R", (), {"status": status, "feasible": feasible, "inputs": inputs})()
+
+    assert exit_flag(res("Solve_Succeeded")) == 1
+    assert exit_flag(res("Feasible_Stagnated")) == 1
+    assert exit_flag(res("Maximum_Iterations_Exceeded", feasible=False)) == 0
+    assert exit_flag(res("Maximum_WallTime_Exceeded", feasible=False)) == 0
+    assert exit_flag(res("Search_Direction_Becomes_Too_Small", feasible=True)) == 1
+    assert exit_flag(res("Search_Direction_Becomes_Too_Small", feasible=False)) == -1
+    assert exit_flag(res("Infeasible_Problem_Detected")) == -1
+    assert exit_flag(res("Restoration_Failed")) == -1
+    assert exit_flag(res("Solve_Succeeded", inputs=np.full((7, 2), np.nan))) == -1
+
+
+def test_authors_acceptance_applies_an_unverified_iteration_limit_plan():
+    """With 2 Ipopt iterations the first solve stops at the iteration limit: ours refuses the
+    plan (the run ends infeasible), the authors' rule applies it, and that plan indeed fails
+    the independent certificate."""
+    problem = multirotor_problem(501)
+    runs = {}
+    for acceptance in ("certified", "authors"):
+        ctrl = CostAwareController(problem, acceptance=acceptance, mpc_options={"max_iter": 2})
+        runs[acceptance] = run_strategy(problem, "Pessimism", controller=ctrl, max_steps=1, keep_plans=True)
+    ours, theirs = runs["certified"], runs["authors"]
+    assert ours.statuses == theirs.statuses == ["Maximum_Iterations_Exceeded"]
+    assert ours.accepted == [False] and ours.failure == "infeasible" and ours.steps == 0
+    assert theirs.accepted == [True] and theirs.steps == 1 and theirs.cost > 0
+    plan = theirs.plans[0]["inputs"]
+    assert np.isclose(theirs.step_costs[0], problem.move_cost(plan[0]))
+    model = problem.disturbance_model()
+    cert = verify_plan(
+        problem.system,
+        problem.state_box(problem.x0),
+        plan,
+        h=problem.h,
+        substeps=problem.substeps,
+        w_bounds=model.w_bounds(3.0, method="sound", domain=problem.gp_domain),
+        target_set=problem.goal_set,
+        unsafe_sets=problem.unsafe_sets,
+        input_box=problem.input_box,
+        target_rule="final",
+    )
+    assert not cert.success
+
+
+# ---------------------------------------------------------------------------- the script break
+def _lockstep(group: list[dict], limit: int = 100) -> list[tuple[float, int, str]]:
+    """The authors' loop, simulated directly: per iteration, each unfinished strategy in
+    order either has no plan (its run ended 'infeasible' at this iteration: break all) or
+    pays its next move; returns (cost, moves, label) per strategy."""
+    paid = [0] * len(group)
+    done = [False] * len(group)
+    for i in range(limit):
+        for k, r in enumerate(group):
+            if done[k]:
+                continue
+            if i >= r["steps"] and r["failure"] == "infeasible":
+                return [
+                    (sum(g["step_costs"][: paid[j]]), paid[j], _label(g, paid[j], done[j], j == k))
+                    for j, g in enumerate(group)
+                ]
+            paid[k] += 1
+            if paid[k] == r["steps"] and r["reached"]:
+                done[k] = True
+        if all(done):
+            break
+    return [(sum(g["step_costs"][: paid[j]]), paid[j], _label(g, paid[j], done[j], False)) for j, g in enumerate(group)]
+
+
+def _label(r: dict, paid: int, done: bool, culprit: bool) -> str:
+    if culprit:
+        return "infeasible"
+    if done:
+        return "reached"
+    return "partial" if paid < r["steps"] or r["failure"] == "infeasible" else str(r["failure"])
+
+
+def _record(name: str, costs: list[float], end: str) -> dict:
+    if end == "reached" and not costs:
+        costs = [1.0]  # a run reaches the goal after at least one move
+    return {
+        "seed": 501,
+        "strategy": name,
+        "cost": float(sum(costs)),
+        "steps": len(costs),
+        "reached": end == "reached",
+        "failure": None if end == "reached" else end,
+        "step_costs": list(costs),
+        "accepted": [True] * len(costs),
+        "solve_times": [0.1] * len(costs),
+        "betas": [[3.0, 3.0]] * len(costs),
+        "states": [[0.0] * 6] * (len(costs) + 1),
+    }
+
+
+run_spec = st.tuples(
+    st.lists(st.floats(0.5, 50.0), min_size=0, max_size=8), st.sampled_from(["reached", "infeasible", "max-steps"])
+)
+
+
+@settings(deadline=None, max_examples=200)
+@given(st.tuples(run_spec, run_spec, run_spec))
+def test_script_break_equals_the_lockstep_loop(specs):
+    group = [_record(n, c, e) for n, (c, e) in zip(SCRIPT_GROUPS[0], specs, strict=True)]
+    limit = 1 + max(r["steps"] for r in group)  # an infeasible run ends before the step limit
+    for r in group:
+        if r["failure"] == "max-steps":  # a max-steps run stops at the shared step limit
+            r["step_costs"] = (r["step_costs"] + [1.0] * limit)[:limit]
+            r["steps"], r["cost"] = limit, float(sum(r["step_costs"]))
+            r["states"] = [[0.0] * 6] * (limit + 1)
+            r["accepted"], r["solve_times"] = [True] * limit, [0.1] * limit
+    out = apply_script_break(group)
+    expect = _lockstep(group, limit)
+    for rec, (cost, moves, label) in zip(out, expect, strict=True):
+        assert math.isclose(rec["cost"], cost, abs_tol=1e-9) and rec["steps"] == moves
+        got = "reached" if rec["reached"] else rec["failure"]
+        assert got == label, (group, out)
+        assert len(rec["step_costs"]) == moves and len(rec["states"]) == moves + 1
+        if rec["failure"] == "partial":
+            assert rec["ended_by"] in SCRIPT_GROUPS[0] and rec["cost_unbroken"] >= rec["cost"]
+
+
+def test_script_break_at_the_first_step_writes_zeros_and_one_step_costs():
+    group = [
+        _record("Opt3", [10.0, 11.0, 12.0], "reached"),
+        _record("Opt2", [], "infeasible"),
+        _record("Opt5", [9.0, 9.0], "reached"),
+    ]
+    opt3, opt2, opt5 = apply_script_break(group)
+    assert (opt3["cost"], opt3["steps"], opt3["failure"], opt3["ended_by"]) == (10.0, 1, "partial", "Opt2")
+    assert (opt2["cost"], opt2["failure"], opt2["ended_by"]) == (0.0, "infeasible", None)
+    assert (opt5["cost"], opt5["steps"], opt5["failure"]) == (0.0, 0, "partial")
+    assert opt5["cost_unbroken"] == 18.0 and opt5["reached_unbroken"] is True
+    assert expand_to_groups(["Opt2", "Pessimism"]) == [SCRIPT_GROUPS[0], SCRIPT_GROUPS[1]]
+
+
+def narrow_vy_goal(seed, **options):
+    """The multirotor with the goal's v_y interval shrunk to [-0.3, 0.3]: Pessimism is
+    infeasible at its first step."""
+    problem = multirotor_problem(seed, **options)
+    lo, hi = MULTIROTOR_GOAL.lower.copy(), MULTIROTOR_GOAL.upper.copy()
+    lo[1], hi[1] = -0.3, 0.3
+    return dataclasses.replace(problem, goal_set=Box(lo, hi))
+
+
+def test_failure_authors_campaign_ends_the_script_group(tmp_path):
+    """Pessimism infeasible at its first step: under failure=authors its script's Opt4 and
+    Best record 0.00 (as the authors' seed 512), under ours Best runs on."""
+    kwargs = dict(max_steps=STEPS, progress=False, problem_factory=narrow_vy_goal)
+    ours = multirotor_campaign([501], ["Pessimism", "Best"], out=tmp_path / "ours", **kwargs)
+    theirs = multirotor_campaign(
+        [501], ["Pessimism", "Best"], out=tmp_path / "theirs", variant="failure=authors", **kwargs
+    )
+    o = {r["strategy"]: r for r in load_runs(ours)}
+    t = {r["strategy"]: r for r in load_runs(theirs)}
+    assert set(o) == {"Pessimism", "Best"} and set(t) == {"Pessimism", "Opt4", "Best"}  # the whole script
+    assert all(r["variant"] == "failure=authors" for r in t.values())
+    assert all(r["variant"] == "ours" for r in o.values())
+    assert o["Pessimism"]["failure"] == t["Pessimism"]["failure"] == "infeasible"
+    assert o["Best"]["steps"] >= 1 and o["Best"]["cost"] > 0
+    for name in ("Opt4", "Best"):
+        assert (t[name]["cost"], t[name]["steps"], t[name]["failure"]) == (0.0, 0, "partial")
+        assert t[name]["ended_by"] == "Pessimism"
+    assert t["Best"]["cost_unbroken"] == o["Best"]["cost"]
+    config = json.loads((tmp_path / "theirs" / "config.json").read_text())
+    assert config["settings"]["variant"]["name"] == "failure=authors"
+    assert config["settings"]["variant"]["switches"]["failure"] == "authors"
+    # resuming a finished group campaign runs nothing
+    before = theirs.read_bytes()
+    multirotor_campaign([501], ["Pessimism"], out=tmp_path / "theirs", variant="failure=authors", **kwargs)
+    assert theirs.read_bytes() == before
+
+
+# ---------------------------------------------------------------------------- resume never mixes
+def test_variants_never_mix_on_resume(tmp_path):
+    out = tmp_path / "c"
+    kwargs = dict(max_steps=1, progress=False, mpc_options={"max_iter": 2})
+    path = multirotor_campaign([501], ["Pessimism"], out=out, **kwargs)
+    before = path.read_bytes()
+    with pytest.raises(ConfigMismatchError, match="variant"):
+        multirotor_campaign([501, 502], ["Pessimism"], out=out, variant="acceptance=authors", **kwargs)
+    assert path.read_bytes() == before
+    # a record of another variant smuggled into a campaign of this variant is refused too
+    other = tmp_path / "other"
+    p2 = multirotor_campaign([502], ["Pessimism"], out=other, variant="acceptance=authors", **kwargs)
+    rec = json.loads(p2.read_text().splitlines()[0])
+    assert rec["variant"] == "acceptance=authors"
+    with open(path, "a") as fh:
+        fh.write(json.dumps(rec) + "\n")
+    with pytest.raises(ConfigMismatchError, match="never mix"):
+        multirotor_campaign([501, 502], ["Pessimism"], out=out, **kwargs)
+
+
+# ---------------------------------------------------------------------------- the comparison report
+def test_paired_bootstrap_against_an_independent_resampling():
+    rng = np.random.default_rng(11)
+    a = rng.uniform(50, 200, 60)
+    b = a + rng.normal(-8, 20, 60)
+    res = paired_bootstrap(b, a, seed=3)
+    d = b - a
+    assert res["n"] == 60 and math.isclose(res["mean"], d.mean())
+    assert math.isclose(res["se"], stats.sem(d))
+    boot = np.random.default_rng(99).choice(d, size=(20000, d.size), replace=True).mean(axis=1)
+    lo, hi = np.quantile(boot, [0.025, 0.975])
+    assert abs(res["ci"][0] - lo) < 0.15 * res["se"] + 0.5 and abs(res["ci"][1] - hi) < 0.15 * res["se"] + 0.5
+    assert res == paired_bootstrap(b, a, seed=3)  # seeded
+    assert paired_bootstrap([1.0, 2.0], [1.0, 2.0])["ci"] == [0.0, 0.0]
+
+
+def _write_campaign(directory, variant: str, costs: dict, failed: dict | None = None) -> None:
+    directory.mkdir(parents=True, exist_ok=True)
+    lines = []
+    for name, per_seed in costs.items():
+        for seed, c in per_seed.items():
+            bad = (failed or {}).get((name, seed))
+            lines.append(
+                json.dumps(
+                    {
+                        "seed": seed,
+                        "strategy": name,
+                        "cost": float(c),
+                        "reached": bad is None,
+                        "failure": bad,
+                        "steps": 5,
+                        "config": "x",
+                        "code": "c",
+                        "variant": variant,
+                    }
+                )
+            )
+    (directory / "runs.jsonl").write_text("\n".join(lines) + "\n")
+
+
+def test_compare_report_against_independent_statistics(tmp_path):
+    m = load_matlab_costs(MATLAB_CSV)
+    rng = np.random.default_rng(5)
+    names = ("Pessimism", "Opt2", "Opt4", "Best")
+    seeds = list(range(501, 601))
+    # "authors": the authors' costs with multiplicative noise; "ours": unrelated low costs
+    noisy = {n: {s: m[n][s].cost * rng.uniform(0.9, 1.1) for s in seeds} for n in names}
+    low = {n: {s: rng.uniform(30, 90) for s in seeds} for n in names}
+    _write_campaign(tmp_path / "root" / "authors", "authors", noisy, {("Opt2", 503): "partial"})
+    _write_campaign(tmp_path / "root", "ours", low)
+    res = compare_report(["ours", "authors"], root=tmp_path / "root", out=tmp_path / "cmp", seed=1)
+    for path in (res["markdown"], res["csv"], res["summary"], *res["figures"].values()):
+        assert path.exists()
+    assert res["figures"]["authors"].read_bytes()[:4] == b"\x89PNG"
+    t = res["results"]["authors"]["all runs"]
+    both = [s for s in seeds if m["Pessimism"][s].reached]
+    x = np.array([noisy["Pessimism"][s] for s in both])
+    y = np.array([m["Pessimism"][s].cost for s in both])
+    row = t["strategies"]["Pessimism"]
+    assert row["agreement"]["n"] == len(both)
+    assert math.isclose(row["agreement"]["rho"], stats.spearmanr(x, y).statistic)
+    assert math.isclose(row["agreement"]["median_abs_diff"], np.median(np.abs(x - y)))
+    assert math.isclose(row["stats"]["mean"], np.mean(list(noisy["Pessimism"].values())))  # all ours reached
+    assert t["strategies"]["Opt2"]["partial"] == 1 and t["strategies"]["Opt2"]["reached"] == 99
+    pairs = [s for s in seeds if s != 503]
+    d = np.array([noisy["Opt2"][s] - noisy["Pessimism"][s] for s in pairs])
+    p = t["paired"]["Opt2"]
+    assert p["n"] == 99 and math.isclose(p["mean"], d.mean()) and p["ci"][0] < d.mean() < p["ci"][1]
+    # the authors' side: the paired difference on their own costs (seeds where both reached)
+    mp = t["matlab_paired"]["Opt2"]
+    m_pairs = [s for s in seeds if m["Opt2"][s].reached and m["Pessimism"][s].reached]
+    assert mp["n"] == len(m_pairs)
+    assert math.isclose(mp["mean"], np.mean([m["Opt2"][s].cost - m["Pessimism"][s].cost for s in m_pairs]))
+    # noisy copies of the authors' costs pass the acceptance, unrelated costs have rho ~ 0
+    assert res["acceptance"]["passed"]
+    assert abs(res["results"]["ours"]["all runs"]["strategies"]["Pessimism"]["agreement"]["rho"]) < 0.35
+    md = res["markdown"].read_text()
+    assert "## Variant `authors`" in md and "## Variant `ours`" in md and "PASSED" in md
+    # with the filter: the seeds kept on both sides
+    f = res["results"]["authors"]["authors' filter"]
+    assert f["strategies"]["Pessimism"]["agreement"]["n"] <= len(both)
+    # a directory holding another variant is refused
+    with pytest.raises(ValueError, match="variant"):
+        compare_report(["bounds=authors"], root=tmp_path / "root", dirs={"bounds=authors": tmp_path / "root"})
+
+
+# ---------------------------------------------------------------------------- the Sec. 8.2 checks
+def test_optimism_checks_name_their_variant():
+    from proofs_checks.optimism import check_optimism, check_optimism_authors_conditions
+    from proofs_checks.registry import get
+
+    rng = np.random.default_rng(2)
+    pes = rng.uniform(80, 250, 25)
+    runs = [
+        {"seed": 501 + i, "strategy": "Pessimism", "cost": pes[i], "reached": True, "failure": None} for i in range(25)
+    ] + [
+        {"seed": 501 + i, "strategy": "Opt2", "cost": pes[i] - 30 + rng.normal(0, 4), "reached": True}
+        for i in range(25)
+    ]
+    ours = check_optimism(runs=runs)
+    assert ours.name == "optimism" and ours.passed
+    assert ours.details["variant"]["name"] == "ours" and "sound" in ours.details["variant"]["planner"]
+    assert ours.details["verdict"].startswith("[variant ours]")
+    theirs = check_optimism_authors_conditions(runs=runs)
+    assert theirs.name == "optimism_authors_conditions"
+    assert theirs.details["variant"]["name"] == "authors"
+    if theirs.status != "not available":
+        assert theirs.passed and "not sound" in theirs.details["variant"]["planner"]
+    assert not get("optimism_authors_conditions").gating and not get("optimism").gating

@@ -1,0 +1,257 @@
+"""Ingredients of the authors' MATLAB planner (the multirotor Monte Carlo of Sec. 8.2).
+
+The published figures of Sec. 8.2 were produced by an ``nlmpc`` planner that differs from
+verimpc's in several ways (the authors' MATLAB code, ``multirotor/``).  This module holds
+the MPC-level pieces needed to re-create it one ingredient at a time; the campaign
+switches that use them are :class:`verimpc.experiments.Variant`.
+
+The authors' disturbance bound (their local ``disturbance_bounds_fitparam``)
+--------------------------------------------------------------------------------
+Given the interval ``[lo, hi] = [min(x_c, xh_c), max(x_c, xh_c)]`` of the one coordinate
+``c`` a disturbance depends on (``z`` for both multirotor winds), the code evaluates the
+GP posterior mean ``mu`` and standard deviation ``s`` at **13 points**: ``lo``, then
+MATLAB's ``lo : (hi - lo)/10 : hi`` (11 evenly spaced points, endpoints included), then
+``hi``; when the interval is degenerate (``hi == lo``, e.g. the zero-width initial box)
+the colon with a zero step is empty and **2 identical points** remain.  The bound is
+
+    w_lo = min_j (mu_j - beta_lo s_j),      w_hi = max_j (mu_j + beta_hi s_j),
+
+with ``beta_lo``, ``beta_hi`` the planner's multipliers (3 for Pessimism; decision
+variables for Optimism).  There is no global grid ``D_t``, no outward rounding, no
+``1/t^2`` margin and no eq. (17): it is a plain min/max over samples of the *current*
+box, evaluated wherever the planner's model evaluates the disturbance, and it is
+**not a guaranteed bound** (an extremum between two samples is missed).
+
+:func:`authors_sample_points` gives the 13 (or 2) points, :func:`sampled_gamma` the
+numpy bound on the exact GP posterior, :func:`sampled_gamma_bounds` the
+``(lower, upper) -> (w_lo, w_hi)`` callable for :func:`verimpc.reach.embedding_tube`
+and :func:`verimpc.mpc.verify_plan`, and :class:`SampledGamma` the same bound as an
+*explicit* disturbance provider of :class:`verimpc.mpc.ReachMPC` (evaluated at every
+integration stage's box, with the posterior of a :class:`~verimpc.mpc.GPSurrogate`).
+Since repeated points change neither a minimum nor a maximum, the provider uses the 11
+distinct points; in the degenerate case they all coincide, which is the 2-point value.
+
+The authors' acceptance rule
+----------------------------
+``nlmpcmove`` returns fmincon's exit flag; the script stores the plan whenever
+``ExitFlag >= 0``, with ``UseSuboptimalSolution = true``: a converged plan (flags 1, 2)
+*or* the last iterate of an iteration-limit exit (flag 0), whether or not that iterate
+satisfies the constraints, and nothing re-checks it.  :func:`exit_flag` maps a
+:class:`~verimpc.mpc.MPCResult`'s solver status to the sign of that flag.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from typing import Any
+
+import numpy as np
+
+from ..backend import backend_of
+
+__all__ = [
+    "authors_sample_points",
+    "sampled_gamma",
+    "sampled_gamma_bounds",
+    "SampledGamma",
+    "exit_flag",
+    "ITERATION_LIMIT_STATUSES",
+    "INFEASIBLE_STATUSES",
+]
+
+#: Distinct sample points per interval of the authors' bound (13 with the duplicated ends).
+DISTINCT_POINTS = 11
+
+#: Solver statuses of an iteration- or time-limit exit (fmincon's exit flag 0): the last
+#: iterate is returned and, with ``UseSuboptimalSolution``, used.
+ITERATION_LIMIT_STATUSES = (
+    "Maximum_Iterations_Exceeded",
+    "Maximum_CpuTime_Exceeded",
+    "Maximum_WallTime_Exceeded",
+)
+#: Statuses that report a converged point (fmincon's positive exit flags 1 and 2).
+_CONVERGED = (
+    "Solve_Succeeded",
+    "Solved_To_Acceptable_Level",
+    "Feasible_Stagnated",
+    "Feasible_Point_Found",
+)
+#: Statuses of a point at which the solver stopped without convergence and without
+#: reaching its limit; they count as converged (flag 2, "step smaller than the tolerance")
+#: only when the point satisfies the constraints, else they are flag -2.
+_TINY_STEP = ("Search_Direction_Becomes_Too_Small",)
+#: Everything else is a negative flag (no feasible point, restoration failure, evaluation
+#: errors, exceptions); listed for documentation.
+INFEASIBLE_STATUSES = (
+    "Infeasible_Problem_Detected",
+    "Restoration_Failed",
+    "Error_In_Step_Computation",
+    "Invalid_Number_Detected",
+    "Diverging_Iterates",
+    "Exception",
+)
+
+
+def authors_sample_points(lo: float, hi: float) -> np.ndarray:
+    """The authors' 13 sample points of the interval ``[min(lo, hi), max(lo, hi)]``.
+
+    ``[lo, lo : (hi - lo)/10 : hi, hi]`` as MATLAB builds it: 13 points (the ends twice),
+    or 2 identical points when ``lo == hi`` (a colon with a zero step is empty).
+
+    Parameters
+    ----------
+    lo, hi : float
+        Interval ends (ordered by min / max, as the authors' code does).
+
+    Returns
+    -------
+    ndarray, shape (13,) or (2,)
+    """
+    a, b = float(lo), float(hi)
+    if not (np.isfinite(a) and np.isfinite(b)):
+        raise ValueError(f"interval ends must be finite, got {lo!r}, {hi!r}")
+    a, b = min(a, b), max(a, b)
+    if b == a:
+        return np.array([a, b])
+    step = (b - a) / 10.0
+    return np.concatenate([[a], a + step * np.arange(DISTINCT_POINTS), [b]])
+
+
+def _check_model(model: Any) -> None:
+    for i, idx in enumerate(model.inputs):
+        if len(idx) != 1:
+            raise ValueError(
+                f"the authors' sampled bound is implemented for 1-D GP inputs; component {i} has inputs {idx}"
+            )
+
+
+def sampled_gamma(model: Any, lower: Any, upper: Any, beta_lo: float = 3.0, beta_hi: float | None = None):
+    """The authors' bound ``(w_lo, w_hi)`` over the state box ``[lower, upper]`` (numpy).
+
+    Parameters
+    ----------
+    model : DisturbanceModel
+        Exact GP posteriors (1-D inputs); read at call time.
+    lower, upper : array_like, shape (n,)
+        Box corners (each coordinate ordered by min / max).
+    beta_lo, beta_hi : float
+        Multipliers of the lower and the upper bound (``beta_hi`` defaults to ``beta_lo``).
+
+    Returns
+    -------
+    w_lo, w_hi : ndarray, shape (p,)
+    """
+    _check_model(model)
+    b_hi = beta_lo if beta_hi is None else beta_hi
+    lo = np.asarray(lower, dtype=float).reshape(-1)
+    hi = np.asarray(upper, dtype=float).reshape(-1)
+    w_lo, w_hi = np.empty(model.p), np.empty(model.p)
+    for i, (gp, idx) in enumerate(zip(model.gps, model.inputs, strict=True)):
+        c = idx[0]
+        pts = authors_sample_points(lo[c], hi[c])
+        mu, sd = gp.predict(pts[:, None])
+        w_lo[i] = float(np.min(mu - float(beta_lo) * sd))
+        w_hi[i] = float(np.max(mu + float(b_hi) * sd))
+    return w_lo, w_hi
+
+
+def sampled_gamma_bounds(model: Any, beta_lo: float = 3.0, beta_hi: float | None = None) -> Callable[[Any, Any], Any]:
+    """``(lower, upper) -> (w_lo, w_hi)``: :func:`sampled_gamma` with fixed multipliers,
+    for :func:`verimpc.reach.embedding_tube` / :func:`verimpc.mpc.verify_plan` (numpy).
+    A plan that passes :func:`verify_plan` with these bounds is certified only with respect
+    to the authors' (unsound) bound."""
+    _check_model(model)
+    b_lo, b_hi = float(beta_lo), float(beta_lo if beta_hi is None else beta_hi)
+
+    def w_bounds(lower: Any, upper: Any) -> tuple[np.ndarray, np.ndarray]:
+        return sampled_gamma(model, lower, upper, b_lo, b_hi)
+
+    return w_bounds
+
+
+class SampledGamma:
+    """The authors' bound as an *explicit* provider of :class:`verimpc.mpc.ReachMPC`.
+
+    ``bounds(lower, upper, params, beta_lo, beta_hi)`` is evaluated by the MPC at the box
+    of every integration stage: the min / max of ``mu -/+ beta sigma`` at the 11 distinct
+    authors' points of that box's GP-input interval, with ``mu``, ``sigma`` the smooth
+    parameterised posterior of ``surrogate`` (:meth:`GPSurrogate.mean_std`, exact to its
+    fit residual; no fit margins and no between-sample margin are added).  Inside
+    :func:`verimpc.backend.smooth_minmax` the minima / maxima are log-sum-exp ones
+    (conservative); without it they are exact (kinked), as in the authors' code.
+
+    Parameters
+    ----------
+    surrogate : GPSurrogate
+        Supplies ``p``, ``inputs``, ``n_params``, ``values()`` and ``mean_std``; 1-D GP
+        inputs only.
+
+    Notes
+    -----
+    Not a sound bound (see the module docstring).
+    """
+
+
+    def __init__(self, surrogate: Any) -> None:
+        for name in ("p", "inputs", "n_params", "values", "mean_std"):
+            if not hasattr(surrogate, name):
+                raise TypeError(f"surrogate must provide {name!r} (a GPSurrogate), got {type(surrogate).__name__}")
+        for i, idx in enumerate(surrogate.inputs):
+            if len(idx) != 1:
+                raise ValueError(f"SampledGamma needs 1-D GP inputs; component {i} has inputs {idx}")
+        self.surrogate = surrogate
+        self.p = int(surrogate.p)
+        self.inputs = [tuple(idx) for idx in surrogate.inputs]
+        self.n_params = int(surrogate.n_params)
+
+    def values(self) -> np.ndarray:
+        """The surrogate's current coefficients, shape (n_params,)."""
+        return self.surrogate.values()
+
+    def bounds(self, lower: Any, upper: Any, params: Any, beta_lo: Any = 3.0, beta_hi: Any = None) -> tuple[Any, Any]:
+        """``(w_lo, w_hi)`` over the box ``[lower, upper]`` (numpy vectors or CasADi columns)."""
+        if beta_hi is None:
+            beta_hi = beta_lo
+        B = backend_of(lower, upper, params, beta_lo, beta_hi)
+        los, his = [], []
+        for i, idx in enumerate(self.inputs):
+            c = idx[0]
+            a, b = lower[c], upper[c]
+            lo, hi = B.minimum(a, b), B.maximum(a, b)
+            step = (hi - lo) / 10.0
+            w_lo = w_hi = None
+            for k in range(DISTINCT_POINTS):
+                mu, sd = self.surrogate.mean_std(i, lo + step * k, params)
+                v_lo, v_hi = mu - beta_lo * sd, mu + beta_hi * sd
+                w_lo = v_lo if w_lo is None else B.minimum(w_lo, v_lo)
+                w_hi = v_hi if w_hi is None else B.maximum(w_hi, v_hi)
+            los.append(w_lo)
+            his.append(w_hi)
+        if B.name == "casadi":
+            return B.stack(los), B.stack(his)
+        return np.array([float(np.asarray(v)) for v in los]), np.array([float(np.asarray(v)) for v in his])
+
+
+def exit_flag(result: Any) -> int:
+    """The sign of fmincon's exit flag for an MPC result: ``1`` converged, ``0``
+    iteration/time limit (the last iterate is returned), ``-1`` no usable point.
+
+    The authors' script uses a plan iff ``exit_flag(result) >= 0`` (it never re-checks
+    the plan).  A result with non-finite inputs is ``-1``.
+
+    Parameters
+    ----------
+    result : MPCResult
+        Needs ``status``, ``inputs`` and ``feasible``.
+    """
+    inputs = np.asarray(getattr(result, "inputs", np.array([np.nan])), dtype=float)
+    if inputs.size == 0 or not np.all(np.isfinite(inputs)):
+        return -1
+    status = str(result.status)
+    if status in _CONVERGED:
+        return 1
+    if status in ITERATION_LIMIT_STATUSES:
+        return 0
+    if status in _TINY_STEP and bool(result.feasible):
+        return 1
+    return -1
