@@ -37,7 +37,7 @@ from verimpc.experiments import (
     parse_variant,
 )
 from verimpc.experiments.report import MATLAB_CSV, load_matlab_costs
-from verimpc.gp import DisturbanceModel, GaussianProcess
+from verimpc.gp import DisturbanceModel, GaussianProcess, sound_bounds
 from verimpc.models.multirotor_scenario import MULTIROTOR_GOAL, multirotor_problem
 from verimpc.mpc import GPSurrogate, verify_plan
 from verimpc.mpc.authors import SampledGamma, authors_sample_points, exit_flag, sampled_gamma
@@ -177,7 +177,7 @@ def test_sampled_gamma_is_not_sound(known_model):
         assert w_lo[i] >= true_lo - 1e-9 and w_hi[i] <= true_hi + 1e-9
     mu1, sd1 = _posterior(X, ys[0], dense)
     assert w_lo[0] > np.min(mu1 - 3 * sd1) + 1e-3  # the sampled bound misses the true minimum
-    s_lo, _s_hi = model.bounds(lower, upper, 3.0, 3.0, method="sound")
+    s_lo, _s_hi = sound_bounds(model, beta=3.0)(lower, upper)
     assert s_lo[0] < w_lo[0] - 1e-3
 
 
@@ -269,7 +269,7 @@ def test_authors_acceptance_applies_an_unverified_iteration_limit_plan():
         plan,
         h=problem.h,
         substeps=problem.substeps,
-        w_bounds=model.w_bounds(3.0, method="sound", domain=problem.gp_domain),
+        w_bounds=sound_bounds(model, domain=problem.gp_domain, beta=3.0),
         target_set=problem.goal_set,
         unsafe_sets=problem.unsafe_sets,
         input_box=problem.input_box,

@@ -42,12 +42,12 @@ satisfies the constraints, and nothing re-checks it.  :func:`exit_flag` maps a
 
 from __future__ import annotations
 
-from collections.abc import Callable
 from typing import Any
 
 import numpy as np
 
 from ..backend import backend_of
+from ..wbounds import WBounds
 
 __all__ = [
     "authors_sample_points",
@@ -155,7 +155,7 @@ def sampled_gamma(model: Any, lower: Any, upper: Any, beta_lo: float = 3.0, beta
     return w_lo, w_hi
 
 
-def sampled_gamma_bounds(model: Any, beta_lo: float = 3.0, beta_hi: float | None = None) -> Callable[[Any, Any], Any]:
+def sampled_gamma_bounds(model: Any, beta_lo: float = 3.0, beta_hi: float | None = None) -> WBounds:
     """``(lower, upper) -> (w_lo, w_hi)``: :func:`sampled_gamma` with fixed multipliers,
     for :func:`verimpc.reach.embedding_tube` / :func:`verimpc.mpc.verify_plan` (numpy).
     A plan that passes :func:`verify_plan` with these bounds is certified only with respect
@@ -190,7 +190,6 @@ class SampledGamma:
     -----
     Not a sound bound (see the module docstring).
     """
-
 
     def __init__(self, surrogate: Any) -> None:
         for name in ("p", "inputs", "n_params", "values", "mean_std"):
