@@ -535,3 +535,31 @@ def test_optimism_checks_name_their_variant():
     if theirs.status != "not available":
         assert theirs.passed and "not sound" in theirs.details["variant"]["planner"]
     assert not get("optimism_authors_conditions").gating and not get("optimism").gating
+
+
+# ---------------------------------------------------------------------------- the trapezoidal rule
+def test_trapezoidal_step_matches_the_closed_form():
+    """x' = a x + u + w on a box (a > 0: monotone), constant w bounds: the trapezoidal step
+    x1 = (x0 (1 + a dt/2) + dt (u + w)) / (1 - a dt/2) for each corner, in numpy and CasADi."""
+    from verimpc.mpc.authors import trapezoidal_gap, trapezoidal_step
+    from verimpc.system import MixedMonotoneSystem
+    from verimpc.wbounds import ConstantBounds
+
+    a, dt = 1.7, 0.1
+
+    def rate(x, u, w):  # numpy (..., 1) corners or CasADi columns; u is numpy (1,)
+        return a * x + w + float(np.asarray(u).reshape(-1)[0])
+
+    system = MixedMonotoneSystem(1, 1, 1, rate, lambda x, u, w, xh, wh: rate(x, u, w))
+    bounds = ConstantBounds(np.array([-0.3]), np.array([0.4]))
+    lo, hi, u = np.array([0.5]), np.array([1.25]), np.array([2.0])
+    lo1, hi1 = trapezoidal_step(system, lo, hi, u, dt, bounds)
+    expect = [(x * (1 + a * dt / 2) + dt * (u[0] + w)) / (1 - a * dt / 2) for x, w in ((0.5, -0.3), (1.25, 0.4))]
+    assert np.allclose([lo1[0], hi1[0]], expect, rtol=1e-11)
+    xs = [ca.SX.sym(k) for k in ("l", "h", "l1", "h1")]
+    gap = trapezoidal_gap(system, xs[0], xs[1], xs[2], xs[3], u, dt, ConstantBounds(ca.DM(-0.3), ca.DM(0.4)))
+    fn = ca.Function("gap", xs, list(gap))
+    assert np.allclose([float(v) for v in fn(0.5, 1.25, *expect)], 0.0, atol=1e-12)
+    # the explicit RK4 step of the same system differs from the implicit rule at O(dt^3)
+    rk4 = lo[0] * math.exp(a * dt) + (u[0] - 0.3) * (math.exp(a * dt) - 1) / a
+    assert 1e-6 < abs(rk4 - expect[0]) < 1e-3

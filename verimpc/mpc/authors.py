@@ -31,6 +31,19 @@ integration stage's box, with the posterior of a :class:`~verimpc.mpc.GPSurrogat
 Since repeated points change neither a minimum nor a maximum, the provider uses the 11
 distinct points; in the degenerate case they all coincide, which is the 2-point value.
 
+The authors' discretisation
+---------------------------
+``nlmpc`` integrates the prediction model with the implicit trapezoidal rule at its sample
+time ``Ts`` (0.1 s for the multirotor, 2 steps per 0.2 s control move):
+
+    x_{k+1} = x_k + (Ts / 2) (e(x_k, u) + e(x_{k+1}, u)),
+
+imposed as an equality constraint of the NLP (the states at the nodes are decision
+variables).  :func:`trapezoidal_gap` is that constraint's residual for the embedding
+system (7); the disturbance bound is evaluated at each node's own box.
+:func:`trapezoidal_step` solves it for ``x_{k+1}`` in numpy (scipy's ``fsolve`` from the
+explicit Euler predictor), e.g. for initial guesses.
+
 The authors' acceptance rule
 ----------------------------
 ``nlmpcmove`` returns fmincon's exit flag; the script stores the plan whenever
@@ -47,9 +60,12 @@ from typing import Any
 import numpy as np
 
 from ..backend import backend_of
-from ..wbounds import WBounds
+from ..system import MixedMonotoneSystem, embedding_rhs
+from ..wbounds import ConstantBounds, WBounds
 
 __all__ = [
+    "trapezoidal_gap",
+    "trapezoidal_step",
     "authors_sample_points",
     "sampled_gamma",
     "sampled_gamma_bounds",
@@ -254,3 +270,77 @@ def exit_flag(result: Any) -> int:
     if status in _TINY_STEP and bool(result.feasible):
         return 1
     return -1
+
+
+def _node_rhs(system: MixedMonotoneSystem, lo: Any, hi: Any, u: Any, bounds: Any) -> tuple[Any, Any]:
+    """The embedding system (7) at the box ``[lo, hi]`` with ``bounds`` evaluated there."""
+    if isinstance(bounds, ConstantBounds):
+        w_lo, w_hi = bounds.w_lo, bounds.w_hi
+    else:
+        B = backend_of(lo, hi, u)
+        w_lo, w_hi = bounds(B.emin(lo, hi), B.emax(lo, hi))
+    return embedding_rhs(system, lo, hi, u, w_lo, w_hi)
+
+
+def trapezoidal_gap(
+    system: MixedMonotoneSystem, lo: Any, hi: Any, lo_next: Any, hi_next: Any, u: Any, dt: float, bounds: Any
+) -> tuple[Any, Any]:
+    """Residual of one implicit trapezoidal step of the embedding system (7):
+    ``x_k + dt/2 (e(x_k) + e(x_{k+1})) - x_{k+1}`` for both corners (zero on the step).
+
+    Parameters
+    ----------
+    system : MixedMonotoneSystem
+    lo, hi : vector (n,) or CasADi (n, 1)
+        The box at node ``k``.
+    lo_next, hi_next : vector (n,) or CasADi (n, 1)
+        The box at node ``k + 1``.
+    u : vector (m,)
+        The held input.
+    dt : float
+        Step (the authors' ``Ts``).
+    bounds : WBounds or ConstantBounds
+        Disturbance bounds, evaluated at each node's box.
+
+    Returns
+    -------
+    gap_lo, gap_hi : same type as ``lo``
+    """
+    f_lo, f_hi = _node_rhs(system, lo, hi, u, bounds)
+    g_lo, g_hi = _node_rhs(system, lo_next, hi_next, u, bounds)
+    return lo + 0.5 * dt * (f_lo + g_lo) - lo_next, hi + 0.5 * dt * (f_hi + g_hi) - hi_next
+
+
+def trapezoidal_step(
+    system: MixedMonotoneSystem, lo: Any, hi: Any, u: Any, dt: float, bounds: Any, *, xtol: float = 1e-12
+) -> tuple[np.ndarray, np.ndarray]:
+    """The box at node ``k + 1`` of the implicit trapezoidal rule (numpy; see
+    :func:`trapezoidal_gap`), solved with :func:`scipy.optimize.fsolve` from the explicit
+    Euler predictor.
+
+    Returns
+    -------
+    lo_next, hi_next : ndarray (n,)
+
+    Raises
+    ------
+    RuntimeError
+        The nonlinear solve did not converge.
+    """
+    from scipy.optimize import fsolve  # noqa: PLC0415
+
+    lo = np.asarray(lo, dtype=float).reshape(-1)
+    hi = np.asarray(hi, dtype=float).reshape(-1)
+    u = np.asarray(u, dtype=float).reshape(-1)
+    n = lo.size
+    f_lo, f_hi = (np.asarray(v, dtype=float).reshape(-1) for v in _node_rhs(system, lo, hi, u, bounds))
+    guess = np.concatenate([lo + dt * f_lo, hi + dt * f_hi])
+
+    def residual(z: np.ndarray) -> np.ndarray:
+        g_lo, g_hi = trapezoidal_gap(system, lo, hi, z[:n], z[n:], u, dt, bounds)
+        return np.concatenate([np.asarray(g_lo, dtype=float).reshape(-1), np.asarray(g_hi, dtype=float).reshape(-1)])
+
+    sol, _info, ier, msg = fsolve(residual, guess, xtol=xtol, full_output=True)
+    if ier != 1 or not np.all(np.isfinite(sol)) or np.max(np.abs(residual(sol))) > 1e-8 * (1 + np.max(np.abs(sol))):
+        raise RuntimeError(f"trapezoidal step did not converge: {msg}")
+    return sol[:n], sol[n:]
