@@ -510,6 +510,12 @@ def test_compare_report_against_independent_statistics(tmp_path):
     # a directory holding another variant is refused
     with pytest.raises(ValueError, match="variant"):
         compare_report(["bounds=authors"], root=tmp_path / "root", dirs={"bounds=authors": tmp_path / "root"})
+    # restricted to a few seeds: every number is over those seeds only, for every variant
+    few = [505, 507, 520, 533, 560]
+    sub = compare_report(["ours", "authors"], root=tmp_path / "root", out=tmp_path / "few", seeds=few, figures=False)
+    for name, costs in (("ours", low), ("authors", noisy)):
+        st_few = sub["results"][name]["all runs"]["strategies"]["Best"]["stats"]
+        assert st_few["n"] == len(few) and math.isclose(st_few["mean"], np.mean([costs["Best"][s] for s in few]))
 
 
 # ---------------------------------------------------------------------------- the Sec. 8.2 checks
@@ -563,3 +569,177 @@ def test_trapezoidal_step_matches_the_closed_form():
     # the explicit RK4 step of the same system differs from the implicit rule at O(dt^3)
     rk4 = lo[0] * math.exp(a * dt) + (u[0] - 0.3) * (math.exp(a * dt) - 1) / a
     assert 1e-6 < abs(rk4 - expect[0]) < 1e-3
+
+
+# ---------------------------------------------------------------------------- discretisation=authors
+def _small_mpc(options: dict, **kw):
+    """A 2-move multirotor MPC with a known constant wind box (no GP), for the MPC-side
+    switches."""
+    from verimpc.models.multirotor import planar_multirotor as multirotor_system
+    from verimpc.models.multirotor_scenario import MULTIROTOR_INPUTS
+    from verimpc.mpc import ConstantDisturbance, InputForceCost, ReachMPC
+
+    system = multirotor_system()
+    wind = ConstantDisturbance(Box([-0.5, -0.2], [0.3, 0.4]))
+    mpc = ReachMPC(
+        system,
+        wind,
+        D=2,
+        h=0.2,
+        substeps=2,
+        input_box=MULTIROTOR_INPUTS,
+        target_set=None,
+        cost=InputForceCost(0.5),
+        beta=3.0,
+        options={"jit": False, **options},
+        **kw,
+    )
+    return system, wind, mpc
+
+
+def test_trapezoidal_newton_step_solves_the_implicit_rule():
+    """The NLP's rollout step (Newton from the Euler predictor) lands on the root of the
+    trapezoidal residual that scipy's fsolve finds independently (multirotor embedding)."""
+    from verimpc.models.multirotor import planar_multirotor as multirotor_system
+    from verimpc.mpc.authors import trapezoidal_functions, trapezoidal_step
+    from verimpc.wbounds import ConstantBounds
+
+    system = multirotor_system()
+    n = system.n
+    xx, u, wp = ca.SX.sym("xx", 2 * n), ca.SX.sym("u", 2), ca.SX.sym("w", 4)
+    step, gap = trapezoidal_functions(system, xx, u, wp, 0.1, ConstantBounds(wp[:2], wp[2:]), "t")
+    lo = np.array([-4.5, 0.3, 3.0, -0.2, 0.1, 0.5])
+    hi = lo + np.array([0.2, 0.1, 0.3, 0.2, 0.15, 0.1])
+    uu, w = np.array([11.0, -2.0]), np.array([-0.5, -0.2, 0.3, 0.4])
+    nxt = np.array(step(np.concatenate([lo, hi]), uu, w)).reshape(-1)
+    ref_lo, ref_hi = trapezoidal_step(system, lo, hi, uu, 0.1, ConstantBounds(w[:2], w[2:]))
+    assert np.allclose(nxt, np.concatenate([ref_lo, ref_hi]), atol=1e-9)
+    assert np.max(np.abs(np.array(gap(np.concatenate([lo, hi]), uu, w, nxt)))) < 1e-9
+
+
+def test_discretisation_switch_changes_the_prediction_model():
+    """integrator="trapezoidal": the NLP's tube is the implicit rule iterated (scipy's
+    fsolve per step, independently) and differs from the RK4 tube of the default."""
+    from verimpc.mpc.authors import trapezoidal_step
+    from verimpc.wbounds import ConstantBounds
+
+    # smooth=0: the planning model's exact (kinked) minima / maxima, as in numpy
+    system, wind, trap = _small_mpc({"integrator": "trapezoidal", "smooth": 0.0})
+    _s, _w, rk4 = _small_mpc({"smooth": 0.0})
+    box0 = Box([-4.5, 0.0, 3.0, 0.0, 0.0, 0.0], [-4.4, 0.1, 3.1, 0.0, 0.05, 0.0])
+    inputs = np.array([[12.0, 3.0], [8.0, -4.0]])
+    tube_t, tube_r = trap.tube(box0, inputs), rk4.tube(box0, inputs)
+    lo, hi = box0.lower.copy(), box0.upper.copy()
+    bounds = ConstantBounds(wind.box.lower, wind.box.upper)
+    ref = [np.concatenate([lo, hi])]
+    for d in range(2):
+        for _ in range(2):
+            lo, hi = trapezoidal_step(system, lo, hi, inputs[d], 0.1, bounds)
+            ref.append(np.concatenate([lo, hi]))
+    got = np.hstack([tube_t.lower, tube_t.upper])
+    assert np.allclose(got, np.array(ref), atol=1e-8)
+    assert np.max(np.abs(got - np.hstack([tube_r.lower, tube_r.upper]))) > 1e-4
+
+
+def test_mpc_option_combinations_are_checked():
+    from verimpc.mpc import MPCOptions
+
+    with pytest.raises(ValueError, match="integrator"):
+        MPCOptions(integrator="trapezoidal", formulation="single-shooting")
+    with pytest.raises(ValueError, match="integrator"):
+        MPCOptions(integrator="euler")
+    with pytest.raises(ValueError, match="derivatives"):
+        MPCOptions(derivatives="finite-difference")  # needs the quasi-Newton Hessian
+    assert MPCOptions(derivatives="finite-difference", hessian="limited-memory").derivatives == "finite-difference"
+
+
+# ---------------------------------------------------------------------------- solver=authors
+def test_finite_difference_jacobian_matches_the_exact_one():
+    """Forward differences on colour groups give the exact Jacobian to O(sqrt(eps)) with
+    far fewer evaluations than one per column."""
+    from verimpc.mpc.authors import finite_difference_functions
+
+    _s, _w, mpc = _small_mpc({"integrator": "trapezoidal"})
+    form = mpc.formulation
+    funcs = form.functions()
+    box0 = Box([-4.5, 0.0, 3.0, 0.0, 0.0, 0.0], [-4.4, 0.1, 3.1, 0.0, 0.05, 0.0])
+    pvec = mpc.parameters(box0)
+    x = form.initial_point(np.array([[12.0, 3.0], [8.0, -4.0]]), pvec, np.zeros(0))
+    x = x + 0.01 * np.random.default_rng(3).standard_normal(x.size)
+    fd = finite_difference_functions(funcs["nlp"])
+    f1, jf1, g1, jg1 = (np.array(ca.densify(v)) for v in fd["jac_fg"](x, pvec))
+    f0, jf0, g0, jg0 = (np.array(ca.densify(v)) for v in funcs["jac_fg"](x, pvec))
+    assert np.allclose(f1, f0) and np.allclose(g1, g0)
+    scale = 1.0 + np.abs(jg0)
+    assert np.max(np.abs(jg1 - jg0) / scale) < 1e-5
+    assert np.max(np.abs(jf1.reshape(-1) - jf0.reshape(-1)) / (1 + np.abs(jf0.reshape(-1)))) < 1e-5
+    assert fd["fd"].evaluations < form.n_x / 3
+
+
+def test_solver_switch_sets_the_authors_sqp():
+    from verimpc.mpc.authors import AUTHORS_SOLVER
+
+    opts = PRESETS["solver=authors"].mpc_options()
+    assert opts == AUTHORS_SOLVER
+    assert opts["solver"] == "sqp" and opts["derivatives"] == "finite-difference" and opts["max_iter"] == 600
+    assert opts["smooth"] == 0.0 and opts["smoothing"] == 0.0 and opts["warm_start"] == "none"
+    assert PRESETS["solver=authors"].controller_options()["start"] == "last-move"
+    assert PRESETS["ours"].controller_options()["start"] == "shifted"
+    assert PRESETS["discretisation=authors"].mpc_options() == {"integrator": "trapezoidal"}
+    assert PRESETS["authors"].mpc_options() == {**AUTHORS_SOLVER, "integrator": "trapezoidal"}
+
+
+def _lastmv_run(max_iter: int, steps: int):
+    """An Opt2 run under the authors' solver with the starts of every solve recorded."""
+    from verimpc.mpc import ReachMPC
+    from verimpc.mpc.authors import AUTHORS_SOLVER
+
+    problem = multirotor_problem(501)
+    ctrl = CostAwareController(
+        problem,
+        mpc_options={**AUTHORS_SOLVER, "max_iter": max_iter, "jit": False},
+        acceptance="authors",
+        start="last-move",
+    )
+    calls = []
+    solve = ReachMPC.solve
+
+    def spy(self, box0, *args, **kwargs):
+        res = solve(self, box0, *args, **kwargs)
+        calls.append((kwargs, res))
+        return res
+
+    ReachMPC.solve = spy
+    try:
+        run = run_strategy(problem, "Opt2", controller=ctrl, max_steps=steps)
+    finally:
+        ReachMPC.solve = solve
+    return problem, ctrl, run, calls
+
+
+def test_authors_solver_starts_from_the_last_applied_move():
+    """start="last-move": one attempt from lastmv repeated, (0, 0) with betas (3, 0) first,
+    then the move applied and its plan's betas; derivatives by finite differences."""
+    problem, ctrl, run, calls = _lastmv_run(max_iter=4, steps=2)
+    assert len(calls) == 2
+    first, second = calls[0][0], calls[1][0]
+    assert np.array_equal(first["warm_start"], np.zeros((problem.D, 2)))
+    assert first["beta_start"] == (3.0, 0.0) and first["max_attempts"] == 1
+    assert run.accepted[0]  # exit flag 0 (iteration limit) is used
+    applied = calls[0][1].inputs[0]
+    assert np.allclose(second["warm_start"], np.tile(applied, (problem.D, 1)))
+    assert second["beta_start"] == (calls[0][1].beta_lo, calls[0][1].beta_hi)
+    assert calls[0][1].status == "Maximum_Iterations_Exceeded" and calls[0][1].attempts == 1
+    solver = ctrl.mpc("gp", "final").solver
+    assert solver.fd_callback is not None and solver.fd_callback.fd.evaluations > 0
+
+
+@pytest.mark.slow
+@pytest.mark.timeout(1800)
+def test_authors_solver_first_step_with_600_iterations():
+    """The full budget of the authors' SQP on the first step (the fast twin above runs 4):
+    at most 600 iterations, one attempt, the plan used exactly when the exit flag is >= 0."""
+    _problem, _ctrl, run, calls = _lastmv_run(max_iter=600, steps=1)
+    res = calls[0][1]
+    assert 0 < res.iterations <= 600 and res.attempts == 1
+    assert run.accepted[0] == (exit_flag(res) >= 0)

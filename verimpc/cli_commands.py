@@ -411,6 +411,13 @@ def add_report_arguments(p: argparse.ArgumentParser) -> None:
     )
     p.add_argument("--seed", type=int, default=0, help="with --compare: bootstrap seed (default 0)")
     p.add_argument(
+        "--seeds",
+        default=None,
+        metavar="SEEDS",
+        help="with --compare: only these seeds (ranges and comma lists, e.g. 501-515), so that every "
+        "variant is compared on the same wind fields",
+    )
+    p.add_argument(
         "--matlab",
         default="auto",
         metavar="PATH",
@@ -466,6 +473,9 @@ def _run_compare(args: argparse.Namespace, matlab) -> int:
         print(f"error: --compare: {exc}", file=sys.stderr)
         return 2
     try:
+        from verimpc.experiments import parse_seeds
+
+        seeds = parse_seeds(args.seeds) if args.seeds is not None else None
         res = compare_report(
             variants,
             root=args.root,
@@ -473,6 +483,7 @@ def _run_compare(args: argparse.Namespace, matlab) -> int:
             matlab_csv=matlab,
             figures=not args.no_figures,
             seed=args.seed,
+            seeds=seeds,
         )
     except ValueError as exc:
         print(f"error: {exc}", file=sys.stderr)

@@ -39,7 +39,7 @@ from .._threads import single_threaded_blas
 from ..boxes import Box
 from ..gp import DisturbanceModel, TabulatedBounds, coverage_probability
 from ..mpc import AnchorFieldDisturbance, GPSurrogate, InputForceCost, MPCOptions, MPCResult, ReachMPC, verify_plan
-from ..mpc.authors import SampledGamma, exit_flag, sampled_gamma_bounds
+from ..mpc.authors import AUTHORS_LAST_MOVE, SampledGamma, exit_flag, sampled_gamma_bounds
 from ..problem import CostAwareProblem
 from ..results import ResultStatus
 from ..wbounds import WBounds
@@ -248,6 +248,10 @@ class _StrategyRunState:
     plan_from: tuple | None = None  # (kind, rule) of the MPC whose last solution is the stored plan
     plans: list = field(default_factory=list)
     k: int = 0
+    # the authors' lastmv: the last applied move and the betas of the plan it came from
+    last_move: np.ndarray | None = None
+    last_betas: tuple = (AUTHORS_LAST_MOVE[2], AUTHORS_LAST_MOVE[3])
+    plan_betas: tuple = (AUTHORS_LAST_MOVE[2], AUTHORS_LAST_MOVE[3])
 
 
 class CostAwareController:
@@ -282,6 +286,13 @@ class CostAwareController:
         solver's exit flag is ``>= 0`` (converged or iteration limit,
         :func:`verimpc.mpc.authors.exit_flag`), without any re-check and without the
         quasi-Newton retry.
+    start : {"shifted", "last-move"}
+        The starting point of every solve.  ``"shifted"``: the NLP's previous solution
+        shifted by one move (or the stored plan's remaining moves), else its cold-start
+        guesses.  ``"last-move"``: the authors' ``lastmv`` cold start, one attempt from
+        the last applied move repeated over the horizon, with the betas of the plan it
+        came from (at the first step ``(u1, u2, beta_lo, beta_hi) = (0, 0, 3, 0)``,
+        :data:`verimpc.mpc.authors.AUTHORS_LAST_MOVE`).
 
     Notes
     -----
@@ -296,6 +307,7 @@ class CostAwareController:
     DEFAULT_SURROGATE = {"gap_margin": 0.0}
     BOUNDS = ("sound", "authors")
     ACCEPTANCE = ("certified", "authors")
+    STARTS = ("shifted", "last-move")
 
     def __init__(
         self,
@@ -305,13 +317,17 @@ class CostAwareController:
         surrogate_options: dict | None = None,
         bounds: str = "sound",
         acceptance: str = "certified",
+        start: str = "shifted",
     ) -> None:
         if bounds not in self.BOUNDS:
             raise ValueError(f"bounds must be one of {self.BOUNDS}, got {bounds!r}")
         if acceptance not in self.ACCEPTANCE:
             raise ValueError(f"acceptance must be one of {self.ACCEPTANCE}, got {acceptance!r}")
+        if start not in self.STARTS:
+            raise ValueError(f"start must be one of {self.STARTS}, got {start!r}")
         self.bounds = bounds
         self.acceptance = acceptance
+        self.start_rule = start
         self.template = problem
         if isinstance(mpc_options, MPCOptions):
             self.options = mpc_options
@@ -424,15 +440,24 @@ class CostAwareController:
         mpc = self.mpc(*key)
         box0 = problem.state_box(x)
         warm = None
-        if run.plan and run.plan_from != key:
+        kwargs: dict[str, Any] = {}
+        if self.start_rule == "last-move":
+            last = run.last_move
+            if last is None:
+                box = problem.input_box
+                last = np.clip(np.asarray(AUTHORS_LAST_MOVE[: box.n], dtype=float), box.lower, box.upper)
+            warm = np.tile(np.asarray(last, dtype=float), (problem.D, 1))
+            kwargs["max_attempts"] = 1
+            if strat.kind == "gp":
+                kwargs["beta_start"] = run.last_betas
+        elif run.plan and run.plan_from != key:
             # the stored plan is not this NLP's last solution: start from its remaining moves
             rest = np.asarray(run.plan, dtype=float)
             warm = np.vstack([rest, np.repeat(rest[-1:], problem.D - len(rest), axis=0)])
         elif not run.plan:
             mpc.reset()
-        kwargs: dict[str, Any] = {}
         if strat.kind == "gp":
-            kwargs = dict(
+            kwargs.update(
                 beta_bounds=(strat.beta_min, strat.beta_max),
                 min_probability=0.0 if strat.min_probability is None else strat.min_probability,
             )
@@ -447,6 +472,7 @@ class CostAwareController:
             res, ok = retry, self._acceptable(retry, box0, rule)
         if ok:
             run.plan = [u.copy() for u in res.inputs]
+            run.plan_betas = (float(res.beta_lo), float(res.beta_hi))
             # the NLP's own warm start (its last solution shifted, with multipliers) is
             # the stored plan only when that solve converged
             run.plan_from = key if res.success else None
@@ -455,6 +481,8 @@ class CostAwareController:
         else:
             run.plan_from = None
         control = run.plan.pop(0) if run.plan else None
+        if control is not None:
+            run.last_move, run.last_betas = np.array(control, dtype=float), run.plan_betas
         cost = float(problem.move_cost(control)) if control is not None else 0.0
         return StrategyStep(
             k=k,

@@ -293,7 +293,7 @@ def _slug(name: str) -> str:
 
 
 def _cdf(table: Table, matlab: Table | None, path: Path, title: str) -> None:
-    from ..plotting.montecarlo import plot_cost_cdf, strategy_style  # noqa: PLC0415
+    from ..plotting.montecarlo import plot_cost_cdf, strategy_style
 
     fig, axes = _figure(6.6, 4.6, 1, 1)
     ax = axes[0][0]
@@ -371,6 +371,7 @@ def compare_report(
     strategies: Sequence[str] | None = COMPARE_STRATEGIES,
     figures: bool = True,
     seed: int = 0,
+    seeds: Sequence[int] | None = None,
 ) -> dict[str, Any]:
     """Write the variant comparison (see the module docstring) and return its numbers.
 
@@ -393,6 +394,9 @@ def compare_report(
         Write the CDF PNGs.
     seed : int
         Bootstrap seed.
+    seeds : sequence of int, optional
+        Use only the records of these seeds (e.g. the seeds every variant ran, so that the
+        variants are compared on the same wind fields).
 
     Returns
     -------
@@ -412,6 +416,7 @@ def compare_report(
     csv_path = find_matlab_csv(matlab_csv)
     matlab_full = load_matlab_costs(csv_path) if csv_path is not None else None
     out_dir = Path(root) / "compare" if out is None else Path(out)
+    keep_seeds = None if seeds is None else {int(x) for x in seeds}
     results: dict[str, Any] = {}
     all_seeds: set[int] = set()
     for v in parsed:
@@ -419,6 +424,8 @@ def compare_report(
             continue
         directory = Path((dirs or {}).get(v.name, campaign_dir(v, root)))
         records = load_runs(directory)
+        if keep_seeds is not None:
+            records = [r for r in records if int(r["seed"]) in keep_seeds]
         if not records:
             raise ValueError(
                 f"variant {v.name!r}: no campaign records in {directory} (run `verimpc montecarlo multirotor "
@@ -432,8 +439,7 @@ def compare_report(
         table = outcomes_from_records(records)
         if strategies is not None:
             table = {s: runs for s, runs in table.items() if s in set(strategies)}
-        seeds = set().union(*[set(r) for r in table.values()]) if table else set()
-        all_seeds |= seeds
+        all_seeds |= set().union(*[set(r) for r in table.values()]) if table else set()
         matlab = {s: r for s, r in matlab_full.items() if s in table} if matlab_full else None
         tables = variant_tables(table, matlab, seed=seed)
         results[v.name] = {

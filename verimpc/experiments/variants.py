@@ -19,10 +19,14 @@ about 2.5 times less than theirs, and Optimism does not beat Pessimism.  A
     ``ours``: Ipopt with exact derivatives of the smoothed planning model, warm-started
     from the shifted plan.  ``authors``: an SQP with finite-difference derivatives, cold
     start from the last applied move (``lastmv``, initially ``(0, 0, 3, 0)`` =
-    ``(u1, u2, beta_lo, beta_hi)``), 600 iterations, no smoothing of min/max.
+    ``(u1, u2, beta_lo, beta_hi)``), 600 iterations, no smoothing of min/max
+    (:data:`verimpc.mpc.authors.AUTHORS_SOLVER`: CasADi's ``sqpmethod`` with BFGS and
+    qpOASES, forward differences; how it differs from fmincon's SQP is listed in
+    :mod:`verimpc.mpc.authors`).
 ``discretisation``
     ``ours``: RK4, 2 steps per move.  ``authors``: nlmpc's implicit trapezoidal rule at
-    their ``Ts = 0.1`` (1 intermediate stage per move).
+    their ``Ts = 0.1`` (``MPCOptions(integrator="trapezoidal")`` with the problem's 2
+    steps per 0.2 s move: 1 intermediate stage per move).
 ``failure``
     ``ours``: an infeasible strategy ends only its own run.  ``authors``: their ``break``
     ends the run of every strategy of its *script* (:data:`SCRIPT_GROUPS`) in that seed,
@@ -41,6 +45,8 @@ from typing import Any
 
 import numpy as np
 
+from ..mpc.authors import AUTHORS_SOLVER
+
 __all__ = [
     "Variant",
     "SWITCHES",
@@ -55,13 +61,8 @@ __all__ = [
 #: The switches, in the order of their names.
 SWITCHES = ("bounds", "acceptance", "solver", "discretisation", "failure")
 _VALUES = ("ours", "authors")
-#: Switches whose ``authors`` value needs an MPC option that does not exist yet.
-_UNAVAILABLE: dict[str, str] = {
-    "solver": "the authors' SQP solver needs the multiple-shooting MPC formulation (not implemented yet)",
-    "discretisation": (
-        "the trapezoidal discretisation needs the multiple-shooting MPC formulation (not implemented yet)"
-    ),
-}
+#: Switches whose ``authors`` value needs an MPC option that does not exist (none now).
+_UNAVAILABLE: dict[str, str] = {}
 
 #: The authors' three scripts, each running its strategies in lockstep in this order within
 #: every closed-loop iteration (``sixquad_mpc_example.m``, ``_2.m``, ``_3.m``).
@@ -125,17 +126,24 @@ class Variant:
 
     def controller_options(self) -> dict:
         """Keyword arguments of :class:`verimpc.algorithms.CostAwareController` for this
-        variant (``bounds``, ``acceptance``)."""
+        variant (``bounds``, ``acceptance``, ``start``)."""
         self.check_available()
         return {
             "bounds": "authors" if self.bounds == "authors" else "sound",
             "acceptance": "authors" if self.acceptance == "authors" else "certified",
+            "start": "last-move" if self.solver == "authors" else "shifted",
         }
 
     def mpc_options(self) -> dict:
-        """MPC options this variant sets (merged over the campaign's)."""
+        """:class:`~verimpc.mpc.MPCOptions` fields this variant sets (merged over the
+        campaign's)."""
         self.check_available()
-        return {}
+        out: dict[str, Any] = {}
+        if self.solver == "authors":
+            out.update(AUTHORS_SOLVER)
+        if self.discretisation == "authors":
+            out["integrator"] = "trapezoidal"
+        return out
 
     def replace(self, **changes: str) -> Variant:
         """A copy with some switches changed."""

@@ -42,7 +42,32 @@ imposed as an equality constraint of the NLP (the states at the nodes are decisi
 variables).  :func:`trapezoidal_gap` is that constraint's residual for the embedding
 system (7); the disturbance bound is evaluated at each node's own box.
 :func:`trapezoidal_step` solves it for ``x_{k+1}`` in numpy (scipy's ``fsolve`` from the
-explicit Euler predictor), e.g. for initial guesses.
+explicit Euler predictor), e.g. for initial guesses.  :func:`trapezoidal_functions` gives
+the two CasADi functions the multiple-shooting NLP uses with
+``MPCOptions(integrator="trapezoidal")``: the residual as its gap-closing constraint
+(exactly the rule, as ``nlmpc`` imposes it), and a step (Newton's method from the Euler
+predictor, a fixed number of iterations) for its rollouts (starting points, the tube of
+the returned plan).
+
+The authors' solver
+-------------------
+``nlmpc`` solves with fmincon's SQP: a dense quasi-Newton (BFGS) Hessian, an active-set
+QP per iteration, forward finite differences for every derivative (the authors supply no
+Jacobians), at most 600 iterations, and a cold start: the initial guess of every move is
+the last applied move (``lastmv``; ``(u1, u2, beta_lo, beta_hi) = (0, 0, 3, 0)`` at the
+first step), with no warm start from the previous solution.  The stand-in is CasADi's
+``sqpmethod`` (``MPCOptions(solver="sqp", hessian="limited-memory")``: its damped BFGS
+update of the full Hessian, a line search on an l1 merit function, ``qpOASES``
+active-set QPs) with :func:`finite_difference_functions` for the first derivatives
+(``MPCOptions(derivatives="finite-difference")``: forward differences with fmincon's
+step ``sqrt(eps) max(|x_j|, 1)``, evaluated for structurally orthogonal groups of
+columns, which gives the same values as one column at a time) and no smoothing of
+minima / maxima.  Differences that remain: fmincon's SQP takes feasibility-restoring
+steps and keeps its iterates within the bounds, its merit function and stopping tests
+differ, and ``nlmpc``'s initial guess of the states is the current state repeated (here
+the tube of the guessed inputs, which satisfies the dynamics).  :data:`AUTHORS_SOLVER`
+are the :class:`~verimpc.mpc.MPCOptions` fields of the stand-in, and
+:data:`AUTHORS_LAST_MOVE` the first ``lastmv``.
 
 The authors' acceptance rule
 ----------------------------
@@ -64,6 +89,10 @@ from ..system import MixedMonotoneSystem, embedding_rhs
 from ..wbounds import ConstantBounds, WBounds
 
 __all__ = [
+    "AUTHORS_SOLVER",
+    "AUTHORS_LAST_MOVE",
+    "finite_difference_functions",
+    "trapezoidal_functions",
     "trapezoidal_gap",
     "trapezoidal_step",
     "authors_sample_points",
@@ -74,6 +103,23 @@ __all__ = [
     "ITERATION_LIMIT_STATUSES",
     "INFEASIBLE_STATUSES",
 ]
+
+#: :class:`~verimpc.mpc.MPCOptions` fields of the stand-in for fmincon's SQP (see the
+#: module docstring): finite differences, BFGS, qpOASES, 600 iterations, cold starts, exact
+#: (kinked) minima and maxima, no stagnation monitor.
+AUTHORS_SOLVER: dict[str, Any] = {
+    "solver": "sqp",
+    "qpsol": "qpoases",
+    "hessian": "limited-memory",
+    "derivatives": "finite-difference",
+    "max_iter": 600,
+    "warm_start": "none",
+    "smooth": 0.0,
+    "smoothing": 0.0,
+    "monitor": False,
+}
+#: The authors' first ``lastmv``: ``(u1, u2, beta_lo, beta_hi) = (0, 0, 3, 0)``.
+AUTHORS_LAST_MOVE = (0.0, 0.0, 3.0, 0.0)
 
 #: Distinct sample points per interval of the authors' bound (13 with the duplicated ends).
 DISTINCT_POINTS = 11
@@ -327,7 +373,7 @@ def trapezoidal_step(
     RuntimeError
         The nonlinear solve did not converge.
     """
-    from scipy.optimize import fsolve  # noqa: PLC0415
+    from scipy.optimize import fsolve
 
     lo = np.asarray(lo, dtype=float).reshape(-1)
     hi = np.asarray(hi, dtype=float).reshape(-1)
@@ -344,3 +390,181 @@ def trapezoidal_step(
     if ier != 1 or not np.all(np.isfinite(sol)) or np.max(np.abs(residual(sol))) > 1e-8 * (1 + np.max(np.abs(sol))):
         raise RuntimeError(f"trapezoidal step did not converge: {msg}")
     return sol[:n], sol[n:]
+
+
+def trapezoidal_functions(
+    system: MixedMonotoneSystem,
+    xx: Any,
+    u: Any,
+    wp: Any,
+    dt: float,
+    bounds: Any,
+    name: str,
+    newton_iterations: int = 4,
+) -> tuple[Any, Any]:
+    """The implicit trapezoidal rule as CasADi functions for the multiple-shooting NLP.
+
+    Parameters
+    ----------
+    system : MixedMonotoneSystem
+    xx : casadi.SX (2n, 1)
+        Symbol of the box at node ``k`` (lower then upper corner).
+    u : casadi.SX (m, 1)
+        Symbol of the held input.
+    wp : casadi.SX
+        Symbol of the disturbance data ``bounds`` is written in.
+    dt : float
+    bounds : ConstantBounds or callable
+        The disturbance bounds, evaluated at each node's box (an expression of ``wp``).
+    name : str
+    newton_iterations : int
+        Newton iterations of the step function (from the explicit Euler predictor).
+
+    Returns
+    -------
+    step : casadi.Function
+        ``(xx, u, wp) -> xx_next`` (Newton's method on the residual).
+    gap : casadi.Function
+        ``(xx, u, wp, xx_next) -> residual`` (:func:`trapezoidal_gap`, stacked), zero
+        exactly on the rule.
+    """
+    import casadi as ca
+
+    n = system.n
+    nxt = ca.SX.sym("next", 2 * n)
+    g_lo, g_hi = trapezoidal_gap(system, xx[:n], xx[n:], nxt[:n], nxt[n:], u, dt, bounds)
+    res = ca.vertcat(g_lo, g_hi)
+    gap = ca.Function(f"{name}_trap_gap", [xx, u, wp, nxt], [res], ["xx", "u", "w", "next"], ["gap"], {"cse": True})
+    newton = ca.Function(f"{name}_trap_newton", [nxt, xx, u, wp], [res, ca.jacobian(res, nxt)], {"cse": True})
+    f_lo, f_hi = _node_rhs(system, xx[:n], xx[n:], u, bounds)
+    z = ca.vertcat(xx[:n] + dt * f_lo, xx[n:] + dt * f_hi)
+    for _ in range(int(newton_iterations)):
+        r, J = newton(z, xx, u, wp)
+        z = z - ca.solve(J, r)
+    step = ca.Function(name, [xx, u, wp], [z], ["xx", "u", "w"], ["xx_next"], {"cse": True})
+    return step, gap
+
+
+class _FiniteDifferenceJacobian:
+    """Forward differences of ``nlp: (x, p) -> (f, g)`` on the structural sparsity of its
+    exact first derivatives (see :func:`finite_difference_functions`)."""
+
+    def __init__(self, nlp: Any, jac_f_sp: Any, jac_g_sp: Any) -> None:
+        import casadi as ca
+
+        self.nlp = nlp
+        self.n_x = int(nlp.size1_in(0))
+        both = ca.vertcat(jac_f_sp, jac_g_sp) if jac_g_sp.size1() else jac_f_sp
+        colors = both.uni_coloring()  # (n_x, n_colors): column j belongs to colour k
+        rows, cols = (np.asarray(v, dtype=int) for v in colors.get_triplet())
+        self.groups = [rows[cols == k] for k in range(colors.size2())]
+        self.f_cols = np.asarray(jac_f_sp.get_triplet()[1], dtype=int)
+        g_rows, g_cols = (np.asarray(v, dtype=int) for v in jac_g_sp.get_triplet())
+        self.g_rows, self.g_cols = g_rows, g_cols
+        self.jac_f_sp, self.jac_g_sp = jac_f_sp, jac_g_sp
+        self.evaluations = 0
+
+    def __call__(self, x: np.ndarray, p: np.ndarray) -> tuple[float, Any, np.ndarray, Any]:
+        import casadi as ca
+
+        x = np.asarray(x, dtype=float).reshape(-1)
+        f0, g0 = (np.asarray(v, dtype=float).reshape(-1) for v in self.nlp(x, p))
+        step = np.sqrt(np.finfo(float).eps) * np.maximum(np.abs(x), 1.0) * np.where(x < 0, -1.0, 1.0)
+        d_f = np.zeros(self.n_x)
+        d_g = np.zeros(self.g_rows.size)
+        colour_of = np.empty(self.n_x, dtype=int)
+        diffs_f, diffs_g = [], []
+        for k, group in enumerate(self.groups):
+            colour_of[group] = k
+            xp = x.copy()
+            xp[group] += step[group]
+            f1, g1 = (np.asarray(v, dtype=float).reshape(-1) for v in self.nlp(xp, p))
+            diffs_f.append(f1 - f0)
+            diffs_g.append(g1 - g0)
+        self.evaluations += len(self.groups) + 1
+        if self.f_cols.size:
+            d_f[self.f_cols] = [diffs_f[colour_of[j]][0] / step[j] for j in self.f_cols]
+        if self.g_rows.size:
+            dg = np.stack(diffs_g)  # (n_colors, n_g)
+            d_g = dg[colour_of[self.g_cols], self.g_rows] / step[self.g_cols]
+        jac_f = ca.DM(self.jac_f_sp, d_f[self.f_cols] if self.f_cols.size else 0.0)
+        jac_g = ca.DM(self.jac_g_sp, d_g)
+        return float(f0[0]), jac_f, g0, jac_g
+
+
+def finite_difference_functions(nlp: Any) -> dict:
+    """First derivatives of an NLP by forward differences, as ``nlpsol`` takes them.
+
+    The step of variable ``j`` is fmincon's default ``sqrt(eps) max(|x_j|, 1)`` (with the
+    sign of ``x_j``).  Columns are perturbed together in structurally orthogonal groups
+    (a colouring of the exact Jacobian's sparsity), which gives the same differences as
+    perturbing one column at a time, in fewer evaluations.
+
+    Parameters
+    ----------
+    nlp : casadi.Function
+        ``(x, p) -> (f, g)``.
+
+    Returns
+    -------
+    dict
+        ``"jac_fg"``: ``(x, p) -> (f, jac_f_x, g, jac_g_x)`` (``sqpmethod``);
+        ``"grad_f"``: ``(x, p) -> (f, grad_f)`` and ``"jac_g"``: ``(x, p) -> (g, jac_g)``
+        (Ipopt); ``"fd_callback"``: the Python callback behind them (keep a reference
+        while the solver lives).
+    """
+    import casadi as ca
+
+    x, p = ca.MX.sym("x", nlp.sparsity_in(0)), ca.MX.sym("p", nlp.sparsity_in(1))
+    f, g = nlp(x, p)
+    jac_f_sp = ca.jacobian_sparsity(f, x)
+    jac_g_sp = ca.jacobian_sparsity(g, x)
+    fd = _FiniteDifferenceJacobian(nlp, jac_f_sp, jac_g_sp)
+    cb = _FDCallback(f"{nlp.name()}_fd", fd)
+    outs = cb(x, p)
+    return {
+        "jac_fg": ca.Function("nlp_jac_fg", [x, p], list(outs), ["x", "p"], ["f", "jac_f_x", "g", "jac_g_x"]),
+        "grad_f": ca.Function("nlp_grad_f", [x, p], [outs[0], outs[1].T], ["x", "p"], ["f", "grad_f_x"]),
+        "jac_g": ca.Function("nlp_jac_g", [x, p], [outs[2], outs[3]], ["x", "p"], ["g", "jac_g_x"]),
+        "fd_callback": cb,
+        "fd": fd,
+    }
+
+
+def _fd_callback_class() -> type:
+    import casadi as ca
+
+    class FDCallback(ca.Callback):
+        """``(x, p) -> (f, jac_f_x, g, jac_g_x)`` by :class:`_FiniteDifferenceJacobian`."""
+
+        def __init__(self, name: str, fd: _FiniteDifferenceJacobian) -> None:
+            ca.Callback.__init__(self)
+            self.fd = fd
+            self.construct(name, {})
+
+        def get_n_in(self) -> int:
+            return 2
+
+        def get_n_out(self) -> int:
+            return 4
+
+        def get_sparsity_in(self, i: int) -> Any:
+            return self.fd.nlp.sparsity_in(i)
+
+        def get_sparsity_out(self, i: int) -> Any:
+            return [
+                ca.Sparsity.dense(1, 1),
+                self.fd.jac_f_sp,
+                ca.Sparsity.dense(self.fd.nlp.size1_out(1), 1),
+                self.fd.jac_g_sp,
+            ][i]
+
+        def eval(self, arg: Any) -> list:
+            f, jf, g, jg = self.fd(np.asarray(arg[0]).reshape(-1), np.asarray(arg[1]).reshape(-1))
+            return [f, jf, g, jg]
+
+    return FDCallback
+
+
+def _FDCallback(name: str, fd: _FiniteDifferenceJacobian) -> Any:  # noqa: N802
+    return _fd_callback_class()(name, fd)

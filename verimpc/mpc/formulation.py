@@ -210,6 +210,7 @@ class MultipleShootingNLP:
         self.N = spec.D * s  # plan integration points (after the initial box)
         self.NT = spec.tail_moves * s  # tail integration points
         self._layout()
+        self._implicit_gaps: dict[str, ca.Function] = {}  # integrator="trapezoidal"
         self.blocks = BlockNLP(self.n_x, self.n_p, f"{spec.name}_nlp")
         self._tube()
         self._avoidance()
@@ -319,6 +320,12 @@ class MultipleShootingNLP:
                 return provider.bounds(lower, upper, _take(wp, 0, ngp), wp[ngp], wp[ngp + 1])
 
         dt = spec.h / spec.substeps
+        if self.options.integrator == "trapezoidal":
+            from .authors import trapezoidal_functions
+
+            with self._smooth_ctx():
+                step, self._implicit_gaps[name] = trapezoidal_functions(system, xx, u, wp, dt, bounds, name)
+            return step
         with self._smooth_ctx():
             lo, hi = rk4_embedding_step(system, xx[:n], xx[n:], u, dt, bounds)
         return ca.Function(name, [xx, u, wp], [ca.vertcat(lo, hi)], ["xx", "u", "w"], ["xx_next"], {"cse": True})
@@ -345,7 +352,8 @@ class MultipleShootingNLP:
             wp = ca.vertcat(vp, parts[-2])
         else:
             wp = ca.vertcat(_take(vp, 0, spec.n_params), vp[-1], vp[-1])
-        gap = step(parts[0], u, wp) - parts[-1]
+        implicit = self._implicit_gaps.get(step.name())
+        gap = implicit(parts[0], u, wp, parts[-1]) if implicit is not None else step(parts[0], u, wp) - parts[-1]
         return ca.Function(name, [vx, vp], [gap, ca.SX(0.0)], {"cse": True})
 
     def _tube(self) -> None:

@@ -36,11 +36,13 @@ from collections.abc import Mapping
 from dataclasses import dataclass, field
 from typing import Any
 
-__all__ = ["MPCOptions", "FORMULATIONS", "SOLVERS", "WARM_STARTS"]
+__all__ = ["MPCOptions", "FORMULATIONS", "SOLVERS", "WARM_STARTS", "INTEGRATORS", "DERIVATIVES"]
 
 FORMULATIONS = ("multiple-shooting", "single-shooting")
 SOLVERS = ("ipopt", "sqp")
 WARM_STARTS = ("primal-dual", "primal", "none")
+INTEGRATORS = ("rk4", "trapezoidal")
+DERIVATIVES = ("exact", "finite-difference")
 
 
 @dataclass(frozen=True)
@@ -114,6 +116,14 @@ class MPCOptions:
         Solver output.
     solver_options : mapping
         Extra options passed to the solver plugin (e.g. ``{"ipopt.mu_init": 1e-3}``).
+    integrator : {"rk4", "trapezoidal"}
+        The planning model's rule per integration step (``h / substeps``): ``"rk4"``
+        (default, eq. 23), or the implicit trapezoidal rule of MATLAB's ``nlmpc``
+        (multiple shooting only; :mod:`verimpc.mpc.authors`).
+    derivatives : {"exact", "finite-difference"}
+        ``"finite-difference"``: the constraint Jacobian and the objective gradient by
+        forward differences of the NLP functions (as fmincon does when no derivatives are
+        supplied; needs ``hessian="limited-memory"``; :mod:`verimpc.mpc.authors`).
     """
 
     formulation: str = "multiple-shooting"
@@ -140,6 +150,8 @@ class MPCOptions:
     cache_dir: str | None = None
     verbose: bool = False
     solver_options: Mapping[str, Any] = field(default_factory=dict)
+    integrator: str = "rk4"
+    derivatives: str = "exact"
 
     def __post_init__(self) -> None:
         choices = {
@@ -148,6 +160,8 @@ class MPCOptions:
             "hessian": ("exact", "limited-memory"),
             "warm_start": WARM_STARTS,
             "pinning": ("equality", "penalty"),
+            "integrator": INTEGRATORS,
+            "derivatives": DERIVATIVES,
         }
         for label, allowed in choices.items():
             if getattr(self, label) not in allowed:
@@ -172,6 +186,14 @@ class MPCOptions:
             raise ValueError(f"terminal_penalty must be positive or None, got {self.terminal_penalty!r}")
         if self.max_wall_time is not None and not self.max_wall_time > 0:
             raise ValueError(f"max_wall_time must be positive or None, got {self.max_wall_time!r}")
+        if self.integrator != "rk4" and self.formulation != "multiple-shooting":
+            raise ValueError(f"integrator={self.integrator!r} needs formulation='multiple-shooting'")
+        if self.derivatives != "exact" and (
+            self.hessian != "limited-memory" or self.formulation != "multiple-shooting"
+        ):
+            raise ValueError(
+                f"derivatives={self.derivatives!r} needs hessian='limited-memory' and formulation='multiple-shooting'"
+            )
         if not isinstance(self.solver_options, Mapping):
             raise TypeError("solver_options must be a mapping of solver option names to values")
         object.__setattr__(self, "solver_options", dict(self.solver_options))

@@ -388,12 +388,14 @@ class ReachMPC:
         warm_start: Any = None,
         extra_guesses: Sequence[Any] = (),
         max_attempts: int | None = None,
+        beta_start: Any = None,
     ) -> Iterator[Candidate]:
         """Starting points in the order tried, built lazily (only the ones used cost
         anything): the warm start (``warm_start`` inputs, or the previous solution shifted
-        by one move with its multipliers), the cold-start guesses, then ``extra_guesses``."""
+        by one move with its multipliers), the cold-start guesses, then ``extra_guesses``
+        (with ``beta_start`` as the guesses' ``(beta_lo, beta_hi)``, default ``beta_max``)."""
         form, opts = self.formulation, self.options
-        betas = self._betas(None, b_range)
+        betas = self._betas(beta_start, b_range)
         limit = None if max_attempts is None else max(1, int(max_attempts))
         count = 0
 
@@ -477,6 +479,7 @@ class ReachMPC:
         min_probability: float | None = None,
         hessian: str | None = None,
         accept: Callable[[np.ndarray], bool] | None = None,
+        beta_start: Any = None,
     ) -> MPCResult:
         """Solve the MPC from the initial box ``box0``.
 
@@ -508,6 +511,9 @@ class ReachMPC:
             plan passes ends the search even when the solver did not converge, and is the
             one returned (``success`` still says whether the solver converged).  Without
             it, the search ends at the first converged, feasible attempt.
+        beta_start : (float, float), optional
+            ``(beta_lo, beta_hi)`` of the starting points built from input guesses (clipped
+            to the beta bounds; default ``beta_max``); eq. (27) only.
 
         Returns
         -------
@@ -518,7 +524,7 @@ class ReachMPC:
         lbx, ubx, lbg, b_range = self._bounds(beta_bounds, min_probability)
         best: _Attempt | None = None
         attempts: list[_Attempt] = []
-        for cand in self.candidates(pvec, b_range, warm_start, extra_guesses, max_attempts):
+        for cand in self.candidates(pvec, b_range, warm_start, extra_guesses, max_attempts, beta_start):
             att = self.attempt(cand, pvec, lbx, ubx, lbg, hessian)
             attempts.append(att)
             if best is None or att.key() > best.key():

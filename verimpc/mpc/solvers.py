@@ -208,6 +208,11 @@ class NLPSolver:
         custom = isinstance(nlp, ca.Function)
         self.monitor: IterationMonitor | None = None
         self._warm: ca.Function | None = None
+        if options.derivatives == "finite-difference":
+            from .authors import finite_difference_functions
+
+            functions = {**functions, **finite_difference_functions(nlp)}
+        self.fd_callback = functions.get("fd_callback")  # alive while the solver is
         if options.solver == "ipopt":
             opts = ipopt_options(options)
             if custom:
@@ -237,6 +242,8 @@ class NLPSolver:
             qp_opts: dict = {"error_on_fail": False}
             if options.qpsol == "qrqp":
                 qp_opts.update(print_iter=False, print_header=False, print_info=False)
+            elif options.qpsol == "qpoases":
+                qp_opts.update(printLevel="none")
             elif options.qpsol == "osqp":
                 qp_opts["osqp"] = {"verbose": False, "eps_abs": 1e-6, "eps_rel": 1e-6}
             opts = {
