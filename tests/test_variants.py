@@ -39,7 +39,7 @@ from verimpc.experiments import (
 from verimpc.experiments.report import MATLAB_CSV, load_matlab_costs
 from verimpc.gp import DisturbanceModel, GaussianProcess, sound_bounds
 from verimpc.models.multirotor_scenario import MULTIROTOR_GOAL, multirotor_problem
-from verimpc.mpc import GPSurrogate, verify_plan
+from verimpc.mpc import GPSurrogate, MPCStatus, verify_plan
 from verimpc.mpc.authors import SampledGamma, authors_sample_points, exit_flag, sampled_gamma
 
 STEPS = 2
@@ -245,6 +245,10 @@ def test_exit_flag_mapping():
     assert exit_flag(res("Infeasible_Problem_Detected")) == -1
     assert exit_flag(res("Restoration_Failed")) == -1
     assert exit_flag(res("Solve_Succeeded", inputs=np.full((7, 2), np.nan))) == -1
+    # an MPCResult: its solver's own string decides, not the summary status
+    limit = type("R", (), {"status": MPCStatus.NOT_CONVERGED, "solver_status": "Maximum_Iterations_Exceeded"})
+    limit.feasible, limit.inputs = False, np.zeros((7, 2))
+    assert exit_flag(limit()) == 0
 
 
 def test_authors_acceptance_applies_an_unverified_iteration_limit_plan():
@@ -257,7 +261,7 @@ def test_authors_acceptance_applies_an_unverified_iteration_limit_plan():
         ctrl = CostAwareController(problem, acceptance=acceptance, mpc_options={"max_iter": 2})
         runs[acceptance] = run_strategy(problem, "Pessimism", controller=ctrl, max_steps=1, keep_plans=True)
     ours, theirs = runs["certified"], runs["authors"]
-    assert ours.statuses == theirs.statuses == ["Maximum_Iterations_Exceeded"]
+    assert ours.statuses == theirs.statuses == [MPCStatus.NOT_CONVERGED]
     assert ours.accepted == [False] and ours.failure == "infeasible" and ours.steps == 0
     assert theirs.accepted == [True] and theirs.steps == 1 and theirs.cost > 0
     plan = theirs.plans[0]["inputs"]
@@ -532,14 +536,14 @@ def test_optimism_checks_name_their_variant():
         for i in range(25)
     ]
     ours = check_optimism(runs=runs)
-    assert ours.name == "optimism" and ours.passed
+    assert ours.name == "optimism" and ours.success
     assert ours.details["variant"]["name"] == "ours" and "sound" in ours.details["variant"]["planner"]
     assert ours.details["verdict"].startswith("[variant ours]")
     theirs = check_optimism_authors_conditions(runs=runs)
     assert theirs.name == "optimism_authors_conditions"
     assert theirs.details["variant"]["name"] == "authors"
     if theirs.status != "not available":
-        assert theirs.passed and "not sound" in theirs.details["variant"]["planner"]
+        assert theirs.success and "not sound" in theirs.details["variant"]["planner"]
     assert not get("optimism_authors_conditions").gating and not get("optimism").gating
 
 
@@ -729,7 +733,7 @@ def test_authors_solver_starts_from_the_last_applied_move():
     applied = calls[0][1].inputs[0]
     assert np.allclose(second["warm_start"], np.tile(applied, (problem.D, 1)))
     assert second["beta_start"] == (calls[0][1].beta_lo, calls[0][1].beta_hi)
-    assert calls[0][1].status == "Maximum_Iterations_Exceeded" and calls[0][1].attempts == 1
+    assert calls[0][1].solver_status == "Maximum_Iterations_Exceeded" and calls[0][1].attempts == 1
     solver = ctrl.mpc("gp", "final").solver
     assert solver.fd_callback is not None and solver.fd_callback.fd.evaluations > 0
 

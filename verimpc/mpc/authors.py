@@ -303,12 +303,14 @@ def exit_flag(result: Any) -> int:
     Parameters
     ----------
     result : MPCResult
-        Needs ``status``, ``inputs`` and ``feasible``.
+        Needs ``solver_status`` (the solver's own string; or ``status`` when that is the
+        solver's string), ``inputs`` and ``feasible``.
     """
     inputs = np.asarray(getattr(result, "inputs", np.array([np.nan])), dtype=float)
     if inputs.size == 0 or not np.all(np.isfinite(inputs)):
         return -1
-    status = str(result.status)
+    # the solver's own return status (MPCResult.solver_status), else a plain status string
+    status = str(getattr(result, "solver_status", "") or result.status)
     if status in _CONVERGED:
         return 1
     if status in ITERATION_LIMIT_STATUSES:
