@@ -113,6 +113,7 @@ def check_optimism(
     variant: Any = "ours",
     name: str = "optimism",
     claim: str = CLAIM,
+    mpc_options: dict | None = None,
 ) -> CheckResult:
     """The Sec. 8.2 claim as a paired test (see the module docstring).
 
@@ -133,6 +134,9 @@ def check_optimism(
         The campaign variant (:mod:`verimpc.experiments.variants`; default ``"ours"``).
     name, claim : str
         Name and claim of the result.
+    mpc_options : dict, optional
+        :class:`~verimpc.mpc.MPCOptions` fields of a fresh campaign (the variant's own
+        switches still take precedence).
 
     Returns
     -------
@@ -173,7 +177,13 @@ def check_optimism(
             with tempfile.TemporaryDirectory(prefix="verimpc_optimism_") as tmp:
                 target = Path(out) if out is not None else Path(tmp)
                 path = multirotor_campaign(
-                    seeds, strategies, out=target, max_steps=max_steps, progress=progress, variant=v
+                    seeds,
+                    strategies,
+                    out=target,
+                    max_steps=max_steps,
+                    progress=progress,
+                    variant=v,
+                    mpc_options=mpc_options,
                 )
                 records = [r for r in load_runs(path) if int(r["seed"]) in seeds and r["strategy"] in strategies]
             source = (
@@ -258,17 +268,37 @@ def check_optimism_authors_conditions(
     level: float = 0.99,
     progress: bool = False,
 ) -> CheckResult:
-    """:func:`check_optimism` under the authors' planner (variant ``authors``); the quick
-    version runs 3 seeds (their script groups: Pessimism, Opt4, Best and Opt3, Opt2, Opt5)
-    with at most :data:`QUICK_MAX_STEPS` steps.  Reported, never gating."""
-    return check_optimism(
+    """:func:`check_optimism` under the authors' planner (variant ``authors``).  Reported,
+    never gating.
+
+    The full version runs the ``authors`` variant.  The quick version runs 3 seeds with at
+    most :data:`QUICK_MAX_STEPS` steps under every authors' switch except ``solver`` (their
+    sampled bound, unverified acceptance, trapezoidal rule and script break) with the NLP
+    interpreted: the SQP stand-in of ``solver=authors`` takes 1-6 minutes per solve on two
+    cores (every solve runs to its 600 iterations), which no quick run can afford.  The
+    result's details say which variant ran (``details["quick_scope"]``)."""
+    from verimpc.experiments import parse_variant
+
+    variant = parse_variant("authors")
+    mpc_options = None
+    if quick and runs is None:
+        variant = variant.replace(solver="ours")
+        mpc_options = {"jit": False}
+    res = check_optimism(
         quick=quick,
         seed=seed,
         runs=runs,
         out=out,
         level=level,
         progress=progress,
-        variant="authors",
+        variant=variant,
         name="optimism_authors_conditions",
         claim=CLAIM_AUTHORS,
+        mpc_options=mpc_options,
     )
+    if mpc_options is not None:
+        res.details["quick_scope"] = (
+            f"quick: variant {variant.name} (every authors' switch but solver, whose SQP stand-in takes "
+            "1-6 min per solve); run without --quick for the full 'authors' variant"
+        )
+    return res

@@ -542,9 +542,32 @@ def test_optimism_checks_name_their_variant():
     theirs = check_optimism_authors_conditions(runs=runs)
     assert theirs.name == "optimism_authors_conditions"
     assert theirs.details["variant"]["name"] == "authors"
-    if theirs.status != "not available":
+    if theirs.status != "not-available":
         assert theirs.success and "not sound" in theirs.details["variant"]["planner"]
     assert not get("optimism_authors_conditions").gating and not get("optimism").gating
+
+
+def test_quick_authors_check_runs_every_switch_but_the_solver(monkeypatch, tmp_path):
+    """The quick authors' check cannot afford the 600-iteration SQP stand-in: it must run
+    the other four switches, interpreted, and say so; the full check keeps ``authors``."""
+    import verimpc.experiments as experiments
+    from proofs_checks.optimism import check_optimism_authors_conditions
+
+    seen = {}
+
+    def fake_campaign(seeds, strategies, *, out, max_steps, progress, variant, mpc_options):
+        seen.update(variant=variant, mpc_options=mpc_options, seeds=list(seeds), max_steps=max_steps)
+        raise RuntimeError("stop here")
+
+    monkeypatch.setattr(experiments, "multirotor_campaign", fake_campaign)
+    with pytest.raises(RuntimeError, match="stop here"):
+        check_optimism_authors_conditions(quick=True, out=tmp_path)
+    assert seen["variant"].changed == ("bounds", "acceptance", "discretisation", "failure")
+    assert seen["mpc_options"] == {"jit": False} and len(seen["seeds"]) == 3
+    seen.clear()
+    with pytest.raises(RuntimeError, match="stop here"):
+        check_optimism_authors_conditions(quick=False, out=tmp_path)
+    assert seen["variant"].name == "authors" and seen["mpc_options"] is None
 
 
 # ---------------------------------------------------------------------------- the trapezoidal rule
@@ -658,6 +681,21 @@ def test_mpc_option_combinations_are_checked():
 
 
 # ---------------------------------------------------------------------------- solver=authors
+def test_finite_difference_derivatives_keep_the_nlp_interpreted(monkeypatch):
+    """The differences are coloured by the Jacobian's sparsity, which CasADi cannot read
+    through compiled block functions: with a compiler present (``VERIMPC_JIT`` unset or 1)
+    the finite-difference NLP must still stay interpreted, and ``jit=True`` is refused."""
+    from verimpc.mpc import MPCOptions
+
+    monkeypatch.setenv("VERIMPC_JIT", "1")
+    assert MPCOptions().compile is True
+    fd = MPCOptions(derivatives="finite-difference", hessian="limited-memory")
+    assert fd.compile is False
+    assert fd.replace(jit=False).compile is False
+    with pytest.raises(ValueError, match="jit"):
+        MPCOptions(derivatives="finite-difference", hessian="limited-memory", jit=True)
+
+
 def test_finite_difference_jacobian_matches_the_exact_one():
     """Forward differences on colour groups give the exact Jacobian to O(sqrt(eps)) with
     far fewer evaluations than one per column."""

@@ -123,7 +123,10 @@ class MPCOptions:
     derivatives : {"exact", "finite-difference"}
         ``"finite-difference"``: the constraint Jacobian and the objective gradient by
         forward differences of the NLP functions (as fmincon does when no derivatives are
-        supplied; needs ``hessian="limited-memory"``; :mod:`verimpc.mpc.authors`).
+        supplied; needs ``hessian="limited-memory"``; :mod:`verimpc.mpc.authors`).  The
+        NLP functions then stay interpreted (``jit`` resolves to False and ``jit=True`` is
+        refused): the colouring of the differences needs the Jacobian's sparsity pattern,
+        which CasADi cannot propagate through compiled (``External``) block functions.
     """
 
     formulation: str = "multiple-shooting"
@@ -194,6 +197,11 @@ class MPCOptions:
             raise ValueError(
                 f"derivatives={self.derivatives!r} needs hessian='limited-memory' and formulation='multiple-shooting'"
             )
+        if self.derivatives == "finite-difference" and self.jit:
+            raise ValueError(
+                "derivatives='finite-difference' needs jit=False or None: the sparsity of the "
+                "differenced Jacobian cannot be read through compiled functions"
+            )
         if not isinstance(self.solver_options, Mapping):
             raise TypeError("solver_options must be a mapping of solver option names to values")
         object.__setattr__(self, "solver_options", dict(self.solver_options))
@@ -201,7 +209,10 @@ class MPCOptions:
 
     @property
     def compile(self) -> bool:
-        """Whether the NLP functions are compiled (``jit``, resolved for None)."""
+        """Whether the NLP functions are compiled (``jit``, resolved for None; never with
+        finite-difference derivatives)."""
+        if self.derivatives == "finite-difference":
+            return False
         if self.jit is not None:
             return bool(self.jit)
         import os
