@@ -161,6 +161,7 @@ GROUPS: dict[str, Group] = {
             "tests/test_auto_property.py",
             "tests/test_power_decomposition.py",
             "tests/test_power_bad_input.py",
+            "tests/test_power_auto.py",
         ),
         ("-k", "not test_random_systems_condition_one_and_soundness"),
     ),
