@@ -118,7 +118,21 @@ def _stat(values, q):
     return float(np.percentile(a, q)) if a.size else float("nan")
 
 
-def bench_problem(name: str, label: str, steps: int) -> dict:
+#: the step-time targets of issue 13 (s): the default ``--budgets`` of the real-time mode
+TARGET_BUDGETS = {"boat": 0.05, "icy_vehicle": 0.025, "wind_multirotor": 0.05}
+
+
+def _budgets(spec: str, name: str) -> list:
+    """``--budgets``: '' (none), or comma-separated seconds and ``target`` (the problem's
+    step-time target)."""
+    out = []
+    for item in (s.strip() for s in spec.split(",")):
+        if item:
+            out.append(TARGET_BUDGETS[name] if item == "target" else float(item))
+    return out
+
+
+def bench_problem(name: str, label: str, steps: int, budget: float | None = None) -> dict:
     problem = _problem(name)
     options = FORMULATIONS[label]
     kwargs = CONTROLLER.get(label, {})
@@ -147,7 +161,7 @@ def bench_problem(name: str, label: str, steps: int) -> dict:
         started.append(time.perf_counter() - t_start)
 
     ctrl.start = start
-    res = run_algorithm1(problem, max_steps=steps, controller=ctrl, assume_safe=name != "boat")
+    res = run_algorithm1(problem, max_steps=steps, controller=ctrl, assume_safe=name != "boat", step_budget=budget)
     split = {
         "functions": 0.0,
         "monitor": 0.0,
@@ -177,7 +191,7 @@ def bench_problem(name: str, label: str, steps: int) -> dict:
     step_iters = [sum(i for _t, _tm, i in rec.bench_solves) for rec in solving]
     return {
         "problem": name,
-        "formulation": label,
+        "formulation": label if budget is None else f"{label}@{1e3 * budget:g}ms",
         "build": build,
         "start": sum(started),
         "status": status,
@@ -281,6 +295,11 @@ def main(argv=None) -> int:
     ap.add_argument("--campaign-seeds", default="501-503", help="'' to skip the campaign")
     ap.add_argument("--campaign-strategies", default="Pessimism,Opt2")
     ap.add_argument("--workers", type=int, default=2)
+    ap.add_argument(
+        "--budgets",
+        default="",
+        help="real-time mode rows of the 'new' formulation: step budgets in s and/or 'target' (e.g. 'target,0.2')",
+    )
     args = ap.parse_args(argv)
     labels = [s.strip() for s in args.formulations.split(",") if s.strip()]
     print(f"load average {os.getloadavg()[0]:.2f} on {os.cpu_count()} CPUs")
@@ -292,12 +311,14 @@ def main(argv=None) -> int:
     print(head)
     rows = []
     for name in [p.strip() for p in args.problems.split(",") if p.strip()]:
-        for label in labels:
-            r = bench_problem(name, label, args.steps)
+        runs = [(label, None) for label in labels] + [("new", b) for b in _budgets(args.budgets, name)]
+        for label, budget in runs:
+            r = bench_problem(name, label, args.steps, budget)
             rows.append(r)
             sp = r["split"]
             print(
-                f"{name:16s} {label:4s} {r['build']:8.2f} {r['status']:>11s} {r['start']:8.2f} {r['median']:9.3f} "
+                f"{name:16s} {r['formulation']:4s} {r['build']:8.2f} {r['status']:>11s} {r['start']:8.2f} "
+                f"{r['median']:9.3f} "
                 f"{r['p95']:9.3f} {r['median'] / r['h']:6.2f} {r['iterations']:4.0f} {r['step_iterations']:6.0f}  "
                 + " / ".join(f"{100 * sp[k]:.0f}%" for k in sp)
                 + "  (ms per step: "

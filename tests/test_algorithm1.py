@@ -207,3 +207,38 @@ def test_solver_out_of_iterations_never_applies_an_unverified_plan():
         if rec.mode == "fallback":
             assert rec.reasons
     assert check_persistent_safety(res).success
+
+
+def test_a_step_budget_bounds_the_solves_and_keeps_every_plan_certified(boat_controller, monkeypatch):
+    """Real-time mode (``step_budget``): with a budget far below one Ipopt iteration every
+    solve is cut at its deadline, no restart or re-seeding is tried (the nominal seed only
+    once: later goal solves continue the cut one), and still only certified plans are
+    applied (or the stored plan falls back): no unsafe state, the Theorem 1 check passes,
+    and the deadlines are cleared after each step."""
+    problem = boat_problem()
+    seeds: list = []
+    nominal_solve = boat_controller.nominal.solve
+    monkeypatch.setattr(boat_controller.nominal, "solve", lambda *a, **k: seeds.append(1) or nominal_solve(*a, **k))
+    res = run_algorithm1(problem, max_steps=3, controller=boat_controller, assume_safe=True, step_budget=1e-4)
+    assert len(seeds) == 1
+    assert res.violations == []
+    solved = [r for r in res.records if r.goal_status or r.explore_status]
+    assert solved
+    for rec in solved:
+        assert rec.goal_status in ("Deadline_Reached", "Exception")
+        assert rec.explore_status in ("", "Deadline_Reached")
+        if rec.mode != "fallback":  # an applied new plan carries its certificate
+            cert = rec.goal_certificate if rec.mode == "goal" else rec.explore_certificate
+            assert cert is not None and cert.success
+    check = check_persistent_safety(res)
+    assert check.success, check.details["failures"]
+    assert all(m.deadline is None for m in (boat_controller.goal, boat_controller.explore, boat_controller.nominal))
+
+
+def test_a_step_budget_is_validated(boat_controller):
+    problem = boat_problem()
+    for bad in (0.0, -1.0, float("nan"), "fast"):
+        with pytest.raises(ValueError, match="step_budget"):
+            boat_controller.start(problem, step_budget=bad)
+    with pytest.raises(ValueError, match="goal_share"):
+        boat_controller.start(problem, step_budget=0.1, goal_share=0.0)

@@ -18,6 +18,7 @@ from verimpc.mpc import (
     GoalDistanceCost,
     GPSurrogate,
     InputForceCost,
+    MPCStatus,
     ReachMPC,
     hull_separation,
     verify_plan,
@@ -200,6 +201,26 @@ def test_gp_surrogate_tracks_the_posterior_and_rebinds():
     assert sur.values().shape == params.shape and not np.allclose(sur.values(), params)
     with pytest.raises(ValueError, match="same components"):
         sur.rebind(type(model)(model.gps[:1], model.inputs[:1]))
+
+
+def test_gp_surrogate_values_are_refitted_exactly_when_the_data_change():
+    """``values()`` is cached per data version: repeated calls give the fit of the current
+    data (equal to a fresh surrogate's), a new observation or a rebound model a new fit,
+    and the returned array is the caller's own (mutating it changes nothing)."""
+    prob = boat_problem()
+    model = prob.disturbance_model()
+    sur = GPSurrogate(model, prob.gp_domain)
+    first = sur.values()
+    first[:] = np.nan  # the caller's copy
+    again = sur.values()
+    np.testing.assert_array_equal(again, GPSurrogate(model, prob.gp_domain).values())
+    x = np.array([0.0, 0.0, 3.0, 4.0])
+    model.observe(x, prob.true_disturbance(x))
+    after = sur.values()
+    assert not np.allclose(after, again)
+    np.testing.assert_array_equal(after, GPSurrogate(model, prob.gp_domain).values())
+    sur.rebind(prob.disturbance_model())
+    np.testing.assert_array_equal(sur.values(), again)
 
 
 def test_beta_bounds_and_chance_constraint_overrides():
@@ -405,3 +426,59 @@ def test_accept_with_betas_gets_the_plans_confidence_multipliers():
     np.testing.assert_array_equal(res.inputs, inputs)
     assert (res.beta_lo, res.beta_hi) == (b_lo, b_hi)
     assert all(1.0 - 1e-9 <= b <= 2.5 + 1e-9 for _u, bs in asked for b in bs)
+
+
+# ----------------------------------------------------------------- deadlines (real time)
+def test_a_passed_deadline_returns_the_start_after_one_attempt():
+    """``solve(deadline=...)`` already passed: one attempt, stopped at Ipopt's first
+    callback (no iteration), status DEADLINE; the plan returned is the start (here the only
+    guess), and the cut solve is kept as the next warm start (continued, not re-seeded)."""
+    import time
+
+    mpc = _constant_boat_mpc(SAFE, max_iter=150)
+    assert not mpc.has_warm_start
+    res = mpc.solve(BOX0, deadline=time.perf_counter())
+    assert res.status == MPCStatus.DEADLINE and res.solver_status == "Deadline_Reached"
+    assert not res.success and res.attempts == 1 and res.iterations == 0
+    np.testing.assert_allclose(res.inputs, np.zeros((5, 2)), atol=1e-12)
+    assert "step budget" in res.message
+    assert mpc.has_warm_start
+    # the attribute is the default deadline; a later solve without one runs to its end
+    mpc.deadline = time.perf_counter()
+    assert mpc.solve(BOX0, max_attempts=1).status == MPCStatus.DEADLINE
+    mpc.deadline = None
+    full = mpc.solve(BOX0)
+    assert full.status != MPCStatus.DEADLINE and full.iterations > 0
+
+
+def test_a_deadline_needs_the_ipopt_monitor():
+    import time
+
+    mpc = _constant_boat_mpc(SAFE, max_iter=5, monitor=False)
+    with pytest.raises(ValueError, match="deadline"):
+        mpc.solve(BOX0, deadline=time.perf_counter() + 10.0)
+
+
+def test_the_monitor_stops_at_its_deadline_with_the_best_plan_so_far():
+    """The first callback after the deadline judges the waiting iterates and stops: the
+    best feasible iterate seen (not the last one) is the answer; before it, nothing stops."""
+    import casadi as ca
+
+    from verimpc.mpc.solvers import IterationMonitor
+
+    mon = IterationMonitor("deadline_mon", 1, 0, patience=50, rel_tol=1e-3, feas_tol=1e-6)
+    mon.judge_every = 10
+    mon.bounds = (np.array([-1.0]), np.array([1.0]), np.zeros(0), np.zeros(0))
+    mon.deadline = float("inf")
+
+    def feed(x, f):
+        return int(mon.eval([ca.DM([x]), ca.DM(f), ca.DM(0, 1), ca.DM([0.0]), ca.DM(0, 1), ca.DM(0, 1)])[0])
+
+    assert [feed(x, f) for x, f in ((0.5, 3.0), (0.2, 1.0), (2.0, 0.5))] == [0, 0, 0]
+    assert mon.best_x is None  # (lazy: nothing judged yet)
+    mon.deadline = 0.0  # passed
+    assert feed(3.0, 0.1) == 1
+    assert mon.timed_out and mon.stopped and not mon.accepted and mon.stop_call == 4
+    assert float(mon.best_x[0]) == 0.2  # the feasible iterate of least objective
+    mon.reset()
+    assert not mon.timed_out and not mon.stopped

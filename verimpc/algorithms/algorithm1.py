@@ -391,13 +391,15 @@ def seeded_goal_solve(
     ``accept_plan(inputs)`` (the same test on a plan) is passed to the goal solves
     (``ReachMPC.solve(accept=...)``: asked during the solves too, so a solve stops at its
     first accepted plan)."""
-    if nominal is None:
+    if nominal is None or (goal_mpc.deadline is not None and goal_mpc.has_warm_start):
+        # (real-time mode: a goal solve cut by its deadline is continued from where it
+        # stopped, shifted by one move, instead of being re-seeded every control period)
         return goal_mpc.solve(box0, accept=accept_plan)
     c = box0.center
     seed = nominal.solve(Box(c, c), max_attempts=2)
     res = goal_mpc.solve(box0, warm_start=seed.inputs, max_attempts=1, accept=accept_plan)
     first_ok = accept(res) if accept is not None else (res.success and res.terminal_violation <= 1e-6)
-    if first_ok:
+    if first_ok or out_of_time(goal_mpc):
         res.wall_time += seed.wall_time
         return res
     other = goal_mpc.solve(box0, max_attempts=1, accept=accept_plan)
@@ -407,6 +409,12 @@ def seeded_goal_solve(
         best = other if other.terminal_violation < res.terminal_violation else res
     best.wall_time = res.wall_time + other.wall_time + seed.wall_time
     return best
+
+
+def out_of_time(mpc: ReachMPC) -> bool:
+    """Whether the solve deadline of ``mpc`` (:attr:`ReachMPC.deadline`, set by a step
+    budget) has passed: no further solve is started then."""
+    return mpc.deadline is not None and time.perf_counter() >= mpc.deadline
 
 
 def _default_solver(
@@ -431,7 +439,7 @@ def _default_solver(
         # ends the search, converged or not (the plan is certified again, from the memo)
         certified = None if accept_explore is None else (lambda inputs: accept_explore(inputs, box0))
         res = mpc.solve(box0, accept=certified)
-        if not res.success and not (certified is not None and certified(res.inputs)):
+        if not res.success and not out_of_time(mpc) and not (certified is not None and certified(res.inputs)):
             # one seeded random restart (gentle inputs around the box centre)
             c, half = mpc.input_box.center, 0.5 * mpc.input_box.width
             guess = c + 0.2 * half * rng.uniform(-1.0, 1.0, size=(mpc.D, mpc.system.m))
@@ -466,6 +474,8 @@ class _RunState:
     last_certificate: tuple | None = None
     certificate_time: float = 0.0
     forever: bool = False  # pi_safe's invariance certificate covers every stored plan's end box
+    step_budget: float | None = None  # solver time per control period (real-time mode)
+    goal_share: float = 0.5
 
 
 class Algorithm1Controller:
@@ -556,11 +566,22 @@ class Algorithm1Controller:
         verify_refine: int = 4,
         verify_margin: float = 1e-3,
         tail_steps: int | None = None,
+        step_budget: float | None = None,
+        goal_share: float = 0.5,
     ) -> None:
         """Begin a run of ``problem`` (fresh GP data, the initial all-``pi_safe`` plan).
 
         Raises ``ValueError`` when that initial plan is not certified safe from the
         initial box (Lemma 1's base case).  See :func:`run_algorithm1` for the options."""
+        if step_budget is not None:
+            if not (isinstance(step_budget, (int, float)) and np.isfinite(step_budget) and step_budget > 0):
+                raise ValueError(f"step_budget must be a positive number of seconds or None, got {step_budget!r}")
+            if not (self.options.solver == "ipopt" and self.options.monitor):
+                raise ValueError(
+                    "step_budget needs Ipopt with the iteration monitor (mpc_options solver='ipopt', monitor=True)"
+                )
+        if not (isinstance(goal_share, (int, float)) and 0.0 < goal_share <= 1.0):
+            raise ValueError(f"goal_share must lie in (0, 1], got {goal_share!r}")
         model = problem.disturbance_model()
         self.bind(model)
         # sound GP bounds on tables over the problem's domain (rebuilt when data change)
@@ -592,6 +613,8 @@ class Algorithm1Controller:
             1 if tail_steps is None else int(tail_steps),
             [None] * problem.D,
         )
+        run.step_budget = None if step_budget is None else float(step_budget)
+        run.goal_share = float(goal_share)
         run.forever, why = forever_fallback(problem)
         log.info("%s: fallback %s (%s)", problem.name, "for ever" if run.forever else "on finite tails", why)
         if run.forever:  # the initial box lies in the certified region: pi_safe is safe for ever
@@ -739,8 +762,19 @@ class Algorithm1Controller:
             rec.mode = "goal"
             run.plan = run.goal_queue + [None] * (D - len(run.goal_queue))
             run.goal_queue = run.goal_queue[1:]
-        elif not self._try_goal(rec) and not self._try_explore(rec):
-            self._fallback(rec)
+        else:
+            mpcs = [m for m in (self.goal, self.nominal, self.explore) if m is not None]
+            if run.step_budget is not None:  # real-time mode: the solves of this period share the budget
+                self.goal.deadline = t0 + run.goal_share * run.step_budget
+                if self.nominal is not None:
+                    self.nominal.deadline = self.goal.deadline
+                self.explore.deadline = t0 + run.step_budget
+            try:
+                if not self._try_goal(rec) and not self._try_explore(rec):
+                    self._fallback(rec)
+            finally:
+                for m in mpcs:
+                    m.deadline = None
         rec.plan = list(run.plan)
         rec.tail_tube = run.plan_tail
         rec.plan_tube, rec.plan_origin, rec.plan_offset, rec.plan_kind = (
@@ -795,6 +829,8 @@ def run_algorithm1(
     samples_per_step: int = 41,
     tail_steps: int | None = None,
     assume_safe: bool = False,
+    step_budget: float | None = None,
+    goal_share: float = 0.5,
 ) -> Algorithm1Result:
     """Run Algorithm 1 on the true continuous-time system (native BLAS pools limited to one
     thread during the run).
@@ -840,6 +876,17 @@ def run_algorithm1(
         makes the run refuse a problem whose ``pi_safe`` fails it.  The initial
         all-``pi_safe`` plan must be certified safe from the initial box in any case
         (Lemma 1's base case), else ``ValueError``.
+    step_budget : float, optional
+        Real-time mode: the wall time (s) the MPC solves of one control period may take.
+        The goal solves (with their nominal seed) stop at ``goal_share`` of it, the
+        explore solve at the whole budget (:attr:`verimpc.mpc.ReachMPC.deadline`: Ipopt
+        stops at its first iteration past the deadline with its best plan so far, and no
+        further start or restart is tried).  Whatever plan comes back is certified as
+        always (:func:`verify_plan`, on top of the budget), and without a certified plan
+        the step falls back on the stored one (lines 11-12), so safety does not depend on
+        the budget; only how soon the goal is reached does.  None (default): no limit.
+    goal_share : float
+        The goal solves' share of ``step_budget`` (0 < share <= 1).
 
     Returns
     -------
@@ -861,7 +908,14 @@ def run_algorithm1(
     if controller is None:
         controller = Algorithm1Controller(problem, mpc_options=mpc_options, surrogate_options=surrogate_options)
     controller.start(
-        problem, seed=seed, solve=solve, verify_refine=verify_refine, verify_margin=verify_margin, tail_steps=tail_steps
+        problem,
+        seed=seed,
+        solve=solve,
+        verify_refine=verify_refine,
+        verify_margin=verify_margin,
+        tail_steps=tail_steps,
+        step_budget=step_budget,
+        goal_share=goal_share,
     )
     trace = run_closed_loop(controller, problem, max_steps, samples_per_step=samples_per_step, progress=progress)
     k = trace.steps

@@ -82,6 +82,9 @@ class MPCStatus(ResultStatus):
     INFEASIBLE_POINT = "infeasible-point"
     #: the solver returned NaN or inf
     NON_FINITE = "non-finite"
+    #: the solve's deadline passed before the solver converged (the best plan found by
+    #: then is returned; :meth:`ReachMPC.solve`'s ``deadline``)
+    DEADLINE = "deadline"
     #: the solver raised (an evaluation error inside its callbacks)
     SOLVER_ERROR = "solver-error"
 
@@ -91,6 +94,7 @@ _REMEDY = {
     MPCStatus.INFEASIBLE_POINT: "the constraints may be infeasible from this box; loosen the target or the margin",
     MPCStatus.NON_FINITE: "check the disturbance provider and the input box for unbounded values",
     MPCStatus.SOLVER_ERROR: "see the log for the solver's exception",
+    MPCStatus.DEADLINE: "allow more time per solve (the step budget) or warm start closer to a plan",
 }
 
 
@@ -286,6 +290,9 @@ class ReachMPC:
         if not self._guesses:
             self._guesses = [np.tile(input_box.center, (spec.D, 1))]
         self._last: tuple[np.ndarray, np.ndarray | None, np.ndarray | None] | None = None
+        #: default ``deadline`` of :meth:`solve` (a ``time.perf_counter()`` value or None); a
+        #: closed loop with a step budget sets it for the solves of one control period
+        self.deadline: float | None = None
         self.build_time = time.perf_counter() - start
         log.info(
             "%s: %s NLP with %d variables and %d constraints built in %.2f s",
@@ -325,6 +332,12 @@ class ReachMPC:
     def reset(self) -> None:
         """Forget the warm start."""
         self._last = None
+
+    @property
+    def has_warm_start(self) -> bool:
+        """Whether a previous solution (or a solve cut by its deadline) is stored to start
+        the next solve from (shifted by one move)."""
+        return self._last is not None
 
     def shifted_inputs(self) -> np.ndarray | None:
         """The previous converged inputs shifted by one move (last move repeated)."""
@@ -444,6 +457,7 @@ class ReachMPC:
         hessian: str | None = None,
         accept: Callable[..., bool] | None = None,
         accept_betas: bool = False,
+        deadline: float | None = None,
     ) -> _Attempt:
         """One solver run from ``cand``; the point is judged with its tube re-integrated.
         ``accept(inputs)`` (``accept(inputs, (beta_lo, beta_hi))`` with ``accept_betas``) is
@@ -466,7 +480,10 @@ class ReachMPC:
 
         try:
             solver = self.solver_for(hessian)
-            out = solver.solve(cand.x0, pvec, lbx, ubx, lbg, form.ubg, cand.lam_x0, cand.lam_g0, check, accept=in_solve)
+            timed = {} if deadline is None else {"deadline": deadline}
+            out = solver.solve(
+                cand.x0, pvec, lbx, ubx, lbg, form.ubg, cand.lam_x0, cand.lam_g0, check, accept=in_solve, **timed
+            )
         except RuntimeError as exc:  # evaluation errors inside the solver's callbacks
             log.warning("%s: solver raised %s", self.name, exc)
             return _Attempt(False, float("inf"), "Exception", cand.x0, float("nan"), None)
@@ -511,6 +528,7 @@ class ReachMPC:
         accept: Callable[..., bool] | None = None,
         beta_start: Any = None,
         accept_betas: bool = False,
+        deadline: float | None = None,
     ) -> MPCResult:
         """Solve the MPC from the initial box ``box0``.
 
@@ -550,18 +568,32 @@ class ReachMPC:
         accept_betas : bool
             Call ``accept(inputs, (beta_lo, beta_hi))`` with the plan's confidence
             multipliers too (the Monte Carlo certificate checks them, eq. 27).
+        deadline : float, optional
+            A ``time.perf_counter()`` value (default: the attribute :attr:`deadline`, None
+            for none): Ipopt stops at its first iteration after it (the iteration monitor,
+            which must be on) with the best plan of the attempt so far (solver status
+            ``"Deadline_Reached"``, :attr:`MPCStatus.DEADLINE`), and no further start is
+            tried after it; the first start is always tried, so a solve whose deadline has
+            passed returns (about) its starting point, e.g. the shifted previous plan.  The
+            real-time mode of the closed loops (``step_budget``); whatever is returned is
+            still certified before it is applied.
 
         Returns
         -------
         MPCResult
         """
         start = time.perf_counter()
+        deadline = self.deadline if deadline is None else float(deadline)
+        if deadline is not None and not (self.options.solver == "ipopt" and self.options.monitor):
+            raise ValueError("deadline needs Ipopt with the iteration monitor (options solver='ipopt', monitor=True)")
         pvec = self.parameters(box0, params, beta)
         lbx, ubx, lbg, b_range = self._bounds(beta_bounds, min_probability)
         best: _Attempt | None = None
         attempts: list[_Attempt] = []
         for cand in self.candidates(pvec, b_range, warm_start, extra_guesses, max_attempts, beta_start):
-            att = self.attempt(cand, pvec, lbx, ubx, lbg, hessian, accept, accept_betas)
+            if attempts and deadline is not None and time.perf_counter() >= deadline:
+                break  # out of time: no further start
+            att = self.attempt(cand, pvec, lbx, ubx, lbg, hessian, accept, accept_betas, deadline)
             attempts.append(att)
             if best is None or att.key() > best.key():
                 best = att
@@ -600,9 +632,11 @@ class ReachMPC:
             b_lo, b_hi = float(b[0]), float(b[1])
         else:
             b_lo = b_hi = float(pvec[-1])
-        if best.ok and best.output is not None:
-            self._last = (xs.copy(), best.output.lam_x.copy(), best.output.lam_g.copy())
         finite = bool(np.all(np.isfinite(xs)))
+        if best.output is not None and (best.ok or (best.status == "Deadline_Reached" and finite)):
+            # the next warm start; a solve cut by its deadline is continued from where it
+            # stopped (real-time iterations: the optimisation carries over the control periods)
+            self._last = (xs.copy(), best.output.lam_x.copy(), best.output.lam_g.copy())
         tube = form.tube(xs, pvec, inputs) if finite else None
         iterations = sum(a.output.iterations for a in attempts if a.output is not None)
         timings: dict = {"solver": 0.0}
@@ -622,6 +656,8 @@ class ReachMPC:
             status = MPCStatus.SOLVER_ERROR
         elif not finite:
             status = MPCStatus.NON_FINITE
+        elif best.status == "Deadline_Reached":
+            status = MPCStatus.DEADLINE
         elif best.status in CONVERGED_STATUSES:
             status = MPCStatus.INFEASIBLE_POINT
         else:

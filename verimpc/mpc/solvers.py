@@ -161,6 +161,10 @@ class IterationMonitor(ca.Callback):
         #: judge the iterates lazily, ``judge_every`` at a time (``MPCOptions.judge_every``;
         #: 1: every iterate when it arrives); see :meth:`finish`
         self.judge_every = 1
+        #: optional wall-clock deadline (a ``time.perf_counter()`` value): the first callback
+        #: after it judges the waiting iterates and stops the solver (``timed_out``), so a
+        #: solve returns its best plan so far within about one iteration of the deadline
+        self.deadline: float | None = None
         self.reset()
         self.construct(name, {})
 
@@ -170,6 +174,7 @@ class IterationMonitor(ca.Callback):
         self.since = 0
         self.stopped = False
         self.accepted = False
+        self.timed_out = False
         self.iterations = 0
         self.judged = 0
         self.accept_time = 0.0
@@ -216,6 +221,11 @@ class IterationMonitor(ca.Callback):
                 float(np.max(g - ubg, initial=0.0)),
             )
         self._pending.append((self.iterations, x, f, viol))
+        if self.deadline is not None and time.perf_counter() >= self.deadline:
+            # out of time: the best plan among the iterates so far is the answer
+            if not self._judge_pending():
+                self.stopped, self.timed_out, self.stop_call = True, True, self.iterations
+            return [1]
         ask = self.accept is not None and self.accept_every and self.iterations % self.accept_every == 0
         if (ask or len(self._pending) >= max(1, self.judge_every)) and self._judge_pending():
             return [1]
@@ -399,11 +409,17 @@ class NLPSolver:
         lam_g0: np.ndarray | None = None,
         check=None,
         accept=None,
+        deadline: float | None = None,
     ) -> SolverOutput:
         """One attempt from ``x0`` (and the multipliers, if given and warm starts of the
         duals are on); ``check`` is the monitor's feasibility test and ``accept`` its
         in-solve acceptance test of a point (see :class:`IterationMonitor`; status
-        ``"Accepted_Plan"`` when it stopped the solver)."""
+        ``"Accepted_Plan"`` when it stopped the solver).  ``deadline`` (a
+        ``time.perf_counter()`` value; needs the monitor) stops the solver at its first
+        iteration after that time with its best plan so far, or its last iterate when none
+        was feasible (status ``"Deadline_Reached"``)."""
+        if deadline is not None and self.monitor is None:
+            raise ValueError("a deadline needs the Ipopt iteration monitor (solver='ipopt', monitor=True)")
         start = time.perf_counter()
         warm = self._warm is not None and lam_x0 is not None and lam_g0 is not None
         solver: ca.Function = self._warm if (warm and self._warm is not None) else self._cold
@@ -415,6 +431,7 @@ class NLPSolver:
             self.monitor.check = check
             self.monitor.accept = accept
             self.monitor.accept_every = int(self.options.accept_every)
+            self.monitor.deadline = None if deadline is None else float(deadline)
             self.monitor.reset()
         with _quiet_qp(self.options, self.name):
             sol = solver(**args)
@@ -429,11 +446,13 @@ class NLPSolver:
         lam_x = np.array(sol["lam_x"]).reshape(-1)
         lam_g = np.array(sol["lam_g"]).reshape(-1)
         mon = self.monitor
+        if mon is not None and mon.timed_out:
+            status = "Deadline_Reached"
         if mon is not None and mon.best_x is not None and (mon.stopped or status not in CONVERGED_STATUSES):
             # the best feasible iterate beats a final point that is not converged
             if mon.accepted:
                 status = "Accepted_Plan"
-            elif mon.stopped:
+            elif mon.stopped and not mon.timed_out:
                 status = "Feasible_Stagnated"
             x = mon.best_x
         iterations = int(stats.get("iter_count", 0))

@@ -117,6 +117,10 @@ class _Component:
         self.safety = float(safety)
         # layout: [a (n_mean), b (n_var), e_mu, e_var, M_1..M_d]
         self.n_params = self.n_mean + self.n_var + 2 + self.d
+        #: (gp, gp.data_version, values) of the last fit: the goal, nominal and explore
+        #: solves of one control period read the same data (the reference to ``gp`` keeps
+        #: its identity from being reused by another object)
+        self._cached: tuple | None = None
 
     @staticmethod
     def _grid(axes: Sequence[np.ndarray]) -> np.ndarray:
@@ -137,7 +141,18 @@ class _Component:
         return np.linalg.solve(G + lam * np.eye(G.shape[0]), Phi.T)
 
     def values(self) -> np.ndarray:
+        """The coefficients and margins for the GP's current data (recomputed only when
+        its data or hyperparameters changed, ``gp.data_version``)."""
         gp = self.gp
+        hit = self._cached
+        if hit is not None and hit[0] is gp and hit[1] == gp.data_version:
+            return hit[2].copy()
+        version = gp.data_version
+        out = self._fit(gp)
+        self._cached = (gp, version, out)
+        return out.copy()
+
+    def _fit(self, gp: Any) -> np.ndarray:
         mu, sd = gp.predict(self.fit_points)
         red = self.sf - sd**2
         a = self.P_mean @ mu
