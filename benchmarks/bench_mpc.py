@@ -177,14 +177,17 @@ def bench_problem(name: str, label: str, steps: int, budget: float | None = None
         fun = sum(v for _t, tm, _i in rec.bench_solves for k, v in tm.items() if k.startswith("t_wall_nlp"))
         solver = sum(tm.get("solver", 0.0) for _t, tm, _i in rec.bench_solves)
         # the monitor's callback time without its in-solve certificates (in verify_time)
-        monitor = sum(tm.get("t_wall_callback_fun", 0.0) - tm.get("t_accept", 0.0) for _t, tm, _i in rec.bench_solves)
-        setup = sum(t - tm.get("solver", 0.0) for t, tm, _i in rec.bench_solves)
+        asked = sum(tm.get("t_accept", 0.0) for _t, tm, _i in rec.bench_solves)
+        monitor = sum(tm.get("t_wall_callback_fun", 0.0) for _t, tm, _i in rec.bench_solves) - asked
+        # everything outside the solver but the certificate questions between the attempts
+        setup = sum(tm.get("setup", t - tm.get("solver", 0.0)) for t, tm, _i in rec.bench_solves)
         split["functions"] += fun
         split["monitor"] += monitor
-        split["solver other"] += max(solver - fun - monitor, 0.0)
+        split["solver other"] += max(solver - fun - monitor - asked, 0.0)
         split["start points"] += setup
+        # every certificate of the step (in-solve questions, questions between attempts, the plan's)
         split["certificates"] += rec.verify_time
-        split["other"] += max(rec.step_time - solver - setup - rec.verify_time, 0.0)
+        split["other"] += max(rec.step_time - (solver - asked) - setup - rec.verify_time, 0.0)
     total = sum(split.values()) or 1.0
     iters = [i for rec in res.records for _t, _tm, i in getattr(rec, "bench_solves", [])]
     solving = [rec for rec in res.records if rec.goal_status or rec.explore_status]

@@ -140,8 +140,9 @@ class MPCResult:
         Solver statistics summed over the attempts (``t_wall_nlp_*`` function evaluation
         times, ``t_wall_callback_fun`` the iteration monitor, ``t_accept`` the part of it
         spent in in-solve ``accept`` questions, ``n_judged`` iterates the monitor judged,
-        ``solver`` total time in the solver calls, ``setup`` time spent building starting
-        points).
+        ``solver`` total time in the solver calls, ``t_accept_search`` the ``accept``
+        questions between the attempts, ``setup`` the rest: starting points, judging the
+        returned point, the tube).
     """
 
     success: bool
@@ -590,6 +591,7 @@ class ReachMPC:
         lbx, ubx, lbg, b_range = self._bounds(beta_bounds, min_probability)
         best: _Attempt | None = None
         attempts: list[_Attempt] = []
+        asking = 0.0  # time in ``accept`` between the attempts (outside the solver)
         for cand in self.candidates(pvec, b_range, warm_start, extra_guesses, max_attempts, beta_start):
             if attempts and deadline is not None and time.perf_counter() >= deadline:
                 break  # out of time: no further start
@@ -601,11 +603,17 @@ class ReachMPC:
                 break
             if accept is not None and att.output is not None and np.all(np.isfinite(att.x)):
                 # (a plan accepted inside the solve has the same inputs and betas: not asked again)
-                if att.status == "Accepted_Plan" or self._ask(accept, att.x, pvec, accept_betas):
+                if att.status == "Accepted_Plan":
+                    best = att
+                    break
+                t_ask = time.perf_counter()
+                passed = self._ask(accept, att.x, pvec, accept_betas)
+                asking += time.perf_counter() - t_ask
+                if passed:
                     best = att
                     break
         assert best is not None  # candidates() yields at least one start
-        return self._result(best, attempts, pvec, start)
+        return self._result(best, attempts, pvec, start, asking)
 
     def _ask(self, accept: Callable[..., bool], xs: np.ndarray, pvec: np.ndarray, with_betas: bool) -> bool:
         """``accept`` on the plan of a decision vector (with its betas: ``with_betas``)."""
@@ -623,7 +631,9 @@ class ReachMPC:
         u = self.formulation.split(xs)[0]
         return np.clip(u, self.spec.input_box.lower, self.spec.input_box.upper)
 
-    def _result(self, best: _Attempt, attempts: list[_Attempt], pvec: np.ndarray, start: float) -> MPCResult:
+    def _result(
+        self, best: _Attempt, attempts: list[_Attempt], pvec: np.ndarray, start: float, asking: float = 0.0
+    ) -> MPCResult:
         form, spec = self.formulation, self.spec
         xs = best.x
         _u, _w, b, aux, ts = form.split(xs)
@@ -648,8 +658,10 @@ class ReachMPC:
                 if isinstance(v, float) and k.startswith(("t_wall_", "t_accept", "n_judged")):
                     timings[k] = timings.get(k, 0.0) + v
         elapsed = time.perf_counter() - start
-        # starting points, judging the returned points, the tube: everything outside the solver
-        timings["setup"] = elapsed - timings["solver"]
+        # the accept questions between the attempts; starting points, judging the returned
+        # points, the tube: everything else outside the solver
+        timings["t_accept_search"] = asking
+        timings["setup"] = elapsed - timings["solver"] - asking
         if best.ok:
             status = MPCStatus.CONVERGED
         elif best.output is None:
