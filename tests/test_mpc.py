@@ -203,6 +203,41 @@ def test_gp_surrogate_tracks_the_posterior_and_rebinds():
         sur.rebind(type(model)(model.gps[:1], model.inputs[:1]))
 
 
+def test_2d_gp_surrogate_fit_through_kronecker_factors_equals_the_dense_fit():
+    """The 2-D surrogate fits through per-axis factors (``kron(M0, M1) @ a`` and the ridge
+    by per-axis eigen-decompositions); the dense design matrices and the dense ridge solve
+    of the 1-D path, built here from the same bases, give the same fitted values on the
+    check grid, and the same margins (the coefficients of this ill-conditioned least
+    squares may differ by round-off amplified by its condition number; the fit may not)."""
+    from verimpc.models import icy_vehicle_problem
+    from verimpc.mpc.surrogate import _Component
+
+    prob = icy_vehicle_problem()
+    model = prob.disturbance_model()
+    rng = np.random.default_rng(3)
+    for _ in range(6):  # data away from the initial grid
+        x = np.array([rng.uniform(-2.5, 7.5), rng.uniform(-5.0, 5.0), 0.0, 0.0])
+        model.observe(x, prob.true_disturbance(x))
+    comp = GPSurrogate(model, prob.gp_domain, n_samples=3).components[0]
+    assert comp.d == 2
+    mu, sd = comp.gp.predict(comp.fit_points)
+    red = comp.sf - sd**2
+    dense = {}
+    for label, basis, y in (("mean", comp.mean_basis, mu), ("var", comp.var_basis, red)):
+        P = _Component._ridge(_Component._design(basis, comp.fit_points))
+        C = _Component._design(basis, comp.check_points)
+        dense[label] = C @ (P @ y)
+    kron_mean = comp.C_mean @ (comp.P_mean @ mu)
+    kron_var = comp.C_var @ (comp.P_var @ red)
+    assert np.max(np.abs(kron_mean - dense["mean"])) <= 1e-7 * (1.0 + np.max(np.abs(dense["mean"])))
+    assert np.max(np.abs(kron_var - dense["var"])) <= 1e-7 * (1.0 + np.max(np.abs(dense["var"])))
+    # and the fit is a fit: the surrogate reproduces the posterior on the check grid
+    mu_c, sd_c = comp.gp.predict(comp.check_points)
+    assert np.max(np.abs(kron_mean - mu_c)) < 1e-3 and np.max(np.abs(kron_var - (comp.sf - sd_c**2))) < 1e-3
+    e_mu, e_var = comp.values()[comp.n_mean + comp.n_var : comp.n_mean + comp.n_var + 2]
+    assert e_mu >= np.max(np.abs(kron_mean - mu_c)) and e_var >= np.max(np.abs(kron_var - (comp.sf - sd_c**2)))
+
+
 def test_gp_surrogate_values_are_refitted_exactly_when_the_data_change():
     """``values()`` is cached per data version: repeated calls give the fit of the current
     data (equal to a fresh surrogate's), a new observation or a rebound model a new fit,

@@ -16,7 +16,11 @@ multiple-shooting NLP.  ``solver="sqp"`` runs CasADi's ``sqpmethod`` with the QP
 ``qpsol`` (``"qrqp"``, ``"osqp"``, ``"hpipm"``, ...), and ``max_iter`` bounds its SQP
 iterations; :meth:`MPCOptions.real_time` is that real-time-iteration preset (a fixed
 number of SQP iterations per step, warm-started from the shifted previous plan).
-See :mod:`verimpc.mpc.solvers` for what was measured.
+See :mod:`verimpc.mpc.solvers` for what was measured.  A wall-clock bound per control
+period is not an option of the NLP but of the solve: ``ReachMPC.solve(deadline=...)``
+stops Ipopt (through the iteration monitor) at its first iteration past the deadline with
+its best plan so far and continues that solve at the next period; the closed loop of
+Algorithm 1 sets it from ``run_algorithm1(step_budget=...)``.
 
 Code generation
 ---------------

@@ -79,6 +79,41 @@ class _Basis1D:
         return [v * gq for v, gq in zip(vals, self.g, strict=True)]
 
 
+class _Kronecker:
+    """The design matrix ``kron(M0, M1)`` of a tensor grid (points ``(i0, i1)`` in row-major
+    order, as :meth:`_Component._grid`) and a tensor basis (features ``(q0, q1)``, as
+    :meth:`_Component._design`), applied without forming it:
+    ``kron(M0, M1) @ a = vec(M0 @ A @ M1^T)`` with ``A = a.reshape(q0, q1)``."""
+
+    def __init__(self, mats: Sequence[np.ndarray]) -> None:
+        self.M0, self.M1 = (np.asarray(m, dtype=float) for m in mats)
+
+    def __matmul__(self, a: np.ndarray) -> np.ndarray:
+        A = np.asarray(a, dtype=float).reshape(self.M0.shape[1], self.M1.shape[1])
+        return (self.M0 @ A @ self.M1.T).reshape(-1)
+
+
+class _KroneckerRidge:
+    """``(Phi^T Phi + lam I)^{-1} Phi^T`` for ``Phi = kron(F0, F1)`` (see :meth:`_Component._ridge`,
+    the same ``lam = 1e-10 trace(G) / size``), applied through the eigen-decompositions of
+    the per-axis Gram matrices ``G_k = F_k^T F_k = V_k diag(l_k) V_k^T``:
+    ``(G0 x G1 + lam I)^{-1} = (V0 x V1) diag(1 / (l0 x l1 + lam)) (V0 x V1)^T``."""
+
+    def __init__(self, mats: Sequence[np.ndarray]) -> None:
+        self.F0, self.F1 = (np.asarray(m, dtype=float) for m in mats)
+        G0, G1 = self.F0.T @ self.F0, self.F1.T @ self.F1
+        lam = 1e-10 * np.trace(G0) * np.trace(G1) / (G0.shape[0] * G1.shape[0])
+        l0, self.V0 = np.linalg.eigh(G0)
+        l1, self.V1 = np.linalg.eigh(G1)
+        # (G_k is positive semi-definite; round-off may leave eigenvalues of about -1e-16 |G_k|)
+        self.scale = 1.0 / (np.outer(np.maximum(l0, 0.0), np.maximum(l1, 0.0)) + lam)
+
+    def __matmul__(self, y: np.ndarray) -> np.ndarray:
+        Y = np.asarray(y, dtype=float).reshape(self.F0.shape[0], self.F1.shape[0])
+        Z = self.V0.T @ (self.F0.T @ Y @ self.F1) @ self.V1
+        return (self.V0 @ (Z * self.scale) @ self.V1.T).reshape(-1)
+
+
 class _Component:
     def __init__(
         self, model: DisturbanceModel, i: int, domain: Box, spacing: float, pad: float, fit_step: float, safety: float
@@ -106,14 +141,23 @@ class _Component:
         check_axes = [np.linspace(a[0], a[-1], 2 * a.size - 1) for a in axes]
         self.fit_points = self._grid(axes)
         self.check_points = self._grid(check_axes)
-        Phi_m = self._design(self.mean_basis, self.fit_points)
-        Phi_v = self._design(self.var_basis, self.fit_points)
-        self.P_mean = self._ridge(Phi_m)
-        self.P_var = self._ridge(Phi_v)
-        self.C_mean = self._design(self.mean_basis, self.check_points)
-        self.C_var = self._design(self.var_basis, self.check_points)
-        self.n_mean = Phi_m.shape[1]
-        self.n_var = Phi_v.shape[1]
+        if self.d == 1:
+            Phi_m = self._design(self.mean_basis, self.fit_points)
+            Phi_v = self._design(self.var_basis, self.fit_points)
+            self.P_mean: Any = self._ridge(Phi_m)
+            self.P_var: Any = self._ridge(Phi_v)
+            self.C_mean: Any = self._design(self.mean_basis, self.check_points)
+            self.C_var: Any = self._design(self.var_basis, self.check_points)
+        else:
+            # 2-D: the grids and the bases are tensor products, so every design matrix is a
+            # Kronecker product of two per-axis ones and the fit never forms them (icy
+            # vehicle: 14,161 x 529 check matrices, 60 MB, read at every refit)
+            self.P_mean = _KroneckerRidge([b.matrix(a) for b, a in zip(self.mean_basis, axes, strict=True)])
+            self.P_var = _KroneckerRidge([b.matrix(a) for b, a in zip(self.var_basis, axes, strict=True)])
+            self.C_mean = _Kronecker([b.matrix(a) for b, a in zip(self.mean_basis, check_axes, strict=True)])
+            self.C_var = _Kronecker([b.matrix(a) for b, a in zip(self.var_basis, check_axes, strict=True)])
+        self.n_mean = int(np.prod([b.size for b in self.mean_basis]))
+        self.n_var = int(np.prod([b.size for b in self.var_basis]))
         self.safety = float(safety)
         # layout: [a (n_mean), b (n_var), e_mu, e_var, M_1..M_d]
         self.n_params = self.n_mean + self.n_var + 2 + self.d
