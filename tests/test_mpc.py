@@ -238,6 +238,30 @@ def test_2d_gp_surrogate_fit_through_kronecker_factors_equals_the_dense_fit():
     assert e_mu >= np.max(np.abs(kron_mean - mu_c)) and e_var >= np.max(np.abs(kron_var - (comp.sf - sd_c**2)))
 
 
+def test_2d_gp_surrogate_symbolic_fast_path_builds_the_same_graph():
+    """The symbolic 2-D ``mean_var`` (CasADi matrix operations) is the Python-level sum of
+    :meth:`_dot` over :meth:`_features`: the same number of nodes and bitwise the same
+    values at random points."""
+    from verimpc.models import icy_vehicle_problem
+
+    prob = icy_vehicle_problem()
+    comp = GPSurrogate(prob.disturbance_model(), prob.gp_domain, n_samples=3).components[0]
+    prm, s = ca.SX.sym("p", comp.n_params), [ca.SX.sym("x"), ca.SX.sym("y")]
+    fast = ca.Function("fast", [ca.vertcat(*s), prm], list(comp.mean_var(s, prm)))
+    a, b, *_rest = comp.split(prm)
+    slow_out = [
+        comp._dot(comp._features(comp.mean_basis, s), a),
+        comp.sf - comp._dot(comp._features(comp.var_basis, s), b),
+    ]
+    slow = ca.Function("slow", [ca.vertcat(*s), prm], slow_out)
+    assert fast.n_nodes() == slow.n_nodes()
+    vals = GPSurrogate(prob.disturbance_model(), prob.gp_domain, n_samples=3).values()[: comp.n_params]
+    rng = np.random.default_rng(1)
+    for _ in range(50):
+        x = [rng.uniform(-3.0, 8.0), rng.uniform(-5.5, 5.5)]
+        assert [float(v) for v in fast(x, vals)] == [float(v) for v in slow(x, vals)]
+
+
 def test_gp_surrogate_values_are_refitted_exactly_when_the_data_change():
     """``values()`` is cached per data version: repeated calls give the fit of the current
     data (equal to a fresh surrogate's), a new observation or a rebound model a new fit,

@@ -29,6 +29,7 @@ import math
 from collections.abc import Sequence
 from typing import Any
 
+import casadi as ca
 import numpy as np
 
 from ..backend import backend_of
@@ -230,9 +231,22 @@ class _Component:
 
     def mean_var(self, s: Sequence[Any], params: Any) -> tuple[Any, Any]:
         a, b, _e_mu, _e_var, _M = self.split(params)
+        if self.d == 2 and isinstance(params, ca.SX):
+            # symbolic 2-D: the same products and sums in the same order (the same graph),
+            # built by CasADi's matrix operations instead of some 2,500 Python-level SX
+            # operations per point (icy vehicle: about 1 s of each controller build)
+            return self._sx_dot(self.mean_basis, s, a), self.sf - self._sx_dot(self.var_basis, s, b)
         mu = self._dot(self._features(self.mean_basis, s), a)
         var = self.sf - self._dot(self._features(self.var_basis, s), b)
         return mu, var
+
+    @staticmethod
+    def _sx_dot(basis: Sequence[_Basis1D], s: Sequence[Any], coef: ca.SX) -> ca.SX:
+        """``sum_{q0, q1} f0[q0] f1[q1] coef[q0 n1 + q1]``: :meth:`_dot` of the tensor
+        features of :meth:`_features` (row-major: ``q0`` outer, ``q1`` inner), symbolic."""
+        f0 = ca.vertcat(*basis[0].symbolic(s[0]))
+        f1 = ca.vertcat(*basis[1].symbolic(s[1]))
+        return ca.dot(ca.vec(ca.mtimes(f0, f1.T).T), coef)
 
 
 class GPSurrogate:
