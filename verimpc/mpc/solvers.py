@@ -73,7 +73,15 @@ tried on the 28 replayed solves (total time, iterations, converged): ``mu_oracle
 or probing (+50 % time, 40 % more iterations), ``min_refinement_steps=0`` (twice the
 iterations), ``quality_function_max_section_steps=3``, ``mumps_pivtol=1e-8``,
 ``nlp_scaling_method="none"``, no MUMPS scaling and a larger first Hessian perturbation
-(all within the noise), ``mehrotra_algorithm`` (4x slower).
+(all within the noise), ``mehrotra_algorithm`` (4x slower); on 86 replayed Monte Carlo solves
+``linear_solver="spral"`` took 3 times as long as MUMPS (HSL's ``ma27`` is not in the wheel).
+
+Deadlines (:meth:`verimpc.mpc.ReachMPC.solve`'s ``deadline``, the real-time mode of
+:func:`verimpc.algorithms.run_algorithm1`'s ``step_budget``): the monitor stops Ipopt at its
+first callback past the deadline, after judging the waiting iterates, so the best plan of the
+attempt is returned (status ``"Deadline_Reached"``).  The stop comes within one iteration of the
+deadline (2-5 ms on these NLPs); a solve whose deadline has already passed still makes its
+first callback, i.e. returns its (judged) starting point.
 """
 
 from __future__ import annotations
