@@ -315,3 +315,41 @@ def test_lazy_monitor_and_in_solve_certificate_keep_the_closed_loop(strategy, mo
             assert verdicts.get(key) is True, (label, plan["step"])
         costs[label] = run.cost
     assert costs["new"] == pytest.approx(costs["pre"], rel=0.10)
+
+
+def test_a_step_budget_cuts_the_solves_and_skips_the_retry(multirotor_controller, monkeypatch):
+    """Real-time mode of Algorithms 2-3 (``run_strategy(step_budget=...)``): every solve gets
+    the period's deadline, a cut solve is not retried with the quasi-Newton Hessian, and only
+    certified plans are applied (every accepted plan passes a fresh certificate)."""
+    import verimpc.algorithms.strategies as strategies_module
+    from verimpc.mpc import MPCStatus
+
+    problem, ctrl = multirotor_controller
+    mpc = ctrl.mpc("gp", "final")
+    real = type(mpc).solve
+    seen: list = []
+
+    def solve(self, *args, **kwargs):
+        seen.append((kwargs.get("deadline"), kwargs.get("hessian")))
+        return real(self, *args, **kwargs)
+
+    certified: list = []
+    real_certify = strategies_module._certify
+
+    def certify(*args, **kwargs):
+        verdict = real_certify(*args, **kwargs)
+        certified.append(verdict)
+        return verdict
+
+    monkeypatch.setattr(type(mpc), "solve", solve)
+    monkeypatch.setattr(strategies_module, "_certify", certify)
+    run = run_strategy(problem, "Pessimism", controller=ctrl, max_steps=3, step_budget=1e-4)
+    assert seen and all(deadline is not None for deadline, _h in seen)
+    assert all(h is None for _d, h in seen)  # no retry after the deadline
+    assert all(st == MPCStatus.DEADLINE for st in run.statuses)
+    # an accepted plan is a certified one; with nothing certified the run stops (no stored move)
+    assert sum(run.accepted) <= sum(certified)
+    assert run.reached or run.status in ("infeasible", "max-steps")
+    for bad in (0.0, float("inf"), "1"):
+        with pytest.raises(ValueError, match="step_budget"):
+            run_strategy(problem, "Pessimism", controller=ctrl, max_steps=1, step_budget=bad)

@@ -47,7 +47,16 @@ import numpy as np
 from .._threads import single_threaded_blas
 from ..boxes import Box
 from ..gp import DisturbanceModel, TabulatedBounds, coverage_probability
-from ..mpc import AnchorFieldDisturbance, GPSurrogate, InputForceCost, MPCOptions, MPCResult, ReachMPC, verify_plan
+from ..mpc import (
+    AnchorFieldDisturbance,
+    GPSurrogate,
+    InputForceCost,
+    MPCOptions,
+    MPCResult,
+    MPCStatus,
+    ReachMPC,
+    verify_plan,
+)
 from ..mpc.authors import AUTHORS_LAST_MOVE, SampledGamma, exit_flag, sampled_gamma_bounds
 from ..problem import CostAwareProblem
 from ..results import ResultStatus
@@ -268,6 +277,7 @@ class _StrategyRunState:
     # the last certificate: (inputs, betas, box, rule) as bytes/values -> verdict (an
     # in-solve question and the final acceptance of the same plan certify it once)
     last_certificate: tuple | None = None
+    step_budget: float | None = None  # solver time per control period (real-time mode)
 
 
 class CostAwareController:
@@ -445,12 +455,24 @@ class CostAwareController:
 
     # ------------------------------------------------------------------ a run
     def start(
-        self, problem: CostAwareProblem, strategy: Strategy, verify: bool = True, keep_plans: bool = False
+        self,
+        problem: CostAwareProblem,
+        strategy: Strategy,
+        verify: bool = True,
+        keep_plans: bool = False,
+        step_budget: float | None = None,
     ) -> None:
-        """Begin a run of ``strategy`` on ``problem`` (fresh GP data, no stored plan)."""
+        """Begin a run of ``strategy`` on ``problem`` (fresh GP data, no stored plan);
+        ``step_budget``: see :func:`run_strategy`."""
+        if step_budget is not None:
+            if not (isinstance(step_budget, (int, float)) and np.isfinite(step_budget) and step_budget > 0):
+                raise ValueError(f"step_budget must be a positive number of seconds or None, got {step_budget!r}")
+            if not (self.options.solver == "ipopt" and self.options.monitor):
+                raise ValueError("step_budget needs Ipopt with the iteration monitor (solver='ipopt', monitor=True)")
         model = problem.disturbance_model()
         self.refresh(problem, model)
         self._run = _StrategyRunState(problem, strategy, model, bool(verify), bool(keep_plans))
+        self._run.step_budget = None if step_budget is None else float(step_budget)
 
     def make_step(self, x: np.ndarray) -> StrategyStep:
         """Solve (27) from the true state ``x``, certify, and pick the move to apply: the
@@ -495,9 +517,18 @@ class CostAwareController:
                 return bool(np.all(np.isfinite(inputs))) and self._certified(box0, plan, rule)
 
             kwargs.update(accept=certified, accept_betas=True)
+        if run.step_budget is not None:  # real-time mode (ReachMPC.solve's deadline)
+            kwargs["deadline"] = t0 + run.step_budget
         res = mpc.solve(box0, warm_start=warm, **kwargs)
         ok = self._acceptable(res, box0, rule)
-        if not ok and not run.plan and mpc.options.hessian != "limited-memory" and self.acceptance != "authors":
+        in_time = run.step_budget is None or time.perf_counter() < kwargs["deadline"]
+        if (
+            not ok
+            and in_time
+            and not run.plan
+            and mpc.options.hessian != "limited-memory"
+            and self.acceptance != "authors"
+        ):
             # nothing stored to fall back on (the run would end): one more try with the
             # quasi-Newton Hessian, which finds plans from cold starts where the exact-Hessian
             # path does not (the first step of 16 of 900 Monte Carlo runs)
@@ -508,8 +539,9 @@ class CostAwareController:
             run.plan = [u.copy() for u in res.inputs]
             run.plan_betas = (float(res.beta_lo), float(res.beta_hi))
             # the NLP's own warm start (its last solution shifted, with multipliers) is
-            # the stored plan only when that solve converged
-            run.plan_from = key if res.success else None
+            # the stored plan only when that solve converged (or was cut by its deadline,
+            # which keeps the cut point as the warm start: ReachMPC.solve)
+            run.plan_from = key if (res.success or res.status == MPCStatus.DEADLINE) else None
             if run.keep_plans:
                 run.plans.append({"step": k, "inputs": res.inputs.copy(), "tube": res.tube})
         else:
@@ -622,6 +654,7 @@ def run_strategy(
     max_steps: int | None = None,
     samples_per_step: int = 11,
     keep_plans: bool = False,
+    step_budget: float | None = None,
 ) -> StrategyRun:
     """Run one strategy in closed loop on ``problem`` (see the module docstring).
 
@@ -639,6 +672,10 @@ def run_strategy(
         Fine trajectory samples per control period.
     keep_plans : bool
         Keep every accepted plan's inputs and tube (for plots).
+    step_budget : float, optional
+        Real-time mode: the solver time (s) of each control period (``ReachMPC.solve``'s
+        ``deadline``: the best plan by then, certified as always; no cold-start retry
+        after it).  The run then depends on the machine's speed and load.  None: no limit.
 
     Returns
     -------
@@ -655,7 +692,7 @@ def run_strategy(
     ctrl = controller or CostAwareController(problem)
     with single_threaded_blas():
         start = time.perf_counter()
-        ctrl.start(problem, strat, verify, keep_plans)
+        ctrl.start(problem, strat, verify, keep_plans, step_budget)
         trace = run_closed_loop(ctrl, problem, limit, samples_per_step=samples_per_step)
     steps = [r for r in trace.records if r.control is not None]
     if trace.reached:
