@@ -187,7 +187,8 @@ class _Component:
 
     def values(self) -> np.ndarray:
         """The coefficients and margins for the GP's current data (recomputed only when
-        its data or hyperparameters changed, ``gp.data_version``)."""
+        its data changed, ``gp.data_version``, or another GP was bound; the hyperparameters
+        are those the surrogate's bases were built on, see :meth:`GPSurrogate.rebind`)."""
         gp = self.gp
         hit = self._cached
         if hit is not None and hit[0] is gp and hit[1] == gp.data_version:
