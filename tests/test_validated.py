@@ -1015,7 +1015,7 @@ def test_step_function_disk_cache(tmp_path, monkeypatch):
     x = np.random.default_rng(5).uniform(0.0, 1.0, first.n_in)
     assert _same(np.asarray(second.function(x)).ravel(), np.asarray(first.function(x)).ravel())
     other = trace_embedding(boat(), D=[1])
-    assert native._graph_key(other) != native._graph_key(g)
+    assert native.graph_key(other) != native.graph_key(g)
     # the size cap: storing another function prunes the least recently used one
     monkeypatch.setattr(native, "CACHE_BYTES", 1)
     native.store_step(other, first.function)

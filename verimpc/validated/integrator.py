@@ -19,6 +19,7 @@ import logging
 import threading
 import time
 import weakref
+from collections import OrderedDict
 from collections.abc import Generator
 from typing import Any
 
@@ -76,11 +77,14 @@ class StepFunction:
     Parameters
     ----------
     graph : EmbeddingGraph
+    key : str, optional
+        :func:`verimpc.validated.native.graph_key` of ``graph`` (computed if not given).
     """
 
-    def __init__(self, graph: EmbeddingGraph) -> None:
+    def __init__(self, graph: EmbeddingGraph, key: str | None = None) -> None:
         start = time.perf_counter()
         self.graph = graph
+        self.key = native.graph_key(graph) if key is None else key
         n, m, p = graph.n, graph.m, graph.p
         L = graph.n_leaves
         self.D = sorted(graph.D)
@@ -106,7 +110,7 @@ class StepFunction:
         self.layout_out = _layout(out_sizes)
         self.n_out = sum(size for _, size in out_sizes)
         self._init_state()
-        cached = native.load_step(graph)
+        cached = native.load_step(graph, self.key)
         if cached is not None and cached.nnz_in(0) == self.n_in and cached.nnz_out(0) == self.n_out:
             self.function = cached
             self.build_time = time.perf_counter() - start
@@ -114,7 +118,7 @@ class StepFunction:
             return
         self._build(graph)
         self.build_time = time.perf_counter() - start
-        native.store_step(graph, self.function, self.build_time)
+        native.store_step(graph, self.function, self.build_time, self.key)
         logger.debug(
             "validated step of %s (D=%s): %d instructions, built in %.2f s",
             graph,
@@ -338,16 +342,38 @@ def _layout(sizes: Any) -> dict:
 
 _CACHE: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
 _CACHE_LOCK = threading.Lock()
+#: Step functions by :func:`~verimpc.validated.native.graph_key` of their graph: a system
+#: whose embedding traces to the same graph as an earlier one (each run of a campaign
+#: builds its own system objects) gets the same :class:`StepFunction` — the same
+#: function, its compiled code already loaded — instead of deserialising it again.
+_BY_KEY: OrderedDict[str, StepFunction] = OrderedDict()
+#: Step functions kept in :data:`_BY_KEY` (the least recently used go first).
+BY_KEY_SIZE = 32
 
 
 def step_function(system: MixedMonotoneSystem, D: frozenset = frozenset()) -> StepFunction:
     """The compiled :class:`StepFunction` of ``system`` with deterministic coordinates
-    ``D`` (cached per system)."""
+    ``D`` (cached per system, and per graph across systems: equal graphs, equal keys,
+    equal step functions)."""
     with _CACHE_LOCK:
         per = _CACHE.setdefault(system, {})
         fn = per.get(D)
     if fn is None:
-        fn = StepFunction(trace_embedding(system, D))
+        with _CACHE_LOCK:
+            full = per.get("graph")
+        # without deterministic coordinates the graph is the full one (the same call)
+        graph = full if (not D and full is not None) else trace_embedding(system, D)
+        key = native.graph_key(graph)
+        with _CACHE_LOCK:
+            fn = _BY_KEY.get(key)
+            if fn is not None:
+                _BY_KEY.move_to_end(key)
+        if fn is None:
+            fn = StepFunction(graph, key)
+            with _CACHE_LOCK:
+                _BY_KEY[key] = fn
+                while len(_BY_KEY) > BY_KEY_SIZE:
+                    _BY_KEY.popitem(last=False)
         with _CACHE_LOCK:
             per[D] = fn
     return fn
@@ -381,6 +407,7 @@ class _Bounds:
         self.constant: np.ndarray | None = None
         self.point: np.ndarray | None = None
         self.fn: Any = None
+        self.stacked: Any = None
         if isinstance(w_bounds, ConstantBounds):
             lo, hi = (np.asarray(v, dtype=float).ravel() for v in (w_bounds.w_lo, w_bounds.w_hi))
             w_bounds = Box(lo, hi)
@@ -393,12 +420,19 @@ class _Bounds:
             self.point = w_bounds.lower == w_bounds.upper
         elif callable(w_bounds):
             self.fn = w_bounds
+            # the same numbers as concatenating fn's pair, in one array (TabulatedWBounds)
+            self.stacked = getattr(w_bounds, "_stacked_bounds", None)
         else:
             raise TypeError("w_bounds must be a Box or a callable (lower, upper) -> (w_lo, w_hi)")
 
     def __call__(self, lower: np.ndarray, upper: np.ndarray) -> np.ndarray:
         if self.constant is not None:
             return self.constant
+        if self.stacked is not None:
+            w = np.asarray(self.stacked(lower, upper), dtype=float)
+            if w.shape != (2 * self.p,):
+                raise ValueError(f"w_bounds returned {w.size // 2} bounds per side, the system has p = {self.p}")
+            return w
         w_lo, w_hi = self.fn(np.array(lower), np.array(upper))
         w_lo = np.asarray(w_lo, dtype=float).reshape(self.p)
         return np.concatenate([w_lo, np.asarray(w_hi, dtype=float).reshape(self.p)])
@@ -454,6 +488,14 @@ class _Integrator:
             lo_["enc"],
             lo_["hist"],
         )
+        if self.o_next.stop != self.o_enc.start:  # pragma: no cover - a coding error
+            raise AssertionError("the step function's outputs 'next' and 'enc' must be adjacent")
+        self.o_next_enc = slice(self.o_next.start, self.o_enc.stop)
+        self.retry_parts = []  # (lower ends, upper ends) of B1, c0, newA2, a2, as fn.part
+        for key in ("B1", "c0", "newA2", "a2"):
+            sl = lo_[key]
+            half = (sl.stop - sl.start) // 2
+            self.retry_parts += [slice(sl.start, sl.start + half), slice(sl.start + half, sl.stop)]
         self.inp[:] = 0.0
         self.empty_b1x = np.concatenate([np.full(fn.L, _EMPTY_LO), np.full(fn.L, _EMPTY_HI)])
         self.inp[self.sl_b1x] = self.empty_b1x
@@ -473,7 +515,10 @@ class _Integrator:
         A generator: it yields None whenever ``inp`` is ready to be evaluated into ``res``,
         and a state box ``(lower, upper)`` when it needs the bounds over it (the driver
         sends back ``self.bounds(lower, upper)``): :func:`validated_tube` answers one
-        request at a time, :func:`validated_tubes` all tubes' requests of a round at once."""
+        request at a time, :func:`validated_tubes` all tubes' requests of a round at once.
+        The bounds are asked once per state box: a retry of the step on the same box (the
+        box grows only when the step went beyond it) reuses them (eq. 11 needs
+        ``W = w_bounds(S)`` once per box ``S``)."""
         fn, inp, res, n = self.fn, self.inp, self.res, self.n
         L = fn.L
         inp[self.sl_box_lo] = lo
@@ -487,10 +532,13 @@ class _Integrator:
         if self.bounds.fn is not None:
             state_guess = self._initial_state_guess(lo, hi)
             inp[self.i_check] = 1.0
+        asked = None  # the state box whose bounds are in inp (a retry on the same box reuses them)
         for _attempt in range(5):
-            if state_guess is not None:
+            if state_guess is not None and state_guess is not asked:
                 w = yield state_guess  # the driver answers with self.bounds(*state_guess)
-                if not np.all(np.isfinite(w)) or np.any(w[: self.bounds.p] > w[self.bounds.p :]):
+                asked = state_guess
+                p = self.bounds.p
+                if not (np.isfinite(w).all() and (w[:p] <= w[p:]).all()):
                     raise _Failure("bad-bounds", f"w_bounds returned {w} over the box {state_guess}")
                 inp[self.sl_w] = w
                 inp[self.sl_s_lo], inp[self.sl_s_hi] = state_guess
@@ -499,12 +547,12 @@ class _Integrator:
             if not np.isfinite(res).all():
                 break  # overflow or a domain violation: only a smaller step can help
             if res[self.o_ok] == 1.0:
-                nxt = res[self.o_next].copy()
+                both = res[self.o_next_enc].copy()  # the blocks "next" and "enc", adjacent
+                nxt = both[: 2 * n]
                 if self.splits > 1:
                     elo, ehi = self._sub_enclosures(lo, hi, dt)
                 else:
-                    enc = res[self.o_enc].copy()
-                    elo, ehi = enc[:n], enc[n:]
+                    elo, ehi = both[2 * n : 3 * n], both[3 * n :]
                 inp[self.sl_hist] = res[self.o_hist]
                 inp[self.i_use] = 0.0
                 if self.b1x_dirty:
@@ -512,10 +560,7 @@ class _Integrator:
                     self.b1x_dirty = False
                 return nxt[:n], nxt[n:], elo, ehi
             # retry: widen only what failed
-            b1_lo, b1_hi = fn.part(res, "B1")
-            c0_lo, c0_hi = fn.part(res, "c0")
-            na_lo, na_hi = fn.part(res, "newA2")
-            a2_lo, a2_hi = fn.part(res, "a2")
+            b1_lo, b1_hi, c0_lo, c0_hi, na_lo, na_hi, a2_lo, a2_hi = (res[sl] for sl in self.retry_parts)
             bad_b1 = (c0_lo < b1_lo) | (c0_hi > b1_hi)
             if bad_b1.any():
                 nlo, nhi = _inflate(np.minimum(b1_lo, c0_lo), np.maximum(b1_hi, c0_hi), 0.1)
@@ -532,7 +577,7 @@ class _Integrator:
                 enc = res[self.o_enc]
                 s_lo, s_hi = enc[:n], enc[n:]
                 g_lo, g_hi = state_guess
-                if np.any(s_lo < g_lo) or np.any(s_hi > g_hi):
+                if (s_lo < g_lo).any() or (s_hi > g_hi).any():
                     state_guess = (
                         np.minimum(g_lo, s_lo)
                         - 0.1 * (np.maximum(g_lo - s_lo, 0.0) + np.maximum(lo - s_lo, 0.0))

@@ -567,15 +567,28 @@ _SOURCES = (
 )
 
 
-def _graph_key(graph: Any) -> str:
-    """A hash of everything the step function of ``graph`` is built from: the graph (its
-    nodes, leaves and outputs), the source of the modules that build it, and CasADi's
-    version."""
+def _source_digest() -> bytes:
+    """CasADi's version and the source of :data:`_SOURCES`, hashed."""
     h = hashlib.sha256()
     h.update(str(getattr(ca, "__version__", "")).encode())
     here = Path(__file__).parent
     for name in _SOURCES:
         h.update((here / name).read_bytes())
+    return h.digest()
+
+
+#: The sources as this process imported them (read once, at import: a file edited while
+#: the process runs does not change the keys of the code it actually runs).
+_SOURCE_DIGEST = _source_digest()
+
+
+def graph_key(graph: Any) -> str:
+    """A hash of everything the step function of ``graph`` is built from: the graph (its
+    nodes, leaves and outputs), the source of the modules that build it (as imported), and
+    CasADi's version.  Equal keys mean equal step functions: the key of the disk cache and
+    of the in-memory cache of :func:`verimpc.validated.step_function`."""
+    h = hashlib.sha256()
+    h.update(_SOURCE_DIGEST)
     h.update(repr((graph.n, graph.m, graph.p, sorted(graph.D), graph.leaves, graph.leaf_output)).encode())
     h.update(repr(graph.outputs).encode())
     for node in graph.nodes:
@@ -587,13 +600,13 @@ def _caching() -> bool:
     return os.environ.get("VERIMPC_VALIDATED_CACHE", "1").strip() not in ("0", "off", "no", "false")
 
 
-def load_step(graph: Any) -> ca.Function | None:
+def load_step(graph: Any, key: str | None = None) -> ca.Function | None:
     """The step function of ``graph`` from the disk cache (``casadi.Function.deserialize``
     of what :func:`store_step` wrote: the same function), or None.  Switched off by
-    ``VERIMPC_VALIDATED_CACHE=0``."""
+    ``VERIMPC_VALIDATED_CACHE=0``.  ``key``: :func:`graph_key` of ``graph`` if known."""
     if not _caching():
         return None
-    path = cache_dir() / f"step_{_graph_key(graph)}.casadi"
+    path = cache_dir() / f"step_{graph_key(graph) if key is None else key}.casadi"
     try:
         text = path.read_text()
         os.utime(path)  # recently used: pruned last (see store_step)
@@ -613,15 +626,16 @@ STORE_AFTER = 0.5
 CACHE_BYTES = 256 * 2**20
 
 
-def store_step(graph: Any, function: ca.Function, build_time: float = math.inf) -> None:
+def store_step(graph: Any, function: ca.Function, build_time: float = math.inf, key: str | None = None) -> None:
     """Write the step function of ``graph`` to the disk cache (atomically; errors are
     logged, never raised) if its build took at least :data:`STORE_AFTER` seconds; then
     prune the cached step functions to :data:`CACHE_BYTES`, least recently used first
-    (entries of older sources are never loaded again)."""
+    (entries of older sources are never loaded again).  ``key``: :func:`graph_key` of
+    ``graph`` if known."""
     if not _caching() or build_time < STORE_AFTER:
         return
     directory = cache_dir()
-    path = directory / f"step_{_graph_key(graph)}.casadi"
+    path = directory / f"step_{graph_key(graph) if key is None else key}.casadi"
     try:
         directory.mkdir(parents=True, exist_ok=True)
         staged = directory / f".{path.name}.{os.getpid()}.{threading.get_ident()}"
