@@ -388,29 +388,96 @@ class _Component:
             return (a if a < b else b), (c if c > e else e)
         return float(tab.lo[k0:k1].min()), float(tab.hi[k0:k1].max())
 
+    def query_1d(self, tab: _CellTable, low: float, u: float) -> tuple[float, float]:
+        """1-D: :meth:`table_bounds` of ``[low, u]`` (inside the table) in one call — the
+        same operations on the same numbers as :meth:`cover`, :meth:`edge` and
+        :meth:`range_1d` (``min``/``max`` written as the comparisons the builtins make, so
+        even the signs of zeros agree), without their call overhead."""
+        nodes = self.node_lists[0]
+        last = len(nodes) - 1
+        first, step = self.first[0], self.step[0]
+        # cover(0, low, u)
+        k0 = int((low - first) / step)
+        if k0 > last:
+            k0 = last
+        while k0 > 0 and nodes[k0] > low:
+            k0 -= 1
+        while k0 < last and nodes[k0 + 1] <= low:
+            k0 += 1
+        k1 = int(math.ceil((u - first) / step))
+        if k1 < 0:
+            k1 = 0
+        if k1 > last:
+            k1 = last
+        while k1 < last and nodes[k1] < u:
+            k1 += 1
+        while k1 > 0 and nodes[k1 - 1] >= u:
+            k1 -= 1
+        if k1 <= k0:
+            if k0 < last:
+                k1 = k0 + 1
+            else:
+                k0, k1 = last - 1, last
+        a_lo, a_hi, mu_lo, mu_hi, var_hi = tab.a_lo, tab.a_hi, self.mu_lo, self.mu_hi, self.var_hi
+        m_lo, m_hi, b_lo, b_hi, cap_lo, cap_hi = tab.m_lo, tab.m_hi, tab.b_lo, tab.b_hi, tab.cap_lo, tab.cap_hi
+        e_mu, m_var = self.e_mu, self.m_var
+        if k1 - k0 == 1:
+            pieces: tuple = ((k0, low, u),)
+        else:
+            pieces = ((k0, low, nodes[k0 + 1]), (k1 - 1, nodes[k1 - 1], u))
+        out_lo = out_hi = 0.0
+        for n_piece, (k, x0, x1) in enumerate(pieces):  # edge(tab, k, x0, x1)
+            s0 = nodes[k]
+            w = nodes[k + 1] - s0
+            t0 = (x0 - s0) / w
+            t0 = 0.0 if 0.0 > t0 else t0  # max(t0, 0.0)
+            t0 = 1.0 if 1.0 < t0 else t0  # min(t0, 1.0)
+            t1 = (x1 - s0) / w
+            t1 = 0.0 if 0.0 > t1 else t1
+            t1 = 1.0 if 1.0 < t1 else t1
+            k1_ = k + 1
+            a, b = a_lo[k], a_lo[k1_]
+            ia, ib = a + t0 * (b - a), a + t1 * (b - a)
+            tiny = 1e-14 * (1.0 + abs(a) + abs(b))
+            lo_a = (ia if ia < ib else ib) - m_lo - tiny
+            a, b = a_hi[k], a_hi[k1_]
+            ia, ib = a + t0 * (b - a), a + t1 * (b - a)
+            tiny = 1e-14 * (1.0 + abs(a) + abs(b))
+            hi_a = (ia if ia > ib else ib) + m_hi + tiny
+            a, b = var_hi[k], var_hi[k1_]
+            ia, ib = a + t0 * (b - a), a + t1 * (b - a)
+            sig = math.sqrt((ia if ia > ib else ib) + m_var + 1e-14 * (a + b))
+            a, b = mu_lo[k], mu_lo[k1_]
+            ia, ib = a + t0 * (b - a), a + t1 * (b - a)
+            lo_b = (ia if ia < ib else ib) - e_mu - b_lo * sig - 1e-14 * (1.0 + abs(a) + abs(b))
+            a, b = mu_hi[k], mu_hi[k1_]
+            ia, ib = a + t0 * (b - a), a + t1 * (b - a)
+            hi_b = (ia if ia > ib else ib) + e_mu + b_hi * sig + 1e-14 * (1.0 + abs(a) + abs(b))
+            lo = lo_a if lo_a > lo_b else lo_b
+            hi = hi_a if hi_a < hi_b else hi_b
+            lo = lo if lo > cap_lo else cap_lo
+            hi = hi if hi < cap_hi else cap_hi
+            if n_piece == 0:
+                out_lo, out_hi = lo, hi
+            else:
+                if lo < out_lo:
+                    out_lo = lo
+                if hi > out_hi:
+                    out_hi = hi
+        if k1 - k0 > 2:
+            lo, hi = self.range_1d(tab, k0 + 1, k1 - 1)
+            if lo < out_lo:
+                out_lo = lo
+            if hi > out_hi:
+                out_hi = hi
+        return out_lo, out_hi
+
     def table_bounds(self, tab: _CellTable, ls_: list[float], us_: list[float]) -> tuple[float, float]:
         """Bounds over ``[ls_, us_]`` (inside the table): ``(min L_c, max U_c)`` over the
         covering cells (eqs. 18-19); in 1-D the two partially covered edge cells use
         :meth:`edge` instead of their whole-cell bounds."""
         if self.d == 1:
-            low, u = ls_[0], us_[0]
-            k0, k1 = self.cover(0, low, u)
-            if k1 - k0 == 1:
-                return self.edge(tab, k0, low, u)
-            nodes = self.node_lists[0]
-            lo, hi = self.edge(tab, k0, low, nodes[k0 + 1])
-            lo2, hi2 = self.edge(tab, k1 - 1, nodes[k1 - 1], u)
-            if lo2 < lo:
-                lo = lo2
-            if hi2 > hi:
-                hi = hi2
-            if k1 - k0 > 2:
-                lo2, hi2 = self.range_1d(tab, k0 + 1, k1 - 1)
-                if lo2 < lo:
-                    lo = lo2
-                if hi2 > hi:
-                    hi = hi2
-            return lo, hi
+            return self.query_1d(tab, ls_[0], us_[0])
         sl = tuple(slice(*self.cover(j, ls_[j], us_[j])) for j in range(self.d))
         return float(tab.lo[sl].min()), float(tab.hi[sl].max())
 
@@ -559,12 +626,29 @@ class TabulatedBounds:
             )
         L = corner_list(lower, self._n_min, "lower")
         U = corner_list(upper, self._n_min, "upper")
+        w_lo, w_hi = self._bound_lists(L, U, b_lo, b_hi)
+        return np.array(w_lo), np.array(w_hi)
+
+    def _bound_lists(self, L: list[float], U: list[float], b_lo: list[float], b_hi: list[float]) -> tuple[list, list]:
+        """:meth:`_bounds` on checked corners (lists of floats), as two lists."""
         p = self.p
         w_lo = [0.0] * p
         w_hi = [0.0] * p
         for i in range(p):
             comp = self._current(i)
             tab = comp.cell_table(b_lo[i], b_hi[i])
+            if comp.d == 1:  # the common case, without the lists
+                j = comp.inputs[0]
+                a, b = L[j], U[j]
+                if a > b:
+                    a, b = b, a
+                elif not a <= b:
+                    raise ValueError(f"the box corners (lower, upper) contain NaN at state index {j}")
+                if a < comp.first[0] or b > comp.last[0]:
+                    w_lo[i], w_hi[i] = self._outside(comp, tab, [a], [b], b_lo[i], b_hi[i])
+                else:
+                    w_lo[i], w_hi[i] = comp.query_1d(tab, a, b)
+                continue
             ls_, us_ = [], []
             inside = True
             for j in comp.inputs:
@@ -583,7 +667,7 @@ class TabulatedBounds:
                 w_lo[i], w_hi[i] = comp.table_bounds(tab, ls_, us_)
             else:
                 w_lo[i], w_hi[i] = self._outside(comp, tab, ls_, us_, b_lo[i], b_hi[i])
-        return np.array(w_lo), np.array(w_hi)
+        return w_lo, w_hi
 
     def _outside(
         self, comp: _Component, tab: _CellTable, ls_: list[float], us_: list[float], b_lo: float, b_hi: float
@@ -664,6 +748,17 @@ class TabulatedWBounds:
 
     def __call__(self, lower: Any, upper: Any) -> tuple[np.ndarray, np.ndarray]:
         return self.table._bounds(lower, upper, self.beta_lo, self.beta_hi)
+
+    def _stacked_bounds(self, lower: Any, upper: Any) -> np.ndarray:
+        """``np.concatenate(self(lower, upper))``, shape (2p,): the same numbers in the
+        layout the validated integrator reads (:mod:`verimpc.validated`), in one array."""
+        table = self.table
+        if is_symbolic(lower, upper):
+            return np.concatenate(table._bounds(lower, upper, self.beta_lo, self.beta_hi))  # raises its TypeError
+        L = corner_list(lower, table._n_min, "lower")
+        U = corner_list(upper, table._n_min, "upper")
+        w_lo, w_hi = table._bound_lists(L, U, self.beta_lo, self.beta_hi)
+        return np.array(w_lo + w_hi)
 
     def __repr__(self) -> str:
         return f"TabulatedWBounds({self.table!r}, beta_lo={self.beta_lo}, beta_hi={self.beta_hi})"
