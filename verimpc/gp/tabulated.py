@@ -137,6 +137,16 @@ def _as_array(v: np.ndarray) -> array:
     return out
 
 
+def _cell_terms(v: np.ndarray, plain: bool = False) -> tuple[array, array]:
+    """Per cell ``k`` of a 1-D table, the terms :meth:`_Component.edge` computes from the
+    node values ``a = v[k]``, ``b = v[k + 1]``: ``b - a`` and ``1e-14 (1 + |a| + |b|)``
+    (``plain``: ``1e-14 (a + b)``) — the same binary64 operations in the same order, so
+    :meth:`_Component.query_1d` reads the numbers ``edge`` computes."""
+    a, b = v[:-1], v[1:]
+    tiny = 1e-14 * (a + b) if plain else 1e-14 * ((1.0 + np.abs(a)) + np.abs(b))
+    return _as_array(b - a), _as_array(tiny)
+
+
 def _sparse_levels(v: np.ndarray, fn: Callable) -> list[array]:
     """Sparse table of ``v``: level ``j`` holds ``fn`` over the windows ``[k, k + 2^j)``."""
     levels = [v]
@@ -165,6 +175,10 @@ class _CellTable:
         "a_hi",
         "m_lo",
         "m_hi",
+        "da_lo",
+        "ta_lo",
+        "da_hi",
+        "ta_hi",
     )
     # dense tables (ndarray) or sparse levels (list of array('d'))
     lo: Any
@@ -181,6 +195,11 @@ class _CellTable:
     a_hi: Any
     m_lo: float
     m_hi: float
+    # per cell k (query_1d): a[k + 1] - a[k] and the round-off term of edge()
+    da_lo: Any
+    ta_lo: Any
+    da_hi: Any
+    ta_hi: Any
 
     def __init__(
         self,
@@ -282,9 +301,11 @@ class _Component:
             self.e_mu = float(c.M[0]) * h * h / 8.0  # as in cell_bounds (eq. of verimpc.gp.cells)
             self.e_s = 0.5 * c.lip_sigma * h / float(c.lengthscale[0])
             self.m_var = float(c.Mvar[0]) * h * h / 8.0
-            self.mu_lo = _as_array(mean - c.eps_mu)
-            self.mu_hi = _as_array(mean + c.eps_mu)
-            self.var_hi = _as_array(var + c.eps_var)
+            mu_lo, mu_hi, var_hi = mean - c.eps_mu, mean + c.eps_mu, var + c.eps_var
+            self.mu_lo, self.mu_hi, self.var_hi = _as_array(mu_lo), _as_array(mu_hi), _as_array(var_hi)
+            self.dmu_lo, self.tmu_lo = _cell_terms(mu_lo)
+            self.dmu_hi, self.tmu_hi = _cell_terms(mu_hi)
+            self.dvar, self.tvar = _cell_terms(var_hi, plain=True)
         self.cells = {}
         self.version = gp.data_version
         self.rebuild_time = time.perf_counter() - t0
@@ -309,8 +330,10 @@ class _Component:
         if self.d == 1:  # node values for the partial edge cells (see edge())
             sig_hi = np.sqrt(var_hi)
             tab.b_lo, tab.b_hi = bl, bh
-            tab.a_lo = _as_array(mean - c.eps_mu - bl * sig_hi)
-            tab.a_hi = _as_array(mean + c.eps_mu + bh * sig_hi)
+            a_lo, a_hi = mean - c.eps_mu - bl * sig_hi, mean + c.eps_mu + bh * sig_hi
+            tab.a_lo, tab.a_hi = _as_array(a_lo), _as_array(a_hi)
+            tab.da_lo, tab.ta_lo = _cell_terms(a_lo)
+            tab.da_hi, tab.ta_hi = _cell_terms(a_hi)
             tab.m_lo = self.e_mu + bl * self.e_s
             tab.m_hi = self.e_mu + bh * self.e_s
         if len(self.cells) >= _BETA_CACHE:
@@ -419,6 +442,15 @@ class _Component:
             else:
                 k0, k1 = last - 1, last
         a_lo, a_hi, mu_lo, mu_hi, var_hi = tab.a_lo, tab.a_hi, self.mu_lo, self.mu_hi, self.var_hi
+        da_lo, ta_lo, da_hi, ta_hi = tab.da_lo, tab.ta_lo, tab.da_hi, tab.ta_hi
+        dmu_lo, tmu_lo, dmu_hi, tmu_hi, dvar, tvar = (
+            self.dmu_lo,
+            self.tmu_lo,
+            self.dmu_hi,
+            self.tmu_hi,
+            self.dvar,
+            self.tvar,
+        )
         m_lo, m_hi, b_lo, b_hi, cap_lo, cap_hi = tab.m_lo, tab.m_hi, tab.b_lo, tab.b_hi, tab.cap_lo, tab.cap_hi
         e_mu, m_var = self.e_mu, self.m_var
         if k1 - k0 == 1:
@@ -435,24 +467,22 @@ class _Component:
             t1 = (x1 - s0) / w
             t1 = 0.0 if 0.0 > t1 else t1
             t1 = 1.0 if 1.0 < t1 else t1
-            k1_ = k + 1
-            a, b = a_lo[k], a_lo[k1_]
-            ia, ib = a + t0 * (b - a), a + t1 * (b - a)
-            tiny = 1e-14 * (1.0 + abs(a) + abs(b))
-            lo_a = (ia if ia < ib else ib) - m_lo - tiny
-            a, b = a_hi[k], a_hi[k1_]
-            ia, ib = a + t0 * (b - a), a + t1 * (b - a)
-            tiny = 1e-14 * (1.0 + abs(a) + abs(b))
-            hi_a = (ia if ia > ib else ib) + m_hi + tiny
-            a, b = var_hi[k], var_hi[k1_]
-            ia, ib = a + t0 * (b - a), a + t1 * (b - a)
-            sig = math.sqrt((ia if ia > ib else ib) + m_var + 1e-14 * (a + b))
-            a, b = mu_lo[k], mu_lo[k1_]
-            ia, ib = a + t0 * (b - a), a + t1 * (b - a)
-            lo_b = (ia if ia < ib else ib) - e_mu - b_lo * sig - 1e-14 * (1.0 + abs(a) + abs(b))
-            a, b = mu_hi[k], mu_hi[k1_]
-            ia, ib = a + t0 * (b - a), a + t1 * (b - a)
-            hi_b = (ia if ia > ib else ib) + e_mu + b_hi * sig + 1e-14 * (1.0 + abs(a) + abs(b))
+            # edge(tab, k, x0, x1); d = b - a and the round-off terms are per cell (_cell_terms)
+            a, d = a_lo[k], da_lo[k]
+            ia, ib = a + t0 * d, a + t1 * d
+            lo_a = (ia if ia < ib else ib) - m_lo - ta_lo[k]
+            a, d = a_hi[k], da_hi[k]
+            ia, ib = a + t0 * d, a + t1 * d
+            hi_a = (ia if ia > ib else ib) + m_hi + ta_hi[k]
+            a, d = var_hi[k], dvar[k]
+            ia, ib = a + t0 * d, a + t1 * d
+            sig = math.sqrt((ia if ia > ib else ib) + m_var + tvar[k])
+            a, d = mu_lo[k], dmu_lo[k]
+            ia, ib = a + t0 * d, a + t1 * d
+            lo_b = (ia if ia < ib else ib) - e_mu - b_lo * sig - tmu_lo[k]
+            a, d = mu_hi[k], dmu_hi[k]
+            ia, ib = a + t0 * d, a + t1 * d
+            hi_b = (ia if ia > ib else ib) + e_mu + b_hi * sig + tmu_hi[k]
             lo = lo_a if lo_a > lo_b else lo_b
             hi = hi_a if hi_a < hi_b else hi_b
             lo = lo if lo > cap_lo else cap_lo
