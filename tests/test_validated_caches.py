@@ -116,3 +116,16 @@ def test_bounds_are_asked_once_per_state_box():
     assert len(asked) < tube.extra["step_calls"]  # some retries used the bounds they had
     for (l0, u0), (l1, u1) in zip(asked, asked[1:], strict=False):
         assert not (np.array_equal(l0, l1) and np.array_equal(u0, u1))
+
+
+def test_graph_key_is_the_key_of_the_imported_code(monkeypatch):
+    """The sources are hashed once, at import: a file edited while a process runs does not
+    change its keys (formerly each key re-read the files, so a process still running the
+    old code stored its step functions under the new code's key, for the next process to
+    load)."""
+    import pathlib
+
+    g = trace_embedding(boat())
+    key = native.graph_key(g)
+    monkeypatch.setattr(pathlib.Path, "read_bytes", lambda self: b"edited after the import")
+    assert native.graph_key(g) == key

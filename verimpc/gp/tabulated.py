@@ -33,7 +33,11 @@ Construction (per component ``i``, GP inputs ``I = model.inputs[i]``, per data v
    ``1/t^2`` margin of eqs. (20)-(21)).  In 1-D the two partially covered edge cells
    are bounded on the covered part only, from the linear interpolant of their node
    values (same estimates, evaluated at the box corners): this removes the looseness
-   of rounding out (one spacing times the slope) at a few flops per query.
+   of rounding out (one spacing times the slope) at a few flops per query.  The query
+   runs as one fused function (:meth:`_Component.query_1d`; the per-cell differences and
+   round-off terms of the edge estimate are tabulated with the table), bitwise the
+   composition of :meth:`_Component.cover`, :meth:`_Component.edge` and
+   :meth:`_Component.range_1d` that states it.
 
 Boxes not inside the domain (``outside=``)
 ------------------------------------------

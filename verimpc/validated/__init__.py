@@ -71,7 +71,13 @@ of ``G``, the guess and the Picard test; about 15 000 instructions for the boat,
 for the closed loop of its station-keeping controller), built once per system and set of
 point coordinates and cached in memory and on disk (``$VERIMPC_CACHE/validated``: the
 next process deserialises it in a fraction of a second instead of seconds of symbolic
-construction).  :mod:`.native` evaluates it faster with the same binary64 numbers:
+construction); in memory it is shared by every system whose embedding traces to the same
+graph (:func:`~verimpc.validated.native.graph_key`: e.g. the systems each run of a
+campaign builds), so a new system object costs two traces of its embedding, not a
+deserialisation and a compiled library per object.  Per step the bounds are asked once
+per state box (a retry of the Picard test on the same box reuses them), and a
+:class:`~verimpc.gp.TabulatedWBounds` answers in one array (the same numbers).
+:mod:`.native` evaluates it faster with the same binary64 numbers:
 
 * one tube (a plan certificate, a ``pi_safe`` tail): the step's straight-line C (CasADi's
   code generator, value-preserving compiler flags), compiled in the background once the
@@ -84,7 +90,10 @@ construction).  :mod:`.native` evaluates it faster with the same binary64 number
 
 ``use_engine("vm")`` (or ``VERIMPC_VALIDATED_ENGINE=vm``) keeps CasADi's VM, the former
 path; without a C compiler it is the only one.  ``benchmarks/bench_certificates.py``
-times both side by side and checks that the certificates are identical.
+times both side by side and checks that the certificates are identical;
+``benchmarks/bench_verify.py`` replays the certificates of real runs (Monte Carlo and
+Algorithm 1) with a reference revision of this code and this tree, and checks identical
+verdicts and bitwise-identical tubes.
 """
 
 from .integrator import DEFECT, StepFunction, step_function, validated_tube, validated_tubes
