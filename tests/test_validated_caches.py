@@ -129,3 +129,11 @@ def test_graph_key_is_the_key_of_the_imported_code(monkeypatch):
     key = native.graph_key(g)
     monkeypatch.setattr(pathlib.Path, "read_bytes", lambda self: b"edited after the import")
     assert native.graph_key(g) == key
+
+
+def test_valid_bounds_rejects_non_finite_and_unordered():
+    ok = integrator_module._valid_bounds
+    assert ok(np.array([-1.0, 0.0, 1.0, 0.0]), 2)  # equal ends are a point
+    for bad in ([np.nan, 0.0, 1.0, 1.0], [0.0, 0.0, np.inf, 1.0], [-np.inf, 0.0, 1.0, 1.0], [0.0, 2.0, 1.0, 1.0]):
+        assert not ok(np.array(bad), 2), bad
+    assert not ok(np.array([0.0, 0.0, 1.0, np.nan]), 2)

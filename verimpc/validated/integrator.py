@@ -16,6 +16,7 @@ tube of a batch is exactly the tube of its box alone.
 from __future__ import annotations
 
 import logging
+import math
 import threading
 import time
 import weakref
@@ -394,6 +395,19 @@ def _full_graph(system: MixedMonotoneSystem) -> EmbeddingGraph:
 _EMPTY_LO, _EMPTY_HI = DBL_MAX, -DBL_MAX
 
 
+def _valid_bounds(w: np.ndarray, p: int) -> bool:
+    """``w`` (``2p``: lower ends, upper ends) is finite and ordered (on Python floats: a few
+    entries, cheaper than numpy's reductions; NaN fails every comparison)."""
+    values = w.tolist()
+    for x in values:
+        if not -math.inf < x < math.inf:
+            return False
+    for a, b in zip(values[:p], values[p:], strict=True):
+        if not a <= b:
+            return False
+    return True
+
+
 def _inflate(lo: np.ndarray, hi: np.ndarray, rel: float) -> tuple[np.ndarray, np.ndarray]:
     r = rel * (hi - lo) + 0.05 * rel * (np.abs(lo) + np.abs(hi)) + 1e-9
     return lo - r, hi + r
@@ -537,8 +551,7 @@ class _Integrator:
             if state_guess is not None and state_guess is not asked:
                 w = yield state_guess  # the driver answers with self.bounds(*state_guess)
                 asked = state_guess
-                p = self.bounds.p
-                if not (np.isfinite(w).all() and (w[:p] <= w[p:]).all()):
+                if not _valid_bounds(w, self.bounds.p):
                     raise _Failure("bad-bounds", f"w_bounds returned {w} over the box {state_guess}")
                 inp[self.sl_w] = w
                 inp[self.sl_s_lo], inp[self.sl_s_hi] = state_guess
@@ -623,8 +636,16 @@ class _Integrator:
         if self.motion is None:
             grow = 1e-3 * (np.abs(lo) + np.abs(hi)) + 1e-6
             return lo - grow, hi + grow
-        pad = 1e-9 * (1.0 + np.abs(lo) + np.abs(hi))
-        return lo - 1.1 * self.motion[0] - pad, hi + 1.1 * self.motion[1] + pad
+        # per coordinate on Python floats (the same binary64 operations as numpy's
+        # pad = 1e-9 (1 + |lo| + |hi|), lo - 1.1 m0 - pad, hi + 1.1 m1 + pad; cheaper for few)
+        g_lo, g_hi = [], []
+        for lj, hj, m0, m1 in zip(
+            lo.tolist(), hi.tolist(), self.motion[0].tolist(), self.motion[1].tolist(), strict=True
+        ):
+            pad = 1e-9 * (1.0 + abs(lj) + abs(hj))
+            g_lo.append(lj - 1.1 * m0 - pad)
+            g_hi.append(hj + 1.1 * m1 + pad)
+        return np.array(g_lo), np.array(g_hi)
 
     def advance(
         self, lo: np.ndarray, hi: np.ndarray, u: np.ndarray, dt: float, t0: float, depth: int = 0
