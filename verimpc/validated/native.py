@@ -620,8 +620,9 @@ def load_step(graph: Any, key: str | None = None) -> ca.Function | None:
 
 
 #: Step functions built faster than this (seconds) are not cached (small systems, e.g.
-#: the random systems of the tests: rebuilding them is cheaper than keeping them).
-STORE_AFTER = 0.5
+#: the random systems of the tests: rebuilding them is cheaper than keeping them).  Loading
+#: one costs a few milliseconds: the wind multirotor's plan step (0.3 s to build) is kept.
+STORE_AFTER = 0.1
 #: Size cap of the cached step functions (bytes): beyond it the least recently used go.
 CACHE_BYTES = 256 * 2**20
 
