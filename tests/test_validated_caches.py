@@ -96,10 +96,18 @@ def test_tube_follows_the_model_data():
     assert _arrays(c1.tube) == _arrays(c2.tube)
 
 
-def test_bounds_are_asked_once_per_state_box():
+def test_bounds_are_asked_once_per_state_box(monkeypatch):
     """Retries of a step on the same state box reuse its bounds (eq. 11 evaluates them once
     per box); a grown box is asked again.  The bounds depend on the box, so the tube is the
     tube of the callable itself."""
+    guesses = [0]
+    initial = integrator_module._Integrator._initial_state_guess
+
+    def counted(self, lo, hi):
+        guesses[0] += 1  # once per step attempt (try_step) with state-dependent bounds
+        return initial(self, lo, hi)
+
+    monkeypatch.setattr(integrator_module._Integrator, "_initial_state_guess", counted)
     model = _boat_model()
     wb = TabulatedBounds(model, BOAT_DOMAIN).w_bounds(2.0)
     asked: list = []
@@ -110,10 +118,12 @@ def test_bounds_are_asked_once_per_state_box():
 
     u = np.array([[2.0, 1.0], [-2.0, -1.0], [2.0, -1.0]])  # input jumps: retries of the guess
     tube = embedding_tube(boat(), BOAT_BOX, u, 0.2, counting, substeps=4, method="validated")
+    attempts = guesses[0]
     assert tube.success
     ref = embedding_tube(boat(), BOAT_BOX, u, 0.2, wb, substeps=4, method="validated")
     assert _arrays(tube) == _arrays(ref)
     assert len(asked) < tube.extra["step_calls"]  # some retries used the bounds they had
+    assert len(asked) > attempts  # grown boxes were asked again (one first box per attempt)
     for (l0, u0), (l1, u1) in zip(asked, asked[1:], strict=False):
         assert not (np.array_equal(l0, l1) and np.array_equal(u0, u1))
 
