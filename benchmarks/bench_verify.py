@@ -40,6 +40,7 @@ Run: ``nice -n 10 python benchmarks/bench_verify.py [--mc-seeds 501,502] [--step
 from __future__ import annotations
 
 import argparse
+import atexit
 import collections
 import copy
 import dataclasses
@@ -48,6 +49,7 @@ import importlib
 import importlib.abc
 import importlib.machinery
 import os
+import shutil
 import statistics
 import subprocess
 import sys
@@ -121,6 +123,7 @@ class _RefFinder(importlib.abc.MetaPathFinder):
 def load_reference(ref: str) -> dict:
     """The reference modules (``verify_plan``, ``embedding_tube``, ``TabulatedBounds``)."""
     root = Path(tempfile.mkdtemp(prefix="verimpc_ref_"))
+    atexit.register(shutil.rmtree, root, True)  # the files are read at import only
     for f in OVERLAID + READ_ONLY:  # READ_ONLY files are hashed, never imported (aliased)
         text = subprocess.run(
             ["git", "-C", str(REPO), "show", f"{ref}:verimpc/{f}"], capture_output=True, text=True, check=True
