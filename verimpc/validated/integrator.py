@@ -639,9 +639,7 @@ class _Integrator:
         # per coordinate on Python floats (the same binary64 operations as numpy's
         # pad = 1e-9 (1 + |lo| + |hi|), lo - 1.1 m0 - pad, hi + 1.1 m1 + pad; cheaper for few)
         g_lo, g_hi = [], []
-        for lj, hj, m0, m1 in zip(
-            lo.tolist(), hi.tolist(), self.motion[0].tolist(), self.motion[1].tolist(), strict=True
-        ):
+        for lj, hj, m0, m1 in zip(lo.tolist(), hi.tolist(), self.motion[0], self.motion[1], strict=True):
             pad = 1e-9 * (1.0 + abs(lj) + abs(hj))
             g_lo.append(lj - 1.1 * m0 - pad)
             g_hi.append(hj + 1.1 * m1 + pad)
@@ -657,7 +655,12 @@ class _Integrator:
             lo1, hi1, elo, ehi = step
             if self.bounds.fn is not None:  # per side: how far the step's enclosure reached out
                 e_lo, e_hi = (elo, ehi) if elo.ndim == 1 else (elo.min(axis=0), ehi.max(axis=0))
-                self.motion = (np.maximum(lo - e_lo, 0.0), np.maximum(e_hi - hi, 0.0))
+                # max(lo - e_lo, 0), max(e_hi - hi, 0) as Python floats (an accepted step is
+                # finite; the sign of a zero motion cannot change the guess: pad > 0 follows)
+                self.motion = (
+                    [d if d > 0.0 else 0.0 for d in map(float.__sub__, lo.tolist(), e_lo.tolist())],
+                    [d if d > 0.0 else 0.0 for d in map(float.__sub__, e_hi.tolist(), hi.tolist())],
+                )
             if self.splits > 1:
                 edges = t0 + np.arange(self.splits + 1) * (dt / self.splits)
                 edges[0], edges[-1] = t0, t0 + dt
