@@ -45,12 +45,14 @@ Targets (new formulation): boat median step <= 50 ms and p95 <= 200 ms; wind mul
 
 ``--budgets target,0.2`` adds rows of the real-time mode (``run_algorithm1(step_budget=...)``,
 the ``new`` options; ``target`` = the problem's step-time target as the budget): label
-``new@<ms>``.  Measured 2026-12-25 11:02-11:09 (quiet, load 0.8-1.7; 20 steps; median / p95 step
-in s, outcome): boat none 0.50 / 0.50 (goal after 5), 50 ms 0.081 / 0.106 (no goal), 200 ms 0.25 /
-0.26 (no goal), 500 ms 0.35 / 0.51 (goal after 6); icy none 1.65 / 2.18 (goal after 6), 25 ms 0.060 /
-0.073 (no goal), 200 ms 0.21 / 0.27 (goal after 6, same modes), 500 ms 0.33 / 0.48 (goal after 5);
-wind none 1.11 / 1.70 (goal after 15), 50 ms 0.087 / 0.099 (no goal), 200 ms 0.21 / 0.24 (goal after
-13), 500 ms 0.37 / 0.40 (goal after 16); no violation, every applied plan certified.
+``new@<ms>``.  Measured 2026-12-25 11:38 (load 1.2-1.4; 20 steps; median / p95 step in s,
+outcome): boat none 0.78 / 0.78 (goal after 5), 50 ms 0.098 / 0.125 (no goal), 200 ms 0.23 / 0.25
+(no goal), 500 ms 0.36 / 0.52 (goal after 6); icy none 1.97 / 2.49 (goal after 6), 25 ms 0.056 /
+0.083 (no goal), 200 ms 0.22 / 0.23 (no goal), 500 ms 0.45 / 0.50 (goal after 16); wind none 1.21 /
+1.82 (goal after 15), 50 ms 0.065 / 0.072 (no goal), 200 ms 0.22 / 0.23 (no goal), 500 ms 0.38 /
+0.43 (goal after 16); no violation, every applied plan certified.  A budgeted run depends on
+timing: over five runs per budget the goal was reached at 200 ms in 0 / 3 / 1 runs (boat / icy /
+wind) and at 500 ms in 4 / 5 / 5 (docs/concepts/mpc.md).
 
 Run: ``nice -n 5 python benchmarks/bench_mpc.py [--steps 12] [--problems boat,icy_vehicle,wind_multirotor]
 [--formulations old,pre,new] [--budgets target,0.2] [--campaign-seeds 501-503] [--campaign-strategies Pessimism,Opt2]
