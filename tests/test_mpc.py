@@ -282,12 +282,14 @@ def test_gp_surrogate_values_are_refitted_exactly_when_the_data_change():
     np.testing.assert_array_equal(sur.values(), again)
 
 
-def test_beta_bounds_and_chance_constraint_overrides():
+def _multirotor_gp_mpc(**options):
+    """``(problem, mpc)``: the Monte Carlo multirotor of seed 501 and its MPC (27) on the GP
+    surrogate (betas in [0, 3], a chance constraint, eq. (48) input-force cost); ``options``
+    as :class:`ReachMPC` takes them."""
     from verimpc.models.multirotor_scenario import multirotor_problem
 
     prob = multirotor_problem(501, max_steps=3)
-    model = prob.disturbance_model()
-    sur = GPSurrogate(model, prob.gp_domain, gap_margin=0.0)
+    sur = GPSurrogate(prob.disturbance_model(), prob.gp_domain, gap_margin=0.0)
     mpc = ReachMPC(
         prob.system,
         sur,
@@ -299,10 +301,14 @@ def test_beta_bounds_and_chance_constraint_overrides():
         cost=InputForceCost(0.5),
         beta=(0.0, 3.0),
         min_probability=0.0,
-        smooth=0.01,
-        max_iter=100,
         initial_guesses=[np.tile([9.81, 0.0], (prob.D, 1))],
+        **options,
     )
+    return prob, mpc
+
+
+def test_beta_bounds_and_chance_constraint_overrides():
+    prob, mpc = _multirotor_gp_mpc(smooth=0.01, max_iter=100)
     box0 = prob.state_box(prob.x0)
     res = mpc.solve(box0, beta_bounds=(3.0, 3.0), min_probability=0.4)
     assert res.beta_lo == pytest.approx(3.0) and res.beta_hi == pytest.approx(3.0)
@@ -455,24 +461,7 @@ def test_accept_with_betas_gets_the_plans_confidence_multipliers():
     """``solve(accept=..., accept_betas=True)`` asks ``accept(inputs, (beta_lo, beta_hi))``
     with the betas of the plan asked about (eq. 27: the certificate checks them), inside
     the solve and about its final plan; the plan accepted is the one returned."""
-    from verimpc.models.multirotor_scenario import multirotor_problem
-
-    prob = multirotor_problem(501, max_steps=3)
-    sur = GPSurrogate(prob.disturbance_model(), prob.gp_domain, gap_margin=0.0)
-    mpc = ReachMPC(
-        prob.system,
-        sur,
-        D=prob.D,
-        h=prob.h,
-        substeps=prob.substeps,
-        input_box=prob.input_box,
-        target_set=prob.goal_set,
-        cost=InputForceCost(0.5),
-        beta=(0.0, 3.0),
-        min_probability=0.0,
-        accept_every=2,
-        initial_guesses=[np.tile([9.81, 0.0], (prob.D, 1))],
-    )
+    prob, mpc = _multirotor_gp_mpc(accept_every=2)
     asked: list = []
 
     def second(inputs, betas):
