@@ -59,6 +59,7 @@ from ..mpc import (
 )
 from ..mpc.costs import MPCCost
 from ..mpc.providers import ExplicitProvider, ImplicitProvider
+from ..mpc.reach_mpc import step_budget_seconds
 from ..problem import SafeExplorationProblem, certificate_beta
 from ..reach import Tube
 from ..results import ResultStatus
@@ -573,13 +574,7 @@ class Algorithm1Controller:
 
         Raises ``ValueError`` when that initial plan is not certified safe from the
         initial box (Lemma 1's base case).  See :func:`run_algorithm1` for the options."""
-        if step_budget is not None:
-            if not (isinstance(step_budget, (int, float)) and np.isfinite(step_budget) and step_budget > 0):
-                raise ValueError(f"step_budget must be a positive number of seconds or None, got {step_budget!r}")
-            if not (self.options.solver == "ipopt" and self.options.monitor):
-                raise ValueError(
-                    "step_budget needs Ipopt with the iteration monitor (mpc_options solver='ipopt', monitor=True)"
-                )
+        budget = step_budget_seconds(step_budget, self.options)
         if not (isinstance(goal_share, (int, float)) and 0.0 < goal_share <= 1.0):
             raise ValueError(f"goal_share must lie in (0, 1], got {goal_share!r}")
         model = problem.disturbance_model()
@@ -613,7 +608,7 @@ class Algorithm1Controller:
             1 if tail_steps is None else int(tail_steps),
             [None] * problem.D,
         )
-        run.step_budget = None if step_budget is None else float(step_budget)
+        run.step_budget = budget
         run.goal_share = float(goal_share)
         run.forever, why = forever_fallback(problem)
         log.info("%s: fallback %s (%s)", problem.name, "for ever" if run.forever else "on finite tails", why)

@@ -58,6 +58,7 @@ from ..mpc import (
     verify_plan,
 )
 from ..mpc.authors import AUTHORS_LAST_MOVE, SampledGamma, exit_flag, sampled_gamma_bounds
+from ..mpc.reach_mpc import step_budget_seconds
 from ..problem import CostAwareProblem
 from ..results import ResultStatus
 from ..wbounds import WBounds
@@ -464,15 +465,11 @@ class CostAwareController:
     ) -> None:
         """Begin a run of ``strategy`` on ``problem`` (fresh GP data, no stored plan);
         ``step_budget``: see :func:`run_strategy`."""
-        if step_budget is not None:
-            if not (isinstance(step_budget, (int, float)) and np.isfinite(step_budget) and step_budget > 0):
-                raise ValueError(f"step_budget must be a positive number of seconds or None, got {step_budget!r}")
-            if not (self.options.solver == "ipopt" and self.options.monitor):
-                raise ValueError("step_budget needs Ipopt with the iteration monitor (solver='ipopt', monitor=True)")
+        budget = step_budget_seconds(step_budget, self.options)
         model = problem.disturbance_model()
         self.refresh(problem, model)
         self._run = _StrategyRunState(problem, strategy, model, bool(verify), bool(keep_plans))
-        self._run.step_budget = None if step_budget is None else float(step_budget)
+        self._run.step_budget = budget
 
     def make_step(self, x: np.ndarray) -> StrategyStep:
         """Solve (27) from the true state ``x``, certify, and pick the move to apply: the

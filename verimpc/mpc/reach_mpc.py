@@ -62,7 +62,7 @@ from .options import MPCOptions
 from .single_shooting import SingleShootingNLP
 from .solvers import CONVERGED_STATUSES, NLPSolver, SolverOutput
 
-__all__ = ["ReachMPC", "MPCResult", "MPCStatus", "CONVERGED_STATUSES", "Candidate"]
+__all__ = ["ReachMPC", "MPCResult", "MPCStatus", "CONVERGED_STATUSES", "Candidate", "step_budget_seconds"]
 
 log = logging.getLogger("verimpc.mpc")
 
@@ -585,7 +585,7 @@ class ReachMPC:
         """
         start = time.perf_counter()
         deadline = self.deadline if deadline is None else float(deadline)
-        if deadline is not None and not (self.options.solver == "ipopt" and self.options.monitor):
+        if deadline is not None and not _timed(self.options):
             raise ValueError("deadline needs Ipopt with the iteration monitor (options solver='ipopt', monitor=True)")
         pvec = self.parameters(box0, params, beta)
         lbx, ubx, lbg, b_range = self._bounds(beta_bounds, min_probability)
@@ -697,6 +697,24 @@ class ReachMPC:
             terminal_violation=float(np.sum(ts)) if ts.size else 0.0,
             timings=timings,
         )
+
+
+def _timed(options: MPCOptions) -> bool:
+    """Whether solves with ``options`` can be given a deadline (Ipopt with the iteration
+    monitor, which stops it)."""
+    return options.solver == "ipopt" and options.monitor
+
+
+def step_budget_seconds(step_budget: Any, options: MPCOptions) -> float | None:
+    """A closed loop's ``step_budget`` validated: None, or a positive finite number of
+    seconds for MPCs with ``options`` (which must allow deadlines); ``ValueError`` otherwise."""
+    if step_budget is None:
+        return None
+    if not (isinstance(step_budget, (int, float)) and np.isfinite(step_budget) and step_budget > 0):
+        raise ValueError(f"step_budget must be a positive number of seconds or None, got {step_budget!r}")
+    if not _timed(options):
+        raise ValueError("step_budget needs Ipopt with the iteration monitor (solver='ipopt', monitor=True)")
+    return float(step_budget)
 
 
 def _spec(
