@@ -89,6 +89,7 @@ from __future__ import annotations
 import contextlib
 import logging
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, field
 
 import casadi as ca
@@ -213,30 +214,55 @@ class IterationMonitor(ca.Callback):
             return ca.Sparsity.dense(self.ng)
         return ca.Sparsity(0, 0)
 
+    def has_eval_buffer(self) -> bool:
+        # Ipopt calls the monitor through raw buffers (:meth:`eval_buffer`): wrapping its
+        # six inputs as DMs and converting them back cost about 0.2 ms per iteration, a
+        # tenth of a warm Monte Carlo solve
+        return True
+
+    def eval_buffer(self, arg, res) -> int:
+        """The solver's entry point: ``arg`` are read-only buffers of the iterate (``x``,
+        ``f``, ``g``, ``lam_x``, ``lam_g``, ``lam_p``), ``res[0]`` the buffer of the return
+        flag (1: stop the solver).  Same decisions as :meth:`eval`."""
+        g_buf = arg[2]
+        stop = self.observe(
+            np.frombuffer(arg[0], dtype=float).copy(),
+            float(np.frombuffer(arg[1], dtype=float)[0]),
+            lambda: np.frombuffer(g_buf, dtype=float),
+        )
+        np.frombuffer(res[0], dtype=float)[0] = float(stop)
+        return 0
+
     def eval(self, arg):
+        """The same as :meth:`eval_buffer` on DM inputs (a direct ``monitor(...)`` call)."""
+        g_dm = arg[2]
+        return [int(self.observe(np.array(arg[0]).reshape(-1), float(arg[1]), lambda: np.array(g_dm).reshape(-1)))]
+
+    def observe(self, x: np.ndarray, f: float, g: Callable[[], np.ndarray]) -> bool:
+        """One iterate: its point ``x`` (n_x,) (kept, not copied), objective ``f`` and a
+        getter of its constraints ``g`` (n_g,) (read only when the iterate's own violation
+        is needed).  Returns whether the solver should stop."""
         self.iterations += 1
-        x = np.array(arg[0]).reshape(-1)
-        f = float(arg[1])
         viol = 0.0  # (replaced by the check's own judgement when every iterate is checked)
         if self.check is None or np.isfinite(self.prefilter):
-            g = np.array(arg[2]).reshape(-1)
+            gk = g()
             lbx, ubx, lbg, ubg = self.bounds
             viol = max(
                 0.0,
                 float(np.max(lbx - x, initial=0.0)),
                 float(np.max(x - ubx, initial=0.0)),
-                float(np.max(lbg - g, initial=0.0)),
-                float(np.max(g - ubg, initial=0.0)),
+                float(np.max(lbg - gk, initial=0.0)),
+                float(np.max(gk - ubg, initial=0.0)),
             )
         self._pending.append((self.iterations, x, f, viol))
         if self.deadline is not None and time.perf_counter() >= self.deadline:
             # out of time: the best plan among the iterates so far is the answer
             if not self._judge_pending():
                 self.stopped, self.timed_out, self.stop_call = True, True, self.iterations
-            return [1]
+            return True
         ask = self.accept is not None and self.accept_every and self.iterations % self.accept_every == 0
         if (ask or len(self._pending) >= max(1, self.judge_every)) and self._judge_pending():
-            return [1]
+            return True
         if ask:
             cand = self.best_x if self.best_x is not None else x
             key = cand.tobytes()
@@ -248,8 +274,8 @@ class IterationMonitor(ca.Callback):
                 if ok:
                     self.best_x, self.accepted, self.stopped = cand.copy(), True, True
                     self.stop_call = self.iterations
-                    return [1]
-        return [0]
+                    return True
+        return False
 
     def _judge_pending(self) -> bool:
         """Judge the waiting iterates in the order they came (what :meth:`eval` did for
