@@ -43,6 +43,10 @@ mean solve (functions / monitor / rest of Ipopt / start points, ms): Pessimism p
 Targets (new formulation): boat median step <= 50 ms and p95 <= 200 ms; wind multirotor
 <= 50 ms; icy vehicle <= 25 ms; multirotor median solve <= 20 ms; build <= 2 s.
 
+``--iterations 10,20`` adds rows of the deterministic real-time mode
+(``run_algorithm1(step_iterations=...)``, label ``new@<K>it``): the same run on any machine,
+only its times depend on the machine.
+
 ``--budgets target,0.2`` adds rows of the real-time mode (``run_algorithm1(step_budget=...)``,
 the ``new`` options; ``target`` = the problem's step-time target as the budget): label
 ``new@<ms>``.  Measured 2026-12-25 11:38 (load 1.2-1.4; 20 steps; median / p95 step in s,
@@ -144,7 +148,9 @@ def _budgets(spec: str, name: str) -> list:
     return out
 
 
-def bench_problem(name: str, label: str, steps: int, budget: float | None = None) -> dict:
+def bench_problem(
+    name: str, label: str, steps: int, budget: float | None = None, iterations: int | None = None
+) -> dict:
     problem = _problem(name)
     options = FORMULATIONS[label]
     kwargs = CONTROLLER.get(label, {})
@@ -173,7 +179,14 @@ def bench_problem(name: str, label: str, steps: int, budget: float | None = None
         started.append(time.perf_counter() - t_start)
 
     ctrl.start = start
-    res = run_algorithm1(problem, max_steps=steps, controller=ctrl, assume_safe=name != "boat", step_budget=budget)
+    res = run_algorithm1(
+        problem,
+        max_steps=steps,
+        controller=ctrl,
+        assume_safe=name != "boat",
+        step_budget=budget,
+        step_iterations=iterations,
+    )
     split = {
         "functions": 0.0,
         "monitor": 0.0,
@@ -206,7 +219,13 @@ def bench_problem(name: str, label: str, steps: int, budget: float | None = None
     step_iters = [sum(i for _t, _tm, i in rec.bench_solves) for rec in solving]
     return {
         "problem": name,
-        "formulation": label if budget is None else f"{label}@{1e3 * budget:g}ms",
+        "formulation": (
+            f"{label}@{iterations}it"
+            if iterations is not None
+            else label
+            if budget is None
+            else f"{label}@{1e3 * budget:g}ms"
+        ),
         "build": build,
         "start": sum(started),
         "status": status,
@@ -315,6 +334,11 @@ def main(argv=None) -> int:
         default="",
         help="real-time mode rows of the 'new' formulation: step budgets in s and/or 'target' (e.g. 'target,0.2')",
     )
+    ap.add_argument(
+        "--iterations",
+        default="",
+        help="deterministic real-time rows of the 'new' formulation: Ipopt iterations per period (e.g. '10,20,40')",
+    )
     args = ap.parse_args(argv)
     labels = [s.strip() for s in args.formulations.split(",") if s.strip()]
     print(f"load average {os.getloadavg()[0]:.2f} on {os.cpu_count()} CPUs")
@@ -326,9 +350,10 @@ def main(argv=None) -> int:
     print(head)
     rows = []
     for name in [p.strip() for p in args.problems.split(",") if p.strip()]:
-        runs = [(label, None) for label in labels] + [("new", b) for b in _budgets(args.budgets, name)]
-        for label, budget in runs:
-            r = bench_problem(name, label, args.steps, budget)
+        runs = [(label, None, None) for label in labels] + [("new", b, None) for b in _budgets(args.budgets, name)]
+        runs += [("new", None, int(k)) for k in args.iterations.split(",") if k.strip()]
+        for label, budget, iterations in runs:
+            r = bench_problem(name, label, args.steps, budget, iterations)
             rows.append(r)
             sp = r["split"]
             print(

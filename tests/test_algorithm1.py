@@ -235,6 +235,72 @@ def test_a_step_budget_bounds_the_solves_and_keeps_every_plan_certified(boat_con
     assert all(m.deadline is None for m in (boat_controller.goal, boat_controller.explore, boat_controller.nominal))
 
 
+def test_an_iteration_budget_gives_the_same_run_twice_and_bounds_every_period(boat_controller, monkeypatch):
+    """Deterministic real-time mode (``step_iterations``): the solves of a period share a
+    budget of Ipopt iterations (at most that many in every period), applied plans are
+    certified, the Theorem 1 check passes, and a second run with the same seed is the same
+    run: modes, solver statuses, iteration counts and applied inputs bit for bit (a wall
+    clock budget of ~ten iterations would differ from run to run).  The clocks are restored
+    after each step."""
+    import time
+
+    problem = boat_problem()
+    budget = 12
+    runs = []
+    for _ in range(2):
+        solves: list = []
+        for m in (boat_controller.goal, boat_controller.explore, boat_controller.nominal):
+            real = type(m).solve
+
+            def spy(*a, _real=real, _m=m, **k):
+                res = _real(_m, *a, **k)
+                solves.append(res.iterations)
+                return res
+
+            monkeypatch.setattr(m, "solve", spy)
+        per_step = []
+        original = boat_controller.make_step
+
+        def make_step(x, _orig=original, _solves=solves, _per=per_step):
+            before = len(_solves)
+            rec = _orig(x)
+            _per.append(sum(_solves[before:]))
+            return rec
+
+        monkeypatch.setattr(boat_controller, "make_step", make_step)
+        res = run_algorithm1(problem, max_steps=3, controller=boat_controller, assume_safe=True, step_iterations=budget)
+        monkeypatch.undo()
+        assert res.violations == []
+        assert max(per_step) <= budget and sum(per_step) > 0
+        for rec in res.records:
+            if rec.plan_origin == rec.k:  # a new plan was adopted: it carries its certificate
+                cert = rec.goal_certificate if rec.mode == "goal" else rec.explore_certificate
+                assert cert is not None and cert.success
+        check = check_persistent_safety(res)
+        assert check.success, check.details["failures"]
+        runs.append(
+            (
+                res.modes,
+                [(r.goal_status, r.explore_status) for r in res.records],
+                solves,
+                [None if r.applied is None else r.applied.tobytes() for r in res.records],
+            )
+        )
+    assert runs[0] == runs[1]
+    assert any("Deadline_Reached" in st for pair in runs[0][1] for st in pair)  # (the budget did cut)
+    for m in (boat_controller.goal, boat_controller.explore, boat_controller.nominal):
+        assert m.deadline is None and m.clock is time.perf_counter
+
+
+def test_an_iteration_budget_is_validated(boat_controller):
+    problem = boat_problem()
+    for bad in (0, -3, 2.5, True, "10"):
+        with pytest.raises(ValueError, match="step_iterations"):
+            boat_controller.start(problem, step_iterations=bad)
+    with pytest.raises(ValueError, match="not both"):
+        boat_controller.start(problem, step_iterations=10, step_budget=0.1)
+
+
 def test_a_step_budget_is_validated(boat_controller):
     problem = boat_problem()
     for bad in (0.0, -1.0, float("nan"), "fast"):

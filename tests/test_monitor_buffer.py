@@ -118,6 +118,7 @@ def test_the_dm_entry_point_agrees_with_the_buffer_one_on_a_sequence_of_iterates
                 flags.append(int(ret[0]))
             if flags[-1]:
                 break
-        ends.append((flags, mon.stopped, mon.accepted, mon.stop_call, None if mon.best_x is None else tuple(mon.best_x)))
+        best = None if mon.best_x is None else tuple(mon.best_x)
+        ends.append((flags, mon.stopped, mon.accepted, mon.stop_call, best))
     assert ends[0] == ends[1]
     assert ends[0][1]  # (the sequence does stop: the comparison is not vacuous)

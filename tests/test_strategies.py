@@ -317,6 +317,39 @@ def test_lazy_monitor_and_in_solve_certificate_keep_the_closed_loop(strategy, mo
     assert costs["new"] == pytest.approx(costs["pre"], rel=0.10)
 
 
+def test_an_iteration_budget_bounds_every_solve_and_repeats_exactly(multirotor_controller, monkeypatch):
+    """Deterministic real-time mode of Algorithms 2-3 (``run_strategy(step_iterations=K)``):
+    no period's solves make more than K Ipopt iterations, accepted plans are certified, and
+    the same seed gives the same run twice (costs, statuses, iterations, inputs)."""
+    import verimpc.algorithms.strategies as strategies_module
+
+    problem, ctrl = multirotor_controller
+    certified: list = []
+    real_certify = strategies_module._certify
+
+    def certify(*args, **kwargs):
+        verdict = real_certify(*args, **kwargs)
+        certified.append(verdict)
+        return verdict
+
+    monkeypatch.setattr(strategies_module, "_certify", certify)
+    budget = 10  # (5 finds no plan from the cold start of step 0; 10 reaches the goal)
+    runs = []
+    for _ in range(2):
+        certified.clear()
+        run = run_strategy(problem, "Pessimism", controller=ctrl, step_iterations=budget)
+        assert all(r.iterations <= budget for r in run.results)
+        assert any(st == "Deadline_Reached" for st in run.solver_statuses)  # (the budget did cut)
+        assert sum(run.accepted) <= sum(certified)
+        assert run.reached, run.message
+        runs.append(
+            (run.cost, run.solver_statuses, [r.iterations for r in run.results], [u.tobytes() for u in run.states])
+        )
+    assert runs[0] == runs[1]
+    with pytest.raises(ValueError, match="step_iterations"):
+        run_strategy(problem, "Pessimism", controller=ctrl, max_steps=1, step_iterations=0)
+
+
 def test_a_step_budget_cuts_the_solves_and_skips_the_retry(multirotor_controller, monkeypatch):
     """Real-time mode of Algorithms 2-3 (``run_strategy(step_budget=...)``): every solve gets
     the period's deadline, a cut solve is not retried with the quasi-Newton Hessian, and only

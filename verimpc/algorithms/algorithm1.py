@@ -59,7 +59,8 @@ from ..mpc import (
 )
 from ..mpc.costs import MPCCost
 from ..mpc.providers import ExplicitProvider, ImplicitProvider
-from ..mpc.reach_mpc import step_budget_seconds
+from ..mpc.reach_mpc import step_budget_seconds, step_iteration_budget
+from ..mpc.solvers import IterationClock
 from ..problem import SafeExplorationProblem, certificate_beta
 from ..reach import Tube
 from ..results import ResultStatus
@@ -414,8 +415,8 @@ def seeded_goal_solve(
 
 def out_of_time(mpc: ReachMPC) -> bool:
     """Whether the solve deadline of ``mpc`` (:attr:`ReachMPC.deadline`, set by a step
-    budget) has passed: no further solve is started then."""
-    return mpc.deadline is not None and time.perf_counter() >= mpc.deadline
+    budget, read on :attr:`ReachMPC.clock`) has passed: no further solve is started then."""
+    return mpc.deadline is not None and mpc.clock() >= mpc.deadline
 
 
 def _default_solver(
@@ -477,6 +478,9 @@ class _RunState:
     forever: bool = False  # pi_safe's invariance certificate covers every stored plan's end box
     step_budget: float | None = None  # solver time per control period (real-time mode)
     goal_share: float = 0.5
+    # Ipopt iterations per control period (the deterministic real-time mode), on ``clock``
+    step_iterations: int | None = None
+    clock: IterationClock = field(default_factory=IterationClock)
 
 
 class Algorithm1Controller:
@@ -569,12 +573,14 @@ class Algorithm1Controller:
         tail_steps: int | None = None,
         step_budget: float | None = None,
         goal_share: float = 0.5,
+        step_iterations: int | None = None,
     ) -> None:
         """Begin a run of ``problem`` (fresh GP data, the initial all-``pi_safe`` plan).
 
         Raises ``ValueError`` when that initial plan is not certified safe from the
         initial box (Lemma 1's base case).  See :func:`run_algorithm1` for the options."""
         budget = step_budget_seconds(step_budget, self.options)
+        iterations = step_iteration_budget(step_iterations, step_budget, self.options)
         if not (isinstance(goal_share, (int, float)) and 0.0 < goal_share <= 1.0):
             raise ValueError(f"goal_share must lie in (0, 1], got {goal_share!r}")
         model = problem.disturbance_model()
@@ -610,6 +616,7 @@ class Algorithm1Controller:
         )
         run.step_budget = budget
         run.goal_share = float(goal_share)
+        run.step_iterations = iterations
         run.forever, why = forever_fallback(problem)
         log.info("%s: fallback %s (%s)", problem.name, "for ever" if run.forever else "on finite tails", why)
         if run.forever:  # the initial box lies in the certified region: pi_safe is safe for ever
@@ -759,17 +766,24 @@ class Algorithm1Controller:
             run.goal_queue = run.goal_queue[1:]
         else:
             mpcs = [m for m in (self.goal, self.nominal, self.explore) if m is not None]
-            if run.step_budget is not None:  # real-time mode: the solves of this period share the budget
-                self.goal.deadline = t0 + run.goal_share * run.step_budget
+            budget, clock = run.step_budget, time.perf_counter
+            if run.step_iterations is not None:  # (counted in Ipopt iterations: deterministic)
+                budget, clock = float(run.step_iterations), run.clock
+            if budget is not None:  # real-time mode: the solves of this period share the budget
+                c0 = clock()
+                for m in mpcs:
+                    m.clock = clock
+                self.goal.deadline = c0 + run.goal_share * budget
                 if self.nominal is not None:
                     self.nominal.deadline = self.goal.deadline
-                self.explore.deadline = t0 + run.step_budget
+                self.explore.deadline = c0 + budget
             try:
                 if not self._try_goal(rec) and not self._try_explore(rec):
                     self._fallback(rec)
             finally:
                 for m in mpcs:
                     m.deadline = None
+                    m.clock = time.perf_counter
         rec.plan = list(run.plan)
         rec.tail_tube = run.plan_tail
         rec.plan_tube, rec.plan_origin, rec.plan_offset, rec.plan_kind = (
@@ -826,6 +840,7 @@ def run_algorithm1(
     assume_safe: bool = False,
     step_budget: float | None = None,
     goal_share: float = 0.5,
+    step_iterations: int | None = None,
 ) -> Algorithm1Result:
     """Run Algorithm 1 on the true continuous-time system (native BLAS pools limited to one
     thread during the run).
@@ -880,8 +895,17 @@ def run_algorithm1(
         always (:func:`verify_plan`, on top of the budget), and without a certified plan
         the step falls back on the stored one (lines 11-12), so safety does not depend on
         the budget; only how soon the goal is reached does.  None (default): no limit.
+        Such a run depends on the machine's speed and load; ``step_iterations`` does not.
     goal_share : float
-        The goal solves' share of ``step_budget`` (0 < share <= 1).
+        The goal solves' share of ``step_budget`` or ``step_iterations`` (0 < share <= 1).
+    step_iterations : int, optional
+        Deterministic real-time mode: the budget of a control period in Ipopt iterations
+        (monitor callbacks, the starting points included) instead of seconds, shared by
+        the period's solves as ``step_budget`` is (the goal solves up to ``goal_share`` of
+        it, on a :class:`~verimpc.mpc.solvers.IterationClock`).  The same seed gives the
+        same run on any machine; a period's wall time is then about the budget times the
+        cost of an iteration (2-4 ms on the case studies) plus its certificates.  Not
+        together with ``step_budget``.
 
     Returns
     -------
@@ -911,6 +935,7 @@ def run_algorithm1(
         tail_steps=tail_steps,
         step_budget=step_budget,
         goal_share=goal_share,
+        step_iterations=step_iterations,
     )
     trace = run_closed_loop(controller, problem, max_steps, samples_per_step=samples_per_step, progress=progress)
     k = trace.steps

@@ -58,7 +58,8 @@ from ..mpc import (
     verify_plan,
 )
 from ..mpc.authors import AUTHORS_LAST_MOVE, SampledGamma, exit_flag, sampled_gamma_bounds
-from ..mpc.reach_mpc import step_budget_seconds
+from ..mpc.reach_mpc import step_budget_seconds, step_iteration_budget
+from ..mpc.solvers import IterationClock
 from ..problem import CostAwareProblem
 from ..results import ResultStatus
 from ..wbounds import WBounds
@@ -279,6 +280,9 @@ class _StrategyRunState:
     # in-solve question and the final acceptance of the same plan certify it once)
     last_certificate: tuple | None = None
     step_budget: float | None = None  # solver time per control period (real-time mode)
+    # Ipopt iterations per control period (the deterministic real-time mode), on ``clock``
+    step_iterations: int | None = None
+    clock: IterationClock = field(default_factory=IterationClock)
 
 
 class CostAwareController:
@@ -462,14 +466,17 @@ class CostAwareController:
         verify: bool = True,
         keep_plans: bool = False,
         step_budget: float | None = None,
+        step_iterations: int | None = None,
     ) -> None:
         """Begin a run of ``strategy`` on ``problem`` (fresh GP data, no stored plan);
-        ``step_budget``: see :func:`run_strategy`."""
+        ``step_budget``, ``step_iterations``: see :func:`run_strategy`."""
         budget = step_budget_seconds(step_budget, self.options)
+        iterations = step_iteration_budget(step_iterations, step_budget, self.options)
         model = problem.disturbance_model()
         self.refresh(problem, model)
         self._run = _StrategyRunState(problem, strategy, model, bool(verify), bool(keep_plans))
         self._run.step_budget = budget
+        self._run.step_iterations = iterations
 
     def make_step(self, x: np.ndarray) -> StrategyStep:
         """Solve (27) from the true state ``x``, certify, and pick the move to apply: the
@@ -514,11 +521,18 @@ class CostAwareController:
                 return bool(np.all(np.isfinite(inputs))) and self._certified(box0, plan, rule)
 
             kwargs.update(accept=certified, accept_betas=True)
-        if run.step_budget is not None:  # real-time mode (ReachMPC.solve's deadline)
-            kwargs["deadline"] = t0 + run.step_budget
-        res = mpc.solve(box0, warm_start=warm, **kwargs)
+        budget, clock = run.step_budget, time.perf_counter
+        if run.step_iterations is not None:  # (counted in Ipopt iterations: deterministic)
+            budget, clock = float(run.step_iterations), run.clock
+        if budget is not None:  # real-time mode (ReachMPC.solve's deadline, on ``clock``)
+            kwargs["deadline"] = clock() + budget
+            mpc.clock = clock
+        try:
+            res = mpc.solve(box0, warm_start=warm, **kwargs)
+            in_time = budget is None or clock() < kwargs["deadline"]
+        finally:
+            mpc.clock = time.perf_counter
         ok = self._acceptable(res, box0, rule)
-        in_time = run.step_budget is None or time.perf_counter() < kwargs["deadline"]
         if (
             not ok
             and in_time
@@ -529,7 +543,11 @@ class CostAwareController:
             # nothing stored to fall back on (the run would end): one more try with the
             # quasi-Newton Hessian, which finds plans from cold starts where the exact-Hessian
             # path does not (the first step of 16 of 900 Monte Carlo runs)
-            retry = mpc.solve(box0, warm_start=warm, hessian="limited-memory", **kwargs)
+            mpc.clock = clock
+            try:
+                retry = mpc.solve(box0, warm_start=warm, hessian="limited-memory", **kwargs)
+            finally:
+                mpc.clock = time.perf_counter
             retry.wall_time += res.wall_time
             res, ok = retry, self._acceptable(retry, box0, rule)
         if ok:
@@ -652,6 +670,7 @@ def run_strategy(
     samples_per_step: int = 11,
     keep_plans: bool = False,
     step_budget: float | None = None,
+    step_iterations: int | None = None,
 ) -> StrategyRun:
     """Run one strategy in closed loop on ``problem`` (see the module docstring).
 
@@ -673,6 +692,11 @@ def run_strategy(
         Real-time mode: the solver time (s) of each control period (``ReachMPC.solve``'s
         ``deadline``: the best plan by then, certified as always; no cold-start retry
         after it).  The run then depends on the machine's speed and load.  None: no limit.
+    step_iterations : int, optional
+        Deterministic real-time mode: the budget of each control period in Ipopt
+        iterations (the starting point included) instead of seconds, on a
+        :class:`~verimpc.mpc.solvers.IterationClock`; the same seed gives the same run on
+        any machine.  Not together with ``step_budget``.
 
     Returns
     -------
@@ -689,7 +713,7 @@ def run_strategy(
     ctrl = controller or CostAwareController(problem)
     with single_threaded_blas():
         start = time.perf_counter()
-        ctrl.start(problem, strat, verify, keep_plans, step_budget)
+        ctrl.start(problem, strat, verify, keep_plans, step_budget, step_iterations)
         trace = run_closed_loop(ctrl, problem, limit, samples_per_step=samples_per_step)
     steps = [r for r in trace.records if r.control is not None]
     if trace.reached:

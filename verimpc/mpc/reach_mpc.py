@@ -62,7 +62,15 @@ from .options import MPCOptions
 from .single_shooting import SingleShootingNLP
 from .solvers import CONVERGED_STATUSES, NLPSolver, SolverOutput
 
-__all__ = ["ReachMPC", "MPCResult", "MPCStatus", "CONVERGED_STATUSES", "Candidate", "step_budget_seconds"]
+__all__ = [
+    "ReachMPC",
+    "MPCResult",
+    "MPCStatus",
+    "CONVERGED_STATUSES",
+    "Candidate",
+    "step_budget_seconds",
+    "step_iteration_budget",
+]
 
 log = logging.getLogger("verimpc.mpc")
 
@@ -294,6 +302,10 @@ class ReachMPC:
         #: default ``deadline`` of :meth:`solve` (a ``time.perf_counter()`` value or None); a
         #: closed loop with a step budget sets it for the solves of one control period
         self.deadline: float | None = None
+        #: what :attr:`deadline` is read on: ``time.perf_counter`` (seconds), or a closed
+        #: loop's :class:`~verimpc.mpc.solvers.IterationClock` (Ipopt iterations; its
+        #: ``step_iterations``)
+        self.clock: Callable[[], float] = time.perf_counter
         self.build_time = time.perf_counter() - start
         log.info(
             "%s: %s NLP with %d variables and %d constraints built in %.2f s",
@@ -481,9 +493,19 @@ class ReachMPC:
 
         try:
             solver = self.solver_for(hessian)
-            timed = {} if deadline is None else {"deadline": deadline}
             out = solver.solve(
-                cand.x0, pvec, lbx, ubx, lbg, form.ubg, cand.lam_x0, cand.lam_g0, check, accept=in_solve, **timed
+                cand.x0,
+                pvec,
+                lbx,
+                ubx,
+                lbg,
+                form.ubg,
+                cand.lam_x0,
+                cand.lam_g0,
+                check,
+                accept=in_solve,
+                deadline=deadline,
+                clock=self.clock,
             )
         except RuntimeError as exc:  # evaluation errors inside the solver's callbacks
             log.warning("%s: solver raised %s", self.name, exc)
@@ -577,7 +599,8 @@ class ReachMPC:
             tried after it; the first start is always tried, so a solve whose deadline has
             passed returns (about) its starting point, e.g. the shifted previous plan.  The
             real-time mode of the closed loops (``step_budget``); whatever is returned is
-            still certified before it is applied.
+            still certified before it is applied.  It is read on :attr:`clock` (a
+            closed loop's ``step_iterations`` counts Ipopt iterations instead of seconds).
 
         Returns
         -------
@@ -593,7 +616,7 @@ class ReachMPC:
         attempts: list[_Attempt] = []
         asking = 0.0  # time in ``accept`` between the attempts (outside the solver)
         for cand in self.candidates(pvec, b_range, warm_start, extra_guesses, max_attempts, beta_start):
-            if attempts and deadline is not None and time.perf_counter() >= deadline:
+            if attempts and deadline is not None and self.clock() >= deadline:
                 break  # out of time: no further start
             att = self.attempt(cand, pvec, lbx, ubx, lbg, hessian, accept, accept_betas, deadline)
             attempts.append(att)
@@ -703,6 +726,21 @@ def _timed(options: MPCOptions) -> bool:
     """Whether solves with ``options`` can be given a deadline (Ipopt with the iteration
     monitor, which stops it)."""
     return options.solver == "ipopt" and options.monitor
+
+
+def step_iteration_budget(step_iterations: Any, step_budget: Any, options: MPCOptions) -> int | None:
+    """A closed loop's ``step_iterations`` validated: None, or a positive number of Ipopt
+    iterations per control period for MPCs with ``options`` (which must allow deadlines),
+    not together with a ``step_budget`` in seconds; ``ValueError`` otherwise."""
+    if step_iterations is None:
+        return None
+    if isinstance(step_iterations, bool) or not isinstance(step_iterations, (int, np.integer)) or step_iterations < 1:
+        raise ValueError(f"step_iterations must be a positive integer or None, got {step_iterations!r}")
+    if step_budget is not None:
+        raise ValueError("give step_budget (seconds) or step_iterations (iterations), not both")
+    if not _timed(options):
+        raise ValueError("step_iterations needs Ipopt with the iteration monitor (solver='ipopt', monitor=True)")
+    return int(step_iterations)
 
 
 def step_budget_seconds(step_budget: Any, options: MPCOptions) -> float | None:

@@ -81,7 +81,14 @@ Deadlines (:meth:`verimpc.mpc.ReachMPC.solve`'s ``deadline``, the real-time mode
 first callback past the deadline, after judging the waiting iterates, so the best plan of the
 attempt is returned (status ``"Deadline_Reached"``).  The stop comes within one iteration of the
 deadline (2-5 ms on these NLPs); a solve whose deadline has already passed still makes its
-first callback, i.e. returns its (judged) starting point.
+first callback, i.e. returns its (judged) starting point.  A deadline can also be read on an
+:class:`IterationClock` (the closed loops' ``step_iterations``): the same stop after a number of
+iterations shared by the solves of a period, which makes a budgeted run reproducible.
+
+The monitor takes Ipopt's callback through raw buffers (:meth:`IterationMonitor.eval_buffer`):
+the DM entry point (:meth:`IterationMonitor.eval`, still used by direct calls) wrapped the six
+inputs as DMs and converted them back, about 0.3 ms per iteration (``benchmarks/bench_monitor.py``
+runs both side by side; same iterates and decisions).
 """
 
 from __future__ import annotations
@@ -98,7 +105,7 @@ import numpy as np
 from .authors import quiet_stdout
 from .options import MPCOptions
 
-__all__ = ["NLPSolver", "SolverOutput", "CONVERGED_STATUSES", "IterationMonitor"]
+__all__ = ["NLPSolver", "SolverOutput", "CONVERGED_STATUSES", "IterationMonitor", "IterationClock"]
 
 log = logging.getLogger("verimpc.mpc")
 
@@ -135,6 +142,27 @@ class SolverOutput:
     @property
     def converged(self) -> bool:
         return self.status in CONVERGED_STATUSES
+
+
+class IterationClock:
+    """A deterministic clock for deadlines: it reads how many Ipopt iterations (callbacks of
+    the iteration monitor, the starting point included) the solves that share it have made.
+
+    A closed loop's iteration budget (``step_iterations`` of
+    :func:`verimpc.algorithms.run_algorithm1` and :func:`verimpc.algorithms.run_strategy`)
+    gives the solves of a control period deadlines on this clock instead of
+    ``time.perf_counter``: the same machinery (:attr:`IterationMonitor.deadline`), but a run
+    no longer depends on the machine's speed and load, so the same seed gives the same run."""
+
+    def __init__(self) -> None:
+        self.count = 0
+
+    def __call__(self) -> float:
+        return float(self.count)
+
+    def tick(self) -> None:
+        """One iteration made (the monitor calls it at each callback)."""
+        self.count += 1
 
 
 class IterationMonitor(ca.Callback):
@@ -174,6 +202,9 @@ class IterationMonitor(ca.Callback):
         #: after it judges the waiting iterates and stops the solver (``timed_out``), so a
         #: solve returns its best plan so far within about one iteration of the deadline
         self.deadline: float | None = None
+        #: what the deadline is read on: ``time.perf_counter`` (seconds) or an
+        #: :class:`IterationClock` (iterations; the monitor advances it at every callback)
+        self.clock: Callable[[], float] = time.perf_counter
         self.reset()
         self.construct(name, {})
 
@@ -246,6 +277,8 @@ class IterationMonitor(ca.Callback):
         viol = 0.0  # (replaced by the check's own judgement when every iterate is checked)
         if self.check is None or np.isfinite(self.prefilter):
             gk = g()
+            if self.bounds is None:
+                raise RuntimeError("IterationMonitor.bounds must be set before a solve")
             lbx, ubx, lbg, ubg = self.bounds
             viol = max(
                 0.0,
@@ -255,21 +288,25 @@ class IterationMonitor(ca.Callback):
                 float(np.max(gk - ubg, initial=0.0)),
             )
         self._pending.append((self.iterations, x, f, viol))
-        if self.deadline is not None and time.perf_counter() >= self.deadline:
+        clock = self.clock
+        if isinstance(clock, IterationClock):
+            clock.tick()
+        if self.deadline is not None and clock() >= self.deadline:
             # out of time: the best plan among the iterates so far is the answer
             if not self._judge_pending():
                 self.stopped, self.timed_out, self.stop_call = True, True, self.iterations
             return True
-        ask = self.accept is not None and self.accept_every and self.iterations % self.accept_every == 0
+        accept = self.accept
+        ask = accept is not None and self.accept_every and self.iterations % self.accept_every == 0
         if (ask or len(self._pending) >= max(1, self.judge_every)) and self._judge_pending():
             return True
-        if ask:
+        if ask and accept is not None:
             cand = self.best_x if self.best_x is not None else x
             key = cand.tobytes()
             if np.all(np.isfinite(cand)) and key != self._asked:  # (the same plan is asked once)
                 self._asked = key
                 t0 = time.perf_counter()
-                ok = self.accept(cand)
+                ok = accept(cand)
                 self.accept_time += time.perf_counter() - t0
                 if ok:
                     self.best_x, self.accepted, self.stopped = cand.copy(), True, True
@@ -444,6 +481,7 @@ class NLPSolver:
         check=None,
         accept=None,
         deadline: float | None = None,
+        clock: Callable[[], float] | None = None,
     ) -> SolverOutput:
         """One attempt from ``x0`` (and the multipliers, if given and warm starts of the
         duals are on); ``check`` is the monitor's feasibility test and ``accept`` its
@@ -451,7 +489,8 @@ class NLPSolver:
         ``"Accepted_Plan"`` when it stopped the solver).  ``deadline`` (a
         ``time.perf_counter()`` value; needs the monitor) stops the solver at its first
         iteration after that time with its best plan so far, or its last iterate when none
-        was feasible (status ``"Deadline_Reached"``)."""
+        was feasible (status ``"Deadline_Reached"``); ``clock`` is what it is read on
+        (default ``time.perf_counter``; an :class:`IterationClock` counts iterations)."""
         if deadline is not None and self.monitor is None:
             raise ValueError("a deadline needs the Ipopt iteration monitor (solver='ipopt', monitor=True)")
         start = time.perf_counter()
@@ -466,6 +505,7 @@ class NLPSolver:
             self.monitor.accept = accept
             self.monitor.accept_every = int(self.options.accept_every)
             self.monitor.deadline = None if deadline is None else float(deadline)
+            self.monitor.clock = time.perf_counter if clock is None else clock
             self.monitor.reset()
         with _quiet_qp(self.options, self.name):
             sol = solver(**args)
