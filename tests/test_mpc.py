@@ -499,6 +499,27 @@ def test_a_passed_deadline_returns_the_start_after_one_attempt():
     assert full.status != MPCStatus.DEADLINE and full.iterations > 0
 
 
+def test_a_deadline_on_an_iteration_clock_stops_after_that_many_iterations():
+    """``ReachMPC.clock`` an :class:`IterationClock`: a deadline ``k`` callbacks ahead stops
+    the solve after ``k - 1`` iterations (the starting point is the first callback), the
+    clock has advanced by exactly ``k``, and the same solve repeated gives the same plan."""
+    import time
+
+    from verimpc.mpc.solvers import IterationClock
+
+    plans = []
+    for _ in range(2):
+        mpc = _constant_boat_mpc(SAFE, max_iter=150)
+        clock = IterationClock()
+        mpc.clock = clock
+        res = mpc.solve(BOX0, deadline=clock() + 6, max_attempts=1)
+        assert res.status == MPCStatus.DEADLINE and res.iterations == 5
+        assert clock.count == 6
+        plans.append(res.inputs.tobytes())
+        mpc.clock = time.perf_counter
+    assert plans[0] == plans[1]
+
+
 def test_a_deadline_needs_the_ipopt_monitor():
     import time
 
