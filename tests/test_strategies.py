@@ -317,22 +317,29 @@ def test_lazy_monitor_and_in_solve_certificate_keep_the_closed_loop(strategy, mo
     assert costs["new"] == pytest.approx(costs["pre"], rel=0.10)
 
 
-def test_an_iteration_budget_bounds_every_solve_and_repeats_exactly(multirotor_controller, monkeypatch):
-    """Deterministic real-time mode of Algorithms 2-3 (``run_strategy(step_iterations=K)``):
-    no period's solves make more than K Ipopt iterations, accepted plans are certified, and
-    the same seed gives the same run twice (costs, statuses, iterations, inputs)."""
+def _record_certificates(monkeypatch) -> list:
+    """The verdicts of every plan certificate of the closed loop (``strategies._certify``),
+    in order, in the returned list."""
     import verimpc.algorithms.strategies as strategies_module
 
-    problem, ctrl = multirotor_controller
-    certified: list = []
+    verdicts: list = []
     real_certify = strategies_module._certify
 
     def certify(*args, **kwargs):
         verdict = real_certify(*args, **kwargs)
-        certified.append(verdict)
+        verdicts.append(verdict)
         return verdict
 
     monkeypatch.setattr(strategies_module, "_certify", certify)
+    return verdicts
+
+
+def test_an_iteration_budget_bounds_every_solve_and_repeats_exactly(multirotor_controller, monkeypatch):
+    """Deterministic real-time mode of Algorithms 2-3 (``run_strategy(step_iterations=K)``):
+    no period's solves make more than K Ipopt iterations, accepted plans are certified, and
+    the same seed gives the same run twice (costs, statuses, iterations, inputs)."""
+    problem, ctrl = multirotor_controller
+    certified = _record_certificates(monkeypatch)
     budget = 10  # (5 finds no plan from the cold start of step 0; 10 reaches the goal)
     runs = []
     for _ in range(2):
@@ -354,7 +361,6 @@ def test_a_step_budget_cuts_the_solves_and_skips_the_retry(multirotor_controller
     """Real-time mode of Algorithms 2-3 (``run_strategy(step_budget=...)``): every solve gets
     the period's deadline, a cut solve is not retried with the quasi-Newton Hessian, and only
     certified plans are applied (every accepted plan passes a fresh certificate)."""
-    import verimpc.algorithms.strategies as strategies_module
     from verimpc.mpc import MPCStatus
 
     problem, ctrl = multirotor_controller
@@ -366,16 +372,8 @@ def test_a_step_budget_cuts_the_solves_and_skips_the_retry(multirotor_controller
         seen.append((kwargs.get("deadline"), kwargs.get("hessian")))
         return real(self, *args, **kwargs)
 
-    certified: list = []
-    real_certify = strategies_module._certify
-
-    def certify(*args, **kwargs):
-        verdict = real_certify(*args, **kwargs)
-        certified.append(verdict)
-        return verdict
-
     monkeypatch.setattr(type(mpc), "solve", solve)
-    monkeypatch.setattr(strategies_module, "_certify", certify)
+    certified = _record_certificates(monkeypatch)
     run = run_strategy(problem, "Pessimism", controller=ctrl, max_steps=3, step_budget=1e-4)
     assert seen and all(deadline is not None for deadline, _h in seen)
     assert all(h is None for _d, h in seen)  # no retry after the deadline
