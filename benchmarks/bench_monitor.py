@@ -18,8 +18,12 @@ Rows:
 * ``boat``, ``icy_vehicle``, ``wind_multirotor``: Algorithm 1 (``--steps`` steps), the
   median step and the monitor's ms per solving step.
 
-Measured 2026-12-25 13:05 (load 1.7-2.0 on 2 cores, another session compiling; ``--seeds 501-530``):
-see the docstring of the module's ``main`` output in ``docs/concepts/mpc.md``.
+Measured 2026-12-25 12:52-12:56 (load 1.5-2.8 on 2 cores, another session compiling;
+``--seeds 501-530 --steps 12``; DM -> buffers): Monte Carlo (428 solves) wall 43.5 -> 40.1 s,
+median solve 35.2 -> 34.4 ms, mean 81.6 -> 74.7 ms, monitor 10.3 -> 7.3 ms per solve; monitor ms
+per solving step boat 145 -> 122, icy vehicle 336 -> 353, wind multirotor 495 -> 418 (most of it
+is judging iterates, the same work either way); identical costs, iterations and modes in every
+row.  An earlier A/B (seeds 501-510, 12:51, load 1.9): median solve 30.1 -> 26.1 ms.
 
 Run: ``nice -n 5 python benchmarks/bench_monitor.py [--seeds 501-520]
 [--problems mc,boat,icy_vehicle,wind_multirotor] [--steps 12]``.
