@@ -361,3 +361,28 @@ def test_check_optimism_on_given_runs():
     failed = cheaper[:30] + [_fake(501 + i, "Opt2", 1.0, False, "max-steps") for i in range(30)]
     res = check_optimism(runs=failed)
     assert not res.success and res.n == 0 and "fewer than 2" in res.details["reason"]
+
+
+def test_a_campaign_in_the_deterministic_real_time_mode(reference, tmp_path):
+    """``step_iterations`` (every run with an Ipopt iteration budget per period): part of the
+    settings only when given (the default settings, and so the config hash, are unchanged),
+    refused into a directory of another budget, every solve within the budget, the same
+    records when run again, and a clear error for a bad budget or a solver without the
+    Ipopt monitor."""
+    out, _path = reference
+    assert "step_iterations" not in campaign_settings(max_steps=STEPS)
+    settings = campaign_settings(max_steps=STEPS, step_iterations=5)
+    assert settings["step_iterations"] == 5
+    with pytest.raises(ConfigMismatchError, match="step_iterations"):
+        multirotor_campaign(SEEDS, STRATS, out=out, max_steps=STEPS, progress=False, step_iterations=5)
+    first = run_task(501, "Pessimism", settings)
+    assert "error" not in first, first.get("error")
+    assert first["solves"] and all(s["iterations"] <= 5 for s in first["solves"])
+    assert any(s["solver_status"] == "Deadline_Reached" for s in first["solves"])
+    again = run_task(501, "Pessimism", settings)
+    assert record_content(first) == record_content(again)
+    for bad in (0, -1, 2.5):
+        with pytest.raises(ValueError, match="step_iterations"):
+            campaign_settings(max_steps=STEPS, step_iterations=bad)
+    with pytest.raises(ValueError, match="monitor"):
+        campaign_settings(max_steps=STEPS, step_iterations=5, variant="solver=authors")

@@ -89,3 +89,15 @@ def test_the_cli_reference_page_lists_every_option():
         for action in sp._actions:
             for opt in action.option_strings:
                 assert opt in page, f"{opt} of 'verimpc {name}' is missing from docs/reference/cli.md"
+
+
+def test_montecarlo_refuses_a_bad_iteration_budget_or_one_its_solver_cannot_keep(tmp_path, capsys, restore_logging):
+    """``--step-iterations``: not positive, or with a solver that has no Ipopt monitor (the
+    authors' SQP stand-in), is an argument error (exit 2, one line), before any run."""
+    common = ["montecarlo", "multirotor", "--seeds", "501", "--strategies", "Pessimism", "--no-progress"]
+    assert cli.main([*common, "--out", str(tmp_path / "a"), "--step-iterations", "0"]) == 2
+    assert "--step-iterations must be a positive integer" in capsys.readouterr().err
+    args = [*common, "--out", str(tmp_path / "b"), "--step-iterations", "5", "--variant", "solver=authors"]
+    assert cli.main(args) == 2
+    assert "step_iterations needs Ipopt with the iteration monitor" in capsys.readouterr().err
+    assert not (tmp_path / "a" / "runs.jsonl").exists() and not (tmp_path / "b" / "runs.jsonl").exists()

@@ -299,6 +299,14 @@ def add_montecarlo_arguments(p: argparse.ArgumentParser) -> None:
         default="authors",
         help="goal constraint after the first step: the authors' hit_goal (default) or eq. (27)",
     )
+    p.add_argument(
+        "--step-iterations",
+        type=int,
+        default=None,
+        metavar="K",
+        help="deterministic real-time mode: at most K Ipopt iterations per control period "
+        "(the best certified plan by then; same seed, same run on any machine)",
+    )
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
 
 
@@ -307,7 +315,6 @@ def run_montecarlo(args: argparse.Namespace) -> int:
 
     from verimpc.experiments import (
         CampaignError,
-        ConfigMismatchError,
         campaign_dir,
         expand_to_groups,
         load_runs,
@@ -332,6 +339,9 @@ def run_montecarlo(args: argparse.Namespace) -> int:
     if args.workers < 1:
         print("error: --workers must be a positive integer", file=sys.stderr)
         return 2
+    if args.step_iterations is not None and args.step_iterations < 1:
+        print("error: --step-iterations must be a positive integer", file=sys.stderr)
+        return 2
     backend = "dask" if args.dask else args.backend
     options = {} if args.goal_relaxation == "authors" else {"goal_relaxation": args.goal_relaxation}
     print(
@@ -353,8 +363,9 @@ def run_montecarlo(args: argparse.Namespace) -> int:
             max_steps=args.max_steps,
             problem_options=options or None,
             variant=variant,
+            step_iterations=args.step_iterations,
         )
-    except ConfigMismatchError as exc:
+    except ValueError as exc:  # a configuration the campaign refuses (ConfigMismatchError included)
         print(f"error: {exc}", file=sys.stderr)
         return 2
     except CampaignError as exc:

@@ -72,6 +72,8 @@ from pathlib import Path
 from typing import Any
 
 from ..algorithms.strategies import STRATEGIES, CostAwareController, run_strategy
+from ..mpc.options import MPCOptions
+from ..mpc.reach_mpc import step_iteration_budget
 from .variants import Variant, apply_script_break, expand_to_groups, parse_variant
 
 __all__ = [
@@ -230,13 +232,17 @@ def campaign_settings(
     verify: bool = True,
     samples_per_step: int = 11,
     variant: Any = "ours",
+    step_iterations: int | None = None,
 ) -> dict:
     """The configuration that determines the numbers of a run (see the module docstring).
 
     ``max_steps`` None resolves to the problem's own limit and ``mpc_options`` are merged
     into :attr:`CostAwareController.DEFAULT_MPC` (and then the variant's MPC options), so
     equivalent calls give equal settings.  ``variant``: a :class:`Variant` or a name
-    accepted by :func:`~verimpc.experiments.variants.parse_variant`.
+    accepted by :func:`~verimpc.experiments.variants.parse_variant`.  ``step_iterations``:
+    the deterministic real-time mode of every run (:func:`run_strategy`; Ipopt iterations
+    per control period), recorded in the settings only when given, so the settings (and
+    the config hash) of a campaign without it are those of before.
     """
     v = parse_variant(variant)
     v.check_available()
@@ -254,17 +260,21 @@ def campaign_settings(
         raise ValueError(f"max_steps must be a positive integer or None, got {max_steps!r}")
     if isinstance(samples_per_step, bool) or not isinstance(samples_per_step, int) or samples_per_step < 2:
         raise ValueError(f"samples_per_step must be an integer >= 2, got {samples_per_step!r}")
-    return {
+    merged = _jsonable_options(
+        {**CostAwareController.DEFAULT_MPC, **(mpc_options or {}), **v.mpc_options()}, "mpc_options"
+    )
+    settings = {
         "family": "multirotor",
         "problem": {"factory": factory_name, "options": options},
         "max_steps": int(max_steps),
-        "mpc_options": _jsonable_options(
-            {**CostAwareController.DEFAULT_MPC, **(mpc_options or {}), **v.mpc_options()}, "mpc_options"
-        ),
+        "mpc_options": merged,
         "verify": bool(verify),
         "samples_per_step": int(samples_per_step),
         "variant": v.to_dict(),
     }
+    if step_iterations is not None:
+        settings["step_iterations"] = step_iteration_budget(step_iterations, None, MPCOptions.from_any(merged))
+    return settings
 
 
 def _hash(obj: Any) -> str:
@@ -379,6 +389,7 @@ def run_task(seed: int, strategy: str, settings: dict, factory: Callable[..., An
             verify=settings["verify"],
             max_steps=settings["max_steps"],
             samples_per_step=settings["samples_per_step"],
+            step_iterations=settings.get("step_iterations"),
         )
         record = run.to_record()
         record["seed"] = int(seed)
@@ -642,6 +653,7 @@ def multirotor_campaign(
     verify: bool = True,
     samples_per_step: int = 11,
     variant: Any = "ours",
+    step_iterations: int | None = None,
 ) -> Path:
     """Run (or resume) the Monte Carlo of Sec. 8.2 into ``out`` (see the module docstring).
 
@@ -678,6 +690,10 @@ def multirotor_campaign(
         ``"ours"``, ``"bounds=authors"``, ``"authors"``, or ``switch=value`` joined by
         ``+``).  Under ``failure=authors`` whole script groups are run (see the module
         docstring).
+    step_iterations : int, optional
+        Every run in the deterministic real-time mode: at most this many Ipopt iterations
+        per control period (:func:`~verimpc.algorithms.run_strategy`); part of the
+        configuration (a directory holds one budget).
 
     Returns
     -------
@@ -708,6 +724,7 @@ def multirotor_campaign(
         verify=verify,
         samples_per_step=samples_per_step,
         variant=v,
+        step_iterations=step_iterations,
     )
     groups: list[tuple[str, ...]] = []
     if v.failure == "authors":
