@@ -20,17 +20,45 @@ compile.  :class:`BlockNLP` instead keeps the structure explicit:
 
 The small functions are what :mod:`verimpc.mpc.codegen` compiles; the assembly stays a
 short ``MX`` graph.
+
+Sharing structurally identical functions
+----------------------------------------
+The NLPs of one controller (Algorithm 1's goal and explore MPCs) build the same block
+functions (gap-closing steps, avoidance, move hulls, disturbance pinning) from the same
+model: only their targets and costs differ.  :class:`FunctionCache` (the process-wide
+:data:`FUNCTIONS`) hands out one ``casadi.Function`` per *structure*: the key of a function
+is the SHA-256 digest of the CasADi version, its options and the serialisation of the
+function built from the caller's expressions *without* options (cheap: the expensive part
+of constructing these functions is the common-subexpression pass ``cse``, and the
+derivatives).  Equal serialisations are equal graphs (every operation, constant (binary)
+and sparsity), so a cached function evaluates bitwise like the one it replaces; its name
+is content-addressed (``<stem>_<digest>``), so within a process and across processes the
+same name is the same function, and two blocks on one function (e.g. ``pin`` and
+``pin_tail``) give it to a library once.  The blocks' derivative functions are cached
+under the digest, the objective weight and :func:`derivation_tag` (the source of the code
+that derives them), and :mod:`verimpc.mpc.codegen` keys a library by the digests instead
+of serialising the functions again.  The cache is a bounded LRU (:attr:`FunctionCache.
+maxsize` functions), so a campaign that builds many NLPs does not grow it without bound;
+``VERIMPC_SHARE_FUNCTIONS=0`` (or ``FUNCTIONS.enabled = False``) builds every function anew
+under its NLP's own name, as before the cache (the benchmark ``benchmarks/bench_build.py``
+compares both).
 """
 
 from __future__ import annotations
 
+import hashlib
+import inspect
+import os
+import threading
+from collections import OrderedDict
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
+from typing import Any
 
 import casadi as ca
 import numpy as np
 
-__all__ = ["Block", "BlockNLP"]
+__all__ = ["Block", "BlockNLP", "FunctionCache", "FUNCTIONS", "derivation_tag"]
 
 
 @dataclass
@@ -86,22 +114,180 @@ def _nonzeros(expr: ca.SX) -> ca.SX:
     return expr.nz[:] if expr.nnz() else ca.SX(0, 1)
 
 
-def _derivative_functions(block: Block) -> dict:
-    """The block's sparse Jacobian, gradient and Hessian (upper triangle) functions."""
-    vx, vp = block.fn.sx_in()
-    g, f = block.fn.call([vx, vp])
-    name = block.fn.name()
+def _weight_tag(f_weight: float) -> str:
+    """``f_weight`` as a name fragment (``1.0 -> "1"``, ``0.001 -> "0p001"``, ``1e-05 -> "1em05"``)."""
+    text = repr(float(f_weight))
+    text = text[:-2] if text.endswith(".0") else text
+    return text.replace(".", "p").replace("-", "m").replace("+", "")
+
+
+def _derivative_functions(fn: ca.Function, f_weight: float) -> dict:
+    """The sparse Jacobian, gradient and Hessian (upper triangle) functions of the block
+    function ``fn`` with objective weight ``f_weight``: ``{kind: (function, sparsity)}``.
+
+    The Hessian's name carries the weight (``hess_<fn>_w<weight>``): one block function
+    under two weights has two Hessians, which must not share a name in a library."""
+    vx, vp = fn.sx_in()
+    g, f = fn.call([vx, vp])
+    name = fn.name()
     lam_g = ca.SX.sym("lam_g", g.shape[0])
     lam_f = ca.SX.sym("lam_f")
     jac = ca.jacobian(g, vx)
     grad = ca.jacobian(f, vx).T
-    lag = lam_f * block.f_weight * f + (ca.dot(lam_g, g) if g.shape[0] else 0.0)
+    lag = lam_f * f_weight * f + (ca.dot(lam_g, g) if g.shape[0] else 0.0)
     hess = ca.triu(ca.hessian(lag, vx)[0])
+    hname = f"hess_{name}_w{_weight_tag(f_weight)}"
     return {
         "jac": (ca.Function(f"jac_{name}", [vx, vp], [_nonzeros(jac)]), jac.sparsity()),
         "grad": (ca.Function(f"grad_{name}", [vx, vp], [_nonzeros(grad)]), grad.sparsity()),
-        "hess": (ca.Function(f"hess_{name}", [vx, vp, lam_f, lam_g], [_nonzeros(hess)]), hess.sparsity()),
+        "hess": (ca.Function(hname, [vx, vp, lam_f, lam_g], [_nonzeros(hess)]), hess.sparsity()),
     }
+
+
+def derivation_tag() -> str:
+    """A digest of the code that derives the blocks' derivative functions (the source of
+    :func:`_derivative_functions` and its helpers, as this module currently binds them).
+
+    Derivatives are never serialised for a cache key (:mod:`verimpc.mpc.codegen`): they
+    are keyed by their base function, their kind and this tag, so a library compiled by
+    another version of the derivation is never loaded for this one."""
+    code = (_derivative_functions, _nonzeros, _weight_tag)
+    tag = _DERIVATION_TAGS.get(code)
+    if tag is None:
+        tag = _DERIVATION_TAGS[code] = _source_digest(code)
+    return tag
+
+
+#: :func:`derivation_tag` per binding of the derivation code (one entry, unless patched)
+_DERIVATION_TAGS: dict = {}
+
+
+def _source_digest(code: tuple) -> str:
+    parts = []
+    for obj in code:
+        try:
+            parts.append(inspect.getsource(obj))
+        except (OSError, TypeError):  # no source (frozen / compiled module): its code object
+            parts.append(repr(getattr(obj, "__code__", obj)))
+    return hashlib.sha256("\n".join(parts).encode()).hexdigest()[:16]
+
+
+class FunctionCache:
+    """Structurally identical ``casadi.Function`` s and their block derivatives, shared
+    across the NLPs of a process (see the module docstring).
+
+    Parameters
+    ----------
+    maxsize : int
+        Most functions kept (least recently used dropped first), and as many derivative
+        sets.
+    enabled : bool, optional
+        Default: True unless the environment variable ``VERIMPC_SHARE_FUNCTIONS`` is ``0``.
+
+    Attributes
+    ----------
+    hits, misses : int
+        Lookups of :meth:`function` and :meth:`derivatives` served from / added to the cache.
+    """
+
+    def __init__(self, maxsize: int = 64, enabled: bool | None = None) -> None:
+        if int(maxsize) < 1:
+            raise ValueError(f"maxsize must be positive, got {maxsize}")
+        self.maxsize = int(maxsize)
+        self.enabled = os.environ.get("VERIMPC_SHARE_FUNCTIONS", "1") != "0" if enabled is None else bool(enabled)
+        self._functions: OrderedDict[str, ca.Function] = OrderedDict()
+        self._derivatives: OrderedDict[tuple, dict] = OrderedDict()
+        self.hits = self.misses = 0
+        self._lock = threading.RLock()  # (NLPs built in threads, e.g. a threaded Dask worker)
+
+    def __len__(self) -> int:
+        return len(self._functions)
+
+    def clear(self) -> None:
+        """Drop every cached function and derivative (the counters are kept)."""
+        with self._lock:
+            self._functions.clear()
+            self._derivatives.clear()
+
+    @staticmethod
+    def key(stem: str, inputs: Sequence[Any], outputs: Sequence[Any], opts: dict | None = None, names=()) -> str:
+        """The structural key of ``casadi.Function(stem, inputs, outputs, *names, opts)``:
+        SHA-256 of the CasADi version, the options and the serialisation of the function
+        without options (hex, 64 digits)."""
+        raw = ca.Function(stem, list(inputs), list(outputs), *names)
+        h = hashlib.sha256()
+        h.update(f"casadi {getattr(ca, '__version__', '')}|{sorted((opts or {}).items())!r}|".encode())
+        h.update(raw.serialize().encode())
+        return h.hexdigest()
+
+    def function(
+        self,
+        name: str,
+        stem: str,
+        inputs: Sequence[Any],
+        outputs: Sequence[Any],
+        opts: dict | None = None,
+        names: Sequence[Sequence[str]] = (),
+    ) -> ca.Function:
+        """``casadi.Function`` of ``inputs -> outputs`` (SX) with ``opts``: the cached one of
+        the same structure, named ``<stem>_<digest>``, or, with the cache disabled, a new
+        one named ``name``.  ``names``: optional ``(input names, output names)``."""
+        args: list[Any] = [list(inputs), list(outputs), *names, dict(opts or {})]
+        if not self.enabled:
+            return ca.Function(name, *args)
+        digest = self.key(stem, inputs, outputs, opts, names)
+        with self._lock:
+            fn = self._functions.get(digest)
+            if fn is not None:
+                self._functions.move_to_end(digest)
+                self.hits += 1
+                return fn
+            self.misses += 1
+        fn = ca.Function(f"{stem}_{digest[:16]}", *args)
+        with self._lock:
+            fn = self._functions.setdefault(digest, fn)  # (another thread may have built it)
+            self._functions.move_to_end(digest)
+            while len(self._functions) > self.maxsize:
+                self._functions.popitem(last=False)
+        return fn
+
+    def digest(self, fn: ca.Function) -> str | None:
+        """The key of ``fn`` if it is a function this cache handed out (and still holds)."""
+        name = fn.name()
+        cut = name.rfind("_")
+        if cut < 0:
+            return None
+        with self._lock:
+            for digest, cached in self._functions.items():  # (at most maxsize entries)
+                if digest.startswith(name[cut + 1 :]) and cached is fn:
+                    return digest
+        return None
+
+    def derivatives(self, fn: ca.Function, f_weight: float) -> dict:
+        """:func:`_derivative_functions` of ``fn``, shared for a cached ``fn`` (keyed by its
+        digest, the weight and :func:`derivation_tag`)."""
+        digest = self.digest(fn) if self.enabled else None
+        if digest is None:
+            return _derivative_functions(fn, f_weight)
+        key = (digest, repr(float(f_weight)), derivation_tag())
+        with self._lock:
+            out = self._derivatives.get(key)
+            if out is not None:
+                self._derivatives.move_to_end(key)
+                self.hits += 1
+                return out
+            self.misses += 1
+        out = _derivative_functions(fn, f_weight)
+        with self._lock:
+            out = self._derivatives.setdefault(key, out)
+            self._derivatives.move_to_end(key)
+            while len(self._derivatives) > self.maxsize:
+                self._derivatives.popitem(last=False)
+        return out
+
+
+#: The process-wide cache of :class:`FunctionCache` used by the MPC formulation.
+FUNCTIONS = FunctionCache()
 
 
 def _scatter(n_out: int, targets: np.ndarray, keep: np.ndarray | None = None) -> ca.DM:
@@ -195,23 +381,50 @@ class BlockNLP:
         return [lab for b in self.blocks for lab in b.labels]
 
     def small_functions(self) -> list[ca.Function]:
-        """Every block function and derivative (what code generation compiles)."""
-        out = []
-        for b in self.blocks:
+        """Every block function and derivative (what code generation compiles), each once:
+        blocks on one function (e.g. a plan's and a tail's disturbance pinning) share it
+        and, for the same objective weight, its derivatives.
+
+        Raises
+        ------
+        ValueError
+            If two different functions have the same name."""
+        out: dict[str, ca.Function] = {}
+        for i, b in enumerate(self.blocks):
             if not b.derivatives:
-                b.derivatives = _derivative_functions(b)
-            out += [b.fn] + [fn for fn, _sp in b.derivatives.values()]
-        return out
+                same = [a for a in self.blocks[:i] if a.fn is b.fn]  # (derivatives set above)
+                if same and same[0].f_weight == b.f_weight:
+                    b.derivatives = same[0].derivatives
+                else:
+                    b.derivatives = FUNCTIONS.derivatives(b.fn, b.f_weight)
+                    if same:  # another weight: only the Hessian differs
+                        b.derivatives = {**b.derivatives, **{k: same[0].derivatives[k] for k in ("jac", "grad")}}
+            for fn in [b.fn] + [fn for fn, _sp in b.derivatives.values()]:
+                if out.setdefault(fn.name(), fn) is not fn:
+                    raise ValueError(f"{self.name}: two different functions are named {fn.name()!r}")
+        return list(out.values())
 
     def derived_functions(self) -> dict[str, tuple[ca.Function, str]]:
         """``{derivative name: (block function, how)}`` of :meth:`small_functions` (the
-        derivatives are determined by the block function and its objective weight)."""
+        derivatives are determined by the block function, its objective weight and the
+        derivation code, :func:`derivation_tag`)."""
         self.small_functions()
+        tag = derivation_tag()
         return {
-            fn.name(): (b.fn, f"{kind}:f_weight={b.f_weight!r}")
+            fn.name(): (b.fn, f"{kind}:f_weight={b.f_weight!r}:derivation={tag}")
             for b in self.blocks
             for kind, (fn, _sp) in b.derivatives.items()
         }
+
+    def digests(self) -> dict[str, str]:
+        """``{name: structural key}`` of the block functions handed out by :data:`FUNCTIONS`
+        (what :mod:`verimpc.mpc.codegen` keys them by instead of serialising them)."""
+        out = {}
+        for b in self.blocks:
+            d = FUNCTIONS.digest(b.fn) if FUNCTIONS.enabled else None
+            if d is not None:
+                out[b.fn.name()] = d
+        return out
 
     def build(self, compiled: dict[str, ca.Function] | None = None) -> dict[str, ca.Function]:
         """The NLP functions in the form ``casadi.nlpsol`` takes.

@@ -70,6 +70,7 @@ def _content_hash(
     extra: str,
     reverse: Sequence[str] = (),
     derived: Mapping[str, tuple[ca.Function, str]] | None = None,
+    digests: Mapping[str, str] | None = None,
 ) -> str:
     """The cache key of a library: CasADi's version, the compiler and flags (``extra``),
     every function's name and serialisation, and the names of the functions whose reverse
@@ -80,8 +81,14 @@ def _content_hash(
     tag)``, ``tag`` naming how it was derived) is keyed by its base's serialisation and the
     tag.  Serialising the block derivatives (and building the reverse ones only to hash
     them) was most of a cache hit: 2.6 of 2.85 s for the icy vehicle's explore NLP (its
-    pinning Hessian alone is a 22 MB serialisation)."""
+    pinning Hessian alone is a 22 MB serialisation).
+
+    A function named in ``digests`` (``name -> structural key``, the keys of
+    :class:`verimpc.mpc.assembly.FunctionCache`: a SHA-256 of the CasADi version, the
+    options and the serialisation of the function's expressions) is keyed by that digest
+    instead of its serialisation (the same function, already serialised once)."""
     derived = dict(derived or {})
+    digests = dict(digests or {})
     h = hashlib.sha256()
     h.update(str(getattr(ca, "__version__", "")).encode())
     h.update(extra.encode())
@@ -91,7 +98,10 @@ def _content_hash(
         if f.name() not in serialised:
             serialised.add(f.name())
             h.update(f.name().encode())
-            h.update(f.serialize().encode())
+            if f.name() in digests:
+                h.update(f"digest:{digests[f.name()]}".encode())
+            else:
+                h.update(f.serialize().encode())
 
     for f in functions:
         if f.name() in derived:
@@ -113,6 +123,7 @@ def compile_functions(
     with_reverse: Sequence[ca.Function] = (),
     max_nodes: int | None = None,
     derived: Mapping[str, tuple[ca.Function, str]] | None = None,
+    digests: Mapping[str, str] | None = None,
 ) -> tuple[dict[str, ca.Function], CompileReport]:
     """Compiled versions of ``functions`` (by name), or the originals if compiling is not
     possible.
@@ -132,6 +143,9 @@ def compile_functions(
     derived : mapping, optional
         ``name -> (base, tag)`` for functions among ``functions`` that are derivatives of
         ``base`` (how: ``tag``); they are keyed by their base (see ``_content_hash``).
+    digests : mapping, optional
+        ``name -> structural key`` of functions among ``functions`` keyed by that key
+        instead of their serialisation (see ``_content_hash``).
     max_nodes : int, optional
         Functions with more SX nodes than this are left to the interpreter (compile time
         and compiler memory grow faster than linearly with the size of a function; a few
@@ -157,7 +171,9 @@ def compile_functions(
     if cc is None:
         log.warning("no C compiler found: the NLP functions are interpreted (slower, same results)")
         return originals, CompileReport("interpreted", "no C compiler found", None, time.perf_counter() - start)
-    key = _content_hash(functions, " ".join([os.path.basename(cc), *flags]), [f.name() for f in with_reverse], derived)
+    key = _content_hash(
+        functions, " ".join([os.path.basename(cc), *flags]), [f.name() for f in with_reverse], derived, digests
+    )
     directory = Path(cache_dir) if cache_dir is not None else default_cache_dir()
     safe = "".join(ch if ch.isalnum() or ch in "_-" else "_" for ch in name)
     library = directory / f"{safe}_{key}.so"

@@ -53,6 +53,14 @@ disturbance boxes ``W`` (``(D+T)*2p``, implicit providers), ``beta_lo, beta_hi``
 (``2n`` per integration point after the initial box, which is a parameter: lower then
 upper corner).
 
+Block functions are built through :data:`verimpc.mpc.assembly.FUNCTIONS`: NLPs of one
+process on the same model (Algorithm 1's goal and explore MPCs) get one function per
+structure (the step, gap-closing, avoidance, hull and pinning blocks; named by the digest
+of their graph) and one set of derivatives of it, and the disturbance pinning's numeric
+update (``w_update``, never differentiated) is an ``MX`` composition of the move's hull and
+the provider's pinning core instead of a second SX graph as large as the core.  The
+functions evaluate bitwise as when every NLP built its own (``VERIMPC_SHARE_FUNCTIONS=0``).
+
 What the solver returns is judged as a *plan*: :meth:`MultipleShootingNLP.consistent`
 re-integrates the tube of the returned inputs (and moves the disturbance boxes to the
 fixed point), so ``MPCResult.constraint_violation`` is the violation of the plan itself,
@@ -83,7 +91,7 @@ from ..boxes import Box, checked_coordinates
 from ..reach import Tube, rk4_embedding_step
 from ..system import MixedMonotoneSystem
 from ..wbounds import ConstantBounds
-from .assembly import BlockNLP
+from .assembly import FUNCTIONS, BlockNLP
 from .costs import CostContext, CostTerms
 from .options import MPCOptions
 from .providers import ImplicitProvider
@@ -297,11 +305,20 @@ class MultipleShootingNLP:
             "tslack": x[L["tslack"]],
         }
 
+    def _function(
+        self, stem: str, inputs: list, outputs: list, opts: dict | None = None, names: tuple = ()
+    ) -> ca.Function:
+        """A block (or step) function ``inputs -> outputs``, shared with every NLP of the
+        process that builds one of the same structure (:data:`verimpc.mpc.assembly.
+        FUNCTIONS`; named ``<stem>_<digest>``, or ``<spec.name>_<stem>`` with the cache
+        disabled)."""
+        return FUNCTIONS.function(f"{self.spec.name}_{stem}", stem, inputs, outputs, opts, names)
+
     def _smooth_ctx(self):
         return smooth_minmax(self.options.smooth) if self.options.smooth > 0 else nullcontext()
 
     # ---------------------------------------------------------------- the tube
-    def _step_function(self, system: MixedMonotoneSystem, name: str) -> ca.Function:
+    def _step_function(self, system: MixedMonotoneSystem, stem: str) -> ca.Function:
         """One RK4 step of the embedding system (eq. 23 over ``h / substeps``):
         ``(xx (2n), u (m), wp) -> xx_next`` with ``wp`` the move's disturbance box
         ``(w_lo, w_hi)`` (implicit providers) or ``(params, beta_lo, beta_hi)``."""
@@ -323,14 +340,15 @@ class MultipleShootingNLP:
         if self.options.integrator == "trapezoidal":
             from .authors import trapezoidal_functions
 
+            name = f"{spec.name}_{stem}"
             with self._smooth_ctx():
                 step, self._implicit_gaps[name] = trapezoidal_functions(system, xx, u, wp, dt, bounds, name)
             return step
         with self._smooth_ctx():
             lo, hi = rk4_embedding_step(system, xx[:n], xx[n:], u, dt, bounds)
-        return ca.Function(name, [xx, u, wp], [ca.vertcat(lo, hi)], ["xx", "u", "w"], ["xx_next"], {"cse": True})
+        return self._function(stem, [xx, u, wp], [ca.vertcat(lo, hi)], {"cse": True}, (["xx", "u", "w"], ["xx_next"]))
 
-    def _gap_block(self, step: ca.Function, name: str, with_input: bool) -> ca.Function:
+    def _gap_block(self, step: ca.Function, stem: str, with_input: bool) -> ca.Function:
         """``vx = (row_i, [z_d], [W_d | betas], row_{i+1}), vp = ([params, beta]) ->
         step(row_i, u, w) - row_{i+1}`` (the gap-closing constraint)."""
         spec, n, m = self.spec, self.n, self.m
@@ -354,16 +372,16 @@ class MultipleShootingNLP:
             wp = ca.vertcat(_take(vp, 0, spec.n_params), vp[-1], vp[-1])
         implicit = self._implicit_gaps.get(step.name())
         gap = implicit(parts[0], u, wp, parts[-1]) if implicit is not None else step(parts[0], u, wp) - parts[-1]
-        return ca.Function(name, [vx, vp], [gap, ca.SX(0.0)], {"cse": True})
+        return self._function(stem, [vx, vp], [gap, ca.SX(0.0)], {"cse": True})
 
     def _tube(self) -> None:
         spec, s = self.spec, self.spec.substeps
         D, T = spec.D, spec.tail_moves
-        self.f_step = self._step_function(spec.system, f"{spec.name}_step")
+        self.f_step = self._step_function(spec.system, "step")
         self.f_tail: ca.Function | None = None
         if T:
             assert spec.tail_system is not None  # validated by ReachMPC
-            self.f_tail = self._step_function(spec.tail_system, f"{spec.name}_tail_step")
+            self.f_tail = self._step_function(spec.tail_system, "tail_step")
         vp = None if spec.implicit else np.concatenate([self._p_gp(), self._p_beta()])[None, :]
 
         def index(i: int, d: int, with_input: bool) -> np.ndarray:
@@ -378,11 +396,11 @@ class MultipleShootingNLP:
             return np.concatenate(parts)
 
         two_n = 2 * self.n
-        fn = self._gap_block(self.f_step, f"{spec.name}_gap", True)
+        fn = self._gap_block(self.f_step, "gap", True)
         ix = np.stack([index(i, i // s, True) for i in range(self.N)])
         self.blocks.add("dynamics", fn, ix, vp, labels=lambda k, j: f"dyn[{k}][{j}]", per_move=two_n * s)
         if self.f_tail is not None:
-            fn_t = self._gap_block(self.f_tail, f"{spec.name}_gap_tail", False)
+            fn_t = self._gap_block(self.f_tail, "gap_tail", False)
             ix_t = np.stack([index(i, D + (i - self.N) // s, False) for i in range(self.N, self.N + self.NT)])
             self.blocks.add("dynamics_tail", fn_t, ix_t, vp, labels=lambda k, j: f"dyn_tail[{k}][{j}]")
 
@@ -407,7 +425,7 @@ class MultipleShootingNLP:
                 which.append(j)
         if not outs:
             return
-        fn = ca.Function(f"{spec.name}_avoid", [vx, ca.SX.sym("vp", 0)], [ca.vertcat(*outs), ca.SX(0.0)], {"cse": True})
+        fn = self._function("avoid", [vx, ca.SX.sym("vp", 0)], [ca.vertcat(*outs), ca.SX(0.0)], {"cse": True})
         margin = self.options.avoid_margin
         J = len(which)
         for label, first, last, per_move in (
@@ -501,8 +519,8 @@ class MultipleShootingNLP:
         # hull_d = hull(rows of move d)
         vx = ca.SX.sym("vx", n_rows + self.n_hull)
         blk = ca.reshape(vx[:n_rows], 2 * n, s + 1)
-        hull_fn = ca.Function(
-            f"{spec.name}_hull",
+        hull_fn = self._function(
+            "hull",
             [vx, ca.SX.sym("vp", 0)],
             [ca.vertcat(*self._hull_exprs(blk)) - vx[n_rows:], ca.SX(0.0)],
             {"cse": True},
@@ -517,14 +535,23 @@ class MultipleShootingNLP:
         equality = self.options.pinning == "equality"
         if equality:  # W_d is the (smooth) tightest box: a square, well-posed system
             labels = [f"w_lo[{i}]" for i in range(self.p)] + [f"w_hi[{i}]" for i in range(self.p)]
-            pin_fn = ca.Function(f"{spec.name}_pin", [vx2, vp], [wn_h - w, ca.SX(0.0)], {"cse": True})
+            pin_fn = self._function("pin", [vx2, vp], [wn_h - w, ca.SX(0.0)], {"cse": True})
         else:
-            pin_fn = ca.Function(f"{spec.name}_pin", [vx2, vp], [g, pen], {"cse": True})
-        # the same map for numeric fixed-point iterations: (rows, W_d, gp, betas) -> W_d'
-        b_sx = [ca.SX.sym("beta_lo"), ca.SX.sym("beta_hi")]
-        blk2, w2, gp2 = ca.SX.sym("rows", 2 * n, s + 1), ca.SX.sym("w", 2 * self.p), ca.SX.sym("gp", spec.n_params)
-        _g, _pen, wn = core(ca.vertcat(*self._hull_exprs(blk2)), w2, gp2, *b_sx)
-        self.f_pin = ca.Function(f"{spec.name}_w_update", [blk2, w2, gp2, *b_sx], [wn], {"cse": True})
+            pin_fn = self._function("pin", [vx2, vp], [g, pen], {"cse": True})
+        # the same map for numeric fixed-point iterations: (rows, W_d, gp, betas) -> W_d',
+        # an MX composition of the move's hull and the shared core (it is never
+        # differentiated, so it needs no SX graph of its own: building and hashing one, as
+        # large as the core, was a tenth of the icy vehicle's build)
+        blk2 = ca.SX.sym("rows", 2 * n, s + 1)
+        hull_of = ca.Function("hull_of_rows", [blk2], [ca.vertcat(*self._hull_exprs(blk2))], {"cse": True})
+        rows_mx, w_mx, gp_mx = (
+            ca.MX.sym("rows", 2 * n, s + 1),
+            ca.MX.sym("w", 2 * self.p),
+            ca.MX.sym("gp", spec.n_params),
+        )
+        b_mx = [ca.MX.sym("beta_lo"), ca.MX.sym("beta_hi")]
+        _g, _pen, wn = core(hull_of(rows_mx), w_mx, gp_mx, *b_mx)
+        self.f_pin = ca.Function(f"{spec.name}_w_update", [rows_mx, w_mx, gp_mx, *b_mx], [wn])
         vp_idx = np.concatenate([self._p_gp(), self._p_beta()])[None, :]
         for suffix, moves, plan in (("", range(D), True), ("_tail", range(D, D + T), False)):
             if not len(moves):
@@ -591,7 +618,7 @@ class MultipleShootingNLP:
         x, p = ca.SX.sym("x", self.n_x), ca.SX.sym("p", self.n_p)
         g, f = build(self._views(x, p))
         g = ca.vertcat(*g) if isinstance(g, list) else g
-        fn = ca.Function(f"{self.spec.name}_{name}", [x, p], [g, f], {"cse": True})
+        fn = self._function(name, [x, p], [g, f], {"cse": True})
         self.blocks.add(name, fn, np.arange(self.n_x), np.arange(self.n_p), **kw)
 
     def _target(self) -> None:
@@ -763,6 +790,7 @@ class MultipleShootingNLP:
                     with_reverse=[b.fn for b in self.blocks.blocks],
                     max_nodes=self.options.jit_max_nodes,
                     derived=self.blocks.derived_functions(),
+                    digests=self.blocks.digests(),
                 )
                 self._rollout = compiled[self._rollout.name()]
             self._functions = self.blocks.build(compiled)
