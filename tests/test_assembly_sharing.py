@@ -268,3 +268,35 @@ def test_w_update_composition_is_bitwise_the_inlined_graph(fresh_cache):
         block = rows[:, : s + 1] + 0.05 * rng.normal(size=(2 * n, s + 1))
         args = [block, rng.normal(size=2 * p), gp_values, 3.0 * rng.uniform(), 3.0 * rng.uniform()]
         assert np.array_equal(np.array(form.f_pin(*args)), np.array(inlined(*args)))
+
+
+@pytest.mark.parametrize("share", [True, False])
+def test_compile_groups_partition_the_small_functions(fresh_cache, share):
+    """With sharing, each shared block function goes with its derivatives into a library
+    of its own (named by the function: the goal and explore NLPs compile it once), the
+    rest into the NLP's library; without sharing, one library holds everything in the
+    former order."""
+    fresh_cache.enabled = share
+    _prob, goal, explore = _boat_pair()
+    for mpc in (goal, explore):
+        form = mpc.formulation
+        digests = form.blocks.digests()
+        groups = form._compile_groups(digests)
+        names = [f.name() for _stem, group, _rev in groups for f in group]
+        expected = [f.name() for f in form.blocks.small_functions()] + [form._rollout.name()]
+        assert sorted(names) == sorted(expected) and len(names) == len(set(names))
+        stems = [stem for stem, _group, _rev in groups]
+        assert stems[-1] == mpc.name and form._rollout in groups[-1][1]
+        if not share:
+            assert digests == {} and len(groups) == 1 and names == expected
+            assert [f.name() for f in groups[0][2]] == [b.fn.name() for b in form.blocks.blocks]
+            continue
+        for stem, group, reverse in groups[:-1]:
+            assert stem in digests and group[0].name() == stem and reverse == [group[0]]
+            assert {f.name() for f in group} == {stem, f"jac_{stem}", f"grad_{stem}"} | {
+                f.name() for f in group if f.name().startswith(f"hess_{stem}_w")
+            }
+    # the goal's and the explore's libraries of their common blocks are the same libraries
+    common = {stem for stem, _g, _r in goal.formulation._compile_groups(goal.formulation.blocks.digests())[:-1]}
+    other = {stem for stem, _g, _r in explore.formulation._compile_groups(explore.formulation.blocks.digests())[:-1]}
+    assert (len(common & other) >= 4) is share

@@ -64,6 +64,23 @@ class CompileReport:
     def __repr__(self) -> str:
         return f"CompileReport({self.status!r}, {self.seconds:.2f} s, {self.path})"
 
+    @classmethod
+    def combine(cls, reports: Sequence[CompileReport]) -> CompileReport:
+        """One report of several libraries: ``"interpreted"`` if any library is,
+        else ``"compiled"`` if any was compiled, else ``"cached"``; the summed seconds,
+        the largest compiler peak, the first library's path and every message."""
+        if not reports:
+            return cls("interpreted", "nothing to compile", None, 0.0)
+        statuses = {r.status for r in reports}
+        status = next(s for s in ("interpreted", "compiled", "cached") if s in statuses)
+        return cls(
+            status,
+            "; ".join(r.message for r in reports),
+            reports[0].path,
+            sum(r.seconds for r in reports),
+            max(r.compiler_peak_mb for r in reports),
+        )
+
 
 def _content_hash(
     functions: Sequence[ca.Function],

@@ -775,26 +775,55 @@ class MultipleShootingNLP:
     def functions(self) -> dict:
         """The NLP functions for :class:`verimpc.mpc.solvers.NLPSolver`: objective,
         constraints and their block-assembled exact derivatives; with ``options.jit`` the
-        small block functions are compiled (:func:`verimpc.mpc.codegen.compile_functions`)."""
+        small block functions are compiled (:func:`verimpc.mpc.codegen.compile_functions`).
+
+        With shared functions (:data:`verimpc.mpc.assembly.FUNCTIONS`) every block
+        function is compiled with its derivatives into a library of its own, named and
+        keyed by its digest: the NLPs of one model (goal, explore) compile their common
+        blocks once, and a later NLP of the same structure finds them on disk.  The
+        rollout (and, without sharing, everything) goes into the NLP's own library."""
         if self._functions is None:
             compiled = None
             if self.options.compile:
-                from .codegen import compile_functions
+                from .codegen import CompileReport, compile_functions
 
-                small = self.blocks.small_functions() + [self._rollout]
-                compiled, self.compile_report = compile_functions(
-                    small,
-                    name=self.spec.name,
-                    cache_dir=self.options.cache_dir,
-                    flags=self.options.jit_flags,
-                    with_reverse=[b.fn for b in self.blocks.blocks],
-                    max_nodes=self.options.jit_max_nodes,
-                    derived=self.blocks.derived_functions(),
-                    digests=self.blocks.digests(),
-                )
+                compiled, reports = {}, []
+                derived, digests = self.blocks.derived_functions(), self.blocks.digests()
+                for stem, group, reverse in self._compile_groups(digests):
+                    names = {f.name() for f in group}
+                    out, report = compile_functions(
+                        group,
+                        name=stem,
+                        cache_dir=self.options.cache_dir,
+                        flags=self.options.jit_flags,
+                        with_reverse=reverse,
+                        max_nodes=self.options.jit_max_nodes,
+                        derived={k: v for k, v in derived.items() if k in names},
+                        digests={k: v for k, v in digests.items() if k in names},
+                    )
+                    compiled.update(out)
+                    reports.append(report)
+                self.compile_report = CompileReport.combine(reports)
                 self._rollout = compiled[self._rollout.name()]
             self._functions = self.blocks.build(compiled)
         return self._functions
+
+    def _compile_groups(self, digests: dict) -> list[tuple[str, list, list]]:
+        """``(library stem, functions, functions with a reverse derivative)`` per library:
+        one per shared block function (with its derivatives), and the NLP's own (the
+        rollout and every block function without a digest, with theirs)."""
+        small = self.blocks.small_functions()
+        shared: dict[str, dict] = {}  # block function name -> its group, by name
+        for b in self.blocks.blocks:
+            if b.fn.name() in digests:
+                group = shared.setdefault(b.fn.name(), {})
+                for fn in [b.fn] + [f for f, _sp in b.derivatives.values()]:
+                    group.setdefault(fn.name(), fn)
+        in_groups = {name for group in shared.values() for name in group}
+        own = [f for f in small if f.name() not in in_groups] + [self._rollout]
+        own_reverse = list({b.fn.name(): b.fn for b in self.blocks.blocks if b.fn.name() not in shared}.values())
+        groups = [(name, list(group.values()), [group[name]]) for name, group in shared.items()]
+        return [*groups, (self.spec.name, own, own_reverse)]
 
     def objective_and_constraints(self, xs: np.ndarray, pvec: np.ndarray) -> tuple[float, np.ndarray]:
         """``(f, g)`` at a point (the NLP's objective, penalties included)."""
