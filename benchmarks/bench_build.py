@@ -12,8 +12,10 @@ functions were on disk; ``compiled``: this build compiled them), the peak reside
 of the process and of its compiler processes, and the function cache's hits.  The modes
 alternate, ``--repeat`` times; the first round (``--warmup``, not counted) fills the disk
 cache of compiled functions of both modes (the two name their functions differently, so
-each has its own libraries).  ``--cold`` instead builds every controller with an empty
-compile cache (a temporary directory): a first build on a machine, compile time included.
+each has its own libraries; with sharing, each shared block function is compiled with its
+derivatives into a library of its own, which the second NLP of the controller finds on
+disk).  ``--cold`` instead builds every controller with an empty compile cache (a
+temporary directory): a first build on a machine, compile time included.
 
 The target (issue 13): a build <= 2 s with a warm compile cache, peak memory <= 1 GB.
 

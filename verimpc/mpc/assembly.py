@@ -37,11 +37,13 @@ same name is the same function, and two blocks on one function (e.g. ``pin`` and
 ``pin_tail``) give it to a library once.  The blocks' derivative functions are cached
 under the digest, the objective weight and :func:`derivation_tag` (the source of the code
 that derives them), and :mod:`verimpc.mpc.codegen` keys a library by the digests instead
-of serialising the functions again.  The cache is a bounded LRU (:attr:`FunctionCache.
-maxsize` functions), so a campaign that builds many NLPs does not grow it without bound;
-``VERIMPC_SHARE_FUNCTIONS=0`` (or ``FUNCTIONS.enabled = False``) builds every function anew
-under its NLP's own name, as before the cache (the benchmark ``benchmarks/bench_build.py``
-compares both).
+of serialising the functions again (:meth:`verimpc.mpc.formulation.MultipleShootingNLP.
+functions` compiles each shared block function with its derivatives into a library of its
+own, so the second NLP of a model finds it on disk instead of compiling it again).  The
+cache is a bounded LRU (:attr:`FunctionCache.maxsize` functions), so a campaign that
+builds many NLPs does not grow it without bound; ``VERIMPC_SHARE_FUNCTIONS=0`` (or
+``FUNCTIONS.enabled = False``) builds every function anew under its NLP's own name into
+one library per NLP, as before the cache (``benchmarks/bench_build.py`` compares both).
 """
 
 from __future__ import annotations
