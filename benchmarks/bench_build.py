@@ -39,19 +39,10 @@ PROBLEMS = ("boat", "icy_vehicle", "wind_multirotor")
 MODES = {"unshared": "0", "shared": "1"}
 
 
-def _problem(name: str):
-    import verimpc.models as models
-    from proofs_checks.assumption1 import boat_station_problem
-
-    return {
-        "boat": boat_station_problem,
-        "icy_vehicle": models.icy_vehicle_problem,
-        "wind_multirotor": models.wind_multirotor_problem,
-    }[name]()
-
-
 def child(name: str) -> dict:
     """One controller build in this process (the mode comes from the environment)."""
+    from bench_mpc import _problem  # (this directory is on the path when run as a script)
+
     from verimpc.algorithms import Algorithm1Controller
     from verimpc.mpc.assembly import FUNCTIONS
 
