@@ -238,20 +238,26 @@ class FunctionCache:
         if not self.enabled:
             return ca.Function(name, *args)
         digest = self.key(stem, inputs, outputs, opts, names)
+        return self._cached(self._functions, digest, lambda: ca.Function(f"{stem}_{digest[:16]}", *args))
+
+    def _cached(self, table: OrderedDict, key: Any, build: Callable[[], Any]) -> Any:
+        """``table[key]`` (counted as a hit, most recently used now), else ``build()`` stored
+        under ``key`` (a miss; built outside the lock, the least recently used entries
+        dropped beyond :attr:`maxsize`)."""
         with self._lock:
-            fn = self._functions.get(digest)
-            if fn is not None:
-                self._functions.move_to_end(digest)
+            hit = table.get(key)
+            if hit is not None:
+                table.move_to_end(key)
                 self.hits += 1
-                return fn
+                return hit
             self.misses += 1
-        fn = ca.Function(f"{stem}_{digest[:16]}", *args)
+        value = build()
         with self._lock:
-            fn = self._functions.setdefault(digest, fn)  # (another thread may have built it)
-            self._functions.move_to_end(digest)
-            while len(self._functions) > self.maxsize:
-                self._functions.popitem(last=False)
-        return fn
+            value = table.setdefault(key, value)  # (another thread may have built it)
+            table.move_to_end(key)
+            while len(table) > self.maxsize:
+                table.popitem(last=False)
+        return value
 
     def digest(self, fn: ca.Function) -> str | None:
         """The key of ``fn`` if it is a function this cache handed out (and still holds)."""
@@ -272,20 +278,7 @@ class FunctionCache:
         if digest is None:
             return _derivative_functions(fn, f_weight)
         key = (digest, repr(float(f_weight)), derivation_tag())
-        with self._lock:
-            out = self._derivatives.get(key)
-            if out is not None:
-                self._derivatives.move_to_end(key)
-                self.hits += 1
-                return out
-            self.misses += 1
-        out = _derivative_functions(fn, f_weight)
-        with self._lock:
-            out = self._derivatives.setdefault(key, out)
-            self._derivatives.move_to_end(key)
-            while len(self._derivatives) > self.maxsize:
-                self._derivatives.popitem(last=False)
-        return out
+        return self._cached(self._derivatives, key, lambda: _derivative_functions(fn, f_weight))
 
 
 #: The process-wide cache of :class:`FunctionCache` used by the MPC formulation.
