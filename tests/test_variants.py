@@ -1043,3 +1043,22 @@ def test_finite_difference_gradient_reaches_sqpmethod_in_place():
     root = float(np.real(next(r for r in np.roots([0.4, 0.0, 2.0, -2.0]) if abs(r.imag) < 1e-12)))
     assert out.status == "Solve_Succeeded"
     assert np.allclose(out.x, [0.5, 0.5, root], atol=1e-5)
+
+
+@pytest.mark.parametrize("elastic", [False, True])
+def test_the_sqp_stand_ins_take_the_solver_interface_and_refuse_a_deadline(elastic):
+    """Both SQP stand-ins (``NLPSolver`` on sqpmethod, ``ElasticNLPSolver``) take the solver
+    interface's ``deadline``/``clock`` (``ReachMPC.attempt`` passes them to any solver) and,
+    having no iteration monitor, refuse a deadline; without one they solve as before."""
+    import time
+
+    from verimpc.mpc import MPCOptions
+    from verimpc.mpc.authors import AUTHORS_SOLVER, AUTHORS_SOLVER_PLAIN, make_nlp_solver
+
+    x, f, g, x0, lbg, ubg = _two_var_nlp("consistent")
+    opts = MPCOptions(**{**(AUTHORS_SOLVER if elastic else AUTHORS_SOLVER_PLAIN), "derivatives": "exact"})
+    solver = make_nlp_solver({"nlp": {"x": x, "f": f, "g": g}}, 2, 1, opts, f"tiny_deadline_{elastic}")
+    args = (x0, np.zeros(0), np.full(2, -3.0), np.full(2, 3.0), lbg, ubg)
+    with pytest.raises(ValueError, match="deadline needs the Ipopt iteration monitor"):
+        solver.solve(*args, deadline=time.perf_counter() + 10.0, clock=time.perf_counter)
+    assert solver.solve(*args, deadline=None, clock=time.perf_counter).status == "Solve_Succeeded"

@@ -659,8 +659,11 @@ class ElasticNLPSolver:
         lam_g0: np.ndarray | None = None,
         check: Any = None,
         accept: Any = None,
+        deadline: float | None = None,
+        clock: Any = None,
     ) -> Any:
-        """One attempt from ``x0`` (see :meth:`NLPSolver.solve`; no multipliers, no monitor).
+        """One attempt from ``x0`` (see :meth:`NLPSolver.solve`; no multipliers, no monitor,
+        so no ``deadline``: ``ValueError`` as for :class:`NLPSolver` without a monitor).
 
         Returns
         -------
@@ -670,6 +673,8 @@ class ElasticNLPSolver:
             slack and ``stats["elastic_status"]`` sqpmethod's own status; status
             :data:`NO_FEASIBLE_POINT` when the slack exceeds :data:`ELASTIC_TOL`.
         """
+        if deadline is not None:
+            raise ValueError("a deadline needs the Ipopt iteration monitor (solver='ipopt', monitor=True)")
         x0 = np.asarray(x0, dtype=float).reshape(-1)
         lbg = np.asarray(lbg, dtype=float).reshape(-1)
         ubg = np.asarray(ubg, dtype=float).reshape(-1)

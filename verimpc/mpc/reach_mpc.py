@@ -493,11 +493,20 @@ class ReachMPC:
 
         try:
             solver = self.solver_for(hessian)
-            args = (cand.x0, pvec, lbx, ubx, lbg, form.ubg, cand.lam_x0, cand.lam_g0, check)
-            if deadline is None:  # (the SQP solvers take no deadline: refused in solve())
-                out = solver.solve(*args, accept=in_solve)
-            else:
-                out = solver.solve(*args, accept=in_solve, deadline=deadline, clock=self.clock)
+            out = solver.solve(
+                cand.x0,
+                pvec,
+                lbx,
+                ubx,
+                lbg,
+                form.ubg,
+                cand.lam_x0,
+                cand.lam_g0,
+                check,
+                accept=in_solve,
+                deadline=deadline,
+                clock=self.clock,
+            )
         except RuntimeError as exc:  # evaluation errors inside the solver's callbacks
             log.warning("%s: solver raised %s", self.name, exc)
             return _Attempt(False, float("inf"), "Exception", cand.x0, float("nan"), None)
