@@ -526,30 +526,26 @@ class CostAwareController:
             budget, clock = float(run.step_iterations), run.clock
         if budget is not None:  # real-time mode (ReachMPC.solve's deadline, on ``clock``)
             kwargs["deadline"] = clock() + budget
-            mpc.clock = clock
+        mpc.clock = clock
         try:
             res = mpc.solve(box0, warm_start=warm, **kwargs)
             in_time = budget is None or clock() < kwargs["deadline"]
+            ok = self._acceptable(res, box0, rule)
+            if (
+                not ok
+                and in_time
+                and not run.plan
+                and mpc.options.hessian != "limited-memory"
+                and self.acceptance != "authors"
+            ):
+                # nothing stored to fall back on (the run would end): one more try with the
+                # quasi-Newton Hessian, which finds plans from cold starts where the exact-Hessian
+                # path does not (the first step of 16 of 900 Monte Carlo runs)
+                retry = mpc.solve(box0, warm_start=warm, hessian="limited-memory", **kwargs)
+                retry.wall_time += res.wall_time
+                res, ok = retry, self._acceptable(retry, box0, rule)
         finally:
             mpc.clock = time.perf_counter
-        ok = self._acceptable(res, box0, rule)
-        if (
-            not ok
-            and in_time
-            and not run.plan
-            and mpc.options.hessian != "limited-memory"
-            and self.acceptance != "authors"
-        ):
-            # nothing stored to fall back on (the run would end): one more try with the
-            # quasi-Newton Hessian, which finds plans from cold starts where the exact-Hessian
-            # path does not (the first step of 16 of 900 Monte Carlo runs)
-            mpc.clock = clock
-            try:
-                retry = mpc.solve(box0, warm_start=warm, hessian="limited-memory", **kwargs)
-            finally:
-                mpc.clock = time.perf_counter
-            retry.wall_time += res.wall_time
-            res, ok = retry, self._acceptable(retry, box0, rule)
         if ok:
             run.plan = [u.copy() for u in res.inputs]
             run.plan_betas = (float(res.beta_lo), float(res.beta_hi))
