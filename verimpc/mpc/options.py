@@ -152,15 +152,22 @@ class MPCOptions:
         Compiler flags of ``jit``.
     jit_max_nodes : int
         Larger functions stay interpreted (see :func:`verimpc.mpc.codegen.compile_functions`).
-        On the icy vehicle this leaves its disturbance pinning's Jacobian (99,773 nodes)
-        and Hessian (252,822; the GP bounds sampled on the move hull) and the explore
-        cost's Hessian (101,334) interpreted, and function evaluations take 55 % of a
-        step (7 ms per Ipopt iteration, against 2 ms on the boat).  Compiling them too
-        with ``-O0`` (``jit_max_nodes=400_000, jit_flags=("-O0",)``: 6.5 min of gcc, peak
-        1.6 GB) made the function evaluations 2.4-2.9 times *slower* than interpreting
-        them (icy vehicle, 6 steps, same iterations and modes, load 6-7); ``-O1`` of
-        functions this size was not tried (compile time and memory).  Smaller pinning
-        blocks (one per GP sample) are the way to make them compilable.
+        On the icy vehicle, before the pinning evaluated its 2-D GP samples as one grid
+        (:meth:`verimpc.mpc.surrogate.GPSurrogate.sample_bounds`), this left the pinning's
+        Jacobian (99,773 nodes) and Hessian (252,822) interpreted.  Function evaluations
+        then took 55 % of a step (7 ms per Ipopt iteration, against 2 ms on the boat).
+        Compiling them with ``-O0`` (``jit_max_nodes=400_000, jit_flags=("-O0",)``: 6.5
+        min of gcc, peak 1.6 GB) made them 2.4-2.9 times *slower* than interpreting them.
+        With ``-O1`` the Hessian had not finished compiling after 6 minutes (2.6 GB).  On
+        the grid they are 22,031 and 42,696 nodes and compiled.  Still interpreted on the
+        icy vehicle:
+
+        - the explore cost's Hessian (101,334 nodes, one instance);
+        - the nominal seed's gap block, whose RK4 step carries the surrogate's mean at
+          each stage (Jacobian 66,009 and Hessian 191,564 nodes, 12 instances).  That is
+          9 of the nominal solves' 12 ms per iteration.  With ``-O1`` the two compile in
+          5 s and 29 s and evaluate 2.6 and 2.9 times faster, but the compiler's peak is
+          1.19 GB, above the 1 GB a build may take.
     cache_dir : str or None
         Directory of the compiled libraries (None: ``~/.cache/verimpc/casadi``).
     verbose : bool
