@@ -238,10 +238,10 @@ def test_2d_gp_surrogate_fit_through_kronecker_factors_equals_the_dense_fit():
     assert e_mu >= np.max(np.abs(kron_mean - mu_c)) and e_var >= np.max(np.abs(kron_var - (comp.sf - sd_c**2)))
 
 
-def test_2d_gp_surrogate_symbolic_fast_path_builds_the_same_graph():
-    """The symbolic 2-D ``mean_var`` (CasADi matrix operations) is the Python-level sum of
-    :meth:`_dot` over :meth:`_features`: the same number of nodes and bitwise the same
-    values at random points."""
+def test_2d_gp_surrogate_symbolic_fast_path_is_the_pointwise_sum_on_a_smaller_graph():
+    """The symbolic 2-D ``mean_var`` (CasADi matrix operations, ``f0^T (A f1)``) is the
+    Python-level sum of :meth:`_dot` over :meth:`_features`: the same values at random
+    points up to round-off, on a graph with fewer nodes."""
     from verimpc.models import icy_vehicle_problem
 
     prob = icy_vehicle_problem()
@@ -254,20 +254,20 @@ def test_2d_gp_surrogate_symbolic_fast_path_builds_the_same_graph():
         comp.sf - comp._dot(comp._features(comp.var_basis, s), b),
     ]
     slow = ca.Function("slow", [ca.vertcat(*s), prm], slow_out)
-    assert fast.n_nodes() == slow.n_nodes()
+    assert fast.n_nodes() < 0.8 * slow.n_nodes()
     vals = GPSurrogate(prob.disturbance_model(), prob.gp_domain, n_samples=3).values()[: comp.n_params]
     rng = np.random.default_rng(1)
     for _ in range(50):
         x = [rng.uniform(-3.0, 8.0), rng.uniform(-5.5, 5.5)]
-        assert [float(v) for v in fast(x, vals)] == [float(v) for v in slow(x, vals)]
+        got, want = np.array([float(v) for v in fast(x, vals)]), np.array([float(v) for v in slow(x, vals)])
+        assert np.max(np.abs(got - want)) <= 1e-12 * (1.0 + np.max(np.abs(want)))
 
 
-def test_2d_gp_surrogate_grid_evaluation_is_the_pointwise_one_with_shared_products():
-    """The symbolic 2-D sampled bounds (the NLP's disturbance pinning) evaluate the mean and
-    variance on the whole sample grid at once (``F0 (A F1^T)``, :meth:`mean_var_grid`): the
-    same function as :meth:`mean_var` at each grid point (up to round-off, at random hulls
-    and fitted coefficients, in the points' row-major order), on a graph a third the size,
-    and the sampled bounds built on it equal the pointwise ones."""
+def test_2d_gp_surrogate_symbolic_sampled_bounds_are_the_numeric_ones_on_a_shared_grid():
+    """The symbolic 2-D sampled bounds (the NLP's disturbance pinning) equal the numeric
+    ones (Python-level sums at each point) up to round-off, and the sample grid's points
+    share their products ``A f1(y)``: the graph of the 3 x 3 samples is smaller than nine
+    separate points' graphs."""
     from verimpc.models import icy_vehicle_problem
 
     prob = icy_vehicle_problem()
@@ -277,40 +277,19 @@ def test_2d_gp_surrogate_grid_evaluation_is_the_pointwise_one_with_shared_produc
         x = np.array([rng.uniform(-2.5, 7.5), rng.uniform(-5.0, 5.0), 0.0, 0.0])
         model.observe(x, prob.true_disturbance(x))
     sur = GPSurrogate(model, prob.gp_domain, n_samples=3)
-    comp = sur.components[0]
-    prm = ca.SX.sym("p", comp.n_params)
-    lo, hi = ca.SX.sym("lo", 2), ca.SX.sym("hi", 2)
-    K = sur.n_samples
-    axes = [[lo[k] + (hi[k] - lo[k]) / (K - 1) * j for j in range(K)] for k in range(2)]
-    mus, vrs = comp.mean_var_grid(axes, prm)
-    grid = ca.Function("grid", [lo, hi, prm], [ca.vertcat(*mus), ca.vertcat(*vrs)], {"cse": True})
-    pointwise = [comp.mean_var([x, y], prm) for x in axes[0] for y in axes[1]]
-    ref = ca.Function(
-        "ref", [lo, hi, prm], [ca.vertcat(*[m for m, _v in pointwise]), ca.vertcat(*[v for _m, v in pointwise])],
-        {"cse": True},
-    )  # fmt: skip
-    assert grid.n_nodes() < 0.5 * ref.n_nodes()
-    vals = sur.values()[: comp.n_params]
-    for _ in range(30):
+    lo, hi, gp = ca.SX.sym("lo", 2), ca.SX.sym("hi", 2), ca.SX.sym("gp", sur.n_params)
+    lows, highs = sur.sample_bounds(0, [lo[0], lo[1]], [hi[0], hi[1]], gp, 2.0, 2.5)
+    sym = ca.Function("sb", [lo, hi, gp], [ca.vertcat(*lows), ca.vertcat(*highs)], {"cse": True})
+    point = ca.Function("pt", [lo, gp], list(sur.components[0].mean_var([lo[0], lo[1]], gp)), {"cse": True})
+    assert sym.n_nodes() < 0.5 * 9 * point.n_nodes()
+    params = sur.values()
+    for _ in range(20):
         a = np.array([rng.uniform(-3.0, 7.0), rng.uniform(-5.0, 4.0)])
         b = a + rng.uniform(0.0, 2.0, 2)
-        for got, want in zip(grid(a, b, vals), ref(a, b, vals), strict=True):
-            got, want = np.asarray(got).ravel(), np.asarray(want).ravel()
-            assert np.max(np.abs(got - want)) <= 1e-12 * (1.0 + np.max(np.abs(want)))
-    # the sampled bounds: symbolic (grid) against numeric (pointwise) evaluation
-    gp = ca.SX.sym("gp", sur.n_params)
-    lows, highs = sur.sample_bounds(0, [lo[0], lo[1]], [hi[0], hi[1]], gp, 2.0, 2.5)
-    sym = ca.Function("sb", [lo, hi, gp], [ca.vertcat(*lows), ca.vertcat(*highs)])
-    params = sur.values()
-    a, b = np.array([1.0, -1.0]), np.array([2.5, 0.5])
-    num_lo, num_hi = sur.sample_bounds(0, list(a), list(b), params, 2.0, 2.5)
-    got_lo, got_hi = (np.asarray(v).ravel() for v in sym(a, b, params))
-    np.testing.assert_allclose(got_lo, num_lo, rtol=0, atol=1e-12 * (1 + np.max(np.abs(num_lo))))
-    np.testing.assert_allclose(got_hi, num_hi, rtol=0, atol=1e-12 * (1 + np.max(np.abs(num_hi))))
-    with pytest.raises(ValueError, match="2-D component"):
-        GPSurrogate(boat_problem().disturbance_model(), boat_problem().gp_domain).components[0].mean_var_grid(
-            [[0.0], [0.0]], ca.SX.sym("q", 3)
-        )
+        num_lo, num_hi = (np.array(v, dtype=float) for v in sur.sample_bounds(0, list(a), list(b), params, 2.0, 2.5))
+        got_lo, got_hi = (np.asarray(v).ravel() for v in sym(a, b, params))
+        assert np.max(np.abs(got_lo - num_lo)) <= 1e-12 * (1.0 + np.max(np.abs(num_lo)))
+        assert np.max(np.abs(got_hi - num_hi)) <= 1e-12 * (1.0 + np.max(np.abs(num_hi)))
 
 
 def test_gp_surrogate_values_are_refitted_exactly_when_the_data_change():

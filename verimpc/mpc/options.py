@@ -151,23 +151,21 @@ class MPCOptions:
     jit_flags : tuple of str
         Compiler flags of ``jit``.
     jit_max_nodes : int
-        Larger functions stay interpreted (see :func:`verimpc.mpc.codegen.compile_functions`).
-        On the icy vehicle, before the pinning evaluated its 2-D GP samples as one grid
-        (:meth:`verimpc.mpc.surrogate.GPSurrogate.sample_bounds`), this left the pinning's
-        Jacobian (99,773 nodes) and Hessian (252,822) interpreted.  Function evaluations
-        then took 55 % of a step (7 ms per Ipopt iteration, against 2 ms on the boat).
-        Compiling them with ``-O0`` (``jit_max_nodes=400_000, jit_flags=("-O0",)``: 6.5
-        min of gcc, peak 1.6 GB) made them 2.4-2.9 times *slower* than interpreting them.
-        With ``-O1`` the Hessian had not finished compiling after 6 minutes (2.6 GB).  On
-        the grid they are 22,031 and 42,696 nodes and compiled.  Still interpreted on the
-        icy vehicle:
-
-        - the explore cost's Hessian (101,334 nodes, one instance);
-        - the nominal seed's gap block, whose RK4 step carries the surrogate's mean at
-          each stage (Jacobian 66,009 and Hessian 191,564 nodes, 12 instances).  That is
-          9 of the nominal solves' 12 ms per iteration.  With ``-O1`` the two compile in
-          5 s and 29 s and evaluate 2.6 and 2.9 times faster, but the compiler's peak is
-          1.19 GB, above the 1 GB a build may take.
+        Larger functions stay interpreted (see :func:`verimpc.mpc.codegen.compile_functions`):
+        compile time and compiler memory grow with a function's size.  With ``-O1`` a
+        function of 99,254 nodes (the icy vehicle's nominal gap Hessian) compiles in 21 s
+        with a compiler peak of 0.60 GB, and one of 191,564 in 29 s with 1.19 GB.
+        Compiled, they evaluate 2.2-3 times faster than interpreted, with bitwise the same
+        values.  The default was 60,000 until the 2-D GP surrogate's symbolic evaluation
+        (``_sx_dot`` in :mod:`verimpc.mpc.surrogate`) took the order ``f0^T (A f1)``.
+        That order shrank the icy vehicle's pinning Jacobian and Hessian from 99,773 and
+        252,822 nodes to 22,031 and 42,696.  It shrank its nominal seed's gap Jacobian
+        and Hessian from 66,009 and 191,564 to 40,101 and 99,254, and its explore cost's
+        Hessian from 101,334 to 40,338.  With 120,000 all of them compile, and no function of the boat, the wind
+        multirotor or the Monte Carlo exceeds 46,000 nodes.  Before, compiling the large
+        pinning functions with ``-O0`` (6.5 min of gcc, peak 1.6 GB) made them 2.4-2.9
+        times *slower* than interpreting them, and ``-O1`` had not finished after 6
+        minutes (2.6 GB).
     cache_dir : str or None
         Directory of the compiled libraries (None: ``~/.cache/verimpc/casadi``).
     verbose : bool
@@ -215,7 +213,7 @@ class MPCOptions:
     warm_start: str = "primal"
     jit: bool | None = None
     jit_flags: tuple = ("-O1",)
-    jit_max_nodes: int = 60_000
+    jit_max_nodes: int = 120_000
     cache_dir: str | None = None
     verbose: bool = False
     solver_options: Mapping[str, Any] = field(default_factory=dict)

@@ -233,47 +233,38 @@ class _Component:
     def mean_var(self, s: Sequence[Any], params: Any) -> tuple[Any, Any]:
         a, b, _e_mu, _e_var, _M = self.split(params)
         if self.d == 2 and isinstance(params, ca.SX):
-            # symbolic 2-D: the same products and sums in the same order (the same graph),
-            # built by CasADi's matrix operations instead of some 2,500 Python-level SX
-            # operations per point (icy vehicle: about 1 s of each controller build)
+            # symbolic 2-D: CasADi's matrix operations instead of some 2,500 Python-level
+            # SX operations per point (icy vehicle: about 1 s of each controller build),
+            # in the cheaper order f0^T (A f1) (see _sx_dot)
             return self._sx_dot(self.mean_basis, s, a), self.sf - self._sx_dot(self.var_basis, s, b)
         mu = self._dot(self._features(self.mean_basis, s), a)
         var = self.sf - self._dot(self._features(self.var_basis, s), b)
         return mu, var
 
-    def mean_var_grid(self, axes: Sequence[Sequence[Any]], params: ca.SX) -> tuple[list, list]:
-        """Symbolic 2-D mean and variance at every point of the tensor grid
-        ``axes[0] x axes[1]`` (``K0 K1`` points, row-major: ``axes[0]`` outer), as lists.
-
-        The bilinear forms ``f0(x_j)^T A f1(y_k)`` of all grid points (``A`` the
-        coefficients ``(n0, n1)``, row-major as in :meth:`_dot`) share the products
-        ``A f1(y_k)``.  Evaluated as ``F0 (A F1^T)`` they cost ``K1 n0 n1 + K0 K1 n0``
-        multiply-adds instead of the ``K0 K1 n0 n1`` of :meth:`mean_var` at each point.
-        The mathematical function is the same; the sums run in another order, so the
-        values agree with :meth:`mean_var` up to round-off.  On the icy vehicle's
-        disturbance pinning (3 x 3 samples, 17 x 17 and 23 x 23 bases) the graph shrinks
-        about 3.4 times (23,526 -> 6,948 nodes), and its Jacobian and Hessian with it."""
-        if self.d != 2:
-            raise ValueError(f"mean_var_grid needs a 2-D component, this one has d = {self.d}")
-        a, b, _e_mu, _e_var, _M = self.split(params)
-
-        def grid(basis: Sequence[_Basis1D], coef: ca.SX) -> ca.SX:
-            F0 = ca.horzcat(*[ca.vertcat(*basis[0].symbolic(x)) for x in axes[0]]).T  # (K0, n0)
-            F1 = ca.horzcat(*[ca.vertcat(*basis[1].symbolic(y)) for y in axes[1]]).T  # (K1, n1)
-            A = ca.reshape(coef, basis[1].size, basis[0].size).T  # A[q0, q1] = coef[q0 n1 + q1]
-            return ca.vec(ca.mtimes(F0, ca.mtimes(A, F1.T)).T)  # point (j, k) at j K1 + k
-
-        mu, red = grid(self.mean_basis, a), grid(self.var_basis, b)
-        n = mu.shape[0]
-        return [mu[k] for k in range(n)], [self.sf - red[k] for k in range(n)]
-
     @staticmethod
     def _sx_dot(basis: Sequence[_Basis1D], s: Sequence[Any], coef: ca.SX) -> ca.SX:
-        """``sum_{q0, q1} f0[q0] f1[q1] coef[q0 n1 + q1]``: :meth:`_dot` of the tensor
-        features of :meth:`_features` (row-major: ``q0`` outer, ``q1`` inner), symbolic."""
+        """``sum_{q0, q1} f0[q0] f1[q1] coef[q0 n1 + q1]``, symbolic: the function
+        :meth:`_dot` computes on the tensor features of :meth:`_features` (row-major:
+        ``q0`` outer, ``q1`` inner), evaluated as ``f0^T (A f1)``.
+
+        That is ``n0 n1 + n0`` multiply-adds instead of the ``n0 n1`` products
+        ``f0[q0] f1[q1]`` and their weighted sum, and smaller derivatives.  The points
+        of a grid that share ``y`` share ``A f1(y)`` too, once the function's common
+        subexpressions are eliminated (``cse``), as on the disturbance pinning's sample
+        grid.  On the icy vehicle (17 x 17 and 23 x 23 bases):
+
+        - the pinning falls from 23,612 to 7,141 nodes, its Jacobian from 99,773 to
+          22,031 and its Hessian from 252,822 to 42,696;
+        - the nominal seed's RK4 gap block falls from 5,808 to 4,720 nodes, its Jacobian
+          from 66,009 to 40,101 and its Hessian from 191,564 to 99,254;
+        - the explore cost's Hessian falls from 101,334 to 40,338.
+
+        The sums run in another order, so the values agree with :meth:`_dot` up to
+        round-off."""
         f0 = ca.vertcat(*basis[0].symbolic(s[0]))
         f1 = ca.vertcat(*basis[1].symbolic(s[1]))
-        return ca.dot(ca.vec(ca.mtimes(f0, f1.T).T), coef)
+        A = ca.reshape(coef, basis[1].size, basis[0].size).T  # A[q0, q1] = coef[q0 n1 + q1]
+        return ca.dot(f0, ca.mtimes(A, f1))
 
 
 class GPSurrogate:
@@ -397,13 +388,9 @@ class GPSurrogate:
         lip = math.sqrt(comp.sf) * 0.5 * gap * self.gap_margin
         curv = curv * self.gap_margin
         lows, highs = [], []
-        if comp.d == 2 and isinstance(prm, ca.SX):
-            # symbolic 2-D (the NLP's disturbance pinning): the grid's shared products
-            pairs = list(zip(*comp.mean_var_grid(axes, prm), strict=True))
-        else:
-            points = [[x] for x in axes[0]] if comp.d == 1 else [[x, y] for x in axes[0] for y in axes[1]]
-            pairs = [comp.mean_var(pt, prm) for pt in points]
-        for mu, var in pairs:
+        points = [[x] for x in axes[0]] if comp.d == 1 else [[x, y] for x in axes[0] for y in axes[1]]
+        for pt in points:
+            mu, var = comp.mean_var(pt, prm)
             sd = B.sqrt(B.maximum(var + e_var, _FLOOR))
             lows.append(mu - e_mu - beta_lo * sd - curv - beta_lo * lip)
             highs.append(mu + e_mu + beta_hi * sd + curv + beta_hi * lip)
