@@ -72,6 +72,7 @@ from __future__ import annotations
 import logging
 import math
 import time
+import warnings
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from functools import lru_cache
@@ -362,10 +363,15 @@ class _BlockLP:
             par.value = values[name]
         self.n_solves += 1
         try:
-            self.problem.solve(solver=cp.CLARABEL, verbose=False, **CLARABEL_OPTIONS)
+            with warnings.catch_warnings():
+                # cvxpy warns on an inaccurate solution; its status is handled (and logged) here
+                warnings.filterwarnings("ignore", message="Solution may be inaccurate", category=UserWarning)
+                self.problem.solve(solver=cp.CLARABEL, verbose=False, **CLARABEL_OPTIONS)
         except cp.error.SolverError as exc:
             logger.warning("Clarabel failed on the scalar LP: %s", exc)
             return False
+        if self.problem.status == cp.OPTIMAL_INACCURATE:
+            logger.debug("Clarabel: the scalar LP's solution may be inaccurate (accepted as %s)", self.problem.status)
         return self.problem.status in (cp.OPTIMAL, cp.OPTIMAL_INACCURATE) and self.u1.value is not None
 
     def slack(self) -> np.ndarray:
