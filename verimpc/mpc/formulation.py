@@ -66,6 +66,14 @@ re-integrates the tube of the returned inputs (and moves the disturbance boxes t
 fixed point), so ``MPCResult.constraint_violation`` is the violation of the plan itself,
 as single shooting would report it, not of the lifted iterate.
 
+Numeric calls
+-------------
+A Monte Carlo solve (4-6 Ipopt iterations, some 15 ms) calls the rollout, the judgement
+and the cost a dozen times from Python.  Through ``Function.__call__`` each numpy argument
+and result is converted to and from a ``DM`` (20-40 us each, more than the small rollout's
+own evaluation); :class:`NumericFunction` evaluates them through bound buffers instead,
+the same function on the same doubles (``FAST_SETUP`` off: the per-call path).
+
 Warm start
 ----------
 :meth:`MultipleShootingNLP.shift` turns a previous solution into the next start: the
@@ -77,6 +85,8 @@ constraints exactly), and the multipliers of every per-move block move with them
 from __future__ import annotations
 
 import logging
+import os
+import threading
 import weakref
 from collections.abc import Sequence
 from contextlib import nullcontext
@@ -96,7 +106,7 @@ from .costs import CostContext, CostTerms
 from .options import MPCOptions
 from .providers import ImplicitProvider
 
-__all__ = ["MPCSpec", "MultipleShootingNLP", "INITIAL_SLACK"]
+__all__ = ["MPCSpec", "MultipleShootingNLP", "INITIAL_SLACK", "NumericFunction", "FAST_SETUP"]
 
 log = logging.getLogger("verimpc.mpc")
 
@@ -105,6 +115,95 @@ INITIAL_SLACK = 0.1
 
 #: The symbolic disturbance pinning of each implicit provider (see ``_pin_core``).
 _PIN_CORES: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
+
+
+#: The fast paths of a solve's set-up (issue 13), on unless the environment variable
+#: ``VERIMPC_FAST_SETUP`` is ``0``; read at every call, so ``benchmarks/bench_setup.py``
+#: runs both in one process.  Off: every numeric CasADi call goes through
+#: ``Function.__call__`` and ``DM.full()`` (:class:`NumericFunction`), and nothing computed
+#: for one call is reused by the next.  Both give the same numbers.
+FAST_SETUP = os.environ.get("VERIMPC_FAST_SETUP", "1") != "0"
+
+
+class NumericFunction:
+    """A ``casadi.Function`` with dense inputs, evaluated on numpy arrays.
+
+    ``Function.__call__`` converts every numpy argument to a ``DM`` and every result back
+    (``DM.full()``): 20-40 us per argument and result in CasADi 3.8, more than the
+    evaluation itself for the small rollout, judging and cost functions a solve calls
+    a dozen times.  Through :meth:`casadi.Function.buffer` the arguments are copied into
+    bound arrays (column-major, CasADi's order) and the results read from bound arrays:
+    the same function evaluated on the same doubles, so the same numbers.
+
+    Parameters
+    ----------
+    fn : casadi.Function
+        Every input dense.
+
+    Notes
+    -----
+    Calling returns one C-ordered ndarray of shape ``(size1_out(i), size2_out(i))`` per
+    output (structural zeros filled in), as ``DM.full()``.  The buffers are per thread.
+    With :data:`FAST_SETUP` off it calls ``fn`` and ``full()`` instead.
+    """
+
+    def __init__(self, fn: ca.Function) -> None:
+        for i in range(fn.n_in()):
+            if not fn.sparsity_in(i).is_dense():
+                raise ValueError(f"input {i} of {fn.name()} is not dense")
+        self.fn = fn
+        self._shapes_in = [(fn.size1_in(i), fn.size2_in(i)) for i in range(fn.n_in())]
+        self._defaults = [float(fn.default_in(i)) for i in range(fn.n_in())]
+        self._out = []
+        for i in range(fn.n_out()):
+            sp = fn.sparsity_out(i)
+            rows, cols = sp.get_triplet()
+            self._out.append((sp.size1(), sp.size2(), None if sp.is_dense() else (np.asarray(rows), np.asarray(cols))))
+        self._local = threading.local()
+
+    def _buffers(self) -> tuple:
+        loc = self._local
+        if getattr(loc, "evaluate", None) is None:
+            inp = [np.zeros(r * c) for r, c in self._shapes_in]
+            res = [np.zeros(self.fn.nnz_out(i)) for i in range(self.fn.n_out())]
+            buf, evaluate = self.fn.buffer()
+            for i, a in enumerate(inp):
+                buf.set_arg(i, memoryview(a))  # type: ignore[call-arg, arg-type]
+            for i, r in enumerate(res):
+                buf.set_res(i, memoryview(r))  # type: ignore[call-arg, arg-type]
+            loc.buf, loc.evaluate, loc.inp, loc.res = buf, evaluate, inp, res
+        return loc.buf, loc.evaluate, loc.inp, loc.res
+
+    def __call__(self, *args: Any) -> list[np.ndarray]:
+        if len(args) != len(self._shapes_in):
+            raise ValueError(f"{self.fn.name()} takes {len(self._shapes_in)} arguments, got {len(args)}")
+        if not FAST_SETUP:
+            return [v.full() for v in self.fn.call(list(args))]
+        buf, evaluate, inp, res = self._buffers()
+        for i, (a, x, (r, c)) in enumerate(zip(inp, args, self._shapes_in, strict=True)):
+            v = np.asarray(x, dtype=float)
+            if v.size == 0 and a.size:  # an empty argument is the input's default, as for CasADi
+                a[:] = self._defaults[i]
+            elif r == 1 or c == 1:  # a vector: either way round, as CasADi takes it
+                if v.size != a.size:
+                    raise ValueError(f"{self.fn.name()}: an argument of size {v.size} for an input of size {a.size}")
+                a[:] = v.reshape(-1)
+            elif v.shape == (r, c):
+                a[:] = v.T.reshape(-1)  # column-major, as CasADi stores a matrix
+            else:
+                raise ValueError(f"{self.fn.name()}: an argument of shape {v.shape} for an input of shape ({r}, {c})")
+        evaluate()
+        if buf.ret() != 0:
+            raise RuntimeError(f"evaluation of {self.fn.name()} failed")
+        out = []
+        for values, (r, c, nz) in zip(res, self._out, strict=True):
+            if nz is None:
+                out.append(np.array(values.reshape(c, r).T, order="C"))
+            else:
+                full = np.zeros((r, c))
+                full[nz[0], nz[1]] = values
+                out.append(full)
+        return out
 
 
 @dataclass(frozen=True)
@@ -230,6 +329,7 @@ class MultipleShootingNLP:
         self._rollout = self._rollout_function()
         self._functions: dict | None = None
         self._judge_fn: ca.Function | None = None
+        self._numeric: dict[int, tuple[ca.Function, NumericFunction]] = {}
         self.compile_report: Any = None
 
     # ------------------------------------------------------------------- layout
@@ -759,6 +859,15 @@ class MultipleShootingNLP:
             self._hull_map = ca.Function("hull", [blk], [ca.vertcat(*self._hull_exprs(blk))]).map(D + T)
         return ca.Function(f"{spec.name}_rollout", [x0_lo, x0_hi, Z, W, gp, blo, bhi], [rows, w_next, tg])
 
+    def _numeric_fn(self, fn: ca.Function) -> NumericFunction:
+        """The :class:`NumericFunction` of one of the NLP's functions (the rollout is
+        replaced by its compiled twin on :meth:`functions`: keyed by the object)."""
+        hit = self._numeric.get(id(fn))
+        if hit is None or hit[0] is not fn:
+            hit = (fn, NumericFunction(fn))
+            self._numeric[id(fn)] = hit
+        return hit[1]
+
     def _betas(self, pvec: np.ndarray, betas: np.ndarray | None) -> tuple[float, float]:
         if self.spec.beta_fixed is not None or betas is None:
             return float(pvec[-1]), float(pvec[-1])
@@ -768,8 +877,8 @@ class MultipleShootingNLP:
         """Numeric tube rows ``(2n, N+NT+1)``, tightest disturbance boxes and target slacks."""
         n, ngp = self.n, self.spec.n_params
         b = self._betas(pvec, betas)
-        out = self._rollout(pvec[:n], pvec[n : 2 * n], z, W, pvec[2 * n : 2 * n + ngp], b[0], b[1])
-        rows, w_next, tg = (v.full() for v in out)
+        rollout = self._numeric_fn(self._rollout)
+        rows, w_next, tg = rollout(pvec[:n], pvec[n : 2 * n], z, W, pvec[2 * n : 2 * n + ngp], b[0], b[1])
         return rows, w_next, tg.reshape(-1)
 
     def functions(self) -> dict:
@@ -839,8 +948,8 @@ class MultipleShootingNLP:
             return np.asarray(xs, dtype=float), float("nan"), np.full(self.lbg.size, np.nan)
         if self._judge_fn is None:
             self._judge_fn = self._judge_function()
-        point, f, g = self._judge_fn(xs, pvec)
-        return point.full().reshape(-1), float(f), g.full().reshape(-1)
+        point, f, g = self._numeric_fn(self._judge_fn)(xs, pvec)
+        return point.reshape(-1), float(f[0, 0]), g.reshape(-1)
 
     def _judge_function(self, w_updates: int = 2) -> ca.Function:
         """``(x, p) -> (consistent(x), f, g)`` as one MX function (see :meth:`judged`)."""
@@ -912,7 +1021,7 @@ class MultipleShootingNLP:
         blocks = np.concatenate(
             [rows[:, d * s : (d + 1) * s + 1] for d in range(self.spec.D + self.spec.tail_moves)], 1
         )
-        return np.array(self._hull_map(blocks)).T.reshape(-1)
+        return self._numeric_fn(self._hull_map)(blocks)[0].T.reshape(-1)
 
     def _assemble_x(self, z, W, b, aux, ts, rows) -> np.ndarray:
         L = self.layout

@@ -57,7 +57,7 @@ from ..reach import Tube
 from ..results import ResultStatus
 from ..system import MixedMonotoneSystem
 from .authors import make_nlp_solver
-from .formulation import MPCSpec, MultipleShootingNLP
+from .formulation import MPCSpec, MultipleShootingNLP, NumericFunction
 from .options import MPCOptions
 from .single_shooting import SingleShootingNLP
 from .solvers import CONVERGED_STATUSES, NLPSolver, SolverOutput
@@ -299,6 +299,7 @@ class ReachMPC:
         if not self._guesses:
             self._guesses = [np.tile(input_box.center, (spec.D, 1))]
         self._last: tuple[np.ndarray, np.ndarray | None, np.ndarray | None] | None = None
+        self._cost_numeric: NumericFunction | None = None
         #: default ``deadline`` of :meth:`solve` (a ``time.perf_counter()`` value or None); a
         #: closed loop with a step budget sets it for the solves of one control period
         self.deadline: float | None = None
@@ -514,9 +515,16 @@ class ReachMPC:
         if not np.all(np.isfinite(xs)):
             return _Attempt(False, float("inf"), out.status, xs, float("nan"), out)
         viol, _f, point = self._judge(xs, pvec, lbx, ubx, lbg)
-        cost = float(self.formulation.cost_fn(point, pvec))
+        cost = self._cost_of(point, pvec)
         ok = out.status in CONVERGED_STATUSES and viol <= FEASIBILITY_TOL
         return _Attempt(ok, viol, out.status, point, cost, out)
+
+    def _cost_of(self, xs: np.ndarray, pvec: np.ndarray) -> float:
+        """The cost object's value at a decision vector (``formulation.cost_fn``)."""
+        fn = self.formulation.cost_fn
+        if self._cost_numeric is None or self._cost_numeric.fn is not fn:
+            self._cost_numeric = NumericFunction(fn)
+        return float(self._cost_numeric(xs, pvec)[0][0, 0])
 
     def _judge(self, xs: np.ndarray, pvec: np.ndarray, lbx, ubx, lbg) -> tuple[float, float, np.ndarray]:
         """``(violation, objective, point)`` of a solver point with its tube re-integrated

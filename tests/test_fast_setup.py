@@ -1,0 +1,99 @@
+"""The fast paths of a solve's set-up (issue 13): buffered CasADi calls, the tube read
+from the judged point, the judging limits kept per ``lbg``.  Each gives the same numbers
+as the per-call path (``verimpc.mpc.formulation.FAST_SETUP`` off), bitwise, and each
+cache follows its inputs."""
+
+from __future__ import annotations
+
+import casadi as ca
+import numpy as np
+import pytest
+
+import verimpc.mpc.formulation as formulation
+from verimpc.models import boat_problem
+from verimpc.mpc import ExplorationCost, GPSurrogate, ReachMPC
+from verimpc.mpc.formulation import NumericFunction
+
+
+def _bits(a) -> bytes:
+    return np.ascontiguousarray(np.asarray(a, dtype=float)).tobytes()
+
+
+@pytest.fixture(scope="module")
+def boat_mpc():
+    prob = boat_problem()
+    sur = GPSurrogate(prob.disturbance_model(), prob.gp_domain, gap_margin=0.0)
+    mpc = ReachMPC(
+        prob.system,
+        sur,
+        D=prob.D,
+        h=prob.h,
+        substeps=prob.substeps,
+        input_box=prob.input_box,
+        target_set=prob.explore_target,
+        unsafe_sets=prob.unsafe_sets,
+        cost=ExplorationCost(prob.exploration_terms, prob.goal_center),
+        beta=(0.0, 3.0),
+        min_probability=0.5,
+        initial_guesses=prob.initial_guesses,
+        terminal_penalty=1e3,
+    )
+    return mpc, prob
+
+
+def _pvec(mpc, prob, shift: float = 0.0) -> np.ndarray:
+    box = prob.state_box(prob.x0)
+    return mpc.parameters(type(box)(box.lower + shift, box.upper + shift))
+
+
+def test_numeric_function_is_call_and_full_bitwise(monkeypatch):
+    rng = np.random.default_rng(0)
+    A = ca.MX.sym("A", 3, 4)
+    v = ca.MX.sym("v", 5)
+    s = ca.MX.sym("s")
+    # a matrix result, a sparse one (structural zeros), a scalar, an empty one
+    sparse = ca.MX(ca.Sparsity.diag(3), ca.diag(A[:, :3]) * s)
+    fn = ca.Function("f", [A, v, s], [ca.sin(A) * s + ca.sum1(v), sparse, ca.dot(v, v) / s, ca.MX(2, 0)], {"cse": True})
+    nf = NumericFunction(fn)
+    for _ in range(3):
+        a, b, c = rng.normal(size=(3, 4)), rng.normal(size=5), float(rng.normal())
+        ref = [r.full() for r in fn(a, b, c)]
+        for flag in (True, False):
+            monkeypatch.setattr(formulation, "FAST_SETUP", flag)
+            out = nf(a, b[None, :], c)  # (a vector either way round, as CasADi takes it)
+            assert [o.shape for o in out] == [r.shape for r in ref]
+            assert [_bits(o) for o in out] == [_bits(r) for r in ref]
+            assert all(o.flags["C_CONTIGUOUS"] for o in out)
+        # an empty argument stands for the input's default (0), as in a CasADi call
+        ref = [r.full() for r in fn(np.zeros((3, 0)), b, c)]
+        assert [_bits(o) for o in nf(np.zeros((3, 0)), b, c)] == [_bits(r) for r in ref]
+    monkeypatch.setattr(formulation, "FAST_SETUP", True)
+    with pytest.raises(ValueError, match="shape"):
+        nf(np.zeros((4, 3)), np.zeros(5), 1.0)  # a transposed matrix is not silently reordered
+    with pytest.raises(ValueError, match="size"):
+        nf(np.zeros((3, 4)), np.zeros(4), 1.0)
+    with pytest.raises(ValueError, match="arguments"):
+        nf(np.zeros((3, 4)), np.zeros(5))
+    with pytest.raises(ValueError, match="dense"):
+        NumericFunction(ca.Function("g", [ca.MX.sym("x", ca.Sparsity.diag(2))], [ca.MX(1.0)]))
+
+
+def test_fast_setup_gives_the_per_call_numbers(boat_mpc, monkeypatch):
+    # starting points, the shifted warm start, the judgement, the cost and the tube: the
+    # same bits with and without the fast paths
+    mpc, prob = boat_mpc
+    form = mpc.formulation
+    pvec = _pvec(mpc, prob)
+    rng = np.random.default_rng(1)
+    u = np.asarray(mpc._guesses[0]) + 0.3 * rng.normal(size=(mpc.D, mpc.system.m))
+    lam_x, lam_g = rng.normal(size=form.n_x), rng.normal(size=form.lbg.size)
+    lbx, ubx, lbg, _ = mpc._bounds((0.5, 2.5), 0.6)
+    results = {}
+    for flag in (False, True):
+        monkeypatch.setattr(formulation, "FAST_SETUP", flag)
+        x0 = form.initial_point(u, pvec, np.array([1.0, 2.0]))
+        xs, lx, lg = form.shift(x0 + 0.05 * np.sin(np.arange(x0.size)), pvec, lam_x, lam_g)
+        viol, f, point = mpc._judge(xs, pvec, lbx, ubx, lbg)
+        tube = form.tube(point, pvec, u)
+        results[flag] = [x0, xs, lx, lg, [viol, f], point, [mpc._cost_of(point, pvec)], tube.lower, tube.upper]
+    assert [_bits(a) for a in results[True]] == [_bits(a) for a in results[False]]
