@@ -97,3 +97,63 @@ def test_fast_setup_gives_the_per_call_numbers(boat_mpc, monkeypatch):
         tube = form.tube(point, pvec, u)
         results[flag] = [x0, xs, lx, lg, [viol, f], point, [mpc._cost_of(point, pvec)], tube.lower, tube.upper]
     assert [_bits(a) for a in results[True]] == [_bits(a) for a in results[False]]
+
+
+def test_the_tube_is_read_from_the_judged_point_only(boat_mpc, monkeypatch):
+    mpc, prob = boat_mpc
+    form = mpc.formulation
+    pvec = _pvec(mpc, prob)
+    x0 = form.initial_point(np.asarray(mpc._guesses[0]), pvec, np.array([3.0, 3.0]))
+    raw = x0 + 0.1 * np.cos(np.arange(x0.size))  # an iterate: its tube rows are not its rollout
+    point, _f, _g = form.judged(raw, pvec)
+
+    def integrated(xs, pv):
+        monkeypatch.setattr(formulation, "FAST_SETUP", False)
+        try:
+            return form.tube(xs, pv, np.zeros((mpc.D, mpc.system.m)))
+        finally:
+            monkeypatch.setattr(formulation, "FAST_SETUP", True)
+
+    def fast(xs, pv):
+        return form.tube(xs, pv, np.zeros((mpc.D, mpc.system.m)))
+
+    ref = integrated(point, pvec)
+    got = fast(point, pvec)
+    assert _bits(got.lower) == _bits(ref.lower) and _bits(got.upper) == _bits(ref.upper)
+    # another point (the last judged one is still ``point``): integrated, not read from its rows
+    other = fast(raw, pvec)
+    assert _bits(other.lower) == _bits(integrated(raw, pvec).lower)
+    assert not np.array_equal(other.lower[1:], raw[form.layout["s"]].reshape(-1, 2 * form.n)[:, : form.n])
+    # the judged point under other parameters (another initial box): integrated from those
+    pvec2 = _pvec(mpc, prob, shift=0.05)
+    moved = fast(point, pvec2)
+    assert _bits(moved.lower) == _bits(integrated(point, pvec2).lower)
+    assert not np.array_equal(moved.lower, got.lower)
+
+
+def test_judging_limits_follow_the_solves_lbg(boat_mpc):
+    mpc, _prob = boat_mpc
+    form = mpc.formulation
+    chance = mpc.constraint_labels.index("chance")
+    for p_min in (0.5, 0.9, 0.7):
+        _lbx, _ubx, lbg, _ = mpc._bounds(None, p_min)
+        lo, hi = mpc._judge_limits(lbg)
+        assert lo[chance] == p_min
+        finite = np.isfinite(form.judge_lbg)
+        assert np.array_equal(lo[finite], lbg[finite]) and np.all(np.isneginf(lo[~finite]))
+        assert np.array_equal(hi, np.where(np.isposinf(form.judge_ubg), np.inf, form.ubg))
+    # the same array changed in place: new limits too
+    lbg[chance] = 0.25
+    assert mpc._judge_limits(lbg)[0][chance] == 0.25
+
+
+def test_spec_input_scaling_is_kept_read_only(boat_mpc):
+    mpc, prob = boat_mpc
+    spec = mpc.spec
+    half = np.where(prob.input_box.width > 0, 0.5 * prob.input_box.width, 1.0)
+    assert np.array_equal(spec.u_half, half) and spec.u_half is spec.u_half
+    assert not spec.u_half.flags.writeable
+    centre = spec.u_center
+    centre += 1.0  # a copy: the spec's centre is unchanged
+    assert np.array_equal(spec.u_center, prob.input_box.center)
+    assert spec.implicit is True

@@ -91,6 +91,7 @@ import weakref
 from collections.abc import Sequence
 from contextlib import nullcontext
 from dataclasses import dataclass
+from functools import cached_property
 from typing import Any
 
 import casadi as ca
@@ -121,7 +122,9 @@ _PIN_CORES: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
 #: ``VERIMPC_FAST_SETUP`` is ``0``; read at every call, so ``benchmarks/bench_setup.py``
 #: runs both in one process.  Off: every numeric CasADi call goes through
 #: ``Function.__call__`` and ``DM.full()`` (:class:`NumericFunction`), and nothing computed
-#: for one call is reused by the next.  Both give the same numbers.
+#: for one call is reused by the next (:meth:`MultipleShootingNLP.tube` integrates the
+#: judged point again, :meth:`verimpc.mpc.ReachMPC._judge_limits` recomputes).  Both give
+#: the same numbers.
 FAST_SETUP = os.environ.get("VERIMPC_FAST_SETUP", "1") != "0"
 
 
@@ -249,8 +252,10 @@ class MPCSpec:
     tail_moves: int
     name: str
 
-    @property
+    @cached_property
     def implicit(self) -> bool:
+        """Whether the provider is implicit (computed once: an ``isinstance`` check against
+        the runtime protocol costs some 20 us, and a solve asks it a dozen times)."""
         return isinstance(self.disturbance, ImplicitProvider)
 
     @property
@@ -264,11 +269,18 @@ class MPCSpec:
 
     @property
     def u_center(self) -> np.ndarray:
-        return self.input_box.center.copy()
+        return self._u_scaling[0].copy()
 
     @property
     def u_half(self) -> np.ndarray:
-        return np.where(self.input_box.width > 0, 0.5 * self.input_box.width, 1.0)
+        """Half the input box's widths (1 where it is flat), read-only."""
+        return self._u_scaling[1]
+
+    @cached_property
+    def _u_scaling(self) -> tuple[np.ndarray, np.ndarray]:
+        half = np.where(self.input_box.width > 0, 0.5 * self.input_box.width, 1.0)
+        half.flags.writeable = False
+        return self.input_box.center.copy(), half
 
 
 def _shift(values: np.ndarray, blocks: Sequence[tuple[int, int, int]]) -> np.ndarray:
@@ -330,6 +342,7 @@ class MultipleShootingNLP:
         self._functions: dict | None = None
         self._judge_fn: ca.Function | None = None
         self._numeric: dict[int, tuple[ca.Function, NumericFunction]] = {}
+        self._judged_point: tuple[bytes, bytes] | None = None  # (x, p) of the last judged point
         self.compile_report: Any = None
 
     # ------------------------------------------------------------------- layout
@@ -949,7 +962,10 @@ class MultipleShootingNLP:
         if self._judge_fn is None:
             self._judge_fn = self._judge_function()
         point, f, g = self._numeric_fn(self._judge_fn)(xs, pvec)
-        return point.reshape(-1), float(f[0, 0]), g.reshape(-1)
+        point = point.reshape(-1)
+        # the point's tube rows are its rollout: :meth:`tube` of it need not integrate again
+        self._judged_point = (point.tobytes(), np.asarray(pvec, dtype=float).tobytes())
+        return point, float(f[0, 0]), g.reshape(-1)
 
     def _judge_function(self, w_updates: int = 2) -> ca.Function:
         """``(x, p) -> (consistent(x), f, g)`` as one MX function (see :meth:`judged`)."""
@@ -1092,9 +1108,20 @@ class MultipleShootingNLP:
         """The tube of a decision vector's inputs, disturbance boxes and betas
         (re-integrated from the initial box, so it satisfies eq. 23 exactly)."""
         spec, n, s = self.spec, self.n, self.spec.substeps
-        z = xs[self.layout["z"]].reshape(spec.D, self.m).T
-        _u, W, b, _aux, _ts = self.split(xs)
-        rows, _wn, _tg = self.rollout(pvec, z, W, b)
+        memo = self._judged_point
+        if (
+            FAST_SETUP
+            and memo is not None
+            and memo[0] == np.asarray(xs, dtype=float).tobytes()
+            and memo[1] == np.asarray(pvec, dtype=float).tobytes()
+        ):
+            # the last point :meth:`judged` returned: its tube rows are the rollout of its
+            # inputs, disturbance boxes and betas (the same function on the same numbers)
+            rows = np.concatenate([pvec[: 2 * n, None], xs[self.layout["s"]].reshape(-1, 2 * n).T], axis=1)
+        else:
+            z = xs[self.layout["z"]].reshape(spec.D, self.m).T
+            _u, W, b, _aux, _ts = self.split(xs)
+            rows, _wn, _tg = self.rollout(pvec, z, W, b)
         lo, hi = rows[:n].T, rows[n:].T
         times = np.arange(lo.shape[0]) * (spec.h / s)
         k = self.N + 1

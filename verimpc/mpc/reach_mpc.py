@@ -56,6 +56,7 @@ from ..boxes import Box
 from ..reach import Tube
 from ..results import ResultStatus
 from ..system import MixedMonotoneSystem
+from . import formulation as _formulation
 from .authors import make_nlp_solver
 from .formulation import MPCSpec, MultipleShootingNLP, NumericFunction
 from .options import MPCOptions
@@ -300,6 +301,7 @@ class ReachMPC:
             self._guesses = [np.tile(input_box.center, (spec.D, 1))]
         self._last: tuple[np.ndarray, np.ndarray | None, np.ndarray | None] | None = None
         self._cost_numeric: NumericFunction | None = None
+        self._limits: tuple[bytes, np.ndarray, np.ndarray] | None = None  # see _judge_limits
         #: default ``deadline`` of :meth:`solve` (a ``time.perf_counter()`` value or None); a
         #: closed loop with a step budget sets it for the solves of one control period
         self.deadline: float | None = None
@@ -526,6 +528,20 @@ class ReachMPC:
             self._cost_numeric = NumericFunction(fn)
         return float(self._cost_numeric(xs, pvec)[0][0, 0])
 
+    def _judge_limits(self, lbg: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """The constraint limits a plan is judged against with this solve's ``lbg``: the
+        one-sided rows of the formulation (an equality-pinned W_d may be wider than the
+        tightest box: conservative) on top of ``lbg`` and ``ubg``; the same for every
+        iterate of a solve, so kept for the last ``lbg`` (compared by its bytes)."""
+        form = self.formulation
+        key = np.asarray(lbg, dtype=float).tobytes()
+        hit = self._limits
+        if hit is None or hit[0] != key or not _formulation.FAST_SETUP:
+            lo = np.where(np.isneginf(getattr(form, "judge_lbg", lbg)), -np.inf, lbg)
+            hi = np.where(np.isposinf(getattr(form, "judge_ubg", form.ubg)), np.inf, form.ubg)
+            hit = self._limits = (key, lo, hi)
+        return hit[1], hit[2]
+
     def _judge(self, xs: np.ndarray, pvec: np.ndarray, lbx, ubx, lbg) -> tuple[float, float, np.ndarray]:
         """``(violation, objective, point)`` of a solver point with its tube re-integrated
         from its inputs (:meth:`consistent`): what its plan is worth."""
@@ -535,10 +551,7 @@ class ReachMPC:
         point, f, gv = form.judged(xs, pvec)
         parts = [[0.0], lbx - point, point - ubx]
         if gv.size:
-            # one-sided rows of the formulation (an equality-pinned W_d may be wider than
-            # the tightest box: conservative), on top of this solve's own bounds
-            lo = np.where(np.isneginf(getattr(form, "judge_lbg", lbg)), -np.inf, lbg)
-            hi = np.where(np.isposinf(getattr(form, "judge_ubg", form.ubg)), np.inf, form.ubg)
+            lo, hi = self._judge_limits(lbg)
             parts += [lo - gv, gv - hi]
         viol = float(np.max(np.concatenate(parts)))
         if not np.isfinite(viol) or not np.isfinite(f):
