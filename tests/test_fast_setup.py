@@ -157,3 +157,33 @@ def test_spec_input_scaling_is_kept_read_only(boat_mpc):
     centre += 1.0  # a copy: the spec's centre is unchanged
     assert np.array_equal(spec.u_center, prob.input_box.center)
     assert spec.implicit is True
+
+
+def test_ipopt_through_its_buffers_gives_the_same_solve(boat_mpc, monkeypatch):
+    # a cold start cut by the iteration limit, then a primal-dual warm start from it: the
+    # same iterates, multipliers, status and statistics with and without the buffers
+    from verimpc.mpc.solvers import NLPSolver
+
+    mpc, prob = boat_mpc
+    form = mpc.formulation
+    pvec = _pvec(mpc, prob)
+    lbx, ubx, lbg, _ = mpc._bounds(None, 0.5)
+    opts = mpc.options.replace(warm_start="primal-dual", max_iter=15)
+    solver = NLPSolver(form.functions(), form.n_x, form.lbg.size, opts, "buffers")
+    assert solver._warm is not None  # (primal-dual warm starts: the second solver is used)
+    x0 = form.initial_point(np.asarray(mpc._guesses[0]), pvec, np.array([3.0, 3.0]))
+    outs = {}
+    for flag in (False, True, True):  # (twice through the buffers: they keep statistics)
+        monkeypatch.setattr(formulation, "FAST_SETUP", flag)
+        cold = solver.solve(x0, pvec, lbx, ubx, lbg, form.ubg)
+        warm = solver.solve(cold.x, pvec, lbx, ubx, lbg, form.ubg, cold.lam_x, cold.lam_g)
+        outs[flag] = (cold, warm)
+    for a, b in zip(outs[False], outs[True], strict=True):
+        assert (a.status, a.iterations, a.stats["warm"]) == (b.status, b.iterations, b.stats["warm"])
+        assert [_bits(v) for v in (a.x, a.lam_x, a.lam_g)] == [_bits(v) for v in (b.x, b.lam_x, b.lam_g)]
+        assert sorted(a.stats) == sorted(b.stats)
+        # the counters of this solve, not summed over the buffer's solves
+        counts = {k: v for k, v in a.stats.items() if k.startswith("n_call_")}
+        assert counts and counts == {k: v for k, v in b.stats.items() if k.startswith("n_call_")}
+        assert 0 < sum(v for k, v in b.stats.items() if k.startswith("t_wall_nlp")) < b.solve_time
+    assert outs[True][1].stats["warm"] and outs[True][0].iterations > 0

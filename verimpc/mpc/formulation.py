@@ -128,6 +128,11 @@ _PIN_CORES: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
 FAST_SETUP = os.environ.get("VERIMPC_FAST_SETUP", "1") != "0"
 
 
+#: Statistics that a function buffer accumulates over its evaluations (see
+#: :meth:`NumericFunction.stats`).
+_COUNTERS = ("n_call_", "t_wall_", "t_proc_")
+
+
 class NumericFunction:
     """A ``casadi.Function`` with dense inputs, evaluated on numpy arrays.
 
@@ -175,7 +180,28 @@ class NumericFunction:
             for i, r in enumerate(res):
                 buf.set_res(i, memoryview(r))  # type: ignore[call-arg, arg-type]
             loc.buf, loc.evaluate, loc.inp, loc.res = buf, evaluate, inp, res
+            loc.calls, loc.stats_of, loc.totals, loc.last_stats = 0, -1, {}, {}
         return loc.buf, loc.evaluate, loc.inp, loc.res
+
+    def stats(self) -> dict:
+        """``fn.stats()`` of this thread's last evaluation (a solver's return status,
+        iterations, call counts and timings).
+
+        A buffer keeps its statistics in its own memory and, unlike a call, does not reset
+        the call counters and timers (``n_call_*``, ``t_wall_*``, ``t_proc_*``) between
+        evaluations: they are returned as the differences since the previous ``stats()`` of
+        this thread, i.e. of the last evaluation when asked after each one (as
+        :class:`verimpc.mpc.solvers.NLPSolver` does)."""
+        loc = self._local
+        if not FAST_SETUP or getattr(loc, "buf", None) is None:
+            return dict(self.fn.stats())
+        if loc.stats_of == loc.calls:  # asked again about the same evaluation
+            return dict(loc.last_stats)
+        raw = dict(loc.buf.stats())
+        totals = {k: v for k, v in raw.items() if k.startswith(_COUNTERS) and isinstance(v, (int, float))}
+        out = {**raw, **{k: v - loc.totals.get(k, 0) for k, v in totals.items()}}
+        loc.totals, loc.last_stats, loc.stats_of = totals, out, loc.calls
+        return dict(out)
 
     def __call__(self, *args: Any) -> list[np.ndarray]:
         if len(args) != len(self._shapes_in):
@@ -195,6 +221,7 @@ class NumericFunction:
                 a[:] = v.T.reshape(-1)  # column-major, as CasADi stores a matrix
             else:
                 raise ValueError(f"{self.fn.name()}: an argument of shape {v.shape} for an input of shape ({r}, {c})")
+        self._local.calls += 1
         evaluate()
         if buf.ret() != 0:
             raise RuntimeError(f"evaluation of {self.fn.name()} failed")

@@ -103,6 +103,7 @@ import casadi as ca
 import numpy as np
 
 from .authors import quiet_stdout
+from .formulation import NumericFunction
 from .options import MPCOptions
 
 __all__ = ["NLPSolver", "SolverOutput", "CONVERGED_STATUSES", "IterationMonitor", "IterationClock"]
@@ -406,6 +407,7 @@ class NLPSolver:
         custom = isinstance(nlp, ca.Function)
         self.monitor: IterationMonitor | None = None
         self._warm: ca.Function | None = None
+        self._numeric: dict[int, NumericFunction] = {}  # the Ipopt solvers' buffered calls
         if options.derivatives == "finite-difference":
             from .authors import finite_difference_functions
 
@@ -507,12 +509,23 @@ class NLPSolver:
             self.monitor.deadline = None if deadline is None else float(deadline)
             self.monitor.clock = time.perf_counter if clock is None else clock
             self.monitor.reset()
-        with _quiet_qp(self.options, self.name):
-            sol = solver(**args)
-        try:
-            stats = dict(solver.stats())
-        except RuntimeError:  # sqpmethod without a status string
-            stats = {}
+        if self.options.solver == "ipopt":
+            # through the solver's buffers (the same doubles, without a DM per argument and
+            # result: about 0.5 ms of a 15 ms Monte Carlo solve; see formulation.NumericFunction)
+            numeric = self._numeric.get(id(solver))
+            if numeric is None or numeric.fn is not solver:
+                numeric = self._numeric[id(solver)] = NumericFunction(solver)
+            zx, zg = np.zeros(self.n_x), np.zeros(self.n_g)  # (the defaults; read on warm starts only)
+            out = numeric(x0, p, lbx, ubx, lbg, ubg, lam_x0 if warm else zx, lam_g0 if warm else zg)
+            sol = dict(zip([solver.name_out(i) for i in range(solver.n_out())], out, strict=True))
+            stats = numeric.stats()
+        else:
+            with _quiet_qp(self.options, self.name):
+                sol = solver(**args)
+            try:
+                stats = dict(solver.stats())
+            except RuntimeError:  # sqpmethod without a status string
+                stats = {}
         status = str(stats.get("return_status", "unknown"))
         if self.monitor is not None:
             self.monitor.finish(status in CONVERGED_STATUSES)
