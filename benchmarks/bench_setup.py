@@ -23,9 +23,29 @@ Run from the repository root::
     OPENBLAS_NUM_THREADS=1 OMP_NUM_THREADS=1 PYTHONPATH=$PWD python benchmarks/bench_setup.py \\
         --seeds 501-510 --strategies Pessimism,Opt2
 
-Measured (see the figures below; ms, medians over every solve of 10 seeds):
+The runs are closed loops, not one repeated call, so it reports medians over every solve
+instead of :func:`_timing.best_of`.  Measured 2026-12-25 on this 2-core machine, shared
+with another session (ms; median and p95 solve per step, median ``setup`` and ``solver``
+per solve; identical records in every pair):
 
-(filled in by the measurements of this change)
+    seeds    load  strategy   mode  solves  median    p95  setup  solver
+    501-520  2.0   Pessimism  old      142    21.0   83.7   2.62    18.1
+    501-520  2.0   Pessimism  new      142    19.6   66.5   1.56    17.8
+    501-520  2.0   Opt2       old      146    18.8  102.2   2.37    16.0
+    501-520  2.0   Opt2       new      146    17.6   93.7   1.44    16.1
+    501-510  1.4   Pessimism  old       71    23.0  126.6   2.81    20.2
+    501-510  1.4   Pessimism  new       71    20.4  109.4   1.66    18.7
+    501-510  1.4   Opt2       old       70    29.1  105.9   3.51    26.6
+    501-510  1.4   Opt2       new       70    26.9   96.7   2.03    25.3
+
+The set-up fell by about 1 ms per solve and the median solve by 1.2-2.6 ms (``old`` keeps
+``MPCSpec``'s cached ``implicit`` and input scaling, about 0.1 ms of the main branch's
+set-up); what is left of ``setup`` is mostly the GP surrogate's refit to the step's new
+data (about 0.5 ms), the rest of a solve is Ipopt with its NLP function evaluations.  The
+campaign itself (``verimpc montecarlo multirotor --seeds 501-530 --strategies
+Pessimism,Opt2``, the main branch and this one at the same time, one worker each, load 2)
+gave medians of 24.3 / 24.4 ms (Pessimism) and 30.3 / 27.6 ms (Opt2) and the same 60
+records: there the other processes' load moves the medians by more than the gain.
 """
 
 from __future__ import annotations

@@ -72,7 +72,15 @@ A Monte Carlo solve (4-6 Ipopt iterations, some 15 ms) calls the rollout, the ju
 and the cost a dozen times from Python.  Through ``Function.__call__`` each numpy argument
 and result is converted to and from a ``DM`` (20-40 us each, more than the small rollout's
 own evaluation); :class:`NumericFunction` evaluates them through bound buffers instead,
-the same function on the same doubles (``FAST_SETUP`` off: the per-call path).
+the same function on the same doubles (so does :class:`verimpc.mpc.solvers.NLPSolver`
+for the Ipopt call itself).  The tube of the point :meth:`MultipleShootingNLP.judged`
+returned last is read from that point (its rows are the rollout of its inputs, boxes
+and betas) instead of integrated again.  ``benchmarks/bench_setup.py`` measured the
+``setup`` part of a Monte Carlo solve (parameters and the surrogate's refit, starting
+points, judging the result, its tube) at 2.4-2.6 ms per solve with the per-call path and
+1.4-1.6 ms with these (``FAST_SETUP``; the same records), of which the GP surrogate's refit
+to the step's new data (:meth:`verimpc.mpc.GPSurrogate.values`) is now the largest part
+(about 0.5 ms).
 
 Warm start
 ----------
