@@ -187,3 +187,29 @@ def test_ipopt_through_its_buffers_gives_the_same_solve(boat_mpc, monkeypatch):
         assert counts and counts == {k: v for k, v in b.stats.items() if k.startswith("n_call_")}
         assert 0 < sum(v for k, v in b.stats.items() if k.startswith("t_wall_nlp")) < b.solve_time
     assert outs[True][1].stats["warm"] and outs[True][0].iterations > 0
+
+
+def test_buffered_calls_follow_a_replaced_function(boat_mpc, monkeypatch):
+    # the rollout is swapped for its compiled twin on the first ``functions()``: the kept
+    # buffers belong to the function object, so a new object is evaluated, not the old one
+    mpc, prob = boat_mpc
+    form = mpc.formulation
+    pvec = _pvec(mpc, prob)
+    x0 = form.initial_point(np.asarray(mpc._guesses[0]), pvec, np.array([3.0, 3.0]))
+    z = x0[form.layout["z"]].reshape(mpc.D, form.m).T
+    _u, W, b, _aux, _ts = form.split(x0)
+    rows = form.rollout(pvec, z, W, b)[0]
+    cost = mpc._cost_of(x0, pvec)
+    original, original_cost = form._rollout, form.cost_fn
+
+    def doubled(fn):
+        ins = fn.mx_in()
+        return ca.Function(f"{fn.name()}_doubled", ins, [2 * v for v in fn.call(ins)])
+
+    monkeypatch.setattr(form, "_rollout", doubled(original))
+    monkeypatch.setattr(form, "cost_fn", doubled(original_cost))
+    assert np.array_equal(form.rollout(pvec, z, W, b)[0], 2 * rows)
+    assert mpc._cost_of(x0, pvec) == 2 * cost
+    monkeypatch.setattr(form, "_rollout", original)
+    monkeypatch.setattr(form, "cost_fn", original_cost)
+    assert _bits(form.rollout(pvec, z, W, b)[0]) == _bits(rows) and mpc._cost_of(x0, pvec) == cost
