@@ -8,10 +8,10 @@ from __future__ import annotations
 import casadi as ca
 import numpy as np
 import pytest
+from test_formulation import _boat_gp_mpc  # tests/test_formulation.py
 
 import verimpc.mpc.formulation as formulation
 from verimpc.models import boat_problem
-from verimpc.mpc import ExplorationCost, GPSurrogate, ReachMPC
 from verimpc.mpc.formulation import NumericFunction
 
 
@@ -21,24 +21,8 @@ def _bits(a) -> bytes:
 
 @pytest.fixture(scope="module")
 def boat_mpc():
-    prob = boat_problem()
-    sur = GPSurrogate(prob.disturbance_model(), prob.gp_domain, gap_margin=0.0)
-    mpc = ReachMPC(
-        prob.system,
-        sur,
-        D=prob.D,
-        h=prob.h,
-        substeps=prob.substeps,
-        input_box=prob.input_box,
-        target_set=prob.explore_target,
-        unsafe_sets=prob.unsafe_sets,
-        cost=ExplorationCost(prob.exploration_terms, prob.goal_center),
-        beta=(0.0, 3.0),
-        min_probability=0.5,
-        initial_guesses=prob.initial_guesses,
-        terminal_penalty=1e3,
-    )
-    return mpc, prob
+    mpc, _pvec0 = _boat_gp_mpc(beta=(0.0, 3.0), min_probability=0.5, terminal_penalty=1e3)
+    return mpc, boat_problem()
 
 
 def _pvec(mpc, prob, shift: float = 0.0) -> np.ndarray:
