@@ -222,7 +222,10 @@ def check_tube_soundness(
             excess = np.maximum(lo - traj, traj - hi)
             total += 1
             out = bool(np.any(excess > slack)) or not np.all(np.isfinite(excess))
-            worst = max(worst, float(np.nanmax(excess / (1.0 + np.abs(traj)))))
+            ratio = excess / (1.0 + np.abs(traj))
+            ratio = ratio[~np.isnan(ratio)]  # (an all-NaN tube leaves worst as it was, as nanmax did)
+            if ratio.size:
+                worst = max(worst, float(ratio.max()))
             if enc is not None and t_dense.size:  # every dense sample inside an enclosure covering its time
                 idx = enc.covering(t_dense)
                 j = np.maximum(idx, 0)

@@ -68,6 +68,14 @@ def expected_u1(goal_lo: Any, goal_hi: Any, x1: Any, mu: Any, sd: Any) -> tuple[
     return np.where(reached, 0.0, below - above), np.where(reached, 0.0, below + above)
 
 
+def _mean_or_nan(values: np.ndarray) -> float:
+    """The mean of the non-NaN entries of ``values``; NaN when there are none (what
+    ``np.nanmean`` returns, without its "Mean of empty slice" warning)."""
+    kept = np.asarray(values, dtype=float)
+    kept = kept[~np.isnan(kept)]
+    return float(kept.mean()) if kept.size else float("nan")
+
+
 def _arrays(problems: Sequence[ScalarProblem], plans: Sequence[ScalarPlan]) -> dict[str, Any]:
     f = lambda attr: np.array([getattr(p, attr) for p in plans], dtype=float)  # noqa: E731
     return {
@@ -306,7 +314,7 @@ def check_theorem2_steps(
                 "(33) with min instead of max (what the trimming argument gives)": summary(*corrected),
                 "(44) per instance, conditional on the instance: E[J_O] <= E[J_P]": summary(*per_instance_44),
             },
-            "mean E[J_O] - J_O^0 (Jensen: >= 0)": float(np.nanmean(np.where(a_O["feasible"], EJO - JO0, np.nan))),
+            "mean E[J_O] - J_O^0 (Jensen: >= 0)": _mean_or_nan(np.where(a_O["feasible"], EJO - JO0, np.nan)),
             "expectations": "over g(x1) ~ N(mu(x1), sigma(x1)^2) of the learner's GP, closed form",
         },
     )

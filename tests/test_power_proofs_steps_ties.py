@@ -85,7 +85,6 @@ def test_38_on_its_bound(who):
     assert _violations(res, "(38)") == N
 
 
-@pytest.mark.filterwarnings("ignore:Mean of empty slice:RuntimeWarning")  # the Jensen mean without a feasible Optimist
 def test_38_needs_both_plans_feasible():
     res = _run(p_status="infeasible")
     assert _row(res, "(38)")["instances_with_premise"] == 0

@@ -199,7 +199,6 @@ def test_the_statistics_of_a_tube_with_a_defect_are_those_recomputed_from_the_cl
     assert off.statistic == r.statistic and off.details["counterexample"] is None and len(shrunk) == 1
 
 
-@pytest.mark.filterwarnings("ignore:All-NaN slice encountered:RuntimeWarning")  # the check's nanmax of the NaN tube
 def test_a_non_finite_tube_escapes_but_a_finite_escape_is_shrunk(trajectories, monkeypatch):
     """Tube 1 is all NaN (every trajectory counts as escaping, no finite hull): the trajectory
     to shrink must be a finite escape of a later tube, never the NaN one."""
