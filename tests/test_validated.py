@@ -975,8 +975,13 @@ def test_batched_tubes_bad_input():
         validated_tubes(boat(), [np.zeros(4)], np.zeros((1, 2)), 0.2, Box([0.0, 0.0], [0.0, 0.0]), substeps=2)
     with pytest.raises(ValueError, match="dimension"):
         validated_tubes(boat(), [Box([0.0], [1.0])], np.zeros((1, 2)), 0.2, Box([0.0, 0.0], [0.0, 0.0]), substeps=2)
-    with pytest.raises(ValueError, match="max_halvings"):
+    with pytest.raises(ValueError, match="max_halvings must be a non-negative integer"):
         validated_tubes(boat(), [], np.zeros((1, 2)), 0.2, Box([0.0, 0.0], [0.0, 0.0]), substeps=2, max_halvings=-1)
+    # the same checks as embedding_tube(method="validated") (one _check_validated)
+    with pytest.raises(ValueError, match="enclosure_splits must be a positive integer"):
+        validated_tubes(boat(), [], np.zeros((1, 2)), 0.2, Box([0.0, 0.0], [0.0, 0.0]), substeps=2, enclosure_splits=0)
+    with pytest.raises(TypeError, match="w_bounds must be a Box or a callable"):
+        validated_tubes(boat(), [], np.zeros((1, 2)), 0.2, [0.0, 0.0], substeps=2)
     assert validated_tubes(boat(), [], np.zeros((1, 2)), 0.2, Box([0.0, 0.0], [0.0, 0.0]), substeps=2) == []
 
 

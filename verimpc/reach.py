@@ -374,6 +374,21 @@ def _check_steps(h: float, substeps: int, steps_per_substep: int) -> None:
             raise ValueError(f"{label} must be a positive integer, got {value!r}")
 
 
+def _check_validated(system: MixedMonotoneSystem, w_bounds: Any, max_halvings: Any, enclosure_splits: Any) -> None:
+    """The arguments of a validated tube (``embedding_tube(method="validated")`` and
+    :func:`verimpc.validated.validated_tubes`), beyond :func:`_check_steps`."""
+    for label, value, low, kind in (
+        ("max_halvings", max_halvings, 0, "a non-negative"),
+        ("enclosure_splits", enclosure_splits, 1, "a positive"),
+    ):
+        if not isinstance(value, (int, np.integer)) or isinstance(value, bool) or value < low:
+            raise ValueError(f"{label} must be {kind} integer, got {value!r}")
+    if isinstance(w_bounds, Box) and w_bounds.n != system.p:
+        raise ValueError(f"w_bounds has dimension {w_bounds.n}, the system has p = {system.p}")
+    if not (isinstance(w_bounds, Box) or callable(w_bounds)):
+        raise TypeError("w_bounds must be a Box or a callable (lower, upper) -> (w_lo, w_hi)")
+
+
 # ---------------------------------------------------------------------- numpy
 def embedding_tube(
     system: MixedMonotoneSystem,
@@ -441,18 +456,7 @@ def embedding_tube(
     u_seq = check_inputs(inputs, system.m)
     _check_steps(h, substeps, steps_per_substep)
     if method == "validated":
-        if not isinstance(max_halvings, (int, np.integer)) or isinstance(max_halvings, bool) or max_halvings < 0:
-            raise ValueError(f"max_halvings must be a non-negative integer, got {max_halvings!r}")
-        if (
-            not isinstance(enclosure_splits, (int, np.integer))
-            or isinstance(enclosure_splits, bool)
-            or enclosure_splits < 1
-        ):
-            raise ValueError(f"enclosure_splits must be a positive integer, got {enclosure_splits!r}")
-        if isinstance(w_bounds, Box) and w_bounds.n != system.p:
-            raise ValueError(f"w_bounds has dimension {w_bounds.n}, the system has p = {system.p}")
-        if not (isinstance(w_bounds, Box) or callable(w_bounds)):
-            raise TypeError("w_bounds must be a Box or a callable (lower, upper) -> (w_lo, w_hi)")
+        _check_validated(system, w_bounds, max_halvings, enclosure_splits)
         from .validated import validated_tube  # validated imports Tube from here
 
         return validated_tube(

@@ -786,7 +786,7 @@ def validated_tubes(
     list of Tube
         One per box, in order (``wall_time``: the whole batch).
     """
-    from ..reach import _check_steps, check_inputs
+    from ..reach import _check_steps, _check_validated, check_inputs
 
     if not isinstance(system, MixedMonotoneSystem):
         raise TypeError("system must be a MixedMonotoneSystem")
@@ -798,11 +798,7 @@ def validated_tubes(
             raise ValueError(f"boxes0 has a box of dimension {b.n}, the system has n = {system.n}")
     u = check_inputs(u_seq, system.m)
     _check_steps(h, substeps, steps_per_substep)
-    for label, value, low in (("max_halvings", max_halvings, 0), ("enclosure_splits", enclosure_splits, 1)):
-        if not isinstance(value, (int, np.integer)) or isinstance(value, bool) or value < low:
-            raise ValueError(f"{label} must be an integer >= {low}, got {value!r}")
-    if isinstance(w_bounds, Box) and w_bounds.n != system.p:
-        raise ValueError(f"w_bounds has dimension {w_bounds.n}, the system has p = {system.p}")
+    _check_validated(system, w_bounds, max_halvings, enclosure_splits)
     start = time.perf_counter()
     args = (u, float(h), w_bounds, int(substeps), int(steps_per_substep), int(max_halvings), int(enclosure_splits))
     tubes: list = [None] * len(boxes)
