@@ -9,6 +9,7 @@ import casadi as ca
 import numpy as np
 import pytest
 
+from verimpc.algorithms.algorithm1 import _problem_arguments
 from verimpc.models import boat_problem
 from verimpc.mpc import ExplorationCost, GoalDistanceCost, GPSurrogate, ReachMPC, assembly, codegen
 from verimpc.mpc.assembly import FUNCTIONS, BlockNLP, FunctionCache, derivation_tag
@@ -19,16 +20,7 @@ def _boat_pair(**options):
     interpreted (no compiler needed)."""
     prob = boat_problem()
     sur = GPSurrogate(prob.disturbance_model(), prob.gp_domain, gap_margin=0.0)
-    common = dict(
-        D=prob.D,
-        h=prob.h,
-        substeps=prob.substeps,
-        input_box=prob.input_box,
-        unsafe_sets=prob.unsafe_sets,
-        initial_guesses=prob.initial_guesses,
-        jit=False,
-        **options,
-    )
+    common = dict(_problem_arguments(prob), jit=False, **options)
     goal = ReachMPC(
         prob.system, sur, target_set=prob.goal_set, cost=GoalDistanceCost(prob.goal_center), name="g", **common
     )
