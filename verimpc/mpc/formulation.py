@@ -177,6 +177,15 @@ class NumericFunction:
             self._out.append((sp.size1(), sp.size2(), None if sp.is_dense() else (np.asarray(rows), np.asarray(cols))))
         self._local = threading.local()
 
+    @staticmethod
+    def cached(cache: dict, fn: ca.Function) -> NumericFunction:
+        """The :class:`NumericFunction` of ``fn`` kept in ``cache`` (keyed by the function
+        object: a function replaced by another, e.g. by its compiled twin, gets its own)."""
+        hit = cache.get(id(fn))
+        if hit is None or hit.fn is not fn:
+            hit = cache[id(fn)] = NumericFunction(fn)
+        return hit
+
     def _buffers(self) -> tuple:
         loc = self._local
         if getattr(loc, "evaluate", None) is None:
@@ -376,7 +385,7 @@ class MultipleShootingNLP:
         self._rollout = self._rollout_function()
         self._functions: dict | None = None
         self._judge_fn: ca.Function | None = None
-        self._numeric: dict[int, tuple[ca.Function, NumericFunction]] = {}
+        self._numeric: dict[int, NumericFunction] = {}
         self._judged_point: tuple[bytes, bytes] | None = None  # (x, p) of the last judged point
         self.compile_report: Any = None
 
@@ -910,11 +919,7 @@ class MultipleShootingNLP:
     def _numeric_fn(self, fn: ca.Function) -> NumericFunction:
         """The :class:`NumericFunction` of one of the NLP's functions (the rollout is
         replaced by its compiled twin on :meth:`functions`: keyed by the object)."""
-        hit = self._numeric.get(id(fn))
-        if hit is None or hit[0] is not fn:
-            hit = (fn, NumericFunction(fn))
-            self._numeric[id(fn)] = hit
-        return hit[1]
+        return NumericFunction.cached(self._numeric, fn)
 
     def _betas(self, pvec: np.ndarray, betas: np.ndarray | None) -> tuple[float, float]:
         if self.spec.beta_fixed is not None or betas is None:

@@ -300,7 +300,7 @@ class ReachMPC:
         if not self._guesses:
             self._guesses = [np.tile(input_box.center, (spec.D, 1))]
         self._last: tuple[np.ndarray, np.ndarray | None, np.ndarray | None] | None = None
-        self._cost_numeric: NumericFunction | None = None
+        self._cost_numeric: dict[int, NumericFunction] = {}  # the cost function's buffered calls
         self._limits: tuple[bytes, np.ndarray, np.ndarray] | None = None  # see _judge_limits
         #: default ``deadline`` of :meth:`solve` (a ``time.perf_counter()`` value or None); a
         #: closed loop with a step budget sets it for the solves of one control period
@@ -523,10 +523,7 @@ class ReachMPC:
 
     def _cost_of(self, xs: np.ndarray, pvec: np.ndarray) -> float:
         """The cost object's value at a decision vector (``formulation.cost_fn``)."""
-        fn = self.formulation.cost_fn
-        if self._cost_numeric is None or self._cost_numeric.fn is not fn:
-            self._cost_numeric = NumericFunction(fn)
-        return float(self._cost_numeric(xs, pvec)[0][0, 0])
+        return float(NumericFunction.cached(self._cost_numeric, self.formulation.cost_fn)(xs, pvec)[0][0, 0])
 
     def _judge_limits(self, lbg: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """The constraint limits a plan is judged against with this solve's ``lbg``: the

@@ -498,9 +498,6 @@ class NLPSolver:
         start = time.perf_counter()
         warm = self._warm is not None and lam_x0 is not None and lam_g0 is not None
         solver: ca.Function = self._warm if (warm and self._warm is not None) else self._cold
-        args: dict = dict(x0=x0, p=p, lbx=lbx, ubx=ubx, lbg=lbg, ubg=ubg)
-        if warm:
-            args.update(lam_x0=lam_x0, lam_g0=lam_g0)
         if self.monitor is not None:
             self.monitor.bounds = (lbx, ubx, lbg, ubg)
             self.monitor.check = check
@@ -512,14 +509,15 @@ class NLPSolver:
         if self.options.solver == "ipopt":
             # through the solver's buffers (the same doubles, without a DM per argument and
             # result: about 0.5 ms of a 15 ms Monte Carlo solve; see formulation.NumericFunction)
-            numeric = self._numeric.get(id(solver))
-            if numeric is None or numeric.fn is not solver:
-                numeric = self._numeric[id(solver)] = NumericFunction(solver)
+            numeric = NumericFunction.cached(self._numeric, solver)
             zx, zg = np.zeros(self.n_x), np.zeros(self.n_g)  # (the defaults; read on warm starts only)
             out = numeric(x0, p, lbx, ubx, lbg, ubg, lam_x0 if warm else zx, lam_g0 if warm else zg)
             sol = dict(zip([solver.name_out(i) for i in range(solver.n_out())], out, strict=True))
             stats = numeric.stats()
         else:
+            args: dict = dict(x0=x0, p=p, lbx=lbx, ubx=ubx, lbg=lbg, ubg=ubg)
+            if warm:
+                args.update(lam_x0=lam_x0, lam_g0=lam_g0)
             with _quiet_qp(self.options, self.name):
                 sol = solver(**args)
             try:
