@@ -362,6 +362,8 @@ def test_single_threaded_blas_limits_and_restores():
     threadpoolctl = pytest.importorskip("threadpoolctl")
     from verimpc._threads import limit_threads, single_threaded_blas
 
+    with single_threaded_blas():  # (the first block also registers casadi's OpenBLAS)
+        pass
     before = [p["num_threads"] for p in threadpoolctl.threadpool_info()]
     with single_threaded_blas():
         inside = [p["num_threads"] for p in threadpoolctl.threadpool_info()]
@@ -374,3 +376,31 @@ def test_single_threaded_blas_limits_and_restores():
     with pytest.raises(ValueError, match="positive integer"):
         with limit_threads(0):
             pass
+
+
+def test_single_threaded_blas_limits_the_openblas_of_the_casadi_wheel():
+    """The casadi wheel's own OpenBLAS (which MUMPS, so Ipopt, calls) is limited too, also
+    when the first Ipopt solver is built inside the block, and restored after it."""
+    import ctypes
+    import os
+
+    import casadi as ca
+
+    threadpoolctl = pytest.importorskip("threadpoolctl")
+    from verimpc._threads import single_threaded_blas
+
+    path = os.path.join(os.path.dirname(ca.__file__), "libcasadi-tp-openblas.so.0")
+    if not os.path.exists(path):
+        pytest.skip("this casadi build has no bundled OpenBLAS")
+    lib = ctypes.CDLL(path)
+    before = lib.openblas_get_num_threads()
+    with single_threaded_blas():
+        x = ca.SX.sym("x")
+        opts = {"print_time": False, "ipopt.print_level": 0, "ipopt.sb": "yes"}
+        sol = ca.nlpsol("threads_probe", "ipopt", {"x": x, "f": (x - 1) ** 2}, opts)(x0=0.0)
+        assert float(sol["x"]) == pytest.approx(1.0)
+        pools = [p for p in threadpoolctl.threadpool_info() if p["prefix"] == "libcasadi-tp-openblas"]
+        assert len(pools) == 1, pools  # loaded once, under the name MUMPS links against
+        assert pools[0]["num_threads"] == 1
+        assert lib.openblas_get_num_threads() == 1
+    assert lib.openblas_get_num_threads() == before

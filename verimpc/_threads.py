@@ -12,20 +12,84 @@ runners and the CLI::
 
 Nothing is changed at import time; the limits apply only inside the ``with`` block
 and the previous settings are restored on exit (also on exceptions).  Uses
-`threadpoolctl <https://github.com/joblib/threadpoolctl>`_ (``threadpoolctl>=3.1``);
+`threadpoolctl <https://github.com/joblib/threadpoolctl>`_ (``threadpoolctl>=3.2``);
 when it is not installed the context manager logs a warning and does nothing (only
 speed is affected, never results).
+
+The casadi wheel ships its own OpenBLAS (``libcasadi-tp-openblas``), which its MUMPS, and
+so every Ipopt solve, calls; threadpoolctl does not know that file name, so the limits
+used to miss it.  With one thread per core (the default), its idle workers then spin in
+``sched_yield`` for the whole run once a factorisation woke them: on the Monte Carlo
+closed loop (one process, seeds 501-506) the process used 4.8 s of CPU for 3.0 s of wall
+time (1.5 s of it system time), against 3.2 s of CPU for the same 3.2 s of wall time with
+one thread, a second core taken from whatever else runs.  :func:`limit_threads` registers
+a controller for it (:class:`CasadiOpenBLASController`) and loads the library first, so a
+limit set before the first Ipopt solver is built applies too.  (A joblib/loky worker
+already starts with ``OPENBLAS_NUM_THREADS`` set to its share of the cores, so the
+campaigns' workers were not affected.)
 """
 
 from __future__ import annotations
 
 import contextlib
+import ctypes
+import glob
 import logging
+import os
 from collections.abc import Iterator
 
-__all__ = ["single_threaded_blas", "limit_threads"]
+__all__ = ["single_threaded_blas", "limit_threads", "casadi_openblas_path", "CasadiOpenBLASController"]
 
 log = logging.getLogger("verimpc.threads")
+
+_REGISTERED: list[bool] = []  # the controller is registered once per process
+_SONAME = "libcasadi-tp-openblas.so.0"
+
+try:
+    from threadpoolctl import OpenBLASController as _OpenBLASController
+except ImportError:  # pragma: no cover - threadpoolctl is a dependency
+    _OpenBLASController = object
+
+
+class CasadiOpenBLASController(_OpenBLASController):
+    """threadpoolctl's OpenBLAS controller, for the file name of the casadi wheel's copy."""
+
+    filename_prefixes = ("libcasadi-tp-openblas",)
+
+
+def casadi_openblas_path() -> str | None:
+    """The OpenBLAS library of the casadi wheel (``libcasadi-tp-openblas.so.0``, the name
+    its MUMPS links against, next to casadi's own libraries), or None when there is none
+    (another casadi build)."""
+    try:
+        import casadi
+    except ImportError:  # pragma: no cover - casadi is a dependency
+        return None
+    folder = os.path.dirname(casadi.__file__)
+    if os.path.exists(os.path.join(folder, _SONAME)):
+        return os.path.join(folder, _SONAME)
+    found = sorted(glob.glob(os.path.join(folder, "libcasadi-tp-openblas*.so*")))
+    return found[0] if found else None
+
+
+def _register_casadi_openblas() -> None:
+    """Register :class:`CasadiOpenBLASController` with threadpoolctl and load the library
+    (``ctypes``; the file the Ipopt plugin loads later by the same name, so it is loaded
+    once)."""
+    if _REGISTERED:
+        return
+    _REGISTERED.append(True)
+    path = casadi_openblas_path()
+    if path is None:
+        return
+    try:
+        ctypes.CDLL(path)
+    except OSError as err:  # pragma: no cover - a broken wheel
+        log.warning("could not load %s (%s); its threads are not limited", path, err)
+        return
+    import threadpoolctl
+
+    threadpoolctl.register(CasadiOpenBLASController)
 
 
 @contextlib.contextmanager
@@ -49,6 +113,8 @@ def limit_threads(n: int = 1, user_api: str | None = None) -> Iterator[None]:
         log.warning("threadpoolctl is not installed; native thread pools are not limited")
         yield
         return
+    if user_api in (None, "blas"):
+        _register_casadi_openblas()
     with threadpool_limits(limits=n, user_api=user_api):
         yield
 
