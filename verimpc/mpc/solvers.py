@@ -75,6 +75,10 @@ iterations), ``quality_function_max_section_steps=3``, ``mumps_pivtol=1e-8``,
 ``nlp_scaling_method="none"``, no MUMPS scaling and a larger first Hessian perturbation
 (all within the noise), ``mehrotra_algorithm`` (4x slower); on 86 replayed Monte Carlo solves
 ``linear_solver="spral"`` took 3 times as long as MUMPS (HSL's ``ma27`` is not in the wheel).
+``mumps_pivot_order=0`` (AMD instead of MUMPS's automatic AMF) makes an iteration 5-16 %
+cheaper (``benchmarks/bench_ipopt_replay.py``) and a campaign about 13 % faster, but changes
+the iterates, so every campaign record; it is not the default (docs/concepts/mpc.md, "Where an
+Ipopt iteration goes").
 
 Deadlines (:meth:`verimpc.mpc.ReachMPC.solve`'s ``deadline``, the real-time mode of
 :func:`verimpc.algorithms.run_algorithm1`'s ``step_budget``): the monitor stops Ipopt at its
