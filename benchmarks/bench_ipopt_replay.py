@@ -46,6 +46,7 @@ import time
 
 import numpy as np
 
+from verimpc._threads import single_threaded_blas
 from verimpc.mpc import solvers as S
 
 
@@ -102,6 +103,23 @@ def _closed_loop(args: argparse.Namespace):
     return run_a1
 
 
+def _replay(rounds: int, variants: dict, solves: list, solvers: dict, built: dict, rows: dict, points: dict) -> None:
+    """Solve every recorded problem with every variant, ``rounds`` times, the variants
+    alternating: ``rows[variant, NLP] = [solves, iterations, seconds, function seconds]``
+    and ``points[variant, k]`` the point of solve ``k``."""
+    for _ in range(rounds):
+        for name in variants:
+            for k, (key, arrays, lam) in enumerate(solves):
+                t = time.perf_counter()
+                out = solvers[name, key].solve(*arrays, *(lam or (None, None)))
+                row = rows.setdefault((name, built[key][4]), [0, 0, 0.0, 0.0])
+                row[0] += 1
+                row[1] += out.iterations
+                row[2] += time.perf_counter() - t
+                row[3] += sum(v for s, v in out.stats.items() if s.startswith("t_wall_nlp"))
+                points[name, k] = out.x
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--problem", default="montecarlo", choices=["montecarlo", "boat", "icy_vehicle", "wind_multirotor"])
@@ -124,17 +142,8 @@ def main(argv: list[str] | None = None) -> int:
     }
     rows: dict = {}  # (variant, NLP name) -> [solves, iterations, seconds, function seconds]
     points: dict = {}
-    for _ in range(args.rounds):
-        for name in variants:
-            for k, (key, arrays, lam) in enumerate(solves):
-                t = time.perf_counter()
-                out = solvers[name, key].solve(*arrays, *(lam or (None, None)))
-                row = rows.setdefault((name, built[key][4]), [0, 0, 0.0, 0.0])
-                row[0] += 1
-                row[1] += out.iterations
-                row[2] += time.perf_counter() - t
-                row[3] += sum(v for s, v in out.stats.items() if s.startswith("t_wall_nlp"))
-                points[name, k] = out.x
+    with single_threaded_blas():  # as the closed loops run
+        _replay(args.rounds, variants, solves, solvers, built, rows, points)
     first = next(iter(variants))
     head = ("variant", "NLP", "solves", "its", "ms/it", "fn ms/it", "max|x - first|")
     print(f"{head[0]:10s} {head[1]:28s} {head[2]:>6s} {head[3]:>6s} {head[4]:>7s} {head[5]:>8s} {head[6]:>14s}")
