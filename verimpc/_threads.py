@@ -20,9 +20,9 @@ The casadi wheel ships its own OpenBLAS (``libcasadi-tp-openblas``), which its M
 so every Ipopt solve, calls; threadpoolctl does not know that file name, so the limits
 used to miss it.  With one thread per core (the default), its idle workers then spin in
 ``sched_yield`` for the whole run once a factorisation woke them: on the Monte Carlo
-closed loop (one process, seeds 501-506) the process used 4.8 s of CPU for 3.0 s of wall
-time (1.5 s of it system time), against 3.2 s of CPU for the same 3.2 s of wall time with
-one thread, a second core taken from whatever else runs.  :func:`limit_threads` registers
+closed loop (one process, seeds 501-506, Pessimism) the process used 5.1-6.3 s of CPU
+(1.7-2.0 s of it system time) for 3.3-4.0 s of wall time, and with this module's limit
+3.5-3.6 s of CPU for 3.2-3.3 s: the spinning took a second core from whatever else ran.  :func:`limit_threads` registers
 a controller for it (:class:`CasadiOpenBLASController`) and loads the library first, so a
 limit set before the first Ipopt solver is built applies too.  (A joblib/loky worker
 already starts with ``OPENBLAS_NUM_THREADS`` set to its share of the cores, so the
