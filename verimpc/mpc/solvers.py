@@ -77,8 +77,9 @@ iterations), ``quality_function_max_section_steps=3``, ``mumps_pivtol=1e-8``,
 ``linear_solver="spral"`` took 3 times as long as MUMPS (HSL's ``ma27`` is not in the wheel).
 ``mumps_pivot_order=0`` (AMD instead of MUMPS's automatic AMF) makes an iteration 5-16 %
 cheaper (``benchmarks/bench_ipopt_replay.py``) and a campaign about 13 % faster, but changes
-the iterates, so every campaign record; it is not the default (docs/concepts/mpc.md, "Where an
-Ipopt iteration goes").
+the iterates, so every campaign record, and the wind multirotor's Algorithm 1 reaches its goal
+after 18 steps instead of 15; it is not the default (docs/concepts/mpc.md, "Where an Ipopt
+iteration goes").
 
 Deadlines (:meth:`verimpc.mpc.ReachMPC.solve`'s ``deadline``, the real-time mode of
 :func:`verimpc.algorithms.run_algorithm1`'s ``step_budget``): the monitor stops Ipopt at its
