@@ -78,10 +78,10 @@ def _record(run) -> tuple[dict, list]:
 def _closed_loop(args: argparse.Namespace):
     if args.problem == "montecarlo":
         from verimpc.algorithms.strategies import CostAwareController, run_strategy
+        from verimpc.experiments import parse_seeds
         from verimpc.models.multirotor_scenario import multirotor_problem
 
-        lo, _, hi = args.seeds.partition("-")
-        seeds = range(int(lo), int(hi or lo) + 1)
+        seeds = parse_seeds(args.seeds)
 
         def run() -> None:
             ctrl = None
@@ -92,8 +92,7 @@ def _closed_loop(args: argparse.Namespace):
                     run_strategy(problem, strategy, controller=ctrl)
 
         return run
-    sys.path.insert(0, "benchmarks")
-    from bench_mpc import _problem
+    from bench_mpc import _problem  # (this directory is on the path when run as a script)
 
     from verimpc.algorithms import run_algorithm1
 
@@ -123,7 +122,7 @@ def _replay(rounds: int, variants: dict, solves: list, solvers: dict, built: dic
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--problem", default="montecarlo", choices=["montecarlo", "boat", "icy_vehicle", "wind_multirotor"])
-    ap.add_argument("--seeds", default="501-503", help="Monte Carlo seeds, e.g. 501-510")
+    ap.add_argument("--seeds", default="501-503", help="Monte Carlo seeds, e.g. 501-510 or 501,505-507")
     ap.add_argument("--steps", type=int, default=6, help="Algorithm 1 steps")
     ap.add_argument("--rounds", type=int, default=2)
     ap.add_argument(
